@@ -1,0 +1,128 @@
+"""Expert blending for one layer: ``y = sum_g w_g (W_g h + b_g)`` (thesis eq. 2.6, 3.2, 3.7).
+
+A GFNN, PFNN or MANN layer evaluates the base network's layer with the *interpolated*
+parameters ``W(gamma) = sum_g w_g W_g``. Because the layer is linear in its parameters,
+blending the parameters and blending the experts' outputs are the same function:
+
+    (sum_g w_g W_g) h + sum_g w_g b_g  ==  sum_g w_g (W_g h + b_g)
+
+so every strategy below is exact; they differ only in cost and memory:
+
+* ``outputs_dense``  every expert on the whole batch as one batched matmul, then a
+  weighted sum: ``B E D_in D_out`` multiply-adds, no per-sample weight copies. Best when
+  most experts are active (cubic 3x3: 9 of 9; MANN: all).
+* ``outputs_sparse`` rows grouped by active expert: for each expert used anywhere in the
+  batch, one matmul over just the rows that use it (``index_add``). Work ``B A D_in D_out``
+  for ``A`` active experts per row: best for large baked grids (``A`` of ``E`` small).
+* ``weights``        blend the weight matrices per sample, then one forward per sample
+  (what the PFNN and MANN reference implementations do): ``B A D_in D_out`` for the blend
+  plus ``B D_in D_out`` for the product, and ``B D_in D_out`` floats of temporary memory.
+  Kept as the exact reference and as the benchmark's naive baseline.
+
+Weights are stored expert-major, ``W`` of shape (E, D_in, D_out) and ``b`` of shape
+(E, D_out), so one expert's matrix is one contiguous block (what a runtime reads).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+STRATEGIES = ("auto", "outputs_dense", "outputs_sparse", "weights")
+
+
+@dataclass
+class Mixture:
+    """Per-sample expert weights, sparse (``indices`` (B, A)) or dense (``indices`` None)."""
+
+    num_experts: int
+    weights: torch.Tensor  # (B, A) sparse or (B, E) dense
+    indices: torch.Tensor | None = None  # (B, A) int64, distinct per row
+
+    @property
+    def batch(self) -> int:
+        return self.weights.shape[0]
+
+    @property
+    def active(self) -> int:
+        return self.weights.shape[1]
+
+    def dense(self) -> torch.Tensor:
+        if self.indices is None:
+            return self.weights
+        # one-hot contraction == scatter-add of the (distinct) indices; exportable to ONNX
+        hit = self.indices[:, :, None] == torch.arange(
+            self.num_experts, device=self.indices.device
+        )
+        return torch.einsum("ba,bae->be", self.weights, hit.to(self.weights.dtype))
+
+
+def choose_strategy(mix: Mixture) -> str:
+    """Pick the cheapest exact strategy for this batch (thresholds from benchmarks/core.py).
+
+    Dense outputs cost ``E`` expert products per row, grouped sparse outputs ``A`` plus a
+    per-expert launch overhead; dense wins unless few of the experts are active.
+    """
+    if mix.indices is None or mix.num_experts <= 16:
+        return "outputs_dense"
+    if mix.active * 4 <= mix.num_experts:
+        return "outputs_sparse"
+    return "outputs_dense"
+
+
+def blend_outputs_dense(h: torch.Tensor, W: torch.Tensor, b: torch.Tensor, wd: torch.Tensor):
+    """h (B, I), W (E, I, O), b (E, O), wd (B, E) dense weights -> (B, O)."""
+    y = torch.matmul(h, W)  # (E, B, O): h broadcast over experts, one bmm
+    y = torch.einsum("be,ebo->bo", wd, y)
+    return y + wd @ b
+
+
+def blend_outputs_sparse(h, W, b, idx: torch.Tensor, w: torch.Tensor):
+    """Rows grouped by active expert; idx, w (B, A) with distinct indices per row."""
+    B = h.shape[0]
+    out = h.new_zeros((B, W.shape[2]))
+    flat_e = idx.reshape(-1)
+    flat_w = w.reshape(-1)
+    rows = torch.arange(B, device=h.device).repeat_interleave(idx.shape[1])
+    keep = flat_w != 0
+    flat_e, flat_w, rows = flat_e[keep], flat_w[keep], rows[keep]
+    order = torch.argsort(flat_e, stable=True)
+    flat_e, flat_w, rows = flat_e[order], flat_w[order], rows[order]
+    experts, counts = torch.unique_consecutive(flat_e, return_counts=True)
+    start = 0
+    for e, c in zip(experts.tolist(), counts.tolist()):
+        r = rows[start : start + c]
+        ww = flat_w[start : start + c, None]
+        out = out.index_add(0, r, ww * torch.addmm(b[e], h[r], W[e]))
+        start += c
+    return out
+
+
+def blend_weights(h, W, b, idx: torch.Tensor | None, w: torch.Tensor):
+    """Per-sample blended parameters, then one product per sample (the naive reference)."""
+    if idx is None:  # dense weights (B, E)
+        E, I, O = W.shape
+        Wb = (w @ W.reshape(E, I * O)).reshape(-1, I, O)
+        bb = w @ b
+    else:
+        Wb = torch.einsum("ba,baio->bio", w, W[idx])
+        bb = torch.einsum("ba,bao->bo", w, b[idx])
+    return torch.bmm(h[:, None, :], Wb)[:, 0] + bb
+
+
+def blend(h, W, b, mix: Mixture, strategy: str = "auto"):
+    """Evaluate one expert-blended linear layer with the chosen exact strategy."""
+    if W.shape[0] == 1:  # a single expert set: a plain linear layer (MLP)
+        return torch.addmm(b[0], h, W[0])
+    if strategy == "auto":
+        strategy = choose_strategy(mix)
+    if strategy == "outputs_dense":
+        return blend_outputs_dense(h, W, b, mix.dense())
+    if strategy == "outputs_sparse":
+        if mix.indices is None:
+            raise ValueError("outputs_sparse needs a sparse mixture (indices); got dense weights")
+        return blend_outputs_sparse(h, W, b, mix.indices, mix.weights)
+    if strategy == "weights":
+        return blend_weights(h, W, b, mix.indices, mix.weights)
+    raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
