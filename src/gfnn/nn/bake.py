@@ -81,5 +81,5 @@ def bake_error(model: GFNN, baked: GFNN, x: torch.Tensor, gamma: torch.Tensor) -
 
 def baked_memory_mib(model: GFNN, dense_sizes: Sequence[int], bytes_per_param: int = 4) -> float:
     """Memory of a baked model's weights (eq. 3.9: T * prod(N'))."""
-    T = sum(p[0].numel() for p in model.parameters()) // model.num_experts
+    T = sum(p[0].numel() for p in model.parameters())  # parameters of one expert set
     return T * int(np.prod(dense_sizes)) * bytes_per_param / 2**20
