@@ -1,0 +1,242 @@
+"""Run a behaviour machine against a random event stream and measure its rates (thesis §5.5).
+
+:func:`simulate_sword_fight` stands in for the physical level of §5.2 with a scripted,
+seeded environment: the character walks for ``walk_seconds`` then *Is close*; the player
+strikes at random (exponential gaps, random direction, random duration) and gesture
+recognition reports each strike twice, *Player attacking* early in the gesture and
+*Player attacked* at progress 0.5 (§5.5.2); each character strike animation lasts a
+random time and ends with *Attack finished* unless cancelled; a player strike landing
+while the character attacks hits it with ``hit_probability`` (*Hit by player*).
+
+Everything ticks at ``dt`` (default 1/90 s, the VR rate of §5.4.2). The environment and
+the behaviour draw from two independent streams spawned from ``seed``.
+
+Reported rates: ``attacks_per_defending_second`` counts only proactive (Random timer)
+attacks and divides by the exact time spent in Defending; by eq. 5.9 and the memorylessness
+of the exponential it estimates lambda_A even though other events interrupt the wait.
+``counter_attacks`` are counted separately, with their opportunities (Player attacked
+while Defending) so that ``counter_fraction`` estimates p_C; likewise p_D.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from gfnn.behaviour.directions import STRIKES
+from gfnn.behaviour.engine import Behaviour, Event, Expression
+from gfnn.behaviour.machine import Machine, load_machine
+
+__all__ = ["SwordScenario", "simulate_sword_fight", "simulate_random", "summarise"]
+
+
+@dataclass(frozen=True)
+class SwordScenario:
+    """The scripted physical level of a headless sword fight (all times in seconds)."""
+
+    walk_seconds: float = 2.0
+    player_rate: float = 0.6  # player strikes per second of idle player time
+    strike_seconds: tuple[float, float] = (0.4, 0.9)
+    attacking_at: float = 0.15  # progress at which a strike is first recognised
+    attacked_at: float = 0.5  # §5.5.2 split point
+    hit_at: float = 0.6  # progress at which the player's blade may land
+    hit_probability: float = 0.25
+    attack_seconds: tuple[float, float] = (0.6, 1.1)
+    dt: float = 1.0 / 90.0
+
+
+def _wilson(k: int, n: int, z: float = 1.959964) -> list[float] | None:
+    if n == 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return [max(0.0, c - h), min(1.0, c + h)]
+
+
+def summarise(b: Behaviour) -> dict[str, Any]:
+    """Counts, occupancy and per-transition statistics of a finished run."""
+    m = b.machine
+    occ = b.occupancy()
+    trans = {}
+    for t in m.transitions():
+        trans[f"{t.source}->{t.target}"] = trans.get(f"{t.source}->{t.target}", 0) + b.transition_counts.get(t.key, 0)
+    return {
+        "machine": m.name,
+        "preset": b.preset,
+        "parameters": dict(b.params),
+        "seconds": b.time,
+        "state_seconds": occ,
+        "transitions": trans,
+        "declined": {k: v for k, v in b.declined_counts.items()},
+        "events": {f"{s}:{e}": n for (s, e), n in sorted(b.event_counts.items(), key=str)},
+    }
+
+
+def _count(b: Behaviour, source: str, target: str, trigger: str | None = None) -> int:
+    return sum(
+        b.transition_counts.get(t.key, 0)
+        for t in b.machine.states[source].transitions
+        if t.target == target and (trigger is None or t.trigger == trigger)
+    )
+
+
+def simulate_sword_fight(
+    preset: str | None = "A",
+    seconds: float = 600.0,
+    seed: int = 0,
+    *,
+    machine: Machine | str = "sword_fighting",
+    params: dict[str, float] | None = None,
+    scenario: SwordScenario = SwordScenario(),
+    keep_trace: bool = False,
+) -> tuple[dict[str, Any], Behaviour]:
+    """Headless sword fight; returns (statistics dict, the behaviour with its trace)."""
+    m = load_machine(machine) if isinstance(machine, str) else machine
+    env_ss, beh_ss = np.random.SeedSequence(seed).spawn(2)
+    env = np.random.default_rng(env_ss)
+    b = Behaviour(m, rng=np.random.default_rng(beh_ss), preset=preset, params=params, keep_trace=keep_trace)
+    sc = scenario
+    queue: list[tuple[float, int, str, dict]] = []
+    seq = 0
+
+    def push(t: float, kind: str, payload: dict | None = None) -> None:
+        nonlocal seq
+        heapq.heappush(queue, (t, seq, kind, payload or {}))
+        seq += 1
+
+    def schedule_strike(start: float) -> None:
+        d = STRIKES[int(env.integers(len(STRIKES)))]
+        dur = float(env.uniform(*sc.strike_seconds))
+        push(start + sc.attacking_at * dur, "player_attacking", {"direction": d, "progress": sc.attacking_at})
+        push(start + sc.attacked_at * dur, "player_attacked", {"direction": d, "progress": sc.attacked_at})
+        push(start + sc.hit_at * dur, "hit_check", {})
+        end = start + dur
+        push(end + float(env.exponential(1.0 / sc.player_rate)) if sc.player_rate > 0 else math.inf, "strike", {})
+
+    push(sc.walk_seconds, "is_close")
+    push(sc.walk_seconds + (float(env.exponential(1.0 / sc.player_rate)) if sc.player_rate > 0 else math.inf), "strike")
+    attack_token = 0
+    player_strikes = 0
+    character_attacks = 0
+    hits = 0
+    n_ticks = int(round(seconds / sc.dt))
+    b.start()
+    for k in range(n_ticks):
+        t_end = (k + 1) * sc.dt
+        events: list[Event] = []
+        while queue and queue[0][0] <= t_end:
+            t, _, kind, payload = heapq.heappop(queue)
+            if kind == "strike":
+                player_strikes += 1
+                schedule_strike(t)
+            elif kind == "hit_check":
+                if b.state == "Attacking" and env.random() < sc.hit_probability:
+                    hits += 1
+                    events.append(Event("hit_by_player"))
+            elif kind == "attack_finished":
+                if payload["token"] == attack_token and b.state == "Attacking":
+                    events.append(Event("attack_finished"))
+            else:
+                events.append(Event(kind, payload))
+        for out in b.tick(t_end - b.time, events):
+            if isinstance(out, Expression):
+                if out.type == "attack":
+                    character_attacks += 1
+                    attack_token += 1
+                    push(out.time + float(env.uniform(*sc.attack_seconds)), "attack_finished", {"token": attack_token})
+                elif out.type == "cancel_attack":
+                    attack_token += 1  # the animation module drops the pending finish
+
+    stats = summarise(b)
+    defending = stats["state_seconds"].get("Defending", 0.0)
+    proactive = _count(b, "Defending", "ProactiveAttack", "timer")
+    counters = _count(b, "Defending", "CounterAttack")
+    quick = _count(b, "Attacking", "QuickDefence")
+    c_opp = b.event_counts.get(("Defending", "player_attacked"), 0)
+    q_opp = b.event_counts.get(("Attacking", "player_attacking"), 0)
+    rate = proactive / defending if defending > 0 else float("nan")
+    half = 1.959964 * math.sqrt(max(proactive, 1)) / defending if defending > 0 else float("nan")
+    stats.update(
+        {
+            "seed": seed,
+            "dt": sc.dt,
+            "scenario": asdict(sc),
+            "lambda_A": b.params.get("lambda_A"),
+            "p_C": b.params.get("p_C"),
+            "p_D": b.params.get("p_D"),
+            "defending_seconds": defending,
+            "proactive_attacks": proactive,
+            "attacks_per_defending_second": rate,
+            "attacks_per_defending_second_ci95": [rate - half, rate + half],
+            "counter_attacks": counters,
+            "counter_opportunities": c_opp,
+            "counter_fraction": counters / c_opp if c_opp else None,
+            "counter_fraction_ci95": _wilson(counters, c_opp),
+            "quick_defences": quick,
+            "quick_defence_opportunities": q_opp,
+            "quick_defence_fraction": quick / q_opp if q_opp else None,
+            "quick_defence_fraction_ci95": _wilson(quick, q_opp),
+            "attacks_finished": _count(b, "Attacking", "Defending"),
+            "attacks_interrupted": _count(b, "Attacking", "AttackInterrupted"),
+            "character_attacks": character_attacks,
+            "player_strikes": player_strikes,
+            "hits_taken": hits,
+        }
+    )
+    return stats, b
+
+
+def _random_payload(spec_fields: dict, rng: np.random.Generator) -> dict:
+    out = {}
+    for k, typ in spec_fields.items():
+        if isinstance(typ, list):
+            out[k] = typ[int(rng.integers(len(typ)))]
+        elif typ == "direction":
+            out[k] = STRIKES[int(rng.integers(len(STRIKES)))]
+        elif typ in ("unit", "float"):
+            out[k] = float(rng.random())
+        elif typ == "int":
+            out[k] = int(rng.integers(0, 10))
+        elif typ == "bool":
+            out[k] = bool(rng.random() < 0.5)
+        else:
+            out[k] = "x"
+    return out
+
+
+def simulate_random(
+    machine: Machine | str,
+    seconds: float = 60.0,
+    seed: int = 0,
+    *,
+    preset: str | None = None,
+    event_rate: float = 1.0,
+    dt: float = 1.0 / 90.0,
+    keep_trace: bool = False,
+) -> tuple[dict[str, Any], Behaviour]:
+    """Any machine against independent Poisson streams (``event_rate`` per second for each
+    declared event) with payloads drawn from the declared field types."""
+    m = load_machine(machine) if isinstance(machine, str) else machine
+    env_ss, beh_ss = np.random.SeedSequence(seed).spawn(2)
+    env = np.random.default_rng(env_ss)
+    b = Behaviour(m, rng=np.random.default_rng(beh_ss), preset=preset, keep_trace=keep_trace)
+    names = list(m.events)
+    b.start()
+    n_ticks = int(round(seconds / dt))
+    counts = env.poisson(event_rate * dt, size=(n_ticks, len(names))) if names else None
+    for k in range(n_ticks):
+        evs = []
+        if counts is not None:
+            for j in np.flatnonzero(counts[k]):
+                for _ in range(int(counts[k, j])):
+                    evs.append(Event(names[j], _random_payload(dict(m.events[names[j]].fields), env)))
+        b.tick((k + 1) * dt - b.time, evs)
+    stats = summarise(b)
+    stats.update({"seed": seed, "dt": dt, "event_rate": event_rate})
+    return stats, b
