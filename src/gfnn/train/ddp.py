@@ -1,0 +1,97 @@
+"""Data-parallel training on CPU (torch.distributed, gloo) for :func:`gfnn.train.train`.
+
+Launch any script or CLI command that calls :func:`gfnn.train.train` with torchrun::
+
+    .venv/bin/torchrun --standalone --nproc_per_node=2 -m gfnn.train.ddp_check --steps 50
+
+torchrun sets ``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK``, ``MASTER_ADDR``/``MASTER_PORT``;
+:func:`init_distributed` (called by ``train`` itself) then joins the process group with the
+gloo backend. Semantics (see ``docs/training.md``):
+
+* every rank draws the same *global* batch indices from the same seeded generator and keeps
+  its contiguous shard of ``batch_size / world_size`` rows, so the global batch equals
+  ``TrainConfig.batch_size`` whatever the number of processes;
+* :class:`torch.nn.parallel.DistributedDataParallel` averages the gradients, so a step
+  equals a single-process step on the global batch (up to float summation order);
+* only rank 0 writes checkpoints, CSV/TensorBoard logs and the progress bar.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+
+import torch
+import torch.distributed as dist
+
+__all__ = ["init_distributed", "rank", "world_size", "is_main", "barrier", "all_reduce_sum",
+           "all_gather_tensor", "free_port"]
+
+log = logging.getLogger("gfnn.train")
+
+
+def init_distributed(backend: str = "gloo") -> bool:
+    """Join the process group described by torchrun's environment.
+
+    Returns ``True`` when this call initialised it (the caller should then destroy it),
+    ``False`` when it was already initialised or when not launched distributed
+    (``WORLD_SIZE`` unset or 1).
+    """
+    if not dist.is_available():
+        return False
+    if dist.is_initialized():
+        return False
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
+        return False
+    dist.init_process_group(backend=backend, init_method="env://")
+    log.info("joined process group: rank %d of %d (%s)", dist.get_rank(), dist.get_world_size(),
+             backend)
+    return True
+
+
+def active() -> bool:
+    return dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1
+
+
+def rank() -> int:
+    return dist.get_rank() if active() else 0
+
+
+def world_size() -> int:
+    return dist.get_world_size() if active() else 1
+
+
+def is_main() -> bool:
+    return rank() == 0
+
+
+def barrier() -> None:
+    if active():
+        dist.barrier()
+
+
+def all_reduce_sum(values: list[float]) -> list[float]:
+    """Sum a few float64 scalars over the ranks (identity when not distributed)."""
+    if not active():
+        return list(values)
+    t = torch.tensor(values, dtype=torch.float64)
+    dist.all_reduce(t, op=dist.ReduceOp.SUM)
+    return t.tolist()
+
+
+def all_gather_tensor(t: torch.Tensor) -> list[torch.Tensor]:
+    """Gather an equally shaped tensor from every rank (a list of one when not distributed)."""
+    if not active():
+        return [t]
+    out = [torch.empty_like(t) for _ in range(world_size())]
+    dist.all_gather(out, t.contiguous())
+    return out
+
+
+def free_port() -> int:
+    """A TCP port on localhost that was free a moment ago (for spawn-based launches)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

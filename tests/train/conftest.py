@@ -1,0 +1,1 @@
+from train_helpers import one_thread  # noqa: F401  (autouse fixture)

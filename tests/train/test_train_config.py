@@ -1,0 +1,60 @@
+from __future__ import annotations
+
+import pytest
+
+from gfnn.train import ConfigError, TrainConfig, load_config, resolve_config
+
+
+def test_toml_round_trip(tmp_path):
+    p = tmp_path / "run.toml"
+    p.write_text('[model]\nhidden = [512, 512]\n\n[train]\nsteps = 300_000\nlr = 1e-4\n'
+                 'l2 = 1.0\nbetas = [0.9, 0.99]\nsampling = "permutation"\n')
+    cfg = load_config(p)
+    assert cfg.steps == 300_000 and cfg.lr == 1e-4 and cfg.l2 == 1.0
+    assert cfg.betas == (0.9, 0.99) and cfg.sampling == "permutation"
+    assert cfg.batch_size == TrainConfig().batch_size
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_unknown_field_names_file_and_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[train]\nsteps = 10\nlearning_rate = 0.1\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml:3: field 'learning_rate'.*unknown"):
+        load_config(p)
+
+
+def test_bad_value_names_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('[train]\nl2_reading = "median"\n')
+    with pytest.raises(ConfigError, match=r"bad\.toml:2: field 'l2_reading'"):
+        load_config(p)
+    p.write_text('[train]\nsteps = "many"\n')
+    with pytest.raises(ConfigError, match=r"bad\.toml:2: field 'steps'.*integer"):
+        load_config(p)
+
+
+def test_invalid_toml_names_file(tmp_path):
+    p = tmp_path / "broken.toml"
+    p.write_text("[train\nsteps = 1\n")
+    with pytest.raises(ConfigError, match="broken.toml"):
+        load_config(p)
+
+
+def test_resolve_config_overrides(tmp_path):
+    p = tmp_path / "run.toml"
+    p.write_text("[train]\nsteps = 100\nlr = 0.01\n")
+    cfg = resolve_config(p, ["lr=1e-4", "batch-size=64", "fused=false"], steps=None, seed=3)
+    assert (cfg.steps, cfg.lr, cfg.batch_size, cfg.fused, cfg.seed) == (100, 1e-4, 64, False, 3)
+    assert resolve_config(None) == TrainConfig()
+    with pytest.raises(ConfigError, match="key=value"):
+        resolve_config(None, ["lr"])
+    with pytest.raises(ConfigError, match="'nope'"):
+        resolve_config(None, ["nope=1"])
+
+
+def test_validation():
+    with pytest.raises(ConfigError, match="batch_size"):
+        TrainConfig(batch_size=0)
+    with pytest.raises(ConfigError, match="l2"):
+        TrainConfig(l2=-1.0)
+    assert TrainConfig(steps=5).replace(lr=0.5).lr == 0.5
