@@ -466,10 +466,12 @@ class _Builder:
             parameters=self.params, presets=presets, variables=variables, sets=self.sets,
             maps=self.maps, description=str(meta.get("description", "")), warnings=tuple(warns),
         )
-        if not self.problems:
-            self.problems += _check_ranges(m, dict(self.params), "defaults")
-            for pn, pv in presets.items():
-                self.problems += _check_ranges(m, {**self.params, **pv}, f"preset {pn}")
+        # ranges are checkable even when the graph is broken
+        ranges = _check_ranges(m, dict(self.params), "defaults")
+        for pn, pv in presets.items():
+            ranges += _check_ranges(m, {**self.params, **pv}, f"preset {pn}")
+        for w, msg in ranges:
+            self.err(w, msg)
         if self.problems:
             raise MachineError(self.source, self.problems)
         return m
