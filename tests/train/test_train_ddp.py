@@ -1,0 +1,54 @@
+"""Two-process DDP on CPU (gloo) through torchrun: replicas agree exactly, only rank 0
+writes, and a step on the sharded global batch equals a single-process step (float tol.)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+import torch.distributed as dist
+
+pytestmark = pytest.mark.skipif(not dist.is_available() or not dist.is_gloo_available(),
+                                reason="torch.distributed with gloo is not available")
+
+
+def _json_line(out: str) -> dict:
+    return json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
+
+
+def test_torchrun_two_processes_agree(tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    common = ["-m", "gfnn.train.ddp_check", "--steps", "12", "--dropout", "0"]
+    two = subprocess.Popen(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+         *common, "--out", str(tmp_path / "out"), "--dump", str(tmp_path / "two")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    one = subprocess.run([sys.executable, *common, "--dump", str(tmp_path / "one")],
+                         capture_output=True, text=True, env=env, timeout=60)
+    out, err = two.communicate(timeout=60)
+    assert two.returncode == 0, err[-3000:]
+    res = _json_line(out)
+    assert res["world_size"] == 2 and res["steps"] == 12 and res["agree"] is True
+    assert res["max_abs_diff"] == 0.0
+    r0 = load_file(tmp_path / "two" / "rank0.safetensors")
+    r1 = load_file(tmp_path / "two" / "rank1.safetensors")
+    for k in r0:
+        assert torch.equal(r0[k], r1[k]), k
+    # only rank 0 wrote: one CSV with one row per log step, checkpoints at 10 and 12
+    rows = (tmp_path / "out" / "train_log.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["5", "10", "12"]
+    assert sorted(p.name for p in (tmp_path / "out" / "checkpoints").glob("*.json")) == [
+        "latest.json", "step-00000010.json", "step-00000012.json"]
+    # global batch = config batch: 2 x 16 rows with averaged gradients == 1 x 32 rows
+    assert one.returncode == 0, one.stderr[-3000:]
+    assert _json_line(one.stdout)["world_size"] == 1
+    single = load_file(tmp_path / "one" / "rank0.safetensors")
+    for k in r0:
+        torch.testing.assert_close(r0[k], single[k], rtol=0, atol=1e-5)
+        assert not torch.equal(r0[k], torch.zeros_like(r0[k]))
