@@ -1,0 +1,82 @@
+"""Shared helpers for benchmark scripts: metadata, interleaved timing, bootstrap ratios, atomic JSON."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def metadata(seeds=None) -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True).stdout.strip())
+    except OSError:
+        commit, dirty = "unknown", None
+    cpu = platform.processor() or ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import torch
+
+    return {
+        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+                    "torch": torch.__version__, "numpy": np.__version__,
+                    "torch_threads": torch.get_num_threads(),
+                    "load_avg_at_start": os.getloadavg()},
+        "seeds": seeds,
+    }
+
+
+def write_json(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=float) + "\n")
+    os.replace(tmp, path)
+
+
+def interleaved(fns: dict, rounds: int, inner: int, warmup: int = 1) -> dict[str, np.ndarray]:
+    """Time each callable ``inner`` times per round, alternating between them every round.
+
+    Returns seconds per call for every round: on a noisy machine the alternation makes the
+    ratio between two callables measured in the same round far more stable than their
+    absolute times.
+    """
+    for f in fns.values():
+        for _ in range(warmup):
+            f()
+    out = {k: [] for k in fns}
+    for r in range(rounds):
+        names = list(fns) if r % 2 == 0 else list(fns)[::-1]
+        for k in names:
+            t = time.perf_counter()
+            for _ in range(inner):
+                fns[k]()
+            out[k].append((time.perf_counter() - t) / inner)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def ratio_ci(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -> dict:
+    """Median of per-round ratios a/b with a bootstrap 95 % CI (rounds are paired)."""
+    r = np.asarray(a) / np.asarray(b)
+    rng = np.random.default_rng(seed)
+    boots = np.median(rng.choice(r, size=(n_boot, len(r)), replace=True), axis=1)
+    return {"ratio": float(np.median(r)), "ci95": [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))], "rounds": len(r)}
