@@ -1,0 +1,209 @@
+"""Numpy inference of a saved model - no torch (thesis ch. 3; used by the engines'
+reference runtime, the locomotion controller and the latency benchmarks).
+
+    from gfnn.runtime import load_runtime
+    rt = load_runtime("walk.json")                  # GFNN (cubic/linear/constant), MANN, MLP
+    y = rt.predict(x)                               # x (D,) or (B, D) raw -> y raw, float32
+    y = rt.predict(x, gamma)                        # gamma function "external"
+
+Pipeline, the same as :class:`gfnn.nn.predictor.Predictor`: ``x_norm = (x - mean)/std``;
+gamma from the gamma function (numpy twin); expert weights from :mod:`gfnn.grid`
+(GFNN) or the softmax gating MLP (MANN, eq. 3.1); the blended layers of
+:mod:`gfnn.runtime.kernel`; ``y = y_norm * std + mean``. Float32 throughout; with
+``weights_dtype="float16"`` the expert weights are stored in half precision.
+
+Non-finite input (NaN/Inf in x or in a passed gamma): by default ``predict`` raises
+``ValueError`` naming the first bad row and its bad columns, before any work. With
+``on_invalid="hold"`` a bad row is replaced by the last good input seen *at that row
+position* (row i of the previous calls; a character index in a crowd), and the rows
+replaced by the last call are listed in ``rt.last_replaced``; a bad row with no good
+input yet still raises. The grid itself also rejects non-finite gamma (ValueError).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from gfnn.grid import active_count, sparse_grid_weights
+from gfnn.runtime.gamma import gamma_from_spec
+from gfnn.runtime.kernel import ExpertLayer, activate, mlp_forward
+from gfnn.runtime.normalize import NormStats
+
+ON_INVALID = ("raise", "hold")
+
+
+def _softmax(z: np.ndarray) -> np.ndarray:
+    z = z - z.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
+class RuntimeModel:
+    """A loaded model, numpy only. Build with :func:`load_runtime` or :meth:`from_arrays`."""
+
+    def __init__(self, header: dict, arrays: dict[str, np.ndarray], weights_dtype: str | None = None,
+                 on_invalid: str = "raise", layout: str = "auto"):
+        if on_invalid not in ON_INVALID:
+            raise ValueError(f"on_invalid must be one of {ON_INVALID}, got {on_invalid!r}")
+        cfg = header["model"]
+        self.header, self.config = header, cfg
+        self.kind = cfg["type"]
+        self.in_features, self.out_features = int(cfg["in_features"]), int(cfg["out_features"])
+        self.activation = cfg.get("activation", "relu")
+        self.on_invalid = on_invalid
+        self.weights_dtype = weights_dtype or header.get("weights_dtype", "float32")
+        self.input_stats = NormStats(arrays["input_norm.mean"], arrays["input_norm.std"])
+        self.output_stats = NormStats(arrays["output_norm.mean"], arrays["output_norm.std"])
+        self.gamma_fn = gamma_from_spec(header.get("gamma")) if self.kind == "gfnn" else None
+        if self.kind == "gfnn":
+            self.grid_sizes = tuple(int(n) for n in cfg["grid_sizes"])
+            self.periodic = tuple(bool(p) for p in cfg["periodic"])
+            self.mode = cfg["mode"]
+            self.num_experts = int(np.prod(self.grid_sizes))
+            all_active = active_count(self.grid_sizes, self.mode) == self.num_experts
+        elif self.kind == "mann":
+            self.num_experts = int(cfg["num_experts"])
+            all_active = True
+            self.gating_index = np.asarray(cfg["gating_features"], dtype=np.int64)
+            n = len(cfg["gating_hidden"]) + 1
+            self.gating = [ExpertLayer(arrays[f"model.gating.layers.{i}.weight"],
+                                       arrays[f"model.gating.layers.{i}.bias"]) for i in range(n)]
+        else:
+            self.num_experts = 1
+            all_active = True
+        if layout == "auto":
+            layout = "dense" if all_active else "sparse"
+        self.layout = layout
+        n = len(cfg["hidden"]) + 1
+        self.layers = [ExpertLayer(arrays[f"model.layers.{i}.weight"], arrays[f"model.layers.{i}.bias"],
+                                   layout, self.weights_dtype) for i in range(n)]
+        self._last_good_x: np.ndarray | None = None
+        self._last_good_g: np.ndarray | None = None
+        self.last_replaced: np.ndarray = np.zeros(0, np.int64)
+
+    @classmethod
+    def from_predictor(cls, predictor, **kw) -> RuntimeModel:
+        """Convenience for tests/benchmarks: build from a torch Predictor (imports torch)."""
+        from gfnn.io.modelfile import build_header
+
+        arrays = {n: t.detach().cpu().float().numpy() for n, t in predictor.state_dict().items()}
+        return cls(build_header(predictor), arrays, **kw)
+
+    # -- description ----------------------------------------------------------------
+    @property
+    def needs_gamma(self) -> bool:
+        return self.gamma_fn is not None and self.gamma_fn.external
+
+    @property
+    def weight_bytes(self) -> int:
+        return sum(L.nbytes for L in self.layers)
+
+    # -- evaluation -----------------------------------------------------------------
+    def _validate(self, x: np.ndarray, gamma: np.ndarray | None):
+        ok = np.isfinite(x).all(axis=1)
+        if gamma is not None:
+            ok &= np.isfinite(gamma).all(axis=1)
+        if ok.all():
+            if self.on_invalid == "hold":
+                    self._remember(x, gamma, np.arange(x.shape[0]))
+            self.last_replaced = np.zeros(0, np.int64)
+            return x, gamma
+        bad = np.flatnonzero(~ok)
+        r = int(bad[0])
+        if self.on_invalid == "raise" or self._last_good_x is None or self._last_good_x.shape[0] <= bad.max():
+            cols = np.flatnonzero(~np.isfinite(x[r])).tolist()
+            what = f"x columns {cols}" if cols else "gamma"
+            raise ValueError(f"input row {r} is not finite ({what}); pass finite input or use on_invalid='hold'"
+                             + (" (no good input seen yet at that row)" if self.on_invalid == "hold" else ""))
+        x = x.copy()
+        x[bad] = self._last_good_x[bad]
+        if gamma is not None:
+            gamma = gamma.copy()
+            gamma[bad] = self._last_good_g[bad]
+        good = np.flatnonzero(ok)
+        self._remember(x, gamma, good)
+        self.last_replaced = bad
+        return x, gamma
+
+    def _remember(self, x, gamma, rows):
+        B = x.shape[0]
+        if self._last_good_x is None or self._last_good_x.shape[0] < B:
+            old_x, old_g = self._last_good_x, self._last_good_g
+            self._last_good_x = np.zeros((B, x.shape[1]), np.float32)
+            self._last_good_g = None if gamma is None else np.zeros((B, gamma.shape[1]), np.float32)
+            if old_x is not None:
+                self._last_good_x[: old_x.shape[0]] = old_x
+                if old_g is not None and self._last_good_g is not None:
+                    self._last_good_g[: old_g.shape[0]] = old_g
+        self._last_good_x[rows] = x[rows]
+        if gamma is not None:
+            if self._last_good_g is None:
+                self._last_good_g = np.zeros((self._last_good_x.shape[0], gamma.shape[1]), np.float32)
+            self._last_good_g[rows] = gamma[rows]
+
+    def expert_weights(self, x_raw: np.ndarray, x_norm: np.ndarray, gamma=None):
+        """``(idx, w)`` sparse (GFNN) or ``(None, w)`` dense (MANN) expert weights."""
+        if self.kind == "gfnn":
+            if self.gamma_fn.external:
+                if gamma is None:
+                    if self.num_experts == 1:
+                        gamma = np.zeros((x_raw.shape[0], len(self.grid_sizes)), np.float32)
+                    else:
+                        raise ValueError("this model's gamma function is 'external': pass gamma")
+            else:
+                gamma = self.gamma_fn.numpy(x_raw, x_norm)
+            idx, w = sparse_grid_weights(np.asarray(gamma, np.float32), self.grid_sizes, self.periodic, self.mode)
+            return idx, w.astype(np.float32, copy=False)
+        if self.kind == "mann":
+            g = x_norm[:, self.gating_index]
+            return None, _softmax(mlp_forward(self.gating, g, self.activation))
+        return None, None
+
+    def predict_normalized(self, x_norm: np.ndarray, idx, w) -> np.ndarray:
+        return mlp_forward(self.layers, x_norm, self.activation, idx, w)
+
+    def predict(self, x, gamma=None) -> np.ndarray:
+        """Raw input x (D,) or (B, D) (and gamma (K,) / (B, K) for "external") -> raw y."""
+        x = np.asarray(x, dtype=np.float32)
+        single = x.ndim == 1
+        if single:
+            x = x[None]
+        if x.ndim != 2 or x.shape[1] != self.in_features:
+            raise ValueError(f"expected x of shape (batch, {self.in_features}), got {x.shape}")
+        if gamma is not None:
+            gamma = np.asarray(gamma, dtype=np.float32)
+            if single and gamma.ndim == 1:
+                gamma = gamma[None]
+            if gamma.ndim != 2 or gamma.shape[0] != x.shape[0]:
+                raise ValueError(f"gamma must have shape ({x.shape[0]}, K), got {gamma.shape}")
+        x, gamma = self._validate(x, gamma)
+        x_norm = self.input_stats.apply(x)
+        idx, w = self.expert_weights(x, x_norm, gamma)
+        y = self.output_stats.invert(self.predict_normalized(x_norm, idx, w))
+        return y[0] if single else y
+
+    __call__ = predict
+
+    def __repr__(self) -> str:
+        extra = f" grid={self.grid_sizes} {self.mode}" if self.kind == "gfnn" else ""
+        return (f"RuntimeModel({self.kind}{extra}, {self.in_features}->{self.out_features}, "
+                f"experts={self.num_experts}, layout={self.layout}, weights={self.weights_dtype})")
+
+
+def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_invalid: str = "raise",
+                 verify: bool = True, layout: str = "auto") -> RuntimeModel:
+    """Load a model file (:mod:`gfnn.io.modelfile`) for numpy inference.
+
+    ``weights_dtype``: ``None`` keeps the file's storage type; ``"float32"`` / ``"float16"``
+    converts the expert weights. ``layout``: "auto" (dense when every expert is always
+    active, else sparse), "dense" or "sparse" (see :mod:`gfnn.runtime.kernel`).
+    """
+    from gfnn.io.modelfile import read_model_file
+
+    header, arrays = read_model_file(path, verify=verify)
+    return RuntimeModel(header, arrays, weights_dtype, on_invalid, layout)
+
+
+__all__ = ["RuntimeModel", "load_runtime", "activate"]
