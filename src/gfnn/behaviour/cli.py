@@ -100,7 +100,7 @@ def show(
 
 @app.command()
 def simulate(
-    preset: Optional[str] = typer.Option("A", help="parameter preset (sword fighting: A or D)"),
+    preset: Optional[str] = typer.Option(None, help="parameter preset (sword fighting: A or D; default: the machine defaults)"),
     seconds: float = typer.Option(600.0, help="simulated seconds"),
     seed: int = typer.Option(0, help="random seed (environment and behaviour)"),
     as_json: bool = typer.Option(False, "--json", help="print the statistics as JSON"),
