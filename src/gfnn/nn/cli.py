@@ -1,0 +1,139 @@
+"""``gfnn model ...``: inspect, export and bake model files (see docs/model_files.md).
+
+Heavy imports (torch, onnx) happen inside the commands so ``gfnn --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking.")
+
+
+def _fail(msg: str) -> None:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(code=1)
+
+
+@app.command("info")
+def info(file: Path = typer.Argument(..., help="model file (.json, .safetensors or stem)"),
+         as_json: bool = typer.Option(False, "--json", help="print the header as JSON")) -> None:
+    """Validate a model file and describe it (architecture, grid, gamma, layouts, sizes)."""
+    from gfnn.io.modelfile import ModelFileError, expected_tensors, read_model_file
+
+    try:
+        h, arrays = read_model_file(file)
+    except ModelFileError as exc:
+        _fail(str(exc))
+    cfg = h["model"]
+    nparams = int(sum(a.size for n, a in arrays.items() if n.startswith("model.")))
+    nbytes = int(sum(a.nbytes for a in arrays.values()))
+    if as_json:
+        out = {k: h[k] for k in ("format", "format_version", "model", "weights_dtype", "gamma", "layout", "meta")}
+        out.update(params=nparams, tensor_bytes=nbytes, tensors={n: list(s) for n, s in expected_tensors(cfg).items()})
+        typer.echo(json.dumps(out, indent=1))
+        return
+    typer.echo(f"{file}: {h['format']} v{h['format_version']} (gfnn {h.get('gfnn_version', '?')}, {h.get('created', '?')})")
+    dims = [cfg["in_features"], *cfg["hidden"], cfg["out_features"]]
+    typer.echo(f"  model     {cfg['type']}  {' -> '.join(map(str, dims))}  activation={cfg['activation']}")
+    if cfg["type"] == "gfnn":
+        typer.echo(f"  grid      {'x'.join(map(str, cfg['grid_sizes']))}  periodic={cfg['periodic']}  mode={cfg['mode']}")
+        typer.echo(f"  gamma     {h['gamma']['name']} {json.dumps(h['gamma'].get('params', {}))}")
+    if cfg["type"] == "mann":
+        typer.echo(f"  experts   {cfg['num_experts']}  gating features {cfg['gating_features']}  gating hidden {cfg['gating_hidden']}")
+    for side in ("input", "output"):
+        blocks = h["layout"][side]["blocks"]
+        pooled = h["normalization"][side].get("pooled", [])
+        txt = ", ".join(f"{b['name']}:{b['size']}" for b in blocks)
+        typer.echo(f"  {side:<9} {txt}" + (f"  (pooled std: {', '.join(pooled)})" if pooled else ""))
+    typer.echo(f"  params    {nparams:,}  tensors {nbytes / 2**20:.2f} MiB ({h['weights_dtype']} expert weights)")
+
+
+@app.command("export-onnx")
+def export_onnx_cmd(file: Path = typer.Argument(..., help="model file"),
+                    out: Path = typer.Option(..., "--out", help="output .onnx path"),
+                    opset: int = typer.Option(15, "--opset", help="ONNX opset (Unity Sentis loads <= 15)"),
+                    check: bool = typer.Option(True, "--check/--no-check", help="compare onnxruntime with torch")) -> None:
+    """Export a model file to ONNX (normalisation and gamma inside the graph)."""
+    import numpy as np
+
+    from gfnn.io import ModelFileError, export_onnx, load_model
+
+    try:
+        pred = load_model(file)
+    except ModelFileError as exc:
+        _fail(str(exc))
+    path = export_onnx(pred, out, opset=opset)
+    msg = f"wrote {path} (opset {opset})"
+    if check:
+        import onnxruntime as ort
+        import torch
+
+        rng = np.random.default_rng(0)
+        mean = pred.input_norm.mean.numpy()
+        std = pred.input_norm.std.numpy()
+        x = (mean + std * rng.standard_normal((8, pred.in_features))).astype(np.float32)
+        feeds = {"x": x}
+        g = None
+        if pred.needs_gamma:
+            g = rng.random((8, len(pred.model.grid_sizes))).astype(np.float32)
+            feeds["gamma"] = g
+        y = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, feeds)[0]
+        with torch.no_grad():
+            y0 = pred(torch.from_numpy(x), None if g is None else torch.from_numpy(g)).numpy()
+        err = float(np.max(np.abs(y - y0) / (1 + np.abs(y0))))
+        msg += f"; onnxruntime vs torch max|diff|/(1+|y|) = {err:.2e}"
+        if err > 1e-5:
+            typer.echo(msg, err=True)
+            _fail("ONNX output differs from torch beyond 1e-5")
+    typer.echo(msg)
+
+
+@app.command("export-bin")
+def export_bin_cmd(file: Path = typer.Argument(..., help="model file"),
+                   out: Path = typer.Option(..., "--out", help="output folder"),
+                   float16: bool = typer.Option(False, "--float16", help="also write float16 expert weights")) -> None:
+    """Export raw little-endian .bin tensors + manifest.json for engine runtimes."""
+    from gfnn.io import ModelFileError, export_bin
+
+    try:
+        path = export_bin(file, out, float16=float16)
+    except ModelFileError as exc:
+        _fail(str(exc))
+    man = json.loads(path.read_text())
+    sizes = ", ".join(f"{f} {v['bytes']:,} B" for f, v in man["files"].items())
+    typer.echo(f"wrote {path} ({len(man['tensors'])} tensors; {sizes})")
+
+
+@app.command("bake")
+def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
+             sizes: str = typer.Option(..., "--sizes", help="dense grid sizes, e.g. 5,5"),
+             mode: str = typer.Option("linear", "--mode", help="linear or constant"),
+             out: Path = typer.Option(..., "--out", help="output model file")) -> None:
+    """Bake a cubic GFNN into a denser linear/constant grid (eq. 3.9-3.10) and save it."""
+    from gfnn.io import ModelFileError, load_model, save_model
+    from gfnn.nn.bake import bake
+    from gfnn.nn.predictor import Predictor
+
+    try:
+        dense = tuple(int(s) for s in sizes.replace("x", ",").split(",") if s.strip())
+    except ValueError:
+        _fail(f"--sizes must be comma-separated integers, got {sizes!r}")
+    try:
+        pred = load_model(file)
+    except ModelFileError as exc:
+        _fail(str(exc))
+    if pred.kind != "gfnn":
+        _fail(f"bake needs a GFNN model file, {file} holds a {pred.kind}")
+    try:
+        baked = bake(pred.model, dense, mode)
+    except (ValueError, TypeError) as exc:
+        _fail(str(exc))
+    meta = {**pred.meta, "baked_from": str(file), "baked": {"sizes": list(dense), "mode": mode}}
+    new = Predictor(baked, pred.input_norm.stats(), pred.output_norm.stats(), pred.gamma_spec(),
+                    pred.input_layout, pred.output_layout, meta)
+    path = save_model(out, new, weights_dtype=pred.header.get("weights_dtype", "float32"))
+    typer.echo(f"wrote {path} ({'x'.join(map(str, dense))} {mode}, {baked.num_experts} experts)")
