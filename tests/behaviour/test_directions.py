@@ -63,3 +63,10 @@ def test_random_strike_uniform():
     counts = np.array([draws.count(k) for k in D.STRIKES])
     # each count ~ Binomial(8000, 1/8): sd ~ 29.6; 5 sd tolerance
     assert np.all(np.abs(counts - 1000) < 150), counts
+
+
+def test_direction_picture_draws(tmp_path):
+    from gfnn.behaviour.plot import draw_directions
+
+    p = draw_directions(tmp_path / "d.png")
+    assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
