@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from gfnn.behaviour import (
@@ -251,3 +253,51 @@ def test_queries(sword):
     assert key == "Defending->ProactiveAttack#0" and t_fire > b.time
     b.tick(0.01)
     assert math.isclose(b.occupancy()["Walking"], 0.75)
+
+
+def test_payload_checked_on_delivery(sword, greeting):
+    b = Behaviour(sword, seed=0)
+    b.tick(0.1, ["is_close"])
+    with pytest.raises(ValueError, match="field 'direction'"):
+        b.tick(0.1, [Event("player_attacked", {"direction": "sideways"})])
+    g = Behaviour(greeting, seed=0)
+    with pytest.raises(ValueError, match="'helo' is not one of"):
+        g.tick(0.1, [Event("gesture", {"label": "helo", "progress": 0.6})])
+    # spellings and event forms accepted
+    b2 = Behaviour(sword, preset="D", seed=0)
+    b2.tick(0.1, [("is_close", {})])
+    b2.tick(0.1, [{"name": "player_attacked", "direction": "Up-right", "progress": 0.5}])
+    assert b2.state == "Attacking"
+    exp = [e for e in b2.trace if e.target == "CounterAttack"][0]
+    assert exp.to_dict()["event"] == "player_attacked"
+
+
+_EVENT_NAMES = ["is_close", "player_attacking", "player_attacked", "attack_finished", "hit_by_player"]
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(0.0, 3.0, allow_nan=False),
+            st.lists(st.tuples(st.sampled_from(_EVENT_NAMES), st.sampled_from(STRIKES)), max_size=3),
+        ),
+        max_size=60,
+    ),
+    st.integers(0, 2**32 - 1),
+    st.floats(0.0, 1.0),
+    st.floats(0.0, 1.0),
+)
+def test_invariants_under_arbitrary_scripts(sword, script, seed, p_c, p_d):
+    """Time accounting is exact, traces are ordered in time, Attacking always goes back to
+    Defending, and transient states take no time, whatever the event script."""
+    b = Behaviour(sword, seed=seed, params={"lambda_A": 1.5, "p_C": p_c, "p_D": p_d})
+    for dt, evs in script:
+        b.tick(dt, [Event(n, {"direction": d, "progress": 0.5}) for n, d in evs])
+    b.tick(0.0)
+    occ = b.occupancy()
+    assert math.isclose(sum(occ.values()), b.time, rel_tol=1e-9, abs_tol=1e-9)
+    times = [e.time for e in b.trace]
+    assert times == sorted(times)
+    _attacking_exits_lead_to_defending(b.trace)
+    assert b.state in ("Walking", "Defending", "Attacking")

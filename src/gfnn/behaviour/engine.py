@@ -78,7 +78,7 @@ class Expression:
         return str(self.data.get("type"))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "time": self.time, "state": self.state, **dict(self.data)}
+        return {"kind": self.kind, "time": self.time, "state": self.state, "data": dict(self.data)}
 
 
 @dataclass(frozen=True)
@@ -247,8 +247,17 @@ class Behaviour:
             return
         payload = dict(ev.payload)
         for k, typ in spec.fields.items():
-            if typ == "direction" and k in payload:
-                payload[k] = parse_direction(payload[k])
+            if k not in payload:
+                continue
+            if typ == "direction":
+                try:
+                    payload[k] = parse_direction(payload[k])
+                except ValueError as exc:
+                    raise ValueError(f"{self.machine.source}: event {ev.name!r} field {k!r}: {exc}") from None
+            elif isinstance(typ, list) and self.strict_events and payload[k] not in typ:
+                raise ValueError(
+                    f"{self.machine.source}: event {ev.name!r} field {k!r}: {payload[k]!r} is not one of {typ}"
+                )
         ctx = {"name": ev.name, **payload}
         self.event_counts[(self.state, ev.name)] += 1
         for tr in self.machine.states[self.state].transitions:
