@@ -1,0 +1,366 @@
+"""Loaders for the real dog motion capture of Zhang, Starke, Komura and Saito (2018).
+
+The thesis's chapter 4 trains on this data resampled to 24 fps with J = 27 joints
+(§4.2, lines 2022-2126). The clips live outside the repository (CC BY-NC 4.0), by default in
+``<repo>/../shared/data/dog`` or ``$GFNN_DATA/dog``; see ``../shared/data/README.md``.
+
+Two sources, both metres, 60 fps, y up, right-handed (checked: the left joints lie on the
+``up x forward`` side):
+
+* ``joint_pos/dog_*_joint_pos.txt``: 81 comma-separated world coordinates per line
+  (27 joints x 3), positions only;
+* ``npz/D1_*.npz``: world ``positions`` and GLOBAL ``quaternions`` (x, y, z, w).
+
+Everything is converted to the internal convention (cm, y up, forward +z) and, by
+default, resampled to 24 fps.
+
+Rotations from positions (:func:`motion_from_positions`), joint by joint, parents first,
+for a skeleton whose rest pose (all local rotations identity) is a real standing frame
+(:func:`standing_frame` of ``dog_walk01``) turned to face +z (:func:`dog_skeleton`):
+
+* a joint with several children whose rest offsets are non-zero (Hips: both hips and the
+  tail; Spine1: neck and both shoulders) gets the global rotation that best maps the rest
+  child offsets onto the observed child vectors (Kabsch / Wahba, batched SVD);
+* a joint with one such child gets the *twist-free* swing: its parent's global rotation
+  followed by the shortest arc (:func:`gfnn.motion.quat.q_between`) taking the rotated rest
+  bone onto the observed bone, so its local rotation has no twist about the bone;
+* a joint without such children (the ``*Site`` end joints) copies its parent's rotation.
+
+Joint translations are then the rigid rest offsets (the capture comes from a fitted rigid
+skeleton, bone lengths vary by < 3e-5 m), so FK reproduces the observed positions to well
+under a millimetre (tested). The facing direction and root trajectory come from
+:func:`gfnn.motion.dataset.root_trajectory` with :data:`DOG_ROLES`: the Hips->Spine1
+vector plus ``lateral x up`` of the hip (UpLeg) and shoulder (Arm) lines, projected on the
+ground.
+
+Three npz takes are the same recordings as text clips (:data:`NPZ_DUPLICATES`); the take
+list drops the npz copies, and :func:`dog_split` splits whole takes, never frames.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gfnn.motion import quat as Q
+from gfnn.motion.dataset import JointRoles, facing_directions, split_by_take
+from gfnn.motion.skeleton import Motion, Skeleton
+
+__all__ = [
+    "DOG_JOINTS", "DOG_PARENTS", "DOG_FEET", "DOG_FOOT_LABELS", "DOG_ROLES", "NPZ_DUPLICATES",
+    "SOURCE_FPS", "standing_frame", "data_root", "dog_dir", "read_joint_pos", "read_npz", "dog_skeleton",
+    "motion_from_positions", "load_joint_pos", "load_npz", "DogTake", "list_takes",
+    "dog_split", "load_dog", "convert_dog",
+]
+
+DOG_JOINTS: tuple[str, ...] = (
+    "Hips", "Spine", "Spine1", "Neck", "Head", "HeadSite",
+    "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftHandSite",
+    "RightShoulder", "RightArm", "RightForeArm", "RightHand", "RightHandSite",
+    "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftFootSite",
+    "RightUpLeg", "RightLeg", "RightFoot", "RightFootSite",
+    "Tail", "Tail1", "Tail1Site",
+)
+DOG_PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 3, 4, 2, 6, 7, 8, 9, 2, 11, 12, 13, 14,
+                                0, 16, 17, 18, 0, 20, 21, 22, 0, 24, 25)
+#: feet used for contacts: fore = *HandSite, hind = *FootSite (as in the gait statistics)
+DOG_FEET: tuple[str, ...] = ("LeftHandSite", "RightHandSite", "LeftFootSite", "RightFootSite")
+DOG_FOOT_LABELS: tuple[str, ...] = ("LF", "RF", "LH", "RH")
+DOG_ROLES = JointRoles(root="Hips", head="Head", feet=list(DOG_FEET),
+                       hands=[], spine=[("Hips", "Spine1")],
+                       lateral=[("LeftUpLeg", "RightUpLeg"), ("LeftArm", "RightArm")])
+#: npz take -> text clip of the same recording
+NPZ_DUPLICATES: dict[str, str] = {"D1_008_KAN01_001": "dog_walk01",
+                                  "D1_031_KAN01_001": "dog_run04",
+                                  "D1_047_KAN01_001": "dog_turn00"}
+SOURCE_FPS = 60.0
+_M_TO_CM = 100.0
+_REFERENCE_TAKE = "dog_walk01"  # its stillest standing frame is the shared rest pose
+
+
+def data_root() -> Path:
+    """``$GFNN_DATA`` or ``<repo>/../shared/data``."""
+    env = os.environ.get("GFNN_DATA")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3].parent / "shared" / "data"
+
+
+def dog_dir(root: str | Path | None = None) -> Path:
+    """The dog folder (``<root>/dog`` or ``<data_root()>/dog``); FileNotFoundError if absent."""
+    d = (Path(root) if root is not None else data_root() / "dog")
+    if d.name != "dog" and (d / "dog").is_dir():
+        d = d / "dog"
+    if not d.is_dir():
+        raise FileNotFoundError(f"dog data not found at {d} (set GFNN_DATA to the folder "
+                                "holding dog/)")
+    return d
+
+
+def read_joint_pos(path: str | Path) -> np.ndarray:
+    """``(T, 27, 3)`` world positions in metres from a ``*_joint_pos.txt`` clip."""
+    path = Path(path)
+    rows = []
+    for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        toks = [t for t in line.replace(",", " ").split()]
+        if not toks:
+            continue
+        if len(toks) != 3 * len(DOG_JOINTS):
+            raise ValueError(f"{path}, line {i}: {len(toks)} values, expected "
+                             f"{3 * len(DOG_JOINTS)} (27 joints x 3)")
+        try:
+            rows.append([float(t) for t in toks])
+        except ValueError:
+            bad = next(t for t in toks if not _is_float(t))
+            raise ValueError(f"{path}, line {i}: {bad!r} is not a number") from None
+    if not rows:
+        raise ValueError(f"{path}: no frames")
+    a = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(DOG_JOINTS), 3)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{path}: non-finite values")
+    return a
+
+
+def _is_float(t: str) -> bool:
+    try:
+        float(t)
+    except ValueError:
+        return False
+    return True
+
+
+def read_npz(path: str | Path) -> dict:
+    """The fields of an npz clip (``allow_pickle=False``), checked against the dog layout."""
+    path = Path(path)
+    with np.load(path, allow_pickle=False) as z:
+        need = {"positions", "quaternions", "bone_names", "parent_indices", "framerate"}
+        missing = sorted(need - set(z.files))
+        if missing:
+            raise ValueError(f"{path}: missing fields {missing}")
+        d = {k: z[k] for k in z.files}
+    names = [str(n) for n in d["bone_names"]]
+    if tuple(names) != DOG_JOINTS or tuple(int(p) for p in d["parent_indices"]) != DOG_PARENTS:
+        raise ValueError(f"{path}: joint names or parents differ from the 27-joint dog")
+    T = d["positions"].shape[0]
+    if d["positions"].shape != (T, 27, 3) or d["quaternions"].shape != (T, 27, 4):
+        raise ValueError(f"{path}: positions {d['positions'].shape} / quaternions "
+                         f"{d['quaternions'].shape}, expected (T, 27, 3) / (T, 27, 4)")
+    return {
+        "positions": d["positions"].astype(np.float64),
+        "quaternions": Q.qnormalize(d["quaternions"].astype(np.float64)),
+        "names": names,
+        "parents": np.asarray(d["parent_indices"], dtype=np.int64),
+        "fps": float(d["framerate"]),
+        "name": str(d.get("name", path.stem)),
+    }
+
+
+def dog_skeleton(reference: np.ndarray, names=DOG_JOINTS, parents=DOG_PARENTS) -> Skeleton:
+    """Skeleton whose rest pose is the frame ``reference`` ``(J, 3)``, turned to face +z.
+
+    The root offset is zero (the root's height and path are in the per-frame root
+    translation); every other offset is the reference bone vector, yaw-aligned.
+    """
+    ref = np.asarray(reference, dtype=np.float64)
+    par = np.asarray(parents)
+    idx = {n: i for i, n in enumerate(names)}
+    d = facing_directions(ref[None], [(idx[a], idx[b]) for a, b in DOG_ROLES.spine],
+                          [(idx[a], idx[b]) for a, b in DOG_ROLES.lateral], window_s=0)[0]
+    yaw = np.arctan2(d[0], d[2])
+    q = Q.q_from_axis_angle([0.0, 1.0, 0.0], -yaw)
+    off = np.zeros_like(ref)
+    off[1:] = Q.qrot(q, ref[1:] - ref[par[1:]])
+    return Skeleton(list(names), par, off)
+
+
+def _kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """Rotations ``(T, 4)`` best mapping rest vectors ``(C, 3)`` onto observed ``(T, C, 3)``."""
+    h = np.einsum("ci,tcj->tij", rest, obs)  # sum_c rest_c obs_c^T
+    u, _, vt = np.linalg.svd(h)
+    v = np.swapaxes(vt, -1, -2)
+    ut = np.swapaxes(u, -1, -2)
+    det = np.linalg.det(v @ ut)
+    dmat = np.broadcast_to(np.eye(3), h.shape).copy()
+    dmat[:, 2, 2] = np.sign(np.where(det == 0, 1.0, det))
+    return Q.q_from_matrix(v @ dmat @ ut)
+
+
+def motion_from_positions(skeleton: Skeleton, fps: float, positions: np.ndarray,
+                          name: str = "", rigid: bool = True) -> Motion:
+    """Local rotations from world joint positions ``(T, J, 3)`` (method: module docstring).
+
+    ``rigid``: non-root translations are the skeleton offsets (True) or the observed bone
+    vectors in the parent frame (False: FK then reproduces ``positions`` exactly).
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    T, J = p.shape[:2]
+    if J != len(skeleton):
+        raise ValueError(f"motion_from_positions: {J} joints, skeleton has {len(skeleton)}")
+    par = skeleton.parents
+    off = skeleton.offsets
+    live = np.linalg.norm(off, axis=-1) > 1e-9
+    kids = [[c for c in skeleton.children(j) if live[c]] for j in range(J)]
+    G = np.empty((T, J, 4))
+    for j in range(J):
+        gp = Q.identity((T,)) if j == 0 else G[:, par[j]]
+        ks = kids[j]
+        if len(ks) >= 2:
+            G[:, j] = _kabsch(off[ks], p[:, ks] - p[:, j:j + 1])
+        elif len(ks) == 1:
+            c = ks[0]
+            swing = Q.q_between(Q.qrot(gp, off[c]), p[:, c] - p[:, j])
+            G[:, j] = Q.qnormalize(Q.qmul(swing, gp))
+        else:
+            G[:, j] = gp
+    m = Motion.from_global(skeleton, fps, p, G, name)
+    if rigid:
+        m.positions[:, 1:] = off[1:]
+    return m
+
+
+def standing_frame(positions: np.ndarray) -> int:
+    """Index of the stillest frame among those where the Hips stand high (upright dog).
+
+    Upright: Hips height above 90 % of its 95th percentile; stillness: the summed joint
+    speed, smoothed over 9 frames.
+    """
+    from gfnn.motion.render import box_smooth
+
+    p = np.asarray(positions, dtype=np.float64)
+    h = p[:, 0, 1]
+    upright = h > 0.9 * np.percentile(h, 95)
+    if len(p) < 2:
+        return 0
+    speed = np.linalg.norm(np.gradient(p, axis=0), axis=-1).sum(-1)
+    speed = box_smooth(speed, 9)
+    return int(np.argmin(np.where(upright, speed, np.inf)))
+
+
+def _reference_skeleton(root: Path | None) -> Skeleton:
+    d = dog_dir(root)
+    ref = d / "joint_pos" / f"{_REFERENCE_TAKE}_joint_pos.txt"
+    if ref.exists():
+        pos = read_joint_pos(ref)
+    else:  # fall back to the first take of any kind
+        takes = list_takes(d)
+        if not takes:
+            raise FileNotFoundError(f"no dog clips in {d}")
+        t = takes[0]
+        pos = read_joint_pos(t.path) if t.kind == "joint_pos" else read_npz(t.path)["positions"]
+    return dog_skeleton(pos[standing_frame(pos)] * _M_TO_CM)
+
+
+def load_joint_pos(path: str | Path, fps: float | None = 24.0,
+                   skeleton: Skeleton | None = None, rigid: bool = True) -> Motion:
+    """A text clip as a :class:`Motion` (cm, rotations from positions, resampled to ``fps``).
+
+    ``skeleton`` defaults to the clip's own stillest standing frame (:func:`standing_frame`)
+    as rest pose; :func:`load_dog` passes
+    one shared skeleton so that all takes agree on what a local rotation means.
+    """
+    path = Path(path)
+    pos = read_joint_pos(path) * _M_TO_CM
+    sk = skeleton if skeleton is not None else dog_skeleton(pos[standing_frame(pos)])
+    name = path.name.replace("_joint_pos.txt", "")
+    m = motion_from_positions(sk, SOURCE_FPS, pos, name, rigid)
+    return m.resample(fps) if fps else m
+
+
+def load_npz(path: str | Path, fps: float | None = 24.0, rotations: str = "native",
+             skeleton: Skeleton | None = None) -> Motion:
+    """An npz clip as a :class:`Motion` in cm.
+
+    ``rotations="native"`` uses the file's GLOBAL quaternions (x, y, z, w) through
+    :meth:`Motion.from_global`, with the take's own (constant) local offsets as the skeleton
+    (rest pose = the capture rig's bone frames, bones along local +x). ``"positions"``
+    ignores them and derives rotations from positions like the text clips (``skeleton``
+    shared, or the first frame).
+    """
+    path = Path(path)
+    d = read_npz(path)
+    pos = d["positions"] * _M_TO_CM
+    src_fps = d["fps"]
+    if rotations == "native":
+        G = d["quaternions"]
+        par = d["parents"]
+        loc = Q.qrot(Q.qinv(G[:, par[1:]]), pos[:, 1:] - pos[:, par[1:]])
+        off = np.vstack([np.zeros((1, 3)), loc.mean(axis=0)])
+        sk = Skeleton(d["names"], par, off)
+        m = Motion.from_global(sk, src_fps, pos, G, d["name"])
+        m.positions[:, 1:] = off[1:]
+    elif rotations == "positions":
+        sk = skeleton if skeleton is not None else dog_skeleton(pos[standing_frame(pos)])
+        m = motion_from_positions(sk, src_fps, pos, d["name"])
+    else:
+        raise ValueError(f"rotations must be 'native' or 'positions', got {rotations!r}")
+    return m.resample(fps) if fps else m
+
+
+@dataclass(frozen=True)
+class DogTake:
+    name: str
+    path: Path
+    kind: str  # "joint_pos" or "npz"
+
+
+def list_takes(root: str | Path | None = None, dedupe: bool = True) -> list[DogTake]:
+    """All dog takes, sorted by name; ``dedupe`` drops npz copies of text clips."""
+    d = dog_dir(root)
+    takes = [DogTake(p.name.replace("_joint_pos.txt", ""), p, "joint_pos")
+             for p in sorted((d / "joint_pos").glob("*_joint_pos.txt"))]
+    have = {t.name for t in takes}
+    for p in sorted((d / "npz").glob("*.npz")):
+        if dedupe and NPZ_DUPLICATES.get(p.stem) in have:
+            continue
+        takes.append(DogTake(p.stem, p, "npz"))
+    return sorted(takes, key=lambda t: t.name)
+
+
+def dog_split(takes: list[DogTake] | None = None, test_fraction: float = 0.2, seed: int = 0,
+              root: str | Path | None = None) -> tuple[list[str], list[str]]:
+    """Deterministic train/test take names (whole takes; see :func:`split_by_take`)."""
+    takes = list_takes(root) if takes is None else takes
+    return split_by_take([t.name for t in takes], test_fraction, seed)
+
+
+def load_dog(root: str | Path | None = None, fps: float | None = 24.0,
+             names: list[str] | None = None) -> dict[str, Motion]:
+    """Every deduplicated take (or ``names``) on one shared skeleton, cm, at ``fps``.
+
+    Rotations are derived from positions for all takes (also the npz ones) so that one rest
+    pose defines every local rotation.
+    """
+    sk = _reference_skeleton(root)
+    out = {}
+    for t in list_takes(root):
+        if names is not None and t.name not in names:
+            continue
+        if t.kind == "joint_pos":
+            out[t.name] = load_joint_pos(t.path, fps, sk)
+        else:
+            out[t.name] = load_npz(t.path, fps, "positions", sk)
+    return out
+
+
+def convert_dog(out_dir: str | Path, root: str | Path | None = None, fps: float = 24.0,
+                test_fraction: float = 0.2, seed: int = 0) -> list[Path]:
+    """Write every deduplicated take as ``<out_dir>/<name>.bvh`` (cm, y up, ``fps``) plus
+    ``split.json`` (train/test take names). Returns the BVH paths."""
+    from gfnn.motion.bvh import save_bvh
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    clips = load_dog(root, fps)
+    paths = [save_bvh(m, out_dir / f"{n}.bvh") for n, m in clips.items()]
+    train, test = split_by_take(list(clips), test_fraction, seed)
+    info = {"source": str(dog_dir(root)), "fps": fps, "units": "cm", "up": "+y",
+            "train": train, "test": test,
+            "licence": "CC BY-NC 4.0, Zhang, Starke, Komura and Saito 2018 (MANN)"}
+    tmp = out_dir / "split.json.tmp"
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    os.replace(tmp, out_dir / "split.json")
+    return paths
