@@ -301,3 +301,44 @@ def test_invariants_under_arbitrary_scripts(sword, script, seed, p_c, p_d):
     assert times == sorted(times)
     _attacking_exits_lead_to_defending(b.trace)
     assert b.state in ("Walking", "Defending", "Attacking")
+
+
+def test_action_order_variables_and_chain_context(write_machine):
+    """on_exit(source), transition actions, on_enter(target); `event` is the event that
+    started a chain of immediate transitions; variables persist."""
+    p = write_machine(
+        """
+        [machine]
+        initial = "A"
+        [variables]
+        n = 0
+        [maps.opposite]
+        up = "down"
+        down = "up"
+        [events.go]
+        fields = { direction = "direction" }
+        [states.A]
+        on_exit = [{ type = "exit_A" }]
+        [[states.A.transitions]]
+        to = "B"
+        on = "go"
+        actions = [{ set = { n = "=var.n + 1" } }, { type = "via", n = "=var.n" }]
+        [states.B]
+        on_enter = [{ type = "enter_B", d = "=opposite(event.direction)" }]
+        [[states.B.transitions]]
+        to = "A"
+        always = true
+        actions = [{ type = "chain", d = "=mirror(event.direction)", name = "=event.name" }]
+        """
+    )
+    b = Behaviour(load_machine(p), seed=0)
+    b.tick(0.1)
+    outs = b.tick(0.1, [Event("go", {"direction": "up"})]) + b.tick(0.1, [Event("go", {"direction": "Down"})])
+    got = [e.data for e in _exprs(outs)]
+    assert got == [
+        {"type": "exit_A"}, {"type": "via", "n": 1}, {"type": "enter_B", "d": "down"},
+        {"type": "chain", "d": "up", "name": "go"},
+        {"type": "exit_A"}, {"type": "via", "n": 2}, {"type": "enter_B", "d": "up"},
+        {"type": "chain", "d": "down", "name": "go"},
+    ]
+    assert b.state == "A" and b.variables == {"n": 2}

@@ -564,6 +564,9 @@ class _Builder:
                 self.err(f"{where}.always", "must be true")
             ev_spec = None
             trigger = "always"
+        # what `event` is inside this transition: its event, nothing (timer), or the event
+        # that started the chain of immediate transitions (always: any declared field)
+        ctx_spec = ev_spec if trigger == "event" else (_NO_EVENT if trigger == "timer" else None)
         guard = None
         if "guard" in tv:
             g = tv["guard"]
@@ -572,16 +575,16 @@ class _Builder:
             else:
                 guard = self.expr(f"{where}.guard", g.lstrip("="))
                 if guard is not None:
-                    self.check_refs(f"{where}.guard", guard, ev_spec if trigger == "event" else _NO_EVENT, all_fields, variables)
+                    self.check_refs(f"{where}.guard", guard, ctx_spec, all_fields, variables)
         prob: Any = 1.0
         if "probability" in tv:
             prob = self.num_or_expr(f"{where}.probability", tv["probability"])
             if isinstance(prob, Expr):
-                self.check_refs(f"{where}.probability", prob, ev_spec if trigger == "event" else _NO_EVENT, all_fields, variables)
+                self.check_refs(f"{where}.probability", prob, ctx_spec, all_fields, variables)
             if prob is None:
                 prob = 1.0
         acts = self.actions(f"{where}.actions", tv.get("actions", []),
-                            ev_spec if trigger == "event" else _NO_EVENT, all_fields, variables)
+                            ctx_spec, all_fields, variables)
         return Transition(
             source=sn, target=str(target), trigger=trigger, index=i, event=ev, timer=timer,
             guard=guard, probability=prob, actions=acts,
