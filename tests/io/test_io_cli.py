@@ -1,0 +1,56 @@
+"""``gfnn model ...`` commands through typer's CliRunner."""
+
+import json
+
+import numpy as np
+import onnx
+import torch
+from typer.testing import CliRunner
+
+from gfnn.io import load_model, save_model
+from gfnn.io.examples import example_predictor
+from gfnn.nn.cli import app
+
+runner = CliRunner()
+
+
+def test_cli_info_exports_and_bake(tmp_path):
+    pred = example_predictor("cubic")
+    save_model(tmp_path / "m", pred)
+    r = runner.invoke(app, ["info", str(tmp_path / "m.json")])
+    assert r.exit_code == 0, r.output
+    assert "gfnn  6 -> 16 -> 16 -> 4" in r.output and "3x4" in r.output and "sigmoid" in r.output
+    r = runner.invoke(app, ["info", str(tmp_path / "m"), "--json"])
+    info = json.loads(r.output)
+    assert info["params"] == sum(p.numel() for p in pred.model.parameters())
+
+    r = runner.invoke(app, ["export-onnx", str(tmp_path / "m.json"), "--opset", "15", "--out", str(tmp_path / "m.onnx")])
+    assert r.exit_code == 0, r.output
+    assert "onnxruntime vs torch" in r.output
+    assert onnx.load(str(tmp_path / "m.onnx")).opset_import[0].version == 15
+
+    r = runner.invoke(app, ["export-bin", str(tmp_path / "m.json"), "--out", str(tmp_path / "raw"), "--float16"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "raw" / "weights_f16.bin").exists()
+
+    r = runner.invoke(app, ["bake", str(tmp_path / "m.json"), "--sizes", "5,5", "--mode", "linear", "--out", str(tmp_path / "b")])
+    assert r.exit_code == 0, r.output
+    b = load_model(tmp_path / "b.json")
+    assert b.model.mode == "linear" and b.model.grid_sizes == (5, 5) and b.meta["baked"]["sizes"] == [5, 5]
+    # the baked model equals the cubic one at its own grid points (gamma == knots)
+    with torch.no_grad():
+        x = torch.from_numpy(pred.example_inputs[:1]).repeat(2, 1)
+        xn = pred.input_norm(x)
+        g = torch.tensor([[0.25, 0.4], [1.0, 0.8]])
+        np.testing.assert_allclose(b.forward_normalized(xn, g).numpy(), pred.forward_normalized(xn, g).numpy(), atol=1e-5)
+
+
+def test_cli_errors_are_clear(tmp_path):
+    (tmp_path / "bad.json").write_text("{not json")
+    r = runner.invoke(app, ["info", str(tmp_path / "bad.json")])
+    assert r.exit_code == 1 and "invalid JSON" in r.output
+    save_model(tmp_path / "mlp", example_predictor("mlp"))
+    r = runner.invoke(app, ["bake", str(tmp_path / "mlp.json"), "--sizes", "5,5", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 1 and "GFNN" in r.output
+    r = runner.invoke(app, [])
+    assert "info" in r.output and "export-onnx" in r.output

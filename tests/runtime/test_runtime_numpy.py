@@ -1,0 +1,149 @@
+"""Numpy runtime == torch (== ONNX) within max|diff| <= 1e-5 (1 + |y|), torch-free import,
+batch 1 and batched, crowd grouping, float16 storage bound, non-finite input handling."""
+
+import subprocess
+import sys
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gfnn.io import export_onnx, save_model
+from gfnn.io.examples import KINDS, example_predictor
+from gfnn.runtime import RuntimeModel, load_runtime
+
+
+def _rel(a, ref):
+    return float(np.max(np.abs(a - ref) / (1 + np.abs(ref))))
+
+
+def _torch(pred, x, g=None):
+    with torch.no_grad():
+        return pred(torch.from_numpy(x), None if g is None else torch.from_numpy(g)).numpy()
+
+
+def test_import_is_torch_free():
+    code = (
+        "import sys, gfnn.runtime, gfnn.io, gfnn.data, gfnn.runtime.kernel;"
+        "from gfnn.runtime import load_runtime;"
+        "assert 'torch' not in sys.modules, 'torch imported'"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+
+def test_load_and_predict_without_torch(tmp_path):
+    pred = example_predictor("linear")
+    save_model(tmp_path / "m", pred)
+    x = pred.example_inputs[:3]
+    np.save(tmp_path / "x.npy", x)
+    np.save(tmp_path / "ref.npy", _torch(pred, x))
+    code = (
+        "import sys, numpy as np; from gfnn.runtime import load_runtime;"
+        f"rt = load_runtime(r'{tmp_path / 'm.json'}'); x = np.load(r'{tmp_path / 'x.npy'}');"
+        f"ref = np.load(r'{tmp_path / 'ref.npy'}'); y = rt.predict(x);"
+        "assert np.max(np.abs(y - ref) / (1 + np.abs(ref))) <= 1e-5;"
+        "assert 'torch' not in sys.modules"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_runtime_matches_torch_batch1_and_batched(tmp_path, kind):
+    pred = example_predictor(kind)
+    save_model(tmp_path / "m", pred)
+    rt = load_runtime(tmp_path / "m")
+    rng = np.random.default_rng(3)
+    x = np.concatenate([pred.example_inputs, pred.example_inputs * 3])  # 128 rows, some far out
+    g = rng.uniform(-0.3, 1.3, (x.shape[0], 2)).astype(np.float32) if pred.needs_gamma else None
+    ref = _torch(pred, x, g)
+    assert _rel(rt.predict(x, g), ref) <= 1e-5
+    for i in range(0, 128, 37):  # batch 1, both 1-D and (1, D) input
+        gi = None if g is None else g[i]
+        assert rt.predict(x[i], gi).shape == (pred.out_features,)
+        assert _rel(rt.predict(x[i], gi), ref[i]) <= 1e-5
+        assert _rel(rt.predict(x[i : i + 1], None if g is None else g[i : i + 1]), ref[i : i + 1]) <= 1e-5
+
+
+def test_dense_and_sparse_layouts_agree():
+    pred = example_predictor("cubic", grid=(5, 6))  # 16 of 30 active: sparse by default
+    x = pred.example_inputs
+    ref = _torch(pred, x)
+    a = RuntimeModel.from_predictor(pred)
+    b = RuntimeModel.from_predictor(pred, layout="dense")
+    assert a.layout == "sparse" and b.layout == "dense"
+    assert _rel(a.predict(x), ref) <= 1e-5 and _rel(b.predict(x), ref) <= 1e-5
+    assert _rel(b.predict(x[:1]), ref[:1]) <= 1e-5
+
+
+def test_crowd_grouping_few_distinct_experts():
+    pred = example_predictor("constant", baked=(9, 9))
+    rt = RuntimeModel.from_predictor(pred)
+    # 200 characters on 3 distinct grid cells: grouped products per expert
+    base = pred.example_inputs[:3]
+    x = np.repeat(base, [50, 70, 80], axis=0)
+    y = rt.predict(x)
+    np.testing.assert_array_equal(y[:50], np.repeat(y[:1], 50, axis=0))
+    assert _rel(y, _torch(pred, x)) <= 1e-5
+
+
+def test_float16_storage_error_bound():
+    pred = example_predictor("cubic", hidden=(64, 64))
+    x = pred.example_inputs
+    ref = _torch(pred, x)
+    rt16 = RuntimeModel.from_predictor(pred, weights_dtype="float16")
+    rt32 = RuntimeModel.from_predictor(pred)
+    assert rt16.weight_bytes < 0.51 * rt32.weight_bytes + 4 * 1000
+    err16 = _rel(rt16.predict(x), ref)
+    # half precision rounding of weights: relative 2^-11 per weight, accumulated ~ sqrt(depth)
+    assert 1e-6 < err16 <= 5e-3
+    assert _rel(rt16.predict(x[:1]), ref[:1]) <= 5e-3
+
+
+def test_nonfinite_input_raise_and_hold():
+    pred = example_predictor("cubic")
+    x = pred.example_inputs[:4].copy()
+    rt = RuntimeModel.from_predictor(pred)
+    bad = x.copy()
+    bad[2, 3] = np.nan
+    with pytest.raises(ValueError, match=r"row 2 .*columns \[3\]"):
+        rt.predict(bad)
+    hold = RuntimeModel.from_predictor(pred, on_invalid="hold")
+    with pytest.raises(ValueError, match="no good input"):
+        hold.predict(bad)
+    y0 = hold.predict(x)
+    bad[1, 0] = np.inf
+    y1 = hold.predict(bad)
+    assert hold.last_replaced.tolist() == [1, 2]
+    np.testing.assert_array_equal(y1, y0)  # bad rows reuse the last good input at that row
+    assert np.isfinite(y1).all()
+    ext = RuntimeModel.from_predictor(example_predictor("external"))
+    with pytest.raises(ValueError, match="gamma"):
+        ext.predict(x, np.array([[0.5, np.nan]] * 4, np.float32))
+    with pytest.raises(ValueError, match="pass gamma"):
+        ext.predict(x)
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    kind=st.sampled_from(["cubic", "linear", "constant", "mann", "mlp"]),
+    hidden=st.lists(st.integers(1, 12), min_size=0, max_size=2),
+    grid=st.lists(st.integers(1, 5), min_size=1, max_size=2),
+    activation=st.sampled_from(["relu", "elu"]),
+    seed=st.integers(0, 1000),
+)
+def test_torch_numpy_onnx_agree_random_architectures(tmp_path_factory, kind, hidden, grid, activation, seed):
+
+    pred = example_predictor(kind, in_features=6, out_features=3, hidden=hidden, grid=grid,
+                             baked=[n + 2 for n in grid], experts=3, activation=activation, seed=seed)
+    rng = np.random.default_rng(seed)
+    x = (pred.example_inputs[:5] + rng.normal(0, 2, (5, 6))).astype(np.float32)
+    ref = _torch(pred, x)
+    assert _rel(RuntimeModel.from_predictor(pred).predict(x), ref) <= 1e-5
+    path = export_onnx(pred, tmp_path_factory.mktemp("onnx") / "m.onnx")
+    y = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+    assert _rel(y, ref) <= 1e-5
