@@ -52,7 +52,7 @@ def _fill_and_prune(c: np.ndarray, fill_gaps: int, min_frames: int) -> np.ndarra
         for value, limit, interior in ((False, fill_gaps, True), (True, min_frames - 1, False)):
             if limit <= 0:
                 continue
-            d = np.diff(np.concatenate([[not value], col == value, [not value]]).astype(np.int8))
+            d = np.diff(np.concatenate([[False], col == value, [False]]).astype(np.int8))
             starts = np.nonzero(d == 1)[0]
             ends = np.nonzero(d == -1)[0]
             for s, e in zip(starts, ends):
@@ -197,6 +197,11 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
     from matplotlib.animation import FFMpegWriter, PillowWriter
 
     out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ValueError(f"render_clip: output must end in .gif or .mp4, got {out.name}")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise RuntimeError("render_clip: MP4 needs ffmpeg on PATH; write a .gif instead")
     g = motion.global_positions()
     perm = {1: [2, 0, 1], 2: [0, 1, 2], 0: [1, 2, 0]}[up_axis]
     g = g[..., perm]  # plot X, Y, Z with Z up
@@ -256,17 +261,10 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
 
     anim = FuncAnimation(fig, draw, frames=len(frames), blit=False)
     out.parent.mkdir(parents=True, exist_ok=True)
-    suffix = out.suffix.lower()
     if suffix == ".mp4":
-        if shutil.which("ffmpeg") is None:
-            plt.close(fig)
-            raise RuntimeError("render_clip: MP4 needs ffmpeg on PATH; write a .gif instead")
         writer = FFMpegWriter(fps=src_fps / step)
-    elif suffix == ".gif":
-        writer = PillowWriter(fps=src_fps / step)
     else:
-        plt.close(fig)
-        raise ValueError(f"render_clip: output must end in .gif or .mp4, got {out.name}")
+        writer = PillowWriter(fps=src_fps / step)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.stem + ".", suffix=suffix)
     os.close(fd)
     try:
