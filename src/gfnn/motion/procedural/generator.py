@@ -54,10 +54,11 @@ class GeneratorConfig:
     transition_s: float = 0.35          # gait blending window (box filter, applied twice)
     min_stance_s: float = 0.08
     min_swing_s: float = 0.12
-    ik_passes: int = 3                  # replan footholds where a stance end is out of reach
+    ik_passes: int = 4                  # replan footholds where a stance end is out of reach
     contact_tolerance_cm: float = 0.2   # planted-foot IK error that triggers a replan
+    pitch_pivot_ahead_cm: float = 10.0  # trunk pitches about this point ahead of Hips
     girdle_radius_cm: float = 24.0      # girdles' distance from the trunk centre (turning)
-    reach_margin: float = 0.92          # stance length <= 2 * margin * horizontal reach
+    reach_margin: float = 0.95          # stance length <= 2 * margin * horizontal reach
     hips_height_cm: float = HIPS_REST_HEIGHT_CM
     fore_track_cm: float = 12.2         # lateral distance between fore feet in stance
     hind_track_cm: float = 9.6
@@ -66,7 +67,7 @@ class GeneratorConfig:
     fore_ground_cm: float = 1.5         # Site height when planted
     hind_ground_cm: float = 0.5
     tail_wag_hz: float = 1.8
-    look_around_s: float = 0.6          # time scale of head look-around noise (gaussian sigma)
+    look_around_s: float = 0.2          # time scale of head look-around noise (gaussian sigma)
     spine_bend_per_turn: float = 0.06   # deg of spine yaw per deg/s of turn rate
     lean_per_turn: float = 0.015        # deg of roll per (m/s * deg/s)
     version: str = "1"
@@ -356,10 +357,12 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
     h_hind = cfg.hips_height_cm + rest_g[jn["LeftUpLeg"], 1] - cfg.hind_ground_cm - drop
     # girdle height margin: bob and the girdle's rise under trunk pitch (about the centre);
     # the fore leg also gains reach from the scapula (``_scapula_reach``)
-    rise = 1.0 + 0.7 * (amp("bob1_cm") + amp("bob2_cm")) + 17.0 * np.sin(
-        np.radians(amp("pitch_deg")))
-    reach_f = np.sqrt(np.clip((0.985 * chain_f + 4.0) ** 2 - (h_fore + rise) ** 2, 1.0, None))
-    reach_h = np.sqrt(np.clip((0.985 * chain_h) ** 2 - (h_hind + rise) ** 2, 1.0, None))
+    bobs = amp("bob1_cm") + amp("bob2_cm")
+    sin_p = np.sin(np.radians(amp("pitch_deg")))
+    rise_f = 0.5 + 0.5 * bobs + 25.0 * sin_p
+    rise_h = 0.5 + 0.5 * bobs + 12.0 * sin_p
+    reach_f = np.sqrt(np.clip((0.985 * chain_f + 4.0) ** 2 - (h_fore + rise_f) ** 2, 1.0, None))
+    reach_h = np.sqrt(np.clip((0.985 * chain_h) ** 2 - (h_hind + rise_h) ** 2, 1.0, None))
     cap = np.stack([reach_f, reach_f, reach_h, reach_h], -1) * 2 * cfg.reach_margin
     duty_cap = cap * np.maximum(freq, 1e-6)[:, None] / np.maximum(v_eff, 1e-6)[:, None]
     duty = np.minimum(duty, np.maximum(duty_cap, 0.15))
@@ -394,9 +397,9 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
 
     R = np.zeros((T, len(DOG_JOINTS), 3, 3))
     R_h = _ry(heading) @ _rx(pitch) @ _rz(roll_p + lean)
-    pivot = centre + sway[:, None] * left
+    pivot = base + cfg.pitch_pivot_ahead_cm * fwd + sway[:, None] * left
     pivot[:, 1] = hips_y
-    hips_pos = pivot - TRUNK_CENTRE_AHEAD_CM * R_h[:, :, 2]   # trunk pitches about its centre
+    hips_pos = pivot - cfg.pitch_pivot_ahead_cm * R_h[:, :, 2]   # trunk pitch pivot
     R[:, jn["Hips"]] = R_h
     R[:, jn["Spine"]] = R_h @ _ry(bend) @ _rx(-flex)
     R_s1 = R[:, jn["Spine"]] @ _ry(0.5 * bend) @ _rz(roll_s - roll_p) @ _rx(-0.5 * flex)
@@ -405,21 +408,21 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
     # head: look-around noise + turn anticipation + stride nod, stabilised against pitch
     look = amp("head_yaw_deg") * _smooth_noise(rng, T, cfg.look_around_s * fps)
     look = look + np.clip(0.12 * w_deg, -20, 20)
-    sniff = 10.0 * _smooth_noise(rng, T, 1.5 * fps) * np.clip(1.0 - v / 150.0, 0.0, 1.0)
+    sniff = 10.0 * _smooth_noise(rng, T, 0.4 * fps) * np.clip(1.0 - v / 150.0, 0.0, 1.0)
     nod = amp("head_pitch_deg") * np.sin(2 * tp)
     neck_pitch = np.radians(0.5 * sniff + 0.6 * nod) - pitch
-    head_pitch = np.radians(0.5 * sniff + 0.4 * nod + 6.0 * (1 - moving))
+    head_pitch = np.radians(0.5 * sniff + 0.4 * nod + 11.0 - 6.0 * (1 - moving))
     R[:, jn["Neck"]] = R_s1 @ _ry(np.radians(0.4 * look)) @ _rx(neck_pitch)
     R[:, jn["Head"]] = R[:, jn["Neck"]] @ _ry(np.radians(0.6 * look)) @ _rx(head_pitch)
     R[:, jn["HeadSite"]] = R[:, jn["Head"]]
 
     # tail: wag (own frequency, amplitude per gait), pitch oscillation
     wag_phase = 2 * np.pi * np.cumsum(np.full(T, cfg.tail_wag_hz * dt)) + rng.uniform(0, 6.3)
-    wag_amp = amp("tail_yaw_deg") * (0.6 + 0.4 * np.clip(_smooth_noise(rng, T, 2 * fps), -1.5, 1.5))
-    tail_pitch = amp("tail_pitch_deg") * np.sin(tp + 1.0) + 20.0 + 6.0 * _smooth_noise(rng, T, 2 * fps)
-    R[:, jn["Tail"]] = R_h @ _ry(np.radians(0.5 * wag_amp * np.sin(wag_phase))) @ _rx(
+    wag_amp = amp("tail_yaw_deg") * (0.8 + 0.2 * np.clip(_smooth_noise(rng, T, 2 * fps), -1.5, 1.5))
+    tail_pitch = amp("tail_pitch_deg") * np.sin(tp + 1.0) + 42.0 + 6.0 * _smooth_noise(rng, T, 2 * fps)
+    R[:, jn["Tail"]] = R_h @ _ry(np.radians(0.6 * wag_amp * np.sin(wag_phase))) @ _rx(
         np.radians(tail_pitch))
-    R[:, jn["Tail1"]] = R[:, jn["Tail"]] @ _ry(np.radians(0.5 * wag_amp * np.sin(wag_phase - 0.8))
+    R[:, jn["Tail1"]] = R[:, jn["Tail"]] @ _ry(np.radians(0.6 * wag_amp * np.sin(wag_phase - 0.8))
                                               ) @ _rx(np.radians(0.3 * amp("tail_pitch_deg") * np.sin(tp)))
     R[:, jn["Tail1Site"]] = R[:, jn["Tail1"]]
 
@@ -488,6 +491,7 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
             c = contacts[:, f] & ~miss
             c = _drop_short(c, True, min_st)
             contacts[:, f] = _drop_short(c, False, min_sw)
+        contacts[:, f] &= ~miss     # labels say planted only where the foot truly is
         targets[:, f] = s
         P[:, mid], P[:, low], P[:, site] = j1, j2, end
         for j, c in ((top, mid), (mid, low), (low, site)):

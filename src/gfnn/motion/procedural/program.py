@@ -33,7 +33,7 @@ class ProgramConfig:
     gait_weights: tuple[tuple[str, float], ...] = (
         ("walk", 0.27), ("pace", 0.23), ("trot", 0.2), ("canter", 0.14), ("gallop", 0.16))
     p_straight: float = 0.35
-    turn_fraction: tuple[float, float] = (0.2, 0.9)   # of the envelope
+    turn_fraction: tuple[float, float] = (0.3, 1.0)   # squared, of the envelope
     accel_cm_s2: float = 250.0
     decel_cm_s2: float = 350.0
     turn_accel_deg_s2: float = 300.0
@@ -41,7 +41,7 @@ class ProgramConfig:
     idle_turn_deg_s: float = 12.0
     # turning envelope |omega|max(v) on trunk-centre speed (below the real p99/max)
     envelope_speed_cm_s: tuple[float, ...] = (0, 20, 40, 60, 85, 110, 150, 200, 300, 450)
-    envelope_turn_deg_s: tuple[float, ...] = (200, 200, 170, 140, 110, 85, 60, 42, 35, 30)
+    envelope_turn_deg_s: tuple[float, ...] = (200, 200, 170, 140, 110, 85, 55, 35, 30, 25)
     end_idle_s: float = 2.0
     start_idle_s: float = 1.0
 
@@ -138,7 +138,8 @@ def run_program(cfg: ProgramConfig, num_frames: int, fps: float, rng: np.random.
                     w_tgt = 0.0
                 else:
                     frac = rng.uniform(*cfg.turn_fraction)
-                    w_tgt = float(rng.choice([-1.0, 1.0]) * frac * 250.0)
+                    env_t = _interp(v_tgt, env_v, env_w)
+                    w_tgt = float(rng.choice([-1.0, 1.0]) * frac * frac * env_t * 1.15)
             if req_label in ("canter", "gallop") and labels[g] not in ("canter", "gallop"):
                 lead = int(rng.integers(0, 2))
             segments.append((t, req_label, v_tgt, w_tgt))
@@ -210,3 +211,25 @@ def _interp(x: float, xs: list[float], ys: list[float]) -> float:
             a = (x - xs[k - 1]) / (xs[k] - xs[k - 1])
             return ys[k - 1] + a * (ys[k] - ys[k - 1])
     return ys[-1]
+
+
+def steady_track(gait: str, speed_cm_s: float, seconds: float, fps: float = 24.0,
+                 turn_deg_s: float = 0.0, ramp_s: float = 1.0,
+                 gaits: tuple[Gait, ...] = GAITS) -> ControlTrack:
+    """A constant-gait track (idle for ``ramp_s``, then ``gait`` at constant speed/turn).
+
+    For tests and figures: every frame after the ramp is labelled ``gait`` (an internal
+    name such as ``trot`` or ``gallop_l``).
+    """
+    names = [g.name for g in gaits]
+    if gait not in names:
+        raise KeyError(f"steady_track: unknown gait {gait!r}; known: {names}")
+    T = int(round(seconds * fps))
+    n0 = min(int(round(ramp_s * fps)), T)
+    t = np.arange(T) / fps
+    sp = np.clip((t - ramp_s + 0.5) / 0.5, 0.0, 1.0) * speed_cm_s
+    ga = np.full(T, names.index(gait), dtype=np.int64)
+    ga[:n0] = names.index("idle")
+    tr = np.where(t >= ramp_s, turn_deg_s, 0.0)
+    return ControlTrack(sp, tr, ga, sp.copy(), tr.copy(), [(0, "idle", 0.0, 0.0),
+                                                          (n0, gait, speed_cm_s, turn_deg_s)])
