@@ -1,0 +1,240 @@
+"""Locomotion datasets: (x, gamma, y) examples from the procedural dog (default), the real
+dog clips, or any folder of BVH files (thesis §4.2 and §4.4, lines 2022-2126, 2211-2327).
+
+Sources (``source`` argument / ``--data``):
+
+* ``"synthetic"``: :func:`gfnn.motion.procedural.generate` - a training take of
+  ``minutes`` (default 20, about the thesis's 28 000 training examples) with ``seed`` and a
+  separate test take of ``test_minutes`` (default 3.5, the thesis's ~15 %) with ``seed +
+  10 000``; the generator configuration hash is recorded.
+* ``"dog"``: :func:`gfnn.motion.dog.load_dog` (the MANN dog clips, 60 -> 24 fps, cm), split
+  by whole takes with :func:`gfnn.motion.dog.dog_split` (``test_fraction`` 0.15).
+* a path: a dataset TOML (:class:`gfnn.motion.dataset.DatasetConfig`), a folder holding
+  ``dataset.toml``, or a bare folder of BVH files in the internal convention (cm, y up,
+  facing +z) whose joints are the 27 dog joints. The feature sizes follow the skeleton: a
+  skeleton of J joints gives ``24 + 24 + 6 J`` inputs.
+
+Examples never straddle clips; the split is by take, never by frame. ``mirror=True``
+adds left/right mirrored copies of the *training* takes (MANN mirrors its data; the
+thesis does not say, so it is off by default).
+
+Normalisation (:func:`normalization`): mean per column; std **pooled within each layout
+block** by default (the PFNN choice). Why: a block is one physical quantity in one unit
+(cm, cm/s, unit vectors, rad); pooling keeps the proportions inside it, so the squared
+error of eq. 4.6 weighs a centimetre the same on every joint instead of magnifying the
+columns that hardly vary (the root joint's own position, end-site rotations, the lateral
+components of a mostly straight trajectory), which per-column std turns into
+high-variance noise. Constant columns (``r^t_0 = 0``, ``d^t_0 = (1, 0)`` and their output
+twins) get mean = their value and, if their whole block is constant, std 1, so they
+normalise to exactly 0 (:func:`gfnn.runtime.normalize.compute_stats`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gfnn.locomotion.features import (LocomotionFeatures, LocomotionSpec, extract_features,
+                                      input_layout, output_layout)
+
+__all__ = ["LocomotionData", "build_dataset", "load_clips", "normalization", "skeleton_dict",
+           "SYNTHETIC_TEST_SEED_OFFSET"]
+
+SYNTHETIC_TEST_SEED_OFFSET = 10_000
+
+
+@dataclass
+class LocomotionData:
+    """Train/test examples plus where they came from."""
+
+    x_train: np.ndarray
+    y_train: np.ndarray
+    x_test: np.ndarray
+    y_test: np.ndarray
+    clip_train: np.ndarray        # (N,) index into ``clips_train`` per example
+    clip_test: np.ndarray
+    frame_train: np.ndarray       # (N,) frame t of each example in its clip
+    frame_test: np.ndarray
+    clips_train: list[str]
+    clips_test: list[str]
+    spec: LocomotionSpec
+    source: dict = field(default_factory=dict)
+    skeleton: dict = field(default_factory=dict)   # names, parents, offsets (cm) for BVH
+
+    @property
+    def input_layout(self):
+        return input_layout(self.spec)
+
+    @property
+    def output_layout(self):
+        return output_layout(self.spec)
+
+    def summary(self) -> dict:
+        return {"train_examples": int(len(self.x_train)), "test_examples": int(len(self.x_test)),
+                "train_clips": list(self.clips_train), "test_clips": list(self.clips_test),
+                "source": dict(self.source)}
+
+    # -- cache ---------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """Atomic ``.npz`` (no pickle: metadata as a JSON string array)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"clips_train": self.clips_train, "clips_test": self.clips_test,
+                "spec": self.spec.to_dict(), "source": self.source, "skeleton": self.skeleton}
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp.npz")
+        os.close(fd)
+        try:
+            np.savez(tmp, x_train=self.x_train, y_train=self.y_train, x_test=self.x_test,
+                     y_test=self.y_test, clip_train=self.clip_train, clip_test=self.clip_test,
+                     frame_train=self.frame_train, frame_test=self.frame_test,
+                     meta=np.asarray(json.dumps(meta)))
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> LocomotionData:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+        return cls(spec=LocomotionSpec.from_dict(meta["spec"]), clips_train=list(meta["clips_train"]),
+                   clips_test=list(meta["clips_test"]), source=meta["source"],
+                   skeleton=meta.get("skeleton", {}), **arrays)
+
+
+def skeleton_dict(skeleton) -> dict:
+    return {"names": list(skeleton.names), "parents": [int(p) for p in skeleton.parents],
+            "offsets": np.asarray(skeleton.offsets, dtype=float).round(6).tolist()}
+
+
+# ---------------------------------------------------------------------------------------
+# clips from each source
+# ---------------------------------------------------------------------------------------
+def _spec_for(skeleton, roles=None, base: LocomotionSpec | None = None) -> LocomotionSpec:
+    base = base or LocomotionSpec()
+    names = tuple(skeleton.names)
+    if names == tuple(base.joint_names) and roles is None:
+        return base
+    if roles is None:
+        raise ValueError("the clips' joints are not the dog's: give a dataset TOML with [roles] "
+                         "(root, feet, spine, lateral) so the features know the skeleton")
+    return LocomotionSpec(past=base.past, future=base.future, step=base.step, fps=base.fps,
+                          joint_names=names, parents=tuple(int(p) for p in skeleton.parents),
+                          root=roles.root, spine=tuple(tuple(p) for p in roles.spine),
+                          lateral=tuple(tuple(p) for p in roles.lateral),
+                          feet=tuple(roles.feet), facing_window_s=base.facing_window_s)
+
+
+def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5, seed: int = 0,
+               test_fraction: float = 0.15, spec: LocomotionSpec | None = None, generator_config=None
+               ) -> tuple[dict, dict, LocomotionSpec, dict, dict]:
+    """``(train clips, test clips, spec, source info, skeleton dict)``; clips are Motions."""
+    spec = spec or LocomotionSpec()
+    if source == "synthetic":
+        from gfnn.motion.procedural import GeneratorConfig, config_hash, config_json, generate
+
+        cfg = generator_config or GeneratorConfig(fps=spec.fps)
+        tr = generate(minutes=minutes, seed=seed, config=cfg)
+        te = generate(minutes=test_minutes, seed=seed + SYNTHETIC_TEST_SEED_OFFSET, config=cfg)
+        info = {"kind": "synthetic", "generator_config_hash": config_hash(cfg),
+                "generator_config": json.loads(config_json(cfg)), "minutes": minutes,
+                "test_minutes": test_minutes, "seed": seed,
+                "test_seed": seed + SYNTHETIC_TEST_SEED_OFFSET}
+        return ({f"synthetic_seed{seed}": tr.motion}, {f"synthetic_seed{seed + SYNTHETIC_TEST_SEED_OFFSET}": te.motion},
+                spec, info, skeleton_dict(tr.motion.skeleton))
+    if source == "dog":
+        from gfnn.motion.dog import dog_dir, dog_split, load_dog
+
+        clips = load_dog(fps=spec.fps)
+        train, test = dog_split(test_fraction=test_fraction, seed=seed)
+        info = {"kind": "dog", "path": str(dog_dir()), "test_fraction": test_fraction, "split_seed": seed,
+                "licence": "CC BY-NC 4.0, Zhang, Starke, Komura and Saito 2018 (MANN)"}
+        sk = next(iter(clips.values())).skeleton
+        return ({n: clips[n] for n in train}, {n: clips[n] for n in test}, _spec_for(sk, None, spec),
+                info, skeleton_dict(sk))
+    from gfnn.motion.dataset import DatasetConfig, load_dataset, split_by_take
+
+    p = Path(source)
+    if p.is_dir() and (p / "dataset.toml").is_file():
+        p = p / "dataset.toml"
+    if p.is_file() and p.suffix == ".toml":
+        cfg = DatasetConfig.from_toml(p)
+        roles = cfg.roles
+    elif p.is_dir():
+        cfg = DatasetConfig(path=p, fps=spec.fps)
+        roles = None
+    else:
+        raise FileNotFoundError(f"--data {source!r}: not 'synthetic', 'dog', a dataset TOML or a folder")
+    cfg.fps = spec.fps
+    clips = load_dataset(cfg)
+    sk = next(iter(clips.values())).skeleton
+    train, test = split_by_take(list(clips), cfg.test_fraction if roles is not None else test_fraction, cfg.seed)
+    info = {"kind": "bvh", "path": str(cfg.path), "glob": cfg.glob, "test_fraction": cfg.test_fraction}
+    return ({n: clips[n] for n in train}, {n: clips[n] for n in test}, _spec_for(sk, roles, spec), info,
+            skeleton_dict(sk))
+
+
+def _features(clips: dict, spec: LocomotionSpec, mirror: bool) -> tuple[list[LocomotionFeatures], list[str]]:
+    feats, names = [], []
+    for n, m in clips.items():
+        if list(m.skeleton.names) != list(spec.joint_names):
+            raise ValueError(f"clip {n!r}: joints differ from the first clip's")
+        versions = [(n, m)] + ([(n + ":mirror", m.mirror())] if mirror else [])
+        for nn, mm in versions:
+            f = extract_features(mm, spec=spec, name=nn)
+            if len(f):
+                feats.append(f)
+                names.append(nn)
+    return feats, names
+
+
+def _stack(feats: list[LocomotionFeatures], spec):
+    if not feats:
+        return (np.zeros((0, input_layout(spec).size), np.float32), np.zeros((0, output_layout(spec).size), np.float32),
+                np.zeros(0, np.int64), np.zeros(0, np.int64))
+    x = np.concatenate([f.x for f in feats])
+    y = np.concatenate([f.y for f in feats])
+    c = np.concatenate([np.full(len(f), i, np.int64) for i, f in enumerate(feats)])
+    t = np.concatenate([f.frames for f in feats]).astype(np.int64)
+    return x, y, c, t
+
+
+def build_dataset(source: str = "synthetic", *, minutes: float = 20.0, test_minutes: float = 3.5,
+                  seed: int = 0, test_fraction: float = 0.15, mirror: bool = False,
+                  spec: LocomotionSpec | None = None, generator_config=None) -> LocomotionData:
+    """Examples of ``source`` (module docstring), train and test."""
+    tr, te, spec, info, skel = load_clips(source, minutes=minutes, test_minutes=test_minutes, seed=seed,
+                                          test_fraction=test_fraction, spec=spec,
+                                          generator_config=generator_config)
+    ftr, ntr = _features(tr, spec, mirror)
+    fte, nte = _features(te, spec, False)
+    if not ftr:
+        raise ValueError(f"data {source!r}: no training clip is long enough for the features "
+                         f"({spec.past_frames + spec.future_frames + 2} frames needed)")
+    xtr, ytr, ctr, ttr = _stack(ftr, spec)
+    xte, yte, cte, tte = _stack(fte, spec)
+    info = {**info, "mirror": mirror}
+    return LocomotionData(xtr, ytr, xte, yte, ctr, cte, ttr, tte, ntr, nte, spec, info, skel)
+
+
+def data_key(**kw) -> str:
+    """Hash of the arguments that define a dataset (cache key)."""
+    return hashlib.sha256(json.dumps(kw, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def normalization(x: np.ndarray, y: np.ndarray, spec: LocomotionSpec | None = None, pooled: bool = True):
+    """``(input NormStats, output NormStats)``: mean per column, std pooled within each
+    block when ``pooled`` (module docstring), constant columns handled."""
+    from gfnn.runtime.normalize import compute_stats
+
+    s = spec or LocomotionSpec()
+    return (compute_stats(x, input_layout(s), pooled=bool(pooled)),
+            compute_stats(y, output_layout(s), pooled=bool(pooled)))

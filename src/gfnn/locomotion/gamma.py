@@ -1,0 +1,146 @@
+"""Grid coordinates of the locomotion GFNN: velocity and direction, thesis eq. 4.1-4.3
+(lines 2127-2210).
+
+From the future trajectory ``r^t_0 .. r^t_{TF-1}`` of the input (planar ``(forward,
+left)``, cm, relative to the current character frame; ``r^t_0 = 0``):
+
+* eq. 4.1: ``V = sum_{i=1}^{TF-1} |r_i - r_{i-1}| / (delta (TF - 1) TS)`` (cm/s, ``delta =
+  1 / fps``);
+* eq. 4.2: ``A = atan2(r_{TF-1}.left, r_{TF-1}.forward + eps)`` in ``[-pi, pi]`` (+ = left).
+  ``eps = 1e-3`` cm is ours: eq. 4.2 is undefined at ``r_{TF-1} = 0`` (standing still), and
+  without it a signed zero (``-0.0`` from a rotation) sends ``A`` to ``pi`` on some idle
+  frames and to ``0`` on others; with it standing still is "straight ahead" and nothing
+  farther than a few hundredths of a millimetre changes;
+* eq. 4.3: ``gamma_1 = (A + pi) / (2 pi)``, ``gamma_2 = min(V / VMax, 1)``, ``VMax = 300
+  cm/s`` by default.
+
+The direction axis (``periodic`` of the grid, not of this function): the thesis does not
+say. We use a **clamped (non-periodic)** direction axis by default. Reasons:
+
+1. With 3 clamped knots the experts sit at ``A = -pi, 0, +pi``: one expert owns straight
+   ahead, where most of the data lies (fig. 4-4f), and one each the extreme right and left
+   turns. With 3 *periodic* knots they sit at ``A = -pi, -pi/3, +pi/3``: no expert is
+   straight ahead, straight locomotion is always a 50/50 blend of the two turning experts
+   with a negative (-1/8 in total) Catmull-Rom weight on the "turn around" expert, and
+   left/right symmetric motions are not symmetric in the grid.
+2. ``A = +pi`` and ``A = -pi`` are the same *angle* but not the same *motion*: turning
+   around over the left shoulder mirrors turning over the right one. A clamped axis keeps
+   them on different experts; a periodic one forces them to share. The discontinuity the
+   clamped axis has at ``A = +-pi`` is where a dog must commit to a side anyway, and data
+   there is rare (turns on the spot).
+
+``gfnn.locomotion.gamma.expert_angles`` gives the knot angles of either choice (tested).
+The function is registered as gamma ``"locomotion"`` in :mod:`gfnn.runtime.gamma`, so a
+model file carries it and the numpy runtime, the torch Predictor and ONNX exports compute
+it from the raw input row.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from gfnn.runtime.gamma import GammaFunction, register_gamma
+
+__all__ = ["VMAX_CM_S", "EPS_CM", "velocity_direction", "grid_coordinates", "LocomotionGamma",
+           "locomotion_gamma", "expert_angles", "velocity_direction_torch"]
+
+VMAX_CM_S = 300.0
+
+
+EPS_CM = 1e-3
+
+
+def velocity_direction(future_pos: np.ndarray, step: int = 4, fps: float = 24.0,
+                       eps: float = EPS_CM) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 4.1-4.2: ``(V (...,) cm/s, A (...,) rad)`` from future positions (..., TF, 2)."""
+    r = np.asarray(future_pos, dtype=np.float64)
+    if r.ndim < 2 or r.shape[-1] != 2 or r.shape[-2] < 2:
+        raise ValueError(f"future positions must have shape (..., TF >= 2, 2), got {r.shape}")
+    tf = r.shape[-2]
+    seg = np.linalg.norm(np.diff(r, axis=-2), axis=-1).sum(axis=-1)
+    V = seg * fps / ((tf - 1) * step)
+    A = np.arctan2(r[..., -1, 1], r[..., -1, 0] + eps)
+    return V, A
+
+
+def grid_coordinates(V, A, v_max: float = VMAX_CM_S) -> np.ndarray:
+    """Eq. 4.3: ``gamma (..., 2) = ((A + pi) / 2 pi, min(V / VMax, 1))`` (V >= 0)."""
+    V = np.asarray(V, dtype=np.float64)
+    A = np.asarray(A, dtype=np.float64)
+    g1 = (A + np.pi) / (2.0 * np.pi)
+    g2 = np.minimum(V / float(v_max), 1.0)
+    return np.stack([g1, g2], axis=-1)
+
+
+def velocity_direction_torch(future_pos, step: int = 4, fps: float = 24.0, eps: float = EPS_CM):
+    """Torch twin of :func:`velocity_direction` (traceable: diff, norm, atan2)."""
+    import torch
+
+    tf = future_pos.shape[-2]
+    d = future_pos[..., 1:, :] - future_pos[..., :-1, :]
+    seg = torch.sqrt((d * d).sum(-1)).sum(-1)
+    V = seg * (fps / ((tf - 1) * step))
+    A = torch.atan2(future_pos[..., -1, 1], future_pos[..., -1, 0] + eps)
+    return V, A
+
+
+def expert_angles(n: int = 3, periodic: bool = False) -> np.ndarray:
+    """Control directions A (rad) at which the ``n`` experts of the direction axis sit
+    (knots ``i / (n - 1)`` clamped, ``i / n`` periodic, mapped back through eq. 4.3)."""
+    from gfnn.grid import knots
+
+    k = np.asarray(knots([n], [periodic]), dtype=np.float64).reshape(-1)
+    return k * 2.0 * np.pi - np.pi
+
+
+@register_gamma("locomotion")
+class LocomotionGamma(GammaFunction):
+    """Gamma of eq. 4.1-4.3 read from the raw input's future trajectory columns.
+
+    ``columns``: the 2 TF input columns of ``r^t_0 .. r^t_{TF-1}`` (point-major, (forward,
+    left)); ``step``/``fps``: TS and the frame rate; ``v_max``: VMax (cm/s).
+    Output order ``(gamma_direction, gamma_velocity)``: grid dimension 0 is direction.
+    """
+
+    def __init__(self, columns: Sequence[int], step: int = 4, fps: float = 24.0,
+                 v_max: float = VMAX_CM_S):
+        cols = [int(c) for c in columns]
+        if len(cols) < 4 or len(cols) % 2:
+            raise ValueError(f"locomotion gamma needs an even number (>= 4) of columns, got {len(cols)}")
+        if any(c < 0 for c in cols):
+            raise ValueError(f"columns must be >= 0, got {cols}")
+        if not (math.isfinite(float(v_max)) and float(v_max) > 0):
+            raise ValueError(f"v_max must be a positive number, got {v_max}")
+        if int(step) < 1 or not float(fps) > 0:
+            raise ValueError(f"step must be >= 1 and fps > 0, got step={step}, fps={fps}")
+        self.columns = cols
+        self.step, self.fps, self.v_max = int(step), float(fps), float(v_max)
+        self.dims = 2
+
+    def params(self):
+        return {"columns": list(self.columns), "step": self.step, "fps": self.fps, "v_max": self.v_max}
+
+    def numpy(self, x_raw, x_norm):
+        r = np.asarray(x_raw)[:, self.columns].astype(np.float64).reshape(len(x_raw), -1, 2)
+        V, A = velocity_direction(r, self.step, self.fps)
+        return grid_coordinates(V, A, self.v_max).astype(np.float32)
+
+    def torch(self, x_raw, x_norm):
+        import torch
+
+        r = x_raw[:, self.columns].reshape(x_raw.shape[0], -1, 2)
+        V, A = velocity_direction_torch(r, self.step, self.fps)
+        g1 = (A + math.pi) / (2.0 * math.pi)
+        g2 = torch.clamp(V / self.v_max, max=1.0)
+        return torch.stack([g1, g2], dim=-1)
+
+
+def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S) -> LocomotionGamma:
+    """The gamma function of a :class:`~gfnn.locomotion.features.LocomotionSpec`."""
+    from gfnn.locomotion.features import LocomotionSpec, future_columns
+
+    s = spec or LocomotionSpec()
+    return LocomotionGamma(future_columns(s), s.step, s.fps, v_max)

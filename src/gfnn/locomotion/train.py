@@ -1,0 +1,282 @@
+"""Training the locomotion models of thesis §4.3-4.4 (lines 2190-2327) on the core trainer.
+
+Models (``--model``):
+
+* ``gfnn``: :class:`gfnn.GFNN` 210 -> 351, 3x3 cubic grid over (direction, velocity)
+  (eq. 4.1-4.3, gamma ``"locomotion"``), experts 512x2 ReLU, dropout 0.3: 4 956 759
+  parameters (Table 4-1). Direction axis clamped by default (:mod:`gfnn.locomotion.gamma`).
+* ``mann8`` / ``mann9``: :class:`gfnn.MANN` with 8 / 9 experts of 512x2 and a 32x2 gating
+  network on the 17 features of :func:`mann_gating_features`: 4 407 904 / 4 958 688
+  parameters (Table 4-1).
+* ``mlp``: one 512x2 expert (a sanity baseline, not in the thesis).
+
+Defaults are the thesis's (§4.4): Adam, lr 1e-4, 300 000 steps, batches of 32, dropout
+0.3, L2 lambda 1.0 read as ``lambda * mean(theta^2)`` over the expert (and gating) weights
+(the trainer's ``l2_reading = "mean"``; ``docs/training.md``), the squared error of eq. 4.6
+summed over the output vector (``loss = "sse"``), in normalised space. GFNN trains on the
+KDE-restructured data (eq. 4.4-4.5, 30 000 examples), MANN and the MLP on the original
+data, as in the thesis; ``restructure`` overrides it.
+
+The 17 MANN gating features. The thesis says only that the gating network takes "a
+selection of input features" (§4.5.1); MANN (Zhang et al. 2018) feeds its gating network
+the foot velocities plus the desired velocity and action variables. 17 is the number that
+gives exactly 4 407 904 parameters for MANN 8 (and 4 958 688 for MANN 9): 8 x 550 751
+expert parameters + (17 x 32 + 32) + (32 x 32 + 32) + (32 x 8 + 8). We take
+
+* the velocities ``v^t`` of the four foot end joints (``LeftHandSite``, ``RightHandSite``,
+  ``LeftFootSite``, ``RightFootSite``; 3 each, character space): 12 features, and
+* the forward component of the five future trajectory points ``r^t_1 .. r^t_5``: 5
+  features - the requested speed profile over the next 5/6 s (this dataset has no action
+  labels; speed is what selects a gait).
+
+This choice is ours; another 5 (e.g. ``r^t_5`` and ``d^t_5`` plus one) gives the same count.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gfnn.locomotion.dataset import LocomotionData, build_dataset, data_key, normalization
+from gfnn.locomotion.features import (LocomotionSpec, future_columns, input_layout, joint_columns,
+                                      output_layout)
+from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
+
+__all__ = ["LocomotionTrainConfig", "MODEL_KINDS", "mann_gating_features", "build_model",
+           "train_locomotion", "prepare_training_data", "THESIS_PARAMS"]
+
+log = logging.getLogger("gfnn.locomotion")
+
+MODEL_KINDS = ("gfnn", "mann8", "mann9", "mlp")
+THESIS_PARAMS = {"gfnn": 4_956_759, "mann8": 4_407_904, "mann9": 4_958_688}
+
+
+def mann_gating_features(spec: LocomotionSpec | None = None) -> list[int]:
+    """The 17 input columns of the MANN gating network (module docstring)."""
+    s = spec or LocomotionSpec()
+    feet = joint_columns("joint_vel", s.feet, s)
+    fut = future_columns(s)  # r_0 .. r_{TF-1}, (forward, left) pairs
+    forward = [fut[2 * i] for i in range(1, s.future)]
+    return feet + forward
+
+
+@dataclass
+class LocomotionTrainConfig:
+    """Everything a locomotion training run depends on (recorded in ``run.json``)."""
+
+    model: str = "gfnn"
+    data: str = "synthetic"
+    minutes: float = 20.0
+    test_minutes: float = 3.5
+    data_seed: int = 0
+    test_fraction: float = 0.15
+    mirror: bool = False
+    seed: int = 0                       # model initialisation, batches and dropout
+    hidden: tuple[int, ...] = (512, 512)
+    grid: tuple[int, int] = (3, 3)
+    periodic_direction: bool = False
+    mode: str = "cubic"
+    dropout: float = 0.3
+    gating_hidden: tuple[int, ...] = (32, 32)
+    v_max: float = VMAX_CM_S
+    restructure: bool | None = None     # None: GFNN yes, MANN/MLP no (thesis)
+    kde_n: int = 30_000
+    pooled: bool = True
+    steps: int = 300_000
+    batch_size: int = 32
+    lr: float = 1e-4
+    l2: float = 1.0
+    l2_reading: str = "mean"
+    loss: str = "sse"
+    val_every: int = 5_000
+    checkpoint_every: int = 5_000
+    log_every: int = 500
+    num_threads: int = 1
+    progress: bool = True
+
+    def __post_init__(self):
+        if self.model not in MODEL_KINDS:
+            raise ValueError(f"model must be one of {MODEL_KINDS}, got {self.model!r}")
+        self.hidden = tuple(int(h) for h in self.hidden)
+        self.grid = tuple(int(g) for g in self.grid)
+        self.gating_hidden = tuple(int(h) for h in self.gating_hidden)
+        if len(self.grid) != 2 or min(self.grid) < 1:
+            raise ValueError(f"grid must be two positive sizes (direction, velocity), got {self.grid}")
+
+    @property
+    def use_restructure(self) -> bool:
+        return (self.model == "gfnn") if self.restructure is None else bool(self.restructure)
+
+    def train_config(self):
+        from gfnn.train import TrainConfig
+
+        return TrainConfig(steps=self.steps, batch_size=self.batch_size, lr=self.lr, l2=self.l2,
+                           l2_reading=self.l2_reading, loss=self.loss, seed=self.seed,
+                           val_every=self.val_every, checkpoint_every=self.checkpoint_every,
+                           log_every=self.log_every, progress=self.progress,
+                           num_threads=self.num_threads)
+
+    def data_args(self) -> dict:
+        return {"source": self.data, "minutes": self.minutes, "test_minutes": self.test_minutes,
+                "seed": self.data_seed, "test_fraction": self.test_fraction, "mirror": self.mirror}
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k in ("hidden", "grid", "gating_hidden"):
+            d[k] = list(d[k])
+        return d
+
+
+def build_model(cfg: LocomotionTrainConfig, spec: LocomotionSpec | None = None):
+    """The untrained torch model of ``cfg.model`` (seeded by ``cfg.seed``)."""
+    import torch
+
+    from gfnn.nn.models import GFNN, MANN, MLP
+
+    s = spec or LocomotionSpec()
+    nin, nout = input_layout(s).size, output_layout(s).size
+    torch.manual_seed(cfg.seed)
+    if cfg.model == "gfnn":
+        return GFNN(nin, nout, cfg.hidden, cfg.grid, periodic=(cfg.periodic_direction, False),
+                    mode=cfg.mode, activation="relu", dropout=cfg.dropout)
+    if cfg.model in ("mann8", "mann9"):
+        return MANN(nin, nout, cfg.hidden, int(cfg.model[-1]), gating_features=mann_gating_features(s),
+                    gating_hidden=cfg.gating_hidden, activation="relu", dropout=cfg.dropout)
+    return MLP(nin, nout, cfg.hidden, activation="relu", dropout=cfg.dropout)
+
+
+def _idle_example(x: np.ndarray, spec: LocomotionSpec) -> np.ndarray:
+    """A training input row of the character standing still (lowest speed), to start the
+    controller from."""
+    gm = locomotion_gamma(spec)
+    g = gm.numpy(x.astype(np.float32), None)
+    vel = np.abs(x[:, input_layout(spec).slice("joint_vel")]).mean(1)
+    order = np.lexsort((vel, g[:, 1]))
+    return x[order[0]].astype(np.float64)
+
+
+def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike | None = None,
+                          data: LocomotionData | None = None) -> dict[str, Any]:
+    """Dataset (cached as ``<out>/data.npz``), gamma, restructuring, normalisation."""
+    t0 = time.perf_counter()
+    key = data_key(**cfg.data_args())
+    cache = Path(out_dir) / "data.npz" if out_dir is not None else None
+    if data is None and cache is not None and cache.is_file():
+        d = LocomotionData.load(cache)
+        if d.source.get("key") == key:
+            data = d
+            log.info("dataset from cache %s", cache)
+    if data is None:
+        data = build_dataset(**cfg.data_args())
+        data.source["key"] = key
+        if cache is not None:
+            data.save(cache)
+    spec = data.spec
+    gamma_fn = locomotion_gamma(spec, cfg.v_max)
+    g_train = gamma_fn.numpy(data.x_train, None)
+    g_test = gamma_fn.numpy(data.x_test, None) if len(data.x_test) else np.zeros((0, 2), np.float32)
+    restructure_info = None
+    idx = np.arange(len(data.x_train))
+    if cfg.use_restructure:
+        from gfnn.locomotion.kde import restructure
+
+        r = restructure(g_train, n=cfg.kde_n, seed=cfg.data_seed)
+        idx = r.indices
+        restructure_info = r.summary()
+    in_stats, out_stats = normalization(data.x_train, data.y_train, spec, cfg.pooled)
+    return {"data": data, "spec": spec, "gamma_fn": gamma_fn, "indices": idx,
+            "x": data.x_train[idx], "y": data.y_train[idx], "gamma": g_train[idx],
+            "x_val": data.x_test, "y_val": data.y_test, "gamma_val": g_test,
+            "in_stats": in_stats, "out_stats": out_stats, "restructure": restructure_info,
+            "prepare_s": time.perf_counter() - t0}
+
+
+def _atomic_json(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, resume: bool = False,
+                     data: LocomotionData | None = None, callbacks=()) -> dict[str, Any]:
+    """Train ``cfg.model`` and save ``<out>/model.json`` + ``.safetensors`` and ``run.json``.
+
+    Checkpoints go to ``<out>/checkpoints`` (the core trainer); ``resume=True`` continues
+    from the latest one with bit-identical results (same cached data, same seed).
+    """
+    import torch
+
+    from gfnn.io import save_model
+    from gfnn.nn.predictor import Predictor
+    from gfnn.train import train
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    prep = prepare_training_data(cfg, out, data)
+    spec, ins, outs = prep["spec"], prep["in_stats"], prep["out_stats"]
+    model = build_model(cfg, spec)
+
+    def tensors(x, y, g):
+        d = {"x": torch.from_numpy(ins.apply(x)), "y": torch.from_numpy(outs.apply(y))}
+        if cfg.model == "gfnn":
+            d["gamma"] = torch.from_numpy(np.asarray(g, np.float32))
+        return d
+
+    train_data = tensors(prep["x"], prep["y"], prep["gamma"])
+    val = tensors(prep["x_val"], prep["y_val"], prep["gamma_val"]) if len(prep["x_val"]) else None
+    result = train(model, train_data, cfg.train_config(), val_data=val, out_dir=out, resume=resume,
+                   callbacks=callbacks)
+    data_ = prep["data"]
+    meta = {"locomotion": {
+        "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
+        "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
+        "train": cfg.to_dict(), "data": data_.summary(), "restructure": prep["restructure"],
+        "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
+    }}
+    pred = Predictor(model, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
+                     input_layout(spec), output_layout(spec), meta=meta)
+    model_path = save_model(out / "model", pred)
+    params = int(sum(p.numel() for p in model.parameters()))
+    run = {
+        "config": cfg.to_dict(), "model_file": str(model_path), "parameters": params,
+        "thesis_parameters": THESIS_PARAMS.get(cfg.model), "steps": result.step,
+        "start_step": result.start_step, "loss": result.loss, "val_loss": result.val_loss,
+        "wall_time_s": result.wall_time, "prepare_s": prep["prepare_s"],
+        "data": data_.summary(), "restructure": prep["restructure"],
+        "train_examples_used": int(len(prep["x"])), "torch_threads": torch.get_num_threads(),
+    }
+    _atomic_json(out / "run.json", run)
+    return {**run, "result": result, "predictor": pred}
+
+
+def bake_model_file(src: str | os.PathLike, sizes: int | tuple[int, int], mode: str,
+                    dst: str | os.PathLike) -> Path:
+    """Bake a saved cubic locomotion GFNN to a denser linear/constant grid (eq. 3.9-3.10)
+    and save it with the same normalisation, gamma, layouts and metadata."""
+    from gfnn.io import load_model, save_model
+    from gfnn.nn.bake import bake
+    from gfnn.nn.predictor import Predictor
+
+    pred = load_model(src)
+    if pred.kind != "gfnn":
+        raise ValueError(f"{src}: only a GFNN can be baked (this is a {pred.kind})")
+    if isinstance(sizes, int):
+        sizes = (sizes, sizes)
+    baked = bake(pred.model, tuple(sizes), mode)
+    meta = dict(pred.meta)
+    meta["baked_from"] = {"file": str(src), "grid": list(pred.model.grid_sizes), "sizes": list(sizes),
+                          "mode": mode}
+    out = Predictor(baked, pred.input_norm.stats(), pred.output_norm.stats(), pred.gamma_spec(),
+                    pred.input_layout, pred.output_layout, meta=meta)
+    return save_model(dst, out)
