@@ -462,6 +462,7 @@ def save_bvh(motion: Motion, path: str | os.PathLike, order: str = "ZYX",
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -96,7 +96,7 @@ def render(
             raise
         c, idx = None, None
     path = render_clip(m, out, fps=fps, max_seconds=seconds, size=size, dpi=dpi,
-                       contacts=c, feet=idx)
+                       contacts=c, feet=idx, time_offset=start)
     typer.echo(f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB)")
 
 
@@ -120,7 +120,9 @@ def contacts(
     b = a + int(round(seconds * m.fps))
     h = m.global_positions()[a:b][:, m.skeleton.indices(f), 1] if heights else None
     duty = c[a:b].mean(0)
+    unit = "file units" if clip.name.lower().endswith(".bvh") else "cm"
     plot_contacts(c[a:b], m.fps, _labels(f), out=out, heights=h,
+                  height_label=f"foot height ({unit})",
                   title=f"{m.name}: foot contacts (t0 = {start:g} s)")
     typer.echo(f"wrote {out}; contact fraction " +
                ", ".join(f"{lab} {d:.2f}" for lab, d in zip(_labels(f), duty)))

@@ -111,6 +111,7 @@ def _atomic_save(fig, out: Path, **kw) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, **kw)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
@@ -119,7 +120,8 @@ def _atomic_save(fig, out: Path, **kw) -> Path:
 
 
 def plot_contacts(contacts: np.ndarray, fps: float, labels: Sequence[str], out=None,
-                  title: str = "", ax=None, heights: np.ndarray | None = None):
+                  title: str = "", ax=None, heights: np.ndarray | None = None,
+                  height_label: str = "height"):
     """Footfall timeline like thesis fig. 4-1: one row per foot, dark where on the ground.
 
     ``contacts`` is ``(T, F)`` bool; ``heights`` ``(T, F)`` optionally adds a second panel
@@ -159,7 +161,7 @@ def plot_contacts(contacts: np.ndarray, fps: float, labels: Sequence[str], out=N
         hx = axes[1, 0]
         for f in range(F):
             hx.plot(t, heights[:, f], lw=0.8, label=labels[f])
-        hx.set_ylabel("height")
+        hx.set_ylabel(height_label)
         hx.legend(fontsize=7, ncol=F, loc="upper right")
         hx.set_xlabel("time (s)")
     else:
@@ -182,7 +184,7 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
                 max_seconds: float | None = 10.0, size: float = 4.0, dpi: int = 60,
                 radius: float | None = None, contacts: np.ndarray | None = None,
                 feet: Sequence[int] | None = None, title: str | None = None,
-                up_axis: int = 1) -> Path:
+                up_axis: int = 1, time_offset: float = 0.0) -> Path:
     """Animated stick figure of ``motion`` to GIF (Pillow) or MP4 (when ffmpeg exists).
 
     The camera follows the root horizontally. ``fps`` (default: the clip's, capped at 24)
@@ -217,9 +219,9 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
     ext = g[frames].reshape(-1, 3)
     if radius is None:
         span = np.ptp(g[frames[0]], axis=0)
-        radius = 0.75 * float(max(span.max(), 1e-6))
-    zmax = float(ext[:, 2].max())
+        radius = 0.7 * float(max(span.max(), 1e-6))
     zmin = min(float(ext[:, 2].min()), 0.0)
+    ztop = zmin + float(np.clip(float(ext[:, 2].max()) - zmin, 0.5 * radius, 2.0 * radius)) * 1.05
     fig = plt.figure(figsize=(size, size), dpi=dpi)
     ax = fig.add_subplot(111, projection="3d")
     fig.subplots_adjust(0, 0, 1, 1)
@@ -234,14 +236,14 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
         c = g[f, 0]
         ax.set_xlim(c[0] - radius, c[0] + radius)
         ax.set_ylim(c[1] - radius, c[1] + radius)
-        ax.set_zlim(zmin, max(zmax, zmin + 2 * radius * 0.6))
+        ax.set_zlim(zmin, ztop)
         for ln, (a, b) in zip(lines, bones):
             ln.set_data_3d([g[f, a, 0], g[f, b, 0]], [g[f, a, 1], g[f, b, 1]],
                            [g[f, a, 2], g[f, b, 2]])
         if contacts is not None and feet is not None:
             on = np.asarray(feet)[np.asarray(contacts[f], bool)]
             dots.set_data_3d(g[f, on, 0], g[f, on, 1], g[f, on, 2])
-        ttl.set_text(f"{name}  t={f / src_fps:5.2f}s")
+        ttl.set_text(f"{name}  t={time_offset + f / src_fps:5.2f}s")
         return [*lines, dots, ttl]
 
     # a static ground grid around the start (cheap, gives a sense of motion)
@@ -254,8 +256,8 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_zticks([])
-    ax.set_box_aspect((1, 1, (max(zmax, zmin + 1.2 * radius) - zmin) / (2 * radius)))
-    ax.view_init(elev=15, azim=-60)
+    ax.set_box_aspect((1, 1, (ztop - zmin) / (2 * radius)), zoom=1.1)
+    ax.view_init(elev=18, azim=-60)
 
     from matplotlib.animation import FuncAnimation
 
@@ -269,6 +271,7 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
     os.close(fd)
     try:
         anim.save(tmp, writer=writer, dpi=dpi)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
