@@ -151,7 +151,7 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     """Load a checkpoint from its ``.json`` (or an out dir: the latest one), verifying the
     format and the sha256 of the tensors file. Raises :class:`CheckpointError`."""
     path = Path(path)
-    if path.is_dir():
+    if path.is_dir() or path.suffix != ".json":
         found = latest_checkpoint(path)
         if found is None:
             raise CheckpointError(f"{path}: no checkpoint ({CKPT_DIR}/{LATEST} missing)")
