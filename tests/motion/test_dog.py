@@ -122,3 +122,25 @@ def test_convert_dog_writes_bvh(dog_dir, tmp_path, monkeypatch):
     ref = dog.load_dog(dog_dir, names=["dog_trot"])["dog_trot"]
     np.testing.assert_allclose(m.global_positions(), ref.global_positions(), atol=1e-4)
     assert (tmp_path / "split.json").exists()
+
+
+def test_shared_rest_pose_is_symmetric_so_mirror_keeps_the_skeleton(dog_dir):
+    m = dog.load_dog(dog_dir, names=["dog_trot"])["dog_trot"]
+    sk = m.skeleton
+    mm = sk.mirror_map()
+    np.testing.assert_allclose(sk.offsets, sk.offsets[mm] * [-1, 1, 1], atol=1e-9)
+    assert sk.is_symmetric() and not dog.dog_skeleton(
+        dog.read_joint_pos(dog_dir / "joint_pos" / "dog_trot_joint_pos.txt")[0] * 100,
+        symmetric=False).is_symmetric()
+    # rest pose: standing, facing +z, feet well below the hips
+    rest = sk.rest_global_positions()
+    assert rest[sk.index("Head"), 2] > 30 and rest[sk.index("Tail1Site"), 2] < -20
+    assert rest[sk.index("LeftFootSite"), 1] < -40 and rest[sk.index("LeftHandSite"), 0] > 0
+    mir = m.mirror()
+    np.testing.assert_allclose(mir.skeleton.offsets, sk.offsets, atol=1e-9)
+    np.testing.assert_allclose(mir.global_positions(),
+                               m.global_positions()[:, mm] * [-1, 1, 1], atol=1e-9)
+    raw = dog.read_joint_pos(dog_dir / "joint_pos" / "dog_walk01_joint_pos.txt") * 100
+    w = dog.load_joint_pos(dog_dir / "joint_pos" / "dog_walk01_joint_pos.txt", fps=None,
+                           skeleton=sk)
+    assert np.abs(w.global_positions() - raw).max() < 0.05  # still exact to < 0.5 mm

@@ -52,7 +52,7 @@ from gfnn.motion.skeleton import Motion, Skeleton
 
 __all__ = [
     "DOG_JOINTS", "DOG_PARENTS", "DOG_FEET", "DOG_FOOT_LABELS", "DOG_ROLES", "NPZ_DUPLICATES",
-    "SOURCE_FPS", "standing_frame", "data_root", "dog_dir", "read_joint_pos", "read_npz", "dog_skeleton",
+    "SOURCE_FPS", "standing_frame", "symmetric_offsets", "data_root", "dog_dir", "read_joint_pos", "read_npz", "dog_skeleton",
     "motion_from_positions", "load_joint_pos", "load_npz", "DogTake", "list_takes",
     "dog_split", "load_dog", "convert_dog",
 ]
@@ -159,11 +159,15 @@ def read_npz(path: str | Path) -> dict:
     }
 
 
-def dog_skeleton(reference: np.ndarray, names=DOG_JOINTS, parents=DOG_PARENTS) -> Skeleton:
+def dog_skeleton(reference: np.ndarray, names=DOG_JOINTS, parents=DOG_PARENTS,
+                 symmetric: bool = True) -> Skeleton:
     """Skeleton whose rest pose is the frame ``reference`` ``(J, 3)``, turned to face +z.
 
     The root offset is zero (the root's height and path are in the per-frame root
-    translation); every other offset is the reference bone vector, yaw-aligned.
+    translation); every other offset is the reference bone vector, yaw-aligned. With
+    ``symmetric`` the rest pose is made left/right symmetric about the x = 0 plane (see
+    :func:`symmetric_offsets`), so that :meth:`Motion.mirror` maps a clip onto the *same*
+    skeleton and mirrored clips can be mixed with the originals.
     """
     ref = np.asarray(reference, dtype=np.float64)
     par = np.asarray(parents)
@@ -174,7 +178,44 @@ def dog_skeleton(reference: np.ndarray, names=DOG_JOINTS, parents=DOG_PARENTS) -
     q = Q.q_from_axis_angle([0.0, 1.0, 0.0], -yaw)
     off = np.zeros_like(ref)
     off[1:] = Q.qrot(q, ref[1:] - ref[par[1:]])
-    return Skeleton(list(names), par, off)
+    sk = Skeleton(list(names), par, off)
+    if symmetric:
+        sk.offsets = symmetric_offsets(sk)
+    return sk
+
+
+def symmetric_offsets(skeleton: Skeleton) -> np.ndarray:
+    """Rest offsets made mirror-symmetric about x = 0, keeping bone lengths.
+
+    1. Each joint with several children containing a left/right pair (the pelvis: both hips
+       and the tail; the chest: both shoulders and the neck) has its children's offsets
+       rotated together, by the shortest arc taking the pair's left - right vector onto
+       +x (the character's left). A rigid, symmetric cluster (as the capture rig's) is then
+       symmetric about x = 0, so fitting it later (Kabsch) stays exact.
+    2. Every left/right pair gets the mean of its offset and its partner's reflected
+       offset (rescaled to their mean length); every central bone loses its x component
+       (rescaled to its length).
+    """
+    off = skeleton.offsets.copy()
+    mm = skeleton.mirror_map()
+    J = len(skeleton)
+    live = np.linalg.norm(off, axis=-1) > 1e-9
+    for j in range(J):
+        kids = [c for c in skeleton.children(j) if live[c]]
+        pair = [c for c in kids if mm[c] != c and mm[c] in kids and "left" in
+                skeleton.names[c].lower()]
+        if len(kids) >= 2 and pair:
+            lft = pair[0]
+            q = Q.q_between(off[lft] - off[mm[lft]], [1.0, 0.0, 0.0])
+            off[kids] = Q.qrot(q, off[kids])
+    s = np.array([-1.0, 1.0, 1.0])
+    lengths = np.linalg.norm(off, axis=-1)
+    sym = 0.5 * (off + off[mm] * s)
+    n = np.linalg.norm(sym, axis=-1)
+    target = 0.5 * (lengths + lengths[mm])
+    out = np.where((n > 1e-9)[:, None], sym * (target / np.maximum(n, 1e-12))[:, None], off)
+    out[0] = skeleton.offsets[0]
+    return out
 
 
 def _kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:

@@ -148,6 +148,14 @@ class Skeleton:
         """Left/right counterpart of each joint from the names (see :func:`mirror_map_from_names`)."""
         return mirror_map_from_names(self.names)
 
+    def is_symmetric(self, axis: int = 0, atol: float = 1e-6) -> bool:
+        """Whether the rest offsets are mirror images across the plane normal to ``axis``
+        (then :meth:`Motion.mirror` keeps this skeleton's offsets)."""
+        s = np.ones(3)
+        s[axis] = -1.0
+        mm = self.mirror_map()
+        return bool(np.allclose(self.offsets, self.offsets[mm] * s, atol=atol))
+
     def rest_global_positions(self) -> np.ndarray:
         """Global joint positions in the rest pose (identity rotations), ``(J, 3)``."""
         out = np.zeros((len(self), 3))
@@ -329,7 +337,9 @@ class Motion:
         axis of the internal convention); each joint then takes the reflected data of its
         counterpart (``mirror_map``, default from the names). Local rotations are reflected
         by negating the two quaternion vector components other than ``axis``. The skeleton's
-        offsets are mirrored the same way, so ``m.mirror().mirror()`` equals ``m``.
+        offsets are mirrored the same way, so ``m.mirror().mirror()`` equals ``m``; for a
+        symmetric rest pose (:meth:`Skeleton.is_symmetric`) the offsets are unchanged and
+        the mirrored clip lives on the same skeleton.
         """
         ax = {"x": 0, "y": 1, "z": 2}[axis] if isinstance(axis, str) else int(axis)
         if ax not in (0, 1, 2):
