@@ -147,3 +147,23 @@ def test_torch_numpy_onnx_agree_random_architectures(tmp_path_factory, kind, hid
     path = export_onnx(pred, tmp_path_factory.mktemp("onnx") / "m.onnx")
     y = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
     assert _rel(y, ref) <= 1e-5
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sizes=st.lists(st.integers(1, 6), min_size=1, max_size=3),
+    data=st.data(),
+    mode=st.sampled_from(["cubic", "linear", "constant"]),
+)
+def test_batch1_row_grid_equals_batched_grid(sizes, data, mode):
+    from gfnn.grid import grid_weights
+    from gfnn.runtime.rowgrid import grid_row
+
+    periodic = data.draw(st.lists(st.booleans(), min_size=len(sizes), max_size=len(sizes)))
+    gamma = data.draw(st.lists(st.floats(-1.5, 2.5), min_size=len(sizes), max_size=len(sizes)))
+    dense = grid_weights(np.asarray([gamma], np.float64), sizes, periodic, mode)[0]
+    idx, w = grid_row(gamma, sizes, periodic, mode)
+    assert len(set(idx)) == len(idx)
+    row = np.zeros(int(np.prod(sizes)))
+    row[idx] = w
+    np.testing.assert_allclose(row, dense, atol=1e-12)

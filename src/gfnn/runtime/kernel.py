@@ -84,28 +84,32 @@ class ExpertLayer:
         """All experts, dense weights wd (B, E)."""
         B = h.shape[0]
         if self.dtype == np.float32:
+            if B == 1:  # one GEMV over (I, E*O), then an (E,) x (E, O) product
+                y = (h[0] @ self.Wcat).reshape(self.E, self.O)
+                out = wd[0] @ y
+                out += wd[0] @ self.b
+                return out[None]
             y = (h @ self.Wcat).reshape(B, self.E, self.O)
         else:  # float16 storage: one expert block at a time, converted to float32
             y = np.empty((B, self.E, self.O), np.float32)
             for e in range(self.E):
                 np.matmul(h, self.expert(e), out=y[:, e])
-        if B == 1:
-            out = wd[0] @ y[0]
-            out = out[None]
-        else:
-            out = np.einsum("be,beo->bo", wd, y)
+        out = np.einsum("be,beo->bo", wd, y)
         out += wd @ self.b
         return out
 
     def sparse(self, h: np.ndarray, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Active experts idx, w (B, A) (distinct indices per row)."""
         B = h.shape[0]
-        if B == 1:
-            out = np.zeros((1, self.O), np.float32)
-            for e, we in zip(idx[0].tolist(), w[0].tolist()):
-                if we != 0.0:
-                    out += np.float32(we) * (h @ self.expert(e) + self.b[e])
-            return out
+        if B == 1:  # loop over the active experts with non-zero weight: one GEMV each
+            h1 = h[0]
+            out = np.zeros(self.O, np.float32)
+            nz = w[0] != 0
+            ie, we = idx[0][nz], w[0][nz]
+            for e, c in zip(ie.tolist(), we.tolist()):
+                out += np.float32(c) * (h1 @ self.expert(e))
+            out += we @ self.b[ie]
+            return out[None]
         out = np.zeros((B, self.O), np.float32)
         fe = idx.reshape(-1)
         fw = w.reshape(-1)

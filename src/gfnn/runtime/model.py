@@ -26,10 +26,11 @@ import os
 
 import numpy as np
 
-from gfnn.grid import active_count, sparse_grid_weights
+from gfnn.grid import active_count, axis_weights, sparse_grid_weights
 from gfnn.runtime.gamma import gamma_from_spec
 from gfnn.runtime.kernel import ExpertLayer, activate, mlp_forward
 from gfnn.runtime.normalize import NormStats
+from gfnn.runtime.rowgrid import grid_row
 
 ON_INVALID = ("raise", "hold")
 
@@ -53,7 +54,7 @@ class RuntimeModel:
         self.in_features, self.out_features = int(cfg["in_features"]), int(cfg["out_features"])
         self.activation = cfg.get("activation", "relu")
         self.on_invalid = on_invalid
-        self.weights_dtype = weights_dtype or header.get("weights_dtype", "float32")
+        self.weights_dtype = weights_dtype or "float32"
         self.input_stats = NormStats(arrays["input_norm.mean"], arrays["input_norm.std"])
         self.output_stats = NormStats(arrays["output_norm.mean"], arrays["output_norm.std"])
         self.gamma_fn = gamma_from_spec(header.get("gamma")) if self.kind == "gfnn" else None
@@ -63,6 +64,7 @@ class RuntimeModel:
             self.mode = cfg["mode"]
             self.num_experts = int(np.prod(self.grid_sizes))
             all_active = active_count(self.grid_sizes, self.mode) == self.num_experts
+            self._all_active = all_active
         elif self.kind == "mann":
             self.num_experts = int(cfg["num_experts"])
             all_active = True
@@ -154,12 +156,44 @@ class RuntimeModel:
                         raise ValueError("this model's gamma function is 'external': pass gamma")
             else:
                 gamma = self.gamma_fn.numpy(x_raw, x_norm)
-            idx, w = sparse_grid_weights(np.asarray(gamma, np.float32), self.grid_sizes, self.periodic, self.mode)
+            gamma = np.asarray(gamma, np.float32)
+            if gamma.shape[0] == 1 and gamma.ndim == 2 and gamma.shape[1] == len(self.grid_sizes):
+                ii, ww = grid_row(gamma[0].tolist(), self.grid_sizes, self.periodic, self.mode)
+                if self.layout == "dense":
+                    wd = np.zeros((1, self.num_experts), np.float32)
+                    wd[0, ii] = ww  # indices are distinct
+                    return None, wd
+                return np.asarray([ii], np.int64), np.asarray([ww], np.float32)
+            if self.layout == "dense" and self._all_active:
+                return None, self._dense_grid_weights(gamma)
+            idx, w = sparse_grid_weights(gamma, self.grid_sizes, self.periodic, self.mode)
             return idx, w.astype(np.float32, copy=False)
         if self.kind == "mann":
             g = x_norm[:, self.gating_index]
             return None, _softmax(mlp_forward(self.gating, g, self.activation))
         return None, None
+
+    def _dense_grid_weights(self, gamma: np.ndarray) -> np.ndarray:
+        """Dense (B, E) weights when every expert is active (N_k <= 4 cubic): the outer
+        product of the per-dimension weights (eq. 3.6), cheaper than the sparse form."""
+        if gamma.ndim != 2 or gamma.shape[1] != len(self.grid_sizes):
+            raise ValueError(f"gamma must have shape (batch, {len(self.grid_sizes)}), got {gamma.shape}")
+        ok = np.isfinite(gamma).all(axis=1)
+        if not ok.all():
+            r = int(np.flatnonzero(~ok)[0])
+            raise ValueError(f"gamma row {r} is not finite (NaN or Inf): {gamma[r].tolist()}")
+        B = gamma.shape[0]
+        wd = np.ones((B, 1), np.float32)
+        for k, (n, p) in enumerate(zip(self.grid_sizes, self.periodic)):
+            start, wk = axis_weights(gamma[:, k], n, p, self.mode)
+            if wk.shape[1] != n:
+                raise AssertionError("dense grid weights need every control point active")
+            if start.any():
+                dk = np.zeros((B, n), np.float32)
+                np.put_along_axis(dk, (start[:, None] + np.arange(n)) % n, wk, axis=1)
+                wk = dk
+            wd = (wd[:, :, None] * wk[:, None, :]).reshape(B, -1)
+        return wd.astype(np.float32, copy=False)
 
     def predict_normalized(self, x_norm: np.ndarray, idx, w) -> np.ndarray:
         return mlp_forward(self.layers, x_norm, self.activation, idx, w)
@@ -196,8 +230,9 @@ def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_i
                  verify: bool = True, layout: str = "auto") -> RuntimeModel:
     """Load a model file (:mod:`gfnn.io.modelfile`) for numpy inference.
 
-    ``weights_dtype``: ``None`` keeps the file's storage type; ``"float32"`` / ``"float16"``
-    converts the expert weights. ``layout``: "auto" (dense when every expert is always
+    ``weights_dtype``: storage of the expert weights in memory, ``"float32"`` (default, also
+    for files saved with float16 weights: fastest in numpy) or ``"float16"`` (half the
+    memory; numpy has no float16 GEMM, so each expert block is converted on use - slower). ``layout``: "auto" (dense when every expert is always
     active, else sparse), "dense" or "sparse" (see :mod:`gfnn.runtime.kernel`).
     """
     from gfnn.io.modelfile import read_model_file
