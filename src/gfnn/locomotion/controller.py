@@ -1,0 +1,472 @@
+"""Autoregressive locomotion controller on the numpy runtime (thesis §4.1, fig. 4-2).
+
+Every frame (24 fps) the controller
+
+1. reads the user's control - a requested direction (world yaw, 0 = +z, + = left) and
+   speed (cm/s) - from a gamepad-like :class:`Stick`, a :class:`PathFollower`, a
+   :class:`RandomStick` or any callable ``control(controller) -> Control``; non-finite
+   values are ignored (the previous control is kept) and speeds are clamped to
+   ``[0, max_speed]``, each with a :class:`ControlWarning` (once per kind) and a count;
+2. smooths the requested velocity vector ``v_req`` into a target ``v_tgt`` (first-order,
+   time constant ``control_tau_s``);
+3. **blends the control into the network's predicted future trajectory** (the PFNN/MANN
+   runtime scheme): with ``w_i = 1 - (1 - i / (TF - 1))^blend_pos`` for the future samples
+   i = 1 .. TF-1, the displacement between consecutive samples becomes ``(1 - w_i) *
+   predicted + w_i * v_tgt * TS / fps`` (so near samples keep the network's momentum and
+   the last one follows the control), and the facing of sample i turns from the predicted
+   one towards the requested direction by the fraction ``w_i`` (exponent ``blend_dir``);
+4. builds the 210-vector of §4.2 (past trajectory from its own root history, the blended
+   future, joint positions and velocities in the current character space) and evaluates
+   the model (:class:`gfnn.runtime.RuntimeModel`: GFNN cubic, baked linear or constant,
+   MANN, MLP);
+5. moves the root by the predicted ``m`` and ``omega``; keeps the predicted future
+   trajectory for the next frame's blend; sets the joint positions to
+   ``joint_blend * predicted + (1 - joint_blend) * (previous + predicted velocity / fps)``
+   (PFNN's 0.5 / 0.5 blend); rotations from the two-axis 6-D output (Gram-Schmidt).
+
+Divergence: a frame whose output is non-finite, moves the root faster than
+``diverge_root_speed``, puts a joint farther than ``diverge_joint_radius`` from the root or
+a bone outside ``diverge_bone_ratio`` times its rest length is *rejected*: the previous
+pose is emitted again (never a NaN pose), the event is counted in :attr:`Controller.report`
+and, with ``on_divergence="raise"``, :class:`DivergenceError` is raised instead.
+
+Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
+:meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
+turn them into a :class:`gfnn.motion.Motion` / BVH file on the model's skeleton.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gfnn.locomotion.features import (LocomotionSpec, char_to_world, input_layout, pack_input, planar,
+                                      unpack_input, unpack_output, unplanar, world_to_char, wrap_angle,
+                                      yaw_quat)
+from gfnn.motion import quat as Q
+
+__all__ = ["ControllerConfig", "Control", "Frame", "Controller", "Stick", "PathFollower", "RandomStick",
+           "ControlWarning", "DivergenceError", "frames_to_motion", "save_rollout_bvh", "load_controller"]
+
+
+class ControlWarning(UserWarning):
+    """A control input was NaN/Inf or out of range and was ignored or clamped."""
+
+
+class DivergenceError(RuntimeError):
+    """The rollout diverged (``on_divergence="raise"``)."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Runtime settings (fixed in ``docs/results/locomotion_protocol.md`` §5)."""
+
+    control_tau_s: float = 0.2
+    blend_pos: float = 1.5
+    blend_dir: float = 1.5
+    joint_blend: float = 0.5
+    max_speed: float = 400.0
+    max_abs_direction: float = 1e6        # |direction| beyond this (rad) is treated as invalid
+    diverge_root_speed: float = 1000.0    # cm/s
+    diverge_joint_radius: float = 300.0   # cm from the root
+    diverge_bone_ratio: tuple[float, float] = (0.5, 2.0)
+    on_divergence: str = "hold"           # "hold" (emit the last good pose) or "raise"
+
+    def __post_init__(self):
+        if self.on_divergence not in ("hold", "raise"):
+            raise ValueError(f"on_divergence must be 'hold' or 'raise', got {self.on_divergence!r}")
+        if not 0.0 <= self.joint_blend <= 1.0:
+            raise ValueError(f"joint_blend must be in [0, 1], got {self.joint_blend}")
+
+
+@dataclass
+class Control:
+    """Requested world direction (rad, 0 = +z, + = towards +x) and speed (cm/s)."""
+
+    direction: float
+    speed: float
+
+
+@dataclass
+class Frame:
+    """One emitted pose (world space, cm)."""
+
+    index: int
+    root: np.ndarray                # (3,) on the ground
+    yaw: float
+    joint_positions: np.ndarray     # (J, 3)
+    joint_rotations: np.ndarray     # (J, 4) global xyzw
+    control: Control
+    gamma: np.ndarray | None        # (2,) for a GFNN
+    diverged: bool                  # this frame was rejected and the last good pose repeated
+
+
+@dataclass
+class RolloutReport:
+    frames: int = 0
+    rejected: int = 0
+    first_divergence: int | None = None
+    reasons: dict = field(default_factory=dict)
+    control_ignored: int = 0
+    control_clamped: int = 0
+
+    @property
+    def diverged(self) -> bool:
+        return self.rejected > 0
+
+    def to_dict(self) -> dict:
+        return {"frames": self.frames, "rejected": self.rejected, "diverged": self.diverged,
+                "first_divergence": self.first_divergence, "reasons": dict(self.reasons),
+                "control_ignored": self.control_ignored, "control_clamped": self.control_clamped}
+
+
+# ---------------------------------------------------------------------------------------
+# control sources
+# ---------------------------------------------------------------------------------------
+class Stick:
+    """A constant gamepad stick; change ``direction``/``speed`` between frames."""
+
+    def __init__(self, direction: float = 0.0, speed: float = 0.0):
+        self.direction, self.speed = direction, speed
+
+    def __call__(self, controller) -> Control:
+        return Control(self.direction, self.speed)
+
+
+class RandomStick:
+    """Random control for free rollouts: every U(``hold_s``) seconds a new direction
+    (uniform in [-pi, pi) relative to the current facing) and speed (uniform in [0,
+    ``max_speed``], a stop with probability ``p_stop``)."""
+
+    def __init__(self, seed: int = 0, hold_s: tuple[float, float] = (1.0, 4.0), max_speed: float = 300.0,
+                 p_stop: float = 0.1, fps: float = 24.0):
+        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x571C]))
+        self.hold_s, self.max_speed, self.p_stop, self.fps = hold_s, max_speed, p_stop, fps
+        self._left = 0
+        self._ctrl = Control(0.0, 0.0)
+
+    def __call__(self, controller) -> Control:
+        if self._left <= 0:
+            rel = self.rng.uniform(-np.pi, np.pi)
+            sp = 0.0 if self.rng.random() < self.p_stop else self.rng.uniform(0.0, self.max_speed)
+            self._ctrl = Control(float(wrap_angle(controller.yaw + rel)), float(sp))
+            self._left = int(round(self.rng.uniform(*self.hold_s) * self.fps))
+        self._left -= 1
+        return self._ctrl
+
+
+class PathFollower:
+    """Follow a :class:`gfnn.locomotion.path.ClosedPath` at a :class:`SpeedProfile`.
+
+    Progress is the arc length of the nearest path point within ``[-behind, +ahead]`` cm of
+    the previous progress (unwrapped: 1 lap = ``path.length``); the requested direction
+    points at the path point ``lookahead_cm + lookahead_s * speed`` ahead; the requested
+    speed is the profile at the current progress. Per-frame records in ``history``.
+    """
+
+    def __init__(self, path, profile, lookahead_cm: float = 100.0, lookahead_s: float = 0.5,
+                 behind: float = 100.0, ahead: float = 400.0):
+        self.path, self.profile = path, profile
+        self.lookahead_cm, self.lookahead_s = lookahead_cm, lookahead_s
+        self.behind, self.ahead = behind, ahead
+        self.progress = 0.0
+        self.history: dict[str, list[float]] = {"progress": [], "distance": [], "requested": []}
+
+    @property
+    def laps(self) -> float:
+        return self.progress / self.path.length
+
+    def __call__(self, controller) -> Control:
+        p = np.array([controller.root[0], controller.root[2]])
+        s, d = self.path.nearest(p, self.progress, self.behind, self.ahead)
+        self.progress = s
+        v = float(self.profile(s / self.path.length))
+        q = self.path.point_at(s + self.lookahead_cm + self.lookahead_s * v)
+        direction = math.atan2(q[0] - p[0], q[1] - p[1])
+        self.history["progress"].append(s)
+        self.history["distance"].append(d)
+        self.history["requested"].append(v)
+        return Control(direction, v)
+
+
+# ---------------------------------------------------------------------------------------
+# the controller
+# ---------------------------------------------------------------------------------------
+def _blend_weights(n: int, exponent: float) -> np.ndarray:
+    i = np.arange(n) / max(n - 1, 1)
+    return 1.0 - (1.0 - i) ** float(exponent)
+
+
+class Controller:
+    """Autoregressive controller (module docstring).
+
+    ``model``: a :class:`gfnn.runtime.RuntimeModel` (or anything with ``predict(x) -> y``
+    and, optionally, ``gamma_fn``); ``spec``: the feature spec; ``initial_input``: a raw
+    210-vector to start from (default: the model file's ``meta.locomotion.initial_input``);
+    ``skeleton``: dict ``{names, parents, offsets}`` (for bone checks and BVH).
+    """
+
+    def __init__(self, model, spec: LocomotionSpec | None = None, initial_input=None, skeleton: dict | None = None,
+                 config: ControllerConfig | None = None, root=(0.0, 0.0, 0.0), yaw: float = 0.0):
+        meta = ((getattr(model, "header", None) or {}).get("meta") or {}).get("locomotion", {})
+        if spec is None:
+            spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
+        self.spec = spec
+        self.model = model
+        self.config = config or ControllerConfig()
+        self.skeleton = skeleton if skeleton is not None else meta.get("skeleton")
+        if initial_input is None:
+            if "initial_input" not in meta:
+                raise ValueError("no initial_input given and the model file has none (meta.locomotion)")
+            initial_input = meta["initial_input"]
+        x0 = np.asarray(initial_input, dtype=np.float64)
+        if x0.shape != (input_layout(spec).size,):
+            raise ValueError(f"initial_input has shape {x0.shape}, expected ({input_layout(spec).size},)")
+        if not np.isfinite(x0).all():
+            raise ValueError("initial_input is not finite")
+        self._x0 = x0
+        if self.skeleton is not None:
+            par = np.asarray(self.skeleton["parents"], dtype=np.int64)
+            off = np.asarray(self.skeleton["offsets"], dtype=np.float64)
+            self._bone_child = np.flatnonzero((par >= 0) & (np.linalg.norm(off, axis=1) > 1e-3))
+            self._bone_parent = par[self._bone_child]
+            self._bone_rest = np.linalg.norm(off[self._bone_child], axis=1)
+        else:
+            self._bone_child = None
+        self._wpos = _blend_weights(spec.future, self.config.blend_pos)
+        self._wdir = _blend_weights(spec.future, self.config.blend_dir)
+        self.reset(root, yaw)
+
+    # -- state ---------------------------------------------------------------------
+    def reset(self, root=(0.0, 0.0, 0.0), yaw: float = 0.0) -> None:
+        s = self.spec
+        self.root = np.array(root, dtype=np.float64)
+        self.root[1] = 0.0
+        self.yaw = float(yaw)
+        self.index = 0
+        H = s.past_frames + 1
+        self._hist_root = np.repeat(self.root[None], H, axis=0)
+        self._hist_yaw = np.full(H, self.yaw)
+        parts = unpack_input(self._x0, s)
+        fut_p = parts["traj_pos"][s.past:]
+        fut_d = parts["traj_dir"][s.past:]
+        self._fut_root = self.root + char_to_world(unplanar(fut_p), self.yaw)
+        self._fut_yaw = self.yaw + np.arctan2(fut_d[:, 1], fut_d[:, 0])
+        self.joint_pos = self.root + char_to_world(parts["joint_pos"], self.yaw)
+        self.joint_vel = char_to_world(parts["joint_vel"], self.yaw)
+        self.joint_rot = np.tile(yaw_quat(self.yaw), (s.num_joints, 1))
+        self.v_target = np.zeros(3)
+        self._control = Control(self.yaw, 0.0)
+        self.last_gamma: np.ndarray | None = None
+        self.last_input: np.ndarray | None = None
+        self.report = RolloutReport()
+        self._warned: set[str] = set()
+
+    def _warn(self, kind: str, msg: str) -> None:
+        if kind not in self._warned:
+            self._warned.add(kind)
+            warnings.warn(msg, ControlWarning, stacklevel=3)
+
+    def sanitize(self, control: Control | None) -> Control:
+        """Ignore non-finite control values (keep the previous), clamp the speed."""
+        prev = self._control
+        if control is None:
+            return prev
+        d, v = control.direction, control.speed
+        try:
+            d, v = float(d), float(v)
+        except (TypeError, ValueError):
+            self.report.control_ignored += 1
+            self._warn("type", f"control {control!r} is not numeric: ignored")
+            return prev
+        if not math.isfinite(d) or abs(d) > self.config.max_abs_direction:
+            self.report.control_ignored += 1
+            self._warn("direction", f"control direction {d!r} is invalid: previous direction kept")
+            d = prev.direction
+        if not math.isfinite(v):
+            self.report.control_ignored += 1
+            self._warn("speed", f"control speed {v!r} is not finite: previous speed kept")
+            v = prev.speed
+        vc = min(max(v, 0.0), self.config.max_speed)
+        if vc != v:
+            self.report.control_clamped += 1
+            self._warn("clamp", f"control speed {v!r} clamped to [0, {self.config.max_speed}] cm/s")
+        return Control(float(wrap_angle(d)), vc)
+
+    # -- one frame -------------------------------------------------------------------
+    def _blend_future(self, ctrl: Control) -> tuple[np.ndarray, np.ndarray]:
+        s, cfg = self.spec, self.config
+        dt = s.dt
+        a = 1.0 - math.exp(-dt / cfg.control_tau_s) if cfg.control_tau_s > 0 else 1.0
+        v_req = ctrl.speed * np.array([math.sin(ctrl.direction), 0.0, math.cos(ctrl.direction)])
+        self.v_target = self.v_target + a * (v_req - self.v_target)
+        step = self.v_target * (s.step * dt)
+        pred = self._fut_root - self._fut_root[0] + self.root  # re-anchor at the current root
+        disp = np.diff(pred, axis=0)
+        w = self._wpos[1:, None]
+        disp = (1.0 - w) * disp + w * step[None]
+        fut = np.concatenate([self.root[None], self.root + np.cumsum(disp, axis=0)])
+        dy = wrap_angle(ctrl.direction - self._fut_yaw)
+        fyaw = self._fut_yaw + self._wdir * dy
+        fyaw[0] = self.yaw
+        return fut, fyaw
+
+    def _input(self, fut_root, fut_yaw) -> np.ndarray:
+        s = self.spec
+        idx = np.arange(-s.past, 0) * s.step + s.past_frames  # positions in the history ring
+        past_root = self._hist_root[idx]
+        past_yaw = self._hist_yaw[idx]
+        roots = np.concatenate([past_root, fut_root])
+        yaws = np.concatenate([past_yaw, fut_yaw])
+        tp = planar(world_to_char(roots - self.root, self.yaw))
+        dpsi = yaws - self.yaw
+        td = np.stack([np.cos(dpsi), np.sin(dpsi)], axis=-1)
+        jp = world_to_char(self.joint_pos - self.root, self.yaw)
+        jv = world_to_char(self.joint_vel, self.yaw)
+        return pack_input(tp, td, jp, jv)
+
+    def _check(self, root_new, pos, rot) -> str | None:
+        cfg = self.config
+        if not (np.isfinite(root_new).all() and np.isfinite(pos).all() and np.isfinite(rot).all()):
+            return "non_finite"
+        if np.linalg.norm(root_new - self.root) * self.spec.fps > cfg.diverge_root_speed:
+            return "root_speed"
+        if np.linalg.norm(pos - root_new, axis=1).max() > cfg.diverge_joint_radius:
+            return "joint_radius"
+        if self._bone_child is not None and len(self._bone_child):
+            L = np.linalg.norm(pos[self._bone_child] - pos[self._bone_parent], axis=1) / self._bone_rest
+            lo, hi = cfg.diverge_bone_ratio
+            if (L < lo).any() or (L > hi).any():
+                return "bone_length"
+        return None
+
+    def step(self, control: Control | Callable | None = None) -> Frame:
+        """Advance one frame; ``control`` is a :class:`Control` or a control source."""
+        if callable(control) and not isinstance(control, Control):
+            control = control(self)
+        ctrl = self.sanitize(control)
+        self._control = ctrl
+        s, cfg = self.spec, self.config
+        fut_root, fut_yaw = self._blend_future(ctrl)
+        x = self._input(fut_root, fut_yaw)
+        self.last_input = x
+        reason = None
+        gamma = None
+        try:
+            with np.errstate(all="ignore"):
+                y = np.asarray(self.model.predict(x.astype(np.float32)), dtype=np.float64)
+            gfn = getattr(self.model, "gamma_fn", None)
+            if gfn is not None and not getattr(gfn, "external", False):
+                gamma = np.asarray(gfn.numpy(x[None].astype(np.float32), None)[0], dtype=np.float64)
+        except (ValueError, FloatingPointError) as exc:  # non-finite input/gamma rejected by the runtime
+            y = None
+            reason = f"model_error: {exc}"
+        if y is not None and not np.isfinite(y).all():
+            reason = "non_finite"
+        if reason is None:
+            out = unpack_output(y, s)
+            m = unplanar(out["root_disp"])
+            root_new = self.root + char_to_world(m, self.yaw)
+            root_new[1] = 0.0
+            yaw_new = self.yaw + float(out["root_turn"])
+            jp = root_new + char_to_world(out["joint_pos"], yaw_new)
+            jv = char_to_world(out["joint_vel"], yaw_new)
+            pos = cfg.joint_blend * jp + (1.0 - cfg.joint_blend) * (self.joint_pos + jv * s.dt)
+            with np.errstate(all="ignore"):
+                qc = Q.q_from_6d(out["joint_rot"])
+            rot = Q.qmul(yaw_quat(yaw_new)[None], qc)
+            reason = self._check(root_new, pos, rot)
+        diverged = reason is not None
+        if diverged:
+            self.report.rejected += 1
+            key = reason.split(":")[0]
+            self.report.reasons[key] = self.report.reasons.get(key, 0) + 1
+            if self.report.first_divergence is None:
+                self.report.first_divergence = self.index
+                warnings.warn(f"locomotion rollout diverged at frame {self.index} ({reason}); "
+                              "holding the last good pose", RuntimeWarning, stacklevel=2)
+            if cfg.on_divergence == "raise":
+                raise DivergenceError(f"rollout diverged at frame {self.index}: {reason}")
+            # hold: keep the state, stop the character (no NaN ever leaves the controller)
+            self.joint_vel = np.zeros_like(self.joint_vel)
+        else:
+            self.root, self.yaw = root_new, yaw_new
+            self.joint_pos, self.joint_vel, self.joint_rot = pos, jv, rot
+            self._fut_root = root_new + char_to_world(unplanar(out["traj_pos"]), yaw_new)
+            d = out["traj_dir"]
+            self._fut_yaw = yaw_new + np.arctan2(d[:, 1], d[:, 0])
+            self.last_gamma = gamma
+        self._hist_root = np.concatenate([self._hist_root[1:], self.root[None]])
+        self._hist_yaw = np.concatenate([self._hist_yaw[1:], [self.yaw]])
+        self.index += 1
+        self.report.frames += 1
+        return Frame(self.index, self.root.copy(), self.yaw, self.joint_pos.copy(), self.joint_rot.copy(),
+                     ctrl, None if gamma is None else gamma.copy(), diverged)
+
+    def stream(self, control, frames: int | None = None) -> Iterator[Frame]:
+        """Live pose stream: yields one :class:`Frame` per step, forever if ``frames`` is None."""
+        n = 0
+        while frames is None or n < frames:
+            yield self.step(control)
+            n += 1
+
+    def rollout(self, control, frames: int, stop: Callable[[Controller], bool] | None = None) -> list[Frame]:
+        """Run ``frames`` steps (or until ``stop(controller)``) and return the frames."""
+        out = []
+        for fr in self.stream(control, frames):
+            out.append(fr)
+            if stop is not None and stop(self):
+                break
+        return out
+
+
+def load_controller(path: str | os.PathLike, config: ControllerConfig | None = None, root=(0.0, 0.0, 0.0),
+                    yaw: float = 0.0) -> Controller:
+    """A :class:`Controller` on the numpy runtime of a saved locomotion model file."""
+    from gfnn.runtime import load_runtime
+
+    return Controller(load_runtime(path), config=config, root=root, yaw=yaw)
+
+
+# ---------------------------------------------------------------------------------------
+# output
+# ---------------------------------------------------------------------------------------
+def frames_to_motion(frames: list[Frame], skeleton: dict, fps: float = 24.0, positions: str = "rotations",
+                     name: str = "locomotion_rollout"):
+    """A :class:`gfnn.motion.Motion` of the rollout on ``skeleton``.
+
+    ``positions="rotations"``: local translations are the skeleton's rest offsets (bone
+    lengths exact; joint positions follow from the predicted rotations and the root);
+    ``"predicted"``: local translations from the predicted joint positions (every
+    predicted position reproduced; bones may stretch).
+    """
+    from gfnn.motion.skeleton import Motion, Skeleton
+
+    if not frames:
+        raise ValueError("no frames")
+    sk = Skeleton(list(skeleton["names"]), np.asarray(skeleton["parents"], dtype=np.int64),
+                  np.asarray(skeleton["offsets"], dtype=np.float64))
+    P = np.stack([f.joint_positions for f in frames])
+    R = np.stack([f.joint_rotations for f in frames])
+    m = Motion.from_global(sk, fps, P, R, name=name)
+    if positions == "rotations":
+        pos = np.broadcast_to(sk.offsets, m.positions.shape).copy()
+        pos[:, 0] = P[:, 0]
+        m = Motion(sk, fps, m.rotations, pos, name)
+    elif positions != "predicted":
+        raise ValueError(f"positions must be 'rotations' or 'predicted', got {positions!r}")
+    return m
+
+
+def save_rollout_bvh(frames: list[Frame], skeleton: dict, path: str | os.PathLike, fps: float = 24.0,
+                     positions: str = "rotations") -> Path:
+    """Write the rollout as a BVH file (cm, y up)."""
+    from gfnn.motion.bvh import save_bvh
+
+    return save_bvh(frames_to_motion(frames, skeleton, fps, positions), path)
