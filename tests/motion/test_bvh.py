@@ -154,6 +154,9 @@ def test_errors_name_line_and_problem():
     _bad(SMALL.replace("Frames: 2", "Frames: 100000"), "declares 100000 frames but 2")
     _bad(SMALL.replace("Frames: 2", "Frames: -3"), "negative")
     _bad(SMALL.replace("Frame Time: 0.0333333", "Frame Time: 0"), "positive")
+    _bad(SMALL.replace("Frame Time: 0.0333333", "Frame Time: 1e-320"), "outside")
+    _bad(SMALL.replace("10 20 30   45", "10 20 30 1e300"), "out of range", line=29)
+    _bad(SMALL.replace("OFFSET 0 5 1", "OFFSET 0 5 -1e13"), "out of range", line=11)
     _bad(SMALL.replace("OFFSET 0 5 1", "OFFSET 0 five 1"), "not a number", line=11)
     _bad(SMALL.replace("HIERARCHY", "HIERARCHX"), "HIERARCHY", line=1)
     _bad(SMALL.replace("JOINT Leg", "JOINT Chest"), "duplicate joint name")
@@ -181,6 +184,7 @@ _ALPHABET = st.sampled_from(list("0123456789.-e {}\n\r\t") +
                              "1e999", "99999999999999999999", "\x00", "é"])
 
 
+@pytest.mark.timeout(120)
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_fuzz_only_bvherror(data):
@@ -197,14 +201,20 @@ def test_fuzz_only_bvherror(data):
             text = text[:i] + data.draw(_ALPHABET) + text[i:]
         else:
             text = text[:i] + text[i + data.draw(st.integers(1, 8)):]
+    tracemalloc.start()
     try:
         m = loads_bvh(text)
     except BVHError:
         return
+    finally:
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        assert peak < 20_000_000  # bounded: the text is < 2 kB
     assert isinstance(m, Motion)
     assert np.all(np.isfinite(m.global_positions()))
 
 
+@pytest.mark.timeout(120)
 @settings(max_examples=50, deadline=None)
 @given(st.text(max_size=300))
 def test_fuzz_random_text(text):
@@ -229,3 +239,35 @@ def test_bandai_real_files_round_trip(bandai_dir, tmp_path):
         assert same_rot(back.global_rotations(), m.global_rotations(), atol=1e-10)
     mm = m.skeleton.mirror_map()
     assert m.skeleton.names[mm[m.skeleton.index("Hand_L")]] == "Hand_R"
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 12), st.integers(0, 2**31 - 1),
+       st.sampled_from(["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]),
+       st.sampled_from(["auto", "root", "all"]))
+def test_round_trip_random_trees(n_joints, seed, order, positions):
+    from gfnn.motion import Skeleton
+    rng = np.random.default_rng(seed)
+    # random tree in depth-first order: each new joint hangs below a joint of the current
+    # root-to-leaf path, which keeps the numbering depth-first
+    parents, path = [-1], [0]
+    for j in range(1, n_joints):
+        k = int(rng.integers(0, len(path)))
+        path = path[:k + 1]
+        parents.append(path[-1])
+        path.append(j)
+    off = rng.normal(scale=10, size=(n_joints, 3))
+    off[0] = 0
+    ends = {j: rng.normal(size=3) for j in range(n_joints) if rng.random() < 0.3}
+    sk = Skeleton([f"j{j}" for j in range(n_joints)], np.array(parents), off, ends)
+    T = int(rng.integers(1, 6))
+    rot = Q.qnormalize(rng.normal(size=(T, n_joints, 4)))
+    pos = np.broadcast_to(off, (T, n_joints, 3)).copy()
+    pos[:, 0] = rng.normal(scale=100, size=(T, 3))
+    m = Motion(sk, float(rng.choice([24.0, 30.0, 60.0, 120.0])), rot, pos)
+    back = loads_bvh(dumps_bvh(m, order=order, positions=positions))
+    assert back.skeleton.names == sk.names
+    np.testing.assert_array_equal(back.skeleton.parents, sk.parents)
+    assert set(back.skeleton.end_sites) == set(ends)
+    assert back.fps == pytest.approx(m.fps)
+    np.testing.assert_allclose(back.global_positions(), m.global_positions(), atol=1e-5)

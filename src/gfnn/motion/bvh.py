@@ -39,6 +39,8 @@ MAX_JOINTS = 4096
 MAX_FRAMES = 2_000_000
 MAX_BYTES = 1 << 30  # 1 GiB of text
 MAX_DEPTH = 512
+MAX_ABS_VALUE = 1e12  # larger offsets, positions or angles are corruption, not data
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-6, 3600.0
 
 _CHANNELS = {
     "xposition": ("p", 0), "yposition": ("p", 1), "zposition": ("p", 2),
@@ -115,6 +117,8 @@ class _Tokens:
             raise self.err(f"{what}: {t!r} is not a number") from None
         if not math.isfinite(v):
             raise self.err(f"{what}: {t!r} is not finite")
+        if abs(v) > MAX_ABS_VALUE:
+            raise self.err(f"{what}: {t!r} is out of range (|x| > {MAX_ABS_VALUE:g})")
         return v
 
 
@@ -270,6 +274,9 @@ def loads_bvh(text: str, source: str = "<string>", name: str = "") -> Motion:
         raise tk.err(f"Frame Time: {ttok!r} is not a number", tline) from None
     if not (math.isfinite(frame_time) and frame_time > 0):
         raise tk.err(f"Frame Time: must be a positive number, got {ttok!r}", tline)
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise tk.err(f"Frame Time: {ttok!r} is outside [{MIN_FRAME_TIME:g}, "
+                     f"{MAX_FRAME_TIME:g}] seconds", tline)
     if tk.k < len(tk.toks):
         raise tk.err(f"unexpected {tk.toks[tk.k]!r} after Frame Time")
 
@@ -306,6 +313,11 @@ def loads_bvh(text: str, source: str = "<string>", name: str = "") -> Motion:
             r, c = np.argwhere(bad)[0]
             raise BVHError(f"value {c + 1} ({rows[r][c]!r}) is not finite", data_idx[r] + 1,
                            source)
+        big = np.abs(data) > MAX_ABS_VALUE
+        if big.any():
+            r, c = np.argwhere(big)[0]
+            raise BVHError(f"value {c + 1} ({rows[r][c]!r}) is out of range "
+                           f"(|x| > {MAX_ABS_VALUE:g})", data_idx[r] + 1, source)
     else:
         data = np.zeros((n_frames, 0))
 
