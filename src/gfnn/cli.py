@@ -36,8 +36,8 @@ _COMMANDS: list[tuple[str, str, str]] = [
 for _name, _mod in _SUBAPPS:
     try:
         _m = importlib.import_module(_mod)
-    except ModuleNotFoundError as exc:  # a part not built yet
-        if exc.name != _mod:
+    except ModuleNotFoundError as exc:  # a part not built yet (the module or its package)
+        if exc.name is None or not _mod.startswith(exc.name):
             raise
         continue
     app.add_typer(_m.app, name=_name)
@@ -46,7 +46,7 @@ for _name, _mod, _fn in _COMMANDS:
     try:
         _m = importlib.import_module(_mod)
     except ModuleNotFoundError as exc:
-        if exc.name != _mod:
+        if exc.name is None or not _mod.startswith(exc.name):
             raise
         continue
     app.command(_name)(getattr(_m, _fn))
