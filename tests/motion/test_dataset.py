@@ -99,9 +99,20 @@ seed = 3
 
 
 def test_bandai_as_dataset(bandai_dir, tmp_path):
-    cfg = DatasetConfig.from_dict({"path": str(bandai_dir), "glob": "*walk_normal_00*.bvh",
-                                   "units": "cm", "roles": {"root": "Hips",
-                                   "feet": ["Toes_L", "Toes_R"],
-                                   "lateral": [["UpperLeg_L", "UpperLeg_R"]]}})
+    """The Bandai files are cm, y up, right-handed (``_L`` on the character's left) and
+    face +z: walking clips move along the facing direction derived from the hip and
+    shoulder lines, walking backwards against it."""
+    from gfnn.motion.dataset import root_trajectory
+    cfg = DatasetConfig.from_dict({
+        "path": str(bandai_dir), "glob": "*walk*_normal_001.bvh", "units": "cm",
+        "roles": {"root": "Hips", "feet": ["Toes_L", "Toes_R"],
+                  "lateral": [["UpperLeg_L", "UpperLeg_R"], ["UpperArm_L", "UpperArm_R"]]}})
     clips = load_dataset(cfg)
-    assert clips and all(c.fps == 24.0 for c in clips.values())
+    assert {"dataset-1_walk_normal_001", "dataset-1_walk-back_normal_001"} <= set(clips)
+    assert all(c.fps == 24.0 for c in clips.values())
+    for name, sign in (("dataset-1_walk_normal_001", 1), ("dataset-1_walk-back_normal_001", -1)):
+        tr = root_trajectory(clips[name], cfg.roles)
+        v = tr["velocity"]
+        moving = np.linalg.norm(v, axis=-1) > 30
+        cos = np.sum(v * tr["direction"], -1)[moving] / np.linalg.norm(v[moving], axis=-1)
+        assert np.mean(sign * cos > 0.7) > 0.9, name
