@@ -191,8 +191,10 @@ def _rz(a):
 
 def _smooth_noise(rng: np.random.Generator, n: int, sigma_frames: float) -> np.ndarray:
     """Unit-variance smooth noise (gaussian-filtered white noise)."""
-    x = gaussian_filter1d(rng.standard_normal(n + 1), max(sigma_frames, 0.5), mode="wrap")[:n]
-    return x / max(float(np.std(x)), 1e-9)
+    m = max(n, int(8 * sigma_frames) + 1)           # long enough to have unit variance
+    x = gaussian_filter1d(rng.standard_normal(m), max(sigma_frames, 0.5), mode="wrap")
+    x = x / max(float(np.std(x)), 1e-9)
+    return x[:n] - float(np.mean(x))
 
 
 def _runs(b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
