@@ -26,14 +26,17 @@ def load_clip(path: Path, fps: float | None = None):
     if not p.exists():
         raise typer.BadParameter(f"{p} does not exist")
     name = p.name.lower()
-    if name.endswith(".bvh"):
-        m = load_bvh(p)
-        return m.resample(fps) if fps else m
-    if name.endswith(".npz"):
-        return dog.load_npz(p, fps=fps or 24.0)
-    if name.endswith(".txt"):
-        return dog.load_joint_pos(p, fps=fps or 24.0)
-    raise typer.BadParameter(f"{p}: expected .bvh, .npz or *_joint_pos.txt")
+    try:
+        if name.endswith(".bvh"):
+            m = load_bvh(p)
+            return m.resample(fps) if fps else m
+        if name.endswith(".npz"):
+            return dog.load_npz(p, fps=fps or 24.0)
+        if name.endswith(".txt"):
+            return dog.load_joint_pos(p, fps=fps or 24.0)
+    except ValueError as exc:  # BVHError included: it names the file and line
+        raise typer.BadParameter(str(exc)) from None
+    raise typer.BadParameter(f"{p}: expected .bvh, .npz (dog take) or *_joint_pos.txt")
 
 
 def guess_feet(names: list[str]) -> list[str]:

@@ -219,7 +219,7 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
     ext = g[frames].reshape(-1, 3)
     if radius is None:
         span = np.ptp(g[frames[0]], axis=0)
-        radius = 0.7 * float(max(span.max(), 1e-6))
+        radius = 0.8 * float(max(span.max(), 1e-6))
     zmin = min(float(ext[:, 2].min()), 0.0)
     ztop = zmin + float(np.clip(float(ext[:, 2].max()) - zmin, 0.5 * radius, 2.0 * radius)) * 1.05
     fig = plt.figure(figsize=(size, size), dpi=dpi)
@@ -256,7 +256,7 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_zticks([])
-    ax.set_box_aspect((1, 1, (ztop - zmin) / (2 * radius)), zoom=1.1)
+    ax.set_box_aspect((1, 1, (ztop - zmin) / (2 * radius)), zoom=1.0)
     ax.view_init(elev=18, azim=-60)
 
     from matplotlib.animation import FuncAnimation
