@@ -1,0 +1,251 @@
+"""``gfnn locomotion``: train, bake, roll out and evaluate quadruped controllers (thesis ch. 4).
+
+    gfnn locomotion train --model {gfnn,mann8,mann9,mlp} --data {synthetic,dog,PATH} \\
+        --steps N --out DIR [--resume]
+    gfnn locomotion bake DIR/model.json --sizes 7 --mode linear --out DIR/linear7
+    gfnn locomotion rollout DIR/model.json --seconds 20 --direction 0.5 --speed 150 --bvh out.bvh
+    gfnn locomotion evaluate DIR/model.json --out DIR/eval [--free-minutes 10]
+    gfnn locomotion data --data synthetic --out DIR/data_plots     # figs. 4-4, 4-5, KDE summary
+    gfnn locomotion features | path --out path.png
+
+Defaults are the thesis's (Adam lr 1e-4, 300 000 steps, batch 32, dropout 0.3, L2 1.0,
+3x3 grid, 512x2 experts, MANN gating 32x2 on 17 features); see ``docs/locomotion.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+app = typer.Typer(no_args_is_help=True, help="Quadruped locomotion controller (thesis ch. 4).")
+
+
+def _clean(x):
+    import numpy as np
+
+    if isinstance(x, (np.floating, np.integer)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    return x
+
+
+def _write_json(path: Path, obj) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(json.dumps(_clean(obj), indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def _ints(text: str, what: str) -> tuple[int, ...]:
+    try:
+        vals = tuple(int(v) for v in text.replace("x", ",").split(",") if v.strip())
+    except ValueError:
+        raise typer.BadParameter(f"{what}: expected comma-separated integers, got {text!r}") from None
+    if not vals or min(vals) < 1:
+        raise typer.BadParameter(f"{what}: expected positive integers, got {text!r}")
+    return vals
+
+
+@app.command()
+def train(
+    model: str = typer.Option("gfnn", help="gfnn, mann8, mann9 or mlp"),
+    data: str = typer.Option("synthetic", help="synthetic, dog, a dataset TOML or a BVH folder"),
+    steps: int = typer.Option(300_000, help="optimizer steps (thesis: 300 000)"),
+    out: Path = typer.Option(..., help="output folder (checkpoints, logs, model file)"),
+    resume: bool = typer.Option(False, help="continue from the latest checkpoint in --out"),
+    seed: int = typer.Option(0, help="model initialisation / batch / dropout seed"),
+    data_seed: int = typer.Option(0, help="generator seed (synthetic) or split seed; KDE seed"),
+    minutes: float = typer.Option(20.0, help="synthetic training minutes"),
+    test_minutes: float = typer.Option(3.5, help="synthetic test minutes"),
+    batch_size: int = typer.Option(32),
+    lr: float = typer.Option(1e-4),
+    l2: float = typer.Option(1.0, help="L2 lambda (mean reading: lambda * mean(theta^2))"),
+    dropout: float = typer.Option(0.3),
+    hidden: str = typer.Option("512,512", help="expert hidden layers"),
+    grid: str = typer.Option("3,3", help="GFNN grid (direction, velocity)"),
+    periodic_direction: bool = typer.Option(False, help="periodic direction axis (default clamped)"),
+    v_max: float = typer.Option(300.0, help="VMax of eq. 4.3 (cm/s)"),
+    restructure: Optional[bool] = typer.Option(None, "--restructure/--no-restructure",
+                                               help="KDE restructuring (default: GFNN yes, MANN/MLP no)"),
+    kde_n: int = typer.Option(30_000, help="restructured dataset size"),
+    pooled: bool = typer.Option(True, help="pool the std within each feature block"),
+    mirror: bool = typer.Option(False, help="add mirrored training takes"),
+    val_every: int = typer.Option(5_000),
+    checkpoint_every: int = typer.Option(5_000),
+    log_every: int = typer.Option(500),
+    threads: int = typer.Option(1, help="torch threads (0: torch default)"),
+    progress: bool = typer.Option(True, help="progress bar"),
+):
+    """Train a locomotion model and save OUT/model.json + .safetensors and OUT/run.json."""
+    from gfnn.locomotion.train import LocomotionTrainConfig, train_locomotion
+
+    try:
+        cfg = LocomotionTrainConfig(
+            model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
+            test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, dropout=dropout,
+            hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
+            v_max=v_max, restructure=restructure, kde_n=kde_n, pooled=pooled, mirror=mirror,
+            val_every=val_every, checkpoint_every=checkpoint_every, log_every=log_every,
+            num_threads=threads, progress=progress)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    r = train_locomotion(cfg, out, resume=resume)
+    typer.echo(json.dumps(_clean({k: r[k] for k in ("model_file", "parameters", "steps", "loss", "val_loss",
+                                                    "wall_time_s", "restructure")}), indent=1))
+
+
+@app.command()
+def bake(
+    model_file: Path = typer.Argument(..., help="a cubic GFNN locomotion model file"),
+    sizes: str = typer.Option("7", help="dense grid, e.g. 7 or 7,7"),
+    mode: str = typer.Option("linear", help="linear or constant"),
+    out: Path = typer.Option(..., help="output model path (without suffix)"),
+):
+    """Bake a cubic GFNN to a denser linear/constant grid (eq. 3.9-3.10)."""
+    from gfnn.locomotion.train import bake_model_file
+
+    s = _ints(sizes, "--sizes")
+    p = bake_model_file(model_file, s[0] if len(s) == 1 else s, mode, out)
+    typer.echo(str(p))
+
+
+@app.command()
+def rollout(
+    model_file: Path = typer.Argument(...),
+    seconds: float = typer.Option(20.0),
+    direction: float = typer.Option(0.0, help="requested world direction (rad, 0 = +z)"),
+    speed: float = typer.Option(100.0, help="requested speed (cm/s)"),
+    random_seed: Optional[int] = typer.Option(None, help="random stick control with this seed instead"),
+    bvh: Optional[Path] = typer.Option(None, help="write the rollout as BVH"),
+    json_out: bool = typer.Option(False, "--json", help="print the report as JSON"),
+):
+    """Run the controller with a constant stick (or random control) and report."""
+    import numpy as np
+
+    from gfnn.locomotion.controller import RandomStick, Stick, load_controller, save_rollout_bvh
+    from gfnn.locomotion.evaluate import actual_speed
+
+    c = load_controller(model_file)
+    ctrl = RandomStick(random_seed, fps=c.spec.fps) if random_seed is not None else Stick(direction, speed)
+    frames = c.rollout(ctrl, int(round(seconds * c.spec.fps)))
+    roots = np.stack([f.root for f in frames])
+    rep = {**c.report.to_dict(), "final_root": roots[-1].tolist(), "final_yaw": c.yaw,
+           "speed_median_1s": float(np.median(actual_speed(roots, c.spec.fps)))}
+    if bvh is not None:
+        if c.skeleton is None:
+            raise typer.BadParameter("the model file has no skeleton in meta.locomotion; cannot write BVH")
+        rep["bvh"] = str(save_rollout_bvh(frames, c.skeleton, bvh, c.spec.fps))
+    typer.echo(json.dumps(_clean(rep), indent=None if json_out else 1))
+
+
+@app.command()
+def evaluate(
+    model_file: Path = typer.Argument(...),
+    out: Path = typer.Option(..., help="output folder: eval.json, plots, BVH"),
+    free_minutes: float = typer.Option(10.0, help="minutes of each free rollout (0: skip)"),
+    free_seeds: str = typer.Option("0,1,2", help="random-control seeds of the free rollouts"),
+    bvh: bool = typer.Option(True, help="write the evaluation lap as BVH"),
+    name: str = typer.Option("", help="model name in plots/JSON (default: the file stem's folder)"),
+):
+    """Evaluation lap (Table 4-2 statistics, fig. 4-7) + motion quality + free rollouts."""
+    import numpy as np
+
+    from gfnn.locomotion.controller import load_controller, save_rollout_bvh
+    from gfnn.locomotion.evaluate import (evaluate_path, free_rollout, motion_quality, plot_path,
+                                          plot_speed)
+
+    c = load_controller(model_file)
+    name = name or model_file.parent.name or model_file.stem
+    r = evaluate_path(c)
+    frames = r.pop("frames_list")
+    P = np.stack([f.joint_positions for f in frames])
+    res = {"model_file": str(model_file), "name": name, "path": r["path"], "speed": r["speed"],
+           "speed_other_windows": r["speed_other_windows"], "completed": r["completed"],
+           "lap_time_s": r["lap_time_s"], "report": r["report"]}
+    if c.skeleton is not None:
+        res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps)
+        if bvh:
+            res["bvh"] = str(save_rollout_bvh(frames, c.skeleton, out / "evaluation_lap.bvh", c.spec.fps))
+    plot_path(out / "path.png", trajectories={name: np.stack([f.root for f in frames])})
+    plot_speed(out / "speed.png", {name: r})
+    if free_minutes > 0:
+        res["free_rollouts"] = [free_rollout(c, free_minutes, s) for s in _ints_or_zero(free_seeds)]
+    np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
+             requested_speed=r["requested_speed"], actual_speed=r["actual_speed"])
+    _write_json(out / "eval.json", res)
+    typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
+
+
+def _ints_or_zero(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise typer.BadParameter(f"expected comma-separated integers, got {text!r}") from None
+
+
+@app.command("data")
+def data_cmd(
+    data: str = typer.Option("synthetic"),
+    out: Path = typer.Option(..., help="folder for gamma.png (fig. 4-4), density.png (fig. 4-5), kde.json"),
+    minutes: float = typer.Option(20.0),
+    seed: int = typer.Option(0),
+    kde_n: int = typer.Option(30_000),
+    v_max: float = typer.Option(300.0),
+):
+    """Grid-coordinate plots of a dataset and its KDE restructuring summary."""
+    import numpy as np
+
+    from gfnn.locomotion.dataset import build_dataset
+    from gfnn.locomotion.evaluate import plot_density, plot_gamma
+    from gfnn.locomotion.gamma import locomotion_gamma
+    from gfnn.locomotion.kde import restructure
+
+    d = build_dataset(data, minutes=minutes, seed=seed)
+    g = locomotion_gamma(d.spec, v_max).numpy(d.x_train, None)
+    groups = {"all": g}
+    for i, n in enumerate(d.clips_train):
+        if len(d.clips_train) > 1 and i < 8:
+            groups[n] = g[d.clip_train == i]
+    r = restructure(g, kde_n, seed)
+    plot_gamma(out / "gamma.png", groups)
+    plot_density(out / "density.png", g, g[r.indices])
+    _write_json(out / "kde.json", {"data": d.summary(), "kde": r.summary(),
+                                   "gamma_mean": g.mean(0).tolist(), "gamma_sd": g.std(0).tolist()})
+    typer.echo(json.dumps(_clean(r.summary()), indent=1))
+
+
+@app.command()
+def features():
+    """Print the input/output layouts (blocks, sizes, offsets) and the MANN gating columns."""
+    from gfnn.locomotion.features import input_layout, output_layout
+    from gfnn.locomotion.train import mann_gating_features
+
+    for title, lay in (("input", input_layout()), ("output", output_layout())):
+        typer.echo(f"{title}: {lay.size} columns")
+        for b in lay.blocks:
+            typer.echo(f"  {b.name:10s} offset {b.offset:4d} size {b.size:4d}")
+    typer.echo(f"MANN gating features (17): {mann_gating_features()}")
+
+
+@app.command()
+def path(out: Path = typer.Option(Path("path.png"), help="PNG of the evaluation path (fig. 4-6a)")):
+    """Plot the fixed evaluation path with progress marks and requested speed."""
+    from gfnn.locomotion.evaluate import plot_path
+
+    typer.echo(str(plot_path(out)))

@@ -1,0 +1,360 @@
+"""Evaluation of a locomotion controller (thesis §4.5.1, Table 4-2, figs. 4-4 to 4-7).
+
+* :func:`evaluate_path`: one lap of the fixed closed path (:mod:`gfnn.locomotion.path`) at
+  the varying requested speed, driven by a :class:`~gfnn.locomotion.controller.PathFollower`.
+  Per frame: **path error** = distance from the root (Hips on the ground) to the path,
+  nearest point searched in a window [-1 m, +4 m] around the previous progress (so a
+  loop of the path passing nearby is never mistaken for the nearest); **actual speed** =
+  per-frame root ground speed ``|p_{t+1} - p_t| fps`` averaged over a centred window of
+  ``speed_window_s`` = 1 s (:func:`actual_speed`); **speed error** = ``|actual -
+  requested|`` with the requested speed the profile at the frame's progress. Table 4-2
+  statistics (median, mean, sd over frames) by :func:`error_stats`.
+* :func:`motion_quality`: foot sliding during contact, bone-length drift, jerk, duty
+  factors per speed band (the contact pattern) - the numerical stand-in for §4.5.2.
+* :func:`free_rollout`: minutes of random stick control (:class:`RandomStick`); reports
+  divergence.
+* :func:`bootstrap_ratio`: ratio of mean statistics of two models across seeds with a
+  percentile bootstrap interval (protocol §7).
+* Plots (matplotlib, imported inside): :func:`plot_path` (fig. 4-6a),
+  :func:`plot_speed` (fig. 4-7), :func:`plot_gamma` (fig. 4-4), :func:`plot_density`
+  (fig. 4-5).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from gfnn.locomotion.controller import Controller, PathFollower, RandomStick
+from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
+
+__all__ = ["actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
+           "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS",
+           "plot_path", "plot_speed", "plot_gamma", "plot_density", "table_4_2_markdown"]
+
+SPEED_BANDS: tuple[tuple[float, float], ...] = ((0, 50), (50, 120), (120, 200), (200, 1e9))
+
+
+def actual_speed(roots: np.ndarray, fps: float = 24.0, window_s: float = 1.0) -> np.ndarray:
+    """Root ground speed (cm/s) per frame, averaged over a centred ``window_s`` window.
+
+    ``roots`` (T, 3) (y ignored) or (T, 2) planar. Per-frame speed ``|p_{t+1} - p_t| fps``
+    (the last frame repeats the previous value); window ``round(window_s fps)`` frames
+    (``scipy.ndimage.uniform_filter1d``, edges by the nearest value).
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    p = np.asarray(roots, dtype=np.float64)
+    p = p[:, [0, 2]] if p.shape[-1] == 3 else p
+    if len(p) < 2:
+        return np.zeros(len(p))
+    v = np.linalg.norm(np.diff(p, axis=0), axis=1) * fps
+    v = np.append(v, v[-1])
+    w = max(1, int(round(window_s * fps)))
+    return uniform_filter1d(v, size=w, mode="nearest") if w > 1 else v
+
+
+def error_stats(e: np.ndarray) -> dict:
+    """Table 4-2 statistics of per-frame errors: median, mean, sd (population), n."""
+    e = np.asarray(e, dtype=np.float64)
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return {"median": float("nan"), "mean": float("nan"), "sd": float("nan"), "n": 0}
+    return {"median": float(np.median(e)), "mean": float(e.mean()), "sd": float(e.std()), "n": int(e.size)}
+
+
+def track_progress(path: ClosedPath, roots: np.ndarray, start: float = 0.0, behind: float = 100.0,
+                   ahead: float = 400.0) -> tuple[np.ndarray, np.ndarray]:
+    """Sequential windowed nearest-point search: ``(progress (T,) unwrapped cm, distance (T,))``."""
+    p = np.asarray(roots, dtype=np.float64)
+    p = p[:, [0, 2]] if p.shape[-1] == 3 else p
+    s = float(start)
+    prog, dist = np.empty(len(p)), np.empty(len(p))
+    for t in range(len(p)):
+        s, d = path.nearest(p[t], s, behind, ahead)
+        prog[t], dist[t] = s, d
+    return prog, dist
+
+
+def evaluate_trajectory(roots: np.ndarray, path: ClosedPath | None = None, profile: SpeedProfile | None = None,
+                        fps: float = 24.0, speed_window_s: float = 1.0, extra_windows: Sequence[float] = (0.5, 2.0)
+                        ) -> dict:
+    """Path and speed errors of a root trajectory (T, 3) against ``path``/``profile``."""
+    path = path or evaluation_path()
+    profile = profile or evaluation_speed_profile()
+    prog, dist = track_progress(path, roots)
+    req = profile(prog / path.length)
+    act = actual_speed(roots, fps, speed_window_s)
+    out = {
+        "frames": int(len(roots)), "progress": prog, "path_error": dist, "requested_speed": req,
+        "actual_speed": act, "speed_error": np.abs(act - req), "laps": float(prog[-1] / path.length) if len(prog) else 0.0,
+        "path": error_stats(dist), "speed": error_stats(np.abs(act - req)),
+        "speed_window_s": speed_window_s,
+    }
+    out["speed_other_windows"] = {f"{w:g}s": error_stats(np.abs(actual_speed(roots, fps, w) - req))
+                                  for w in extra_windows}
+    return out
+
+
+def evaluate_path(controller: Controller, path: ClosedPath | None = None, profile: SpeedProfile | None = None,
+                  max_seconds: float = 285.0, speed_window_s: float = 1.0, laps: float = 1.0) -> dict:
+    """Drive ``controller`` round ``laps`` of the path from progress 0 (protocol §6)."""
+    path = path or evaluation_path()
+    profile = profile or evaluation_speed_profile()
+    fps = controller.spec.fps
+    start = path.point_at(0.0)
+    controller.reset(root=(start[0], 0.0, start[1]), yaw=float(path.yaw_at(0.0)))
+    follower = PathFollower(path, profile)
+    target = laps * path.length
+    frames = controller.rollout(follower, int(round(max_seconds * fps)),
+                                stop=lambda c: follower.progress >= target)
+    roots = np.stack([f.root for f in frames])
+    res = evaluate_trajectory(roots, path, profile, fps, speed_window_s)
+    res["completed"] = bool(follower.progress >= target)
+    res["lap_time_s"] = len(frames) / fps
+    res["report"] = controller.report.to_dict()
+    res["frames_list"] = frames
+    return res
+
+
+# ---------------------------------------------------------------------------------------
+# motion quality
+# ---------------------------------------------------------------------------------------
+def _positions_motion(P: np.ndarray, skeleton: dict, fps: float):
+    from gfnn.motion.quat import identity
+    from gfnn.motion.skeleton import Motion, Skeleton
+
+    par = np.asarray(skeleton["parents"], dtype=np.int64)
+    sk = Skeleton(list(skeleton["names"]), par, np.asarray(skeleton["offsets"], dtype=np.float64))
+    loc = P.copy()
+    loc[:, 1:] = P[:, 1:] - P[:, par[1:]]
+    return Motion(sk, fps, identity(P.shape[:2]), loc)
+
+
+def contact_profile(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: float = 24.0,
+                    root_index: int = 0) -> dict:
+    """Contacts of ``feet`` (gfnn.motion.foot_contacts), foot sliding, duty per speed band.
+
+    ``P`` (T, J, 3) world joint positions. Sliding = mean horizontal speed (cm/s) of a foot
+    over its contact frames; duty factor = contact fraction per foot among frames whose
+    root speed (1 s window) lies in each of :data:`SPEED_BANDS`.
+    """
+    from gfnn.motion.render import foot_contacts
+
+    P = np.asarray(P, dtype=np.float64)
+    m = _positions_motion(P, skeleton, fps)
+    c = foot_contacts(m, list(feet))
+    idx = [list(skeleton["names"]).index(f) for f in feet]
+    fp = P[:, idx][..., [0, 2]]
+    hv = np.zeros(fp.shape[:2])
+    if len(P) > 1:
+        hv[1:] = np.linalg.norm(np.diff(fp, axis=0), axis=-1) * fps
+    slide = [float(hv[c[:, k], k].mean()) if c[:, k].any() else float("nan") for k in range(len(idx))]
+    sp = actual_speed(P[:, root_index], fps, 1.0)
+    duty = {}
+    for lo, hi in SPEED_BANDS:
+        sel = (sp >= lo) & (sp < hi)
+        key = f"{lo:g}-{hi:g}" if hi < 1e8 else f"{lo:g}+"
+        duty[key] = {"frames": int(sel.sum()),
+                     "duty": [float(c[sel, k].mean()) if sel.any() else float("nan") for k in range(len(idx))]}
+    finite = [v for v in slide if math.isfinite(v)]
+    return {"contacts": c, "sliding_cm_s": slide, "sliding_mean_cm_s": float(np.mean(finite)) if finite else float("nan"),
+            "contact_fraction": c.mean(axis=0).tolist(), "duty_by_speed": duty}
+
+
+def motion_quality(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: float = 24.0) -> dict:
+    """Foot sliding, bone-length drift and jerk of world joint positions ``P`` (T, J, 3)."""
+    P = np.asarray(P, dtype=np.float64)
+    par = np.asarray(skeleton["parents"], dtype=np.int64)
+    off = np.asarray(skeleton["offsets"], dtype=np.float64)
+    bones = np.flatnonzero((par >= 0) & (np.linalg.norm(off, axis=1) > 1e-3))
+    rest = np.linalg.norm(off[bones], axis=1)
+    L = np.linalg.norm(P[:, bones] - P[:, par[bones]], axis=-1)
+    rel = np.abs(L / rest - 1.0)
+    jerk = np.linalg.norm(np.diff(P, n=3, axis=0), axis=-1) * fps ** 3 if len(P) > 3 else np.zeros((0,))
+    cp = contact_profile(P, skeleton, feet, fps)
+    return {
+        "bone_length_rel_error_mean": float(rel.mean()), "bone_length_rel_error_max": float(rel.max()),
+        "bone_length_rel_error_p99": float(np.percentile(rel, 99)),
+        "jerk_mean_cm_s3": float(jerk.mean()) if jerk.size else 0.0,
+        "jerk_p99_cm_s3": float(np.percentile(jerk, 99)) if jerk.size else 0.0,
+        "foot_sliding_cm_s": cp["sliding_cm_s"], "foot_sliding_mean_cm_s": cp["sliding_mean_cm_s"],
+        "contact_fraction": cp["contact_fraction"], "duty_by_speed": cp["duty_by_speed"],
+    }
+
+
+def free_rollout(controller: Controller, minutes: float = 10.0, seed: int = 0, max_speed: float = 300.0) -> dict:
+    """``minutes`` of :class:`RandomStick` control from the start pose; divergence report,
+    speed range and motion quality."""
+    fps = controller.spec.fps
+    controller.reset()
+    stick = RandomStick(seed, max_speed=max_speed, fps=fps)
+    frames = controller.rollout(stick, int(round(minutes * 60 * fps)))
+    P = np.stack([f.joint_positions for f in frames])
+    roots = np.stack([f.root for f in frames])
+    sp = actual_speed(roots, fps)
+    out = {"seed": seed, "minutes": minutes, "report": controller.report.to_dict(),
+           "diverged": controller.report.diverged, "finite": bool(np.isfinite(P).all()),
+           "speed_p50": float(np.median(sp)), "speed_p99": float(np.percentile(sp, 99)),
+           "max_joint_radius_cm": float(np.linalg.norm(P - roots[:, None], axis=-1).max())}
+    if controller.skeleton is not None:
+        out["quality"] = motion_quality(P, controller.skeleton, controller.spec.feet, fps)
+    return out
+
+
+def bootstrap_ratio(a: Sequence[float], b: Sequence[float], n: int = 10_000, seed: int = 0,
+                    stat: str = "mean") -> dict:
+    """Ratio ``stat(a) / stat(b)`` over seeds with a 95 % percentile bootstrap interval
+    (seeds of a and b resampled independently). ``stat``: "mean" or "sd" (sample sd)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.size < 1 or b.size < 1:
+        raise ValueError("need at least one value per model")
+    f = (lambda v, axis=-1: v.mean(axis=axis)) if stat == "mean" else \
+        (lambda v, axis=-1: v.std(axis=axis, ddof=1) if v.shape[axis] > 1 else np.full(v.shape[:-1], np.nan))
+    rng = np.random.default_rng(seed)
+    ia = rng.integers(0, a.size, (n, a.size))
+    ib = rng.integers(0, b.size, (n, b.size))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = f(a[ia]) / f(b[ib])
+        point = float(f(a[None])[0] / f(b[None])[0])
+    r = r[np.isfinite(r)]
+    lo, hi = (np.percentile(r, [2.5, 97.5]) if r.size else (np.nan, np.nan))
+    return {"ratio": point, "ci95": [float(lo), float(hi)], "n_a": int(a.size), "n_b": int(b.size), "stat": stat}
+
+
+def table_4_2_markdown(rows: dict[str, dict]) -> str:
+    """Markdown Table 4-2 from ``{name: {"path": stats, "speed": stats}}``."""
+    lines = ["| model | path median | path mean | path sd | speed median | speed mean | speed sd |",
+             "|---|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        p, s = r["path"], r["speed"]
+        lines.append(f"| {name} | {p['median']:.1f} | {p['mean']:.1f} | {p['sd']:.1f} | "
+                     f"{s['median']:.1f} | {s['mean']:.1f} | {s['sd']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------
+# plots
+# ---------------------------------------------------------------------------------------
+def _save(fig, out) -> Path:
+    import tempfile
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.stem + ".", suffix=out.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return out
+
+
+def plot_path(out, path: ClosedPath | None = None, profile: SpeedProfile | None = None,
+              trajectories: dict[str, np.ndarray] | None = None) -> Path:
+    """Fig. 4-6a: the path with progress marks, coloured by requested speed; optional
+    rollout root trajectories (name -> (T, 3))."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = path or evaluation_path()
+    profile = profile or evaluation_speed_profile()
+    fig, ax = plt.subplots(figsize=(7, 7))
+    s = np.arange(len(path.points)) * path.spacing
+    sc = ax.scatter(path.points[:, 0] / 100, path.points[:, 1] / 100, c=profile(s / path.length), s=2, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="requested speed (cm/s)", shrink=0.7)
+    for f in np.arange(0, 1, 0.1):
+        q = path.point_at(f * path.length) / 100
+        ax.plot(*q, "k.")
+        ax.annotate(f"{f:.0%}", q, textcoords="offset points", xytext=(4, 4), fontsize=8)
+    for name, r in (trajectories or {}).items():
+        r = np.asarray(r)
+        ax.plot(r[:, 0] / 100, r[:, 2] / 100, lw=0.8, label=name)
+    if trajectories:
+        ax.legend(fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.set_title("Evaluation path (fig. 4-6a)")
+    return _save(fig, out)
+
+
+def plot_speed(out, results: dict[str, dict]) -> Path:
+    """Fig. 4-7: requested (blue) vs actual (orange) speed against path progress, one panel
+    per model (``results[name]`` from :func:`evaluate_path` / :func:`evaluate_trajectory`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(len(results), 1)
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), squeeze=False, sharex=True)
+    for ax, (name, r) in zip(axes[:, 0], results.items()):
+        L = evaluation_path().length
+        x = np.asarray(r["progress"]) / L * 100
+        ax.plot(x, r["requested_speed"], color="tab:blue", lw=1, label="requested")
+        ax.plot(x, r["actual_speed"], color="tab:orange", lw=1, label="actual (1 s)")
+        ax.set_ylabel("cm/s")
+        ax.set_title(f"{name}: mean speed error {r['speed']['mean']:.1f} cm/s, path {r['path']['mean']:.1f} cm",
+                     fontsize=9)
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("path progress (%)")
+    return _save(fig, out)
+
+
+def plot_gamma(out, gammas: dict[str, np.ndarray], max_points: int = 20_000, seed: int = 0) -> Path:
+    """Fig. 4-4: examples' (gamma_1 direction, gamma_2 velocity) per group (e.g. per gait)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(gammas)
+    cols = min(n, 3)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), squeeze=False)
+    rng = np.random.default_rng(seed)
+    for ax, (name, g) in zip(axes.ravel(), gammas.items()):
+        g = np.asarray(g)
+        if len(g) > max_points:
+            g = g[rng.choice(len(g), max_points, replace=False)]
+        ax.scatter(g[:, 0], g[:, 1], s=1, alpha=0.3)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_title(f"{name} ({len(g)})", fontsize=9)
+        ax.set_xlabel("gamma_1 (direction)")
+        ax.set_ylabel("gamma_2 (velocity)")
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    return _save(fig, out)
+
+
+def plot_density(out, original: np.ndarray, restructured: np.ndarray, resolution: int = 64) -> Path:
+    """Fig. 4-5: KDE density of the original and restructured grid coordinates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gfnn.locomotion.kde import density_on_grid
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4))
+    for ax, (name, g) in zip(axes, (("original", original), ("restructured", restructured))):
+        a, b, d = density_on_grid(g, resolution)
+        im = ax.imshow(d, origin="lower", extent=(0, 1, 0, 1), aspect="auto", cmap="magma")
+        fig.colorbar(im, ax=ax, shrink=0.8)
+        ax.set_title(f"{name} ({len(g)} examples)")
+        ax.set_xlabel("gamma_1 (direction)")
+        ax.set_ylabel("gamma_2 (velocity)")
+    return _save(fig, out)
