@@ -29,8 +29,8 @@ class Slow(Callback):
             time.sleep(self.sleep)
 
 
-def main() -> None:
-    out, steps, sleep, resume, params_out = sys.argv[1:6]
+def run(out, steps, sleep, resume, params_out) -> str:
+    """Train (also called in-process by the test for the uninterrupted reference)."""
     torch.set_num_threads(1)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -39,8 +39,12 @@ def main() -> None:
     model = make_model(4, dropout=0.2)
     res = train(model, make_data(300), cfg, val_data=make_data(64, 1), out_dir=out,
                 resume=resume == "1", callbacks=[Slow(out / "steps.txt", float(sleep))])
-    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, params_out)
-    print(f"done start={res.start_step} step={res.step}", flush=True)
+    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(params_out))
+    return f"done start={res.start_step} step={res.step}"
+
+
+def main() -> None:
+    print(run(*sys.argv[1:6]), flush=True)
 
 
 if __name__ == "__main__":

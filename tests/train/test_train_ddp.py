@@ -22,15 +22,17 @@ def _json_line(out: str) -> dict:
     return json.loads([ln for ln in out.splitlines() if ln.startswith("{")][-1])
 
 
-def test_torchrun_two_processes_agree(tmp_path):
+def test_torchrun_two_processes_agree(tmp_path, capsys):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     common = ["-m", "gfnn.train.ddp_check", "--steps", "12", "--dropout", "0"]
     two = subprocess.Popen(
         [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
          *common, "--out", str(tmp_path / "out"), "--dump", str(tmp_path / "two")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    one = subprocess.run([sys.executable, *common, "--dump", str(tmp_path / "one")],
-                         capture_output=True, text=True, env=env, timeout=60)
+    # the 1-process reference runs here while torchrun starts up
+    from gfnn.train import ddp_check
+
+    assert ddp_check.main(common[2:] + ["--dump", str(tmp_path / "one")]) == 0
     out, err = two.communicate(timeout=60)
     assert two.returncode == 0, err[-3000:]
     res = _json_line(out)
@@ -46,8 +48,7 @@ def test_torchrun_two_processes_agree(tmp_path):
     assert sorted(p.name for p in (tmp_path / "out" / "checkpoints").glob("*.json")) == [
         "latest.json", "step-00000010.json", "step-00000012.json"]
     # global batch = config batch: 2 x 16 rows with averaged gradients == 1 x 32 rows
-    assert one.returncode == 0, one.stderr[-3000:]
-    assert _json_line(one.stdout)["world_size"] == 1
+    assert _json_line(capsys.readouterr().out)["world_size"] == 1
     single = load_file(tmp_path / "one" / "rank0.safetensors")
     for k in r0:
         torch.testing.assert_close(r0[k], single[k], rtol=0, atol=1e-5)

@@ -18,6 +18,8 @@ from safetensors.torch import load_file
 
 from gfnn.train.logs import read_log
 
+import kill_resume_script
+
 SCRIPT = Path(__file__).with_name("kill_resume_script.py")
 STEPS, INTERVAL = 200, 40
 
@@ -38,8 +40,7 @@ def _ckpt_step(out: Path) -> int:
 
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL (POSIX)")
 def test_sigkill_then_resume(tmp_path):
-    ref = _run(tmp_path / "ref", 0.0, False, tmp_path / "ref.safetensors")
-    run = _run(tmp_path / "run", 0.01, False, tmp_path / "run.safetensors")
+    run = _run(tmp_path / "run", 0.015, False, tmp_path / "run.safetensors")
     deadline = time.monotonic() + 60
     while _ckpt_step(tmp_path / "run") < 2 * INTERVAL:   # at least two checkpoints written
         assert run.poll() is None, run.communicate()
@@ -52,6 +53,10 @@ def test_sigkill_then_resume(tmp_path):
     assert killed_at < STEPS, "the run finished before it could be killed"
 
     res = _run(tmp_path / "run", 0.0, True, tmp_path / "run.safetensors")
+    # the uninterrupted reference, in this process (same code, one thread as well), while
+    # the resumed subprocess imports torch
+    assert f"step={STEPS}" in kill_resume_script.run(tmp_path / "ref", STEPS, 0.0, "0",
+                                                     tmp_path / "ref.safetensors")
     out, err = res.communicate(timeout=60)
     assert res.returncode == 0, err
     start = int(out.split("start=")[1].split()[0])
@@ -61,8 +66,6 @@ def test_sigkill_then_resume(tmp_path):
     lines = (tmp_path / "run" / "steps.txt").read_text().split()
     assert lines[killed_at:] == [str(s) for s in range(start + 1, STEPS + 1)]  # redone from start
 
-    out_ref, err_ref = ref.communicate(timeout=60)
-    assert ref.returncode == 0, err_ref
     a, b = load_file(tmp_path / "ref.safetensors"), load_file(tmp_path / "run.safetensors")
     for k in a:
         assert torch.equal(a[k], b[k]), k

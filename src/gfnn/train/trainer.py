@@ -336,6 +336,8 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
             log.warning("checkpoint has no RNG state for rank %d (world size changed); "
                         "dropout masks will differ from an uninterrupted run", rank)
             torch.manual_seed(_dropout_seed(cfg.seed + ck.step, rank))
+        if device.type == "cuda" and f"rng/cuda/rank{rank}" in ck.tensors:
+            torch.cuda.set_rng_state(ck.tensors[f"rng/cuda/rank{rank}"].clone(), device)
         step = ck.step
         wall0 = float(ck.meta.get("wall_time", 0.0))
         win_loss = float(ck.meta.get("window", {}).get("loss", 0.0))
@@ -372,6 +374,8 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
     def checkpoint(at: int) -> None:
         nonlocal last_ckpt
         rng_all = ddp.all_gather_tensor(torch.get_rng_state())
+        cuda_all = (ddp.all_gather_tensor(torch.cuda.get_rng_state(device))
+                    if device.type == "cuda" else [])
         if not main or out is None:
             return
         ten: dict[str, torch.Tensor] = {f"model/{k}": v for k, v in model.state_dict().items()}
@@ -381,6 +385,8 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
         ten.update(s_t)
         for r, st in enumerate(rng_all):
             ten[f"rng/torch/rank{r}"] = st
+        for r, st in enumerate(cuda_all):  # dropout on a CUDA model draws from this one
+            ten[f"rng/cuda/rank{r}"] = st
         meta = {
             "config": cfg.to_dict(),
             "world_size": world,
