@@ -17,7 +17,8 @@ from gfnn.motion.procedural.program import ProgramConfig, run_program, steady_tr
 from gfnn.motion.procedural.reference import compare
 from gfnn.motion.procedural.stats import clip_stats, motion_stats, pooled_stats
 
-DATA = Path(os.environ.get("GFNN_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data"))
+DATA = Path(os.environ.get("GFNN_DATA",
+                           Path(__file__).resolve().parents[2].parent / "shared" / "data"))
 
 
 @pytest.fixture(scope="module")
@@ -77,8 +78,8 @@ def test_footfall_pattern_matches_gait(gait, speed, label):
         assert _cdist(got, want) < 0.07, (gait, foot, got, want)
     # footfall order within one cycle: the touchdown sequence of the gait table
     order_want = np.argsort(np.asarray(g.offsets) % 1.0, kind="stable")
-    mean_ph = {ft: (np.angle(np.exp(2j * np.pi * np.array([s["phase"][ft] for s in strides])).mean())
-                    / (2 * np.pi)) % 1.0 for ft in ("LF", "RF", "RH")}
+    mean_ph = {ft: (np.angle(np.exp(2j * np.pi * np.array([s["phase"][ft] for s in strides]))
+                             .mean()) / (2 * np.pi)) % 1.0 for ft in ("LF", "RF", "RH")}
     mean_ph["LH"] = 0.0
     got_order = np.argsort([mean_ph[f] for f in FEET], kind="stable")
     if np.min(_cdist(np.asarray(g.offsets)[:, None], np.asarray(g.offsets)[None, :])

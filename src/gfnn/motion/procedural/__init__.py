@@ -13,7 +13,8 @@ from gfnn.motion.procedural.gaits import GAITS, LABEL_NAMES, Gait
 from gfnn.motion.procedural.generator import (GeneratedLabels, GeneratedMotion, GeneratorConfig,
                                               config_hash, config_json, generate)
 from gfnn.motion.procedural.program import ProgramConfig
-from gfnn.motion.procedural.skeleton_dog import DOG_JOINTS, DOG_PARENTS, FEET, FOOT_JOINTS, dog_skeleton
+from gfnn.motion.procedural.skeleton_dog import (DOG_JOINTS, DOG_PARENTS, FEET, FOOT_JOINTS,
+                                                 dog_skeleton)
 
 __all__ = ["generate", "GeneratorConfig", "ProgramConfig", "GeneratedMotion", "GeneratedLabels",
            "config_hash", "config_json", "GAITS", "LABEL_NAMES", "Gait", "DOG_JOINTS",

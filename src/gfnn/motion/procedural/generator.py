@@ -420,12 +420,15 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
 
     # tail: wag (own frequency, amplitude per gait), pitch oscillation
     wag_phase = 2 * np.pi * np.cumsum(np.full(T, cfg.tail_wag_hz * dt)) + rng.uniform(0, 6.3)
-    wag_amp = amp("tail_yaw_deg") * (0.8 + 0.2 * np.clip(_smooth_noise(rng, T, 2 * fps), -1.5, 1.5))
-    tail_pitch = amp("tail_pitch_deg") * np.sin(tp + 1.0) + 42.0 + 6.0 * _smooth_noise(rng, T, 2 * fps)
+    wag_var = np.clip(_smooth_noise(rng, T, 2 * fps), -1.5, 1.5)
+    wag_amp = amp("tail_yaw_deg") * (0.8 + 0.2 * wag_var)
+    tail_pitch = (amp("tail_pitch_deg") * np.sin(tp + 1.0) + 42.0
+                  + 6.0 * _smooth_noise(rng, T, 2 * fps))
     R[:, jn["Tail"]] = R_h @ _ry(np.radians(0.6 * wag_amp * np.sin(wag_phase))) @ _rx(
         np.radians(tail_pitch))
-    R[:, jn["Tail1"]] = R[:, jn["Tail"]] @ _ry(np.radians(0.6 * wag_amp * np.sin(wag_phase - 0.8))
-                                              ) @ _rx(np.radians(0.3 * amp("tail_pitch_deg") * np.sin(tp)))
+    R[:, jn["Tail1"]] = (R[:, jn["Tail"]]
+                         @ _ry(np.radians(0.6 * wag_amp * np.sin(wag_phase - 0.8)))
+                         @ _rx(np.radians(0.3 * amp("tail_pitch_deg") * np.sin(tp))))
     R[:, jn["Tail1Site"]] = R[:, jn["Tail1"]]
 
     # --- 4. footholds

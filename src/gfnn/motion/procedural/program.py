@@ -12,7 +12,6 @@ both keep ranges. The gait is therefore not a function of (speed, turn rate).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

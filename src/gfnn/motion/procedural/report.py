@@ -12,7 +12,6 @@ import datetime as _dt
 import json
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -129,7 +128,8 @@ def _plots(clip: dict, gen: dict, img: Path, fps: float) -> list[Path]:
         ax.plot(mids, [b[4] for b in ref], "k-o", ms=3, label="real p99")
         ax.plot(mids, [b[5] for b in ref], "k:", label="real max")
         gb = gen[key]["abs_turn_by_speed_bin"]
-        ax.plot(mids, [b.get("abs_turn_p99", np.nan) for b in gb], "r-o", ms=3, label="generated p99")
+        ax.plot(mids, [b.get("abs_turn_p99", np.nan) for b in gb], "r-o", ms=3,
+                label="generated p99")
         ax.plot(mids, [b.get("abs_turn_p100", np.nan) for b in gb], "r:", label="generated max")
         ax.set_xscale("symlog", linthresh=50)
         ax.set_xlabel(f"{lab} (cm/s, bin centres)")
@@ -343,9 +343,7 @@ def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs")
     imgs = _plots(clip, gen, img, m.fps)
     ff, _ = _footfalls(cfg, img)
     imgs.insert(0, ff)
-    meta = {"command": "gfnn motion report" if "gfnn" in Path(sys.argv[0]).name else
-            " ".join(["python"] + sys.argv) if sys.argv and sys.argv[0] else "write_report()",
-            "git_commit": _git_commit(),
+    meta = {"command": "", "git_commit": _git_commit(),
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "seed": seed, "minutes": minutes, "fps": cfg.fps, "frames": m.num_frames,
             "config_hash": config_hash(cfg), "generation_s": gen_s}
