@@ -213,3 +213,31 @@ def test_csv_log_columns(tmp_path):
     assert [r["step"] for r in rows] == [25, 50]
     assert rows[0]["val_loss"] is None and rows[1]["val_loss"] is not None
     assert all(r["samples_per_s"] > 0 and r["wall_time"] > 0 for r in rows)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 40), batch=st.integers(1, 17), draws=st.integers(1, 12),
+       cut=st.integers(0, 12), mode=st.sampled_from(["replacement", "permutation"]),
+       seed=st.integers(0, 2**31))
+def test_sampler_state_round_trip_and_epochs(n, batch, draws, cut, mode, seed):
+    """Permutation batches tile successive permutations of range(n); saving the sampler's
+    state after any number of draws and loading it into a fresh sampler continues the
+    same index stream exactly."""
+    a = BatchSampler(n, batch, mode, seed)
+    cut = min(cut, draws)
+    first = [a.next() for _ in range(cut)]
+    tensors, meta = a.state()
+    b = BatchSampler(n, batch, mode, seed + 1)
+    b.load(tensors, meta)
+    rest_a = [a.next() for _ in range(draws - cut)]
+    rest_b = [b.next() for _ in range(draws - cut)]
+    assert all(torch.equal(x, y) for x, y in zip(rest_a, rest_b))
+    stream = torch.cat(first + rest_a)
+    assert stream.shape == (draws * batch,) and int(stream.min()) >= 0 and int(stream.max()) < n
+    if mode == "permutation":
+        full = len(stream) // n
+        for e in range(full):
+            assert sorted(stream[e * n:(e + 1) * n].tolist()) == list(range(n))
