@@ -89,3 +89,14 @@ def test_optimizer_round_trip_exact(tmp_path):
     for i, st in opt.state_dict()["state"].items():
         for k, v in st.items():
             assert torch.equal(v, opt2.state_dict()["state"][i][k]), (i, k)
+
+
+def test_fresh_start_clears_an_earlier_runs_checkpoints(tmp_path, caplog):
+    train(make_model(0), make_data(64), TrainConfig(steps=50, **FAST), out_dir=tmp_path)
+    with caplog.at_level("WARNING", logger="gfnn.train"):
+        train(make_model(0), make_data(64), TrainConfig(steps=15, **FAST), out_dir=tmp_path)
+    assert "removed" in caplog.text
+    names = sorted(q.name for q in (tmp_path / "checkpoints").iterdir())
+    assert names == ["latest.json", "step-00000010.json", "step-00000010.safetensors",
+                     "step-00000015.json", "step-00000015.safetensors"]
+    assert load_checkpoint(tmp_path).step == 15

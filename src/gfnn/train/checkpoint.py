@@ -37,6 +37,7 @@ __all__ = [
     "save_checkpoint",
     "load_checkpoint",
     "latest_checkpoint",
+    "clear_checkpoints",
     "pack_optimizer",
     "unpack_optimizer",
 ]
@@ -133,6 +134,21 @@ def _prune(ckdir: Path, keep: int) -> None:
                 (ckdir / f"{_name(s)}{suffix}").unlink()
             except FileNotFoundError:
                 pass
+
+
+def clear_checkpoints(out_dir: str | Path) -> int:
+    """Delete the checkpoints of ``out_dir`` (pointer first); returns the files removed."""
+    ckdir = Path(out_dir) / CKPT_DIR
+    if not ckdir.is_dir():
+        return 0
+    removed = 0
+    for p in [ckdir / LATEST, *sorted(ckdir.glob("step-*"))]:
+        try:
+            p.unlink()
+            removed += 1
+        except FileNotFoundError:
+            pass
+    return removed
 
 
 def latest_checkpoint(out_dir: str | Path) -> Path | None:

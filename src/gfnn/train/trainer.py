@@ -37,8 +37,9 @@ import torch
 from torch import nn
 
 from gfnn.train import ddp
-from gfnn.train.checkpoint import (CheckpointError, latest_checkpoint, load_checkpoint,
-                                   pack_optimizer, save_checkpoint, unpack_optimizer)
+from gfnn.train.checkpoint import (CheckpointError, clear_checkpoints, latest_checkpoint,
+                                   load_checkpoint, pack_optimizer, save_checkpoint,
+                                   unpack_optimizer)
 from gfnn.train.config import ConfigError, TrainConfig
 from gfnn.train.logs import CsvLog, ProgressBar, TensorBoardLog
 
@@ -352,6 +353,10 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
         if csv_log is not None:
             out.mkdir(parents=True, exist_ok=True)
             csv_log.start_fresh()
+            stale = clear_checkpoints(out)
+            if stale:
+                log.warning("fresh start in %s: removed %d checkpoint files of an earlier run "
+                            "(pass resume=True to continue it instead)", out, stale)
     start_step = step
 
     net: nn.Module = model
