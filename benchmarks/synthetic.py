@@ -38,6 +38,9 @@ def parse(argv=None):
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "synthetic")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--data", type=Path, default=ROOT / "benchmarks" / "data" / "synthetic")
+    ap.add_argument("--no-compile", action="store_true", help="eager training steps (no torch.compile)")
+    ap.add_argument("--take-reserved", action="store_true",
+                    help="a worker may take jobs whose claim file says 'reserved' (hand-over from a running run)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     return ap.parse_args(argv)
 
@@ -51,7 +54,8 @@ def jobs_of(a):
 def meta_of(a) -> dict:
     from gfnn.bench.synthetic import git_commit, machine
 
-    return {"command": " ".join([".venv/bin/python", "benchmarks/synthetic.py", *sys.argv[1:]]).replace(" --worker", ""),
+    argv = [x for x in sys.argv[1:] if x not in ("--worker", "--take-reserved")]
+    return {"command": " ".join([".venv/bin/python", "benchmarks/synthetic.py", *argv]),
             "git_commit": git_commit(ROOT), "machine": machine(), "steps": a.steps}
 
 
@@ -63,6 +67,13 @@ def fold(a, jobs) -> None:
         fcntl.flock(fh, fcntl.LOCK_EX)
         res = aggregate(a.work / "jobs", a.data, jobs, meta_of(a))
         write_json_atomic(a.out / "synthetic.json", res)
+
+
+def _read(p: Path) -> str:
+    try:
+        return p.read_text().strip()
+    except OSError:
+        return ""
 
 
 def worker(a) -> None:
@@ -82,7 +93,13 @@ def worker(a) -> None:
         try:
             fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
-            continue
+            if not (a.take_reserved and _read(claim) == "reserved"):
+                continue
+            try:  # atomic: only one taker can move the reservation away
+                os.rename(claim, claim.with_name(f"{claim.name}.taken{os.getpid()}"))
+                fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except (FileNotFoundError, FileExistsError):
+                continue
         os.write(fd, str(os.getpid()).encode())
         os.close(fd)
         t0 = time.time()
@@ -92,7 +109,7 @@ def worker(a) -> None:
             if step % 10_000 == 0:
                 print(f"[{os.getpid()}] {_n}: step {step} ({time.time() - _t:.0f} s)", flush=True)
 
-        rec = run_job(job, a.data, a.work / "pred", progress)
+        rec = run_job(job, a.data, a.work / "pred", progress, compile=not a.no_compile)
         write_json_atomic(done, rec)
         print(f"[{os.getpid()}] {job.name}: done in {time.time() - t0:.0f} s", flush=True)
         fold(a, jobs)

@@ -159,12 +159,17 @@ def train_stack(
     dtype: torch.dtype = torch.float32,
     chunk: int = 250,
     progress: Callable[[int], None] | None = None,
+    compile: bool = False,
 ) -> tuple[list, dict]:
     """Train every replica (same architecture, same training-set size) with Adam on MSE.
 
     Returns the trained library models (``GFNN`` cubic or ``MLP``, one per replica, in
     order) and info: ``seconds`` (wall time of the whole stack), ``final_train_mse``
     (normalised units, per replica, on the full training set).
+
+    ``compile=True`` runs the training step's forward/backward through ``torch.compile``
+    (the same algebra, fused by inductor; worth it for 100 000 steps on a CPU, a few minutes
+    of compilation per architecture).
     """
     R = len(replicas)
     if R == 0:
@@ -212,6 +217,10 @@ def train_stack(
                 h = torch.relu(h)
         return h
 
+    def batch_loss(x, wd, y):
+        return (forward(x, wd) - y).square().mean(dim=(1, 2)).sum()
+
+    step_loss = torch.compile(batch_loss, dynamic=False) if compile else batch_loss
     t0 = time.perf_counter()
     done = 0
     while done < steps:
@@ -220,8 +229,7 @@ def train_stack(
         xc, yc = X[ar, idx], Y[ar, idx]  # (k, R, B, .)
         wc = WD[ar, idx] if E > 1 else None
         for j in range(k):
-            pred = forward(xc[j], wc[j] if wc is not None else None)
-            loss = (pred - yc[j]).square().mean(dim=(1, 2)).sum()
+            loss = step_loss(xc[j], wc[j] if wc is not None else None, yc[j])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -250,11 +250,11 @@ def default_jobs(problems: Sequence[str] = tuple(PROBLEMS), steps: int = 100_000
     p32 = tuple(p for p in T32_PROBLEMS if p in problems)
     if p32:
         for grid, hidden in MODELS_T31:
-            g = {"sigmoid": seeds, **({"minmax": mm} if mm else {})}
+            g = {"sigmoid": seeds, **({"minmax": mm} if mm and grid != (1, 1) else {})}
             t32.append(Job(f"t32_{grid[0]}x{grid[1]}", p32, grid, hidden, seeds, steps, g))
     if "ackley_revised" in problems:
         for grid, hidden in MODELS_T33:
-            g = {"sigmoid": seeds, **({"minmax": rmm} if rmm else {})}
+            g = {"sigmoid": seeds, **({"minmax": rmm} if rmm and grid != (1, 1) else {})}
             t33.append(Job(f"t33_{grid[0]}x{grid[1]}", ("ackley_revised",), grid, hidden, seeds, steps, g))
     # most informative first, so a run cut short still answers the main questions
     order = ["t32_1x1", "t32_5x5", "t33_1x1", "t33_14x14", "t32_3x3", "t32_2x2", "t33_7x7",
@@ -268,7 +268,7 @@ def default_jobs(problems: Sequence[str] = tuple(PROBLEMS), steps: int = 100_000
 
 
 def run_job(job: Job, data_root: Path | str | None, pred_dir: Path | str | None = None,
-            progress: Callable[[int], None] | None = None) -> dict:
+            progress: Callable[[int], None] | None = None, compile: bool = False) -> dict:
     """Train and evaluate every replica of a job; returns the job record (JSON-able)."""
     import torch
 
@@ -280,7 +280,7 @@ def run_job(job: Job, data_root: Path | str | None, pred_dir: Path | str | None 
         reps.append(Replica(data["x_train"], data["y_train"], g, init_seed=s, batch_seed=s,
                             tag={"problem": p, "gamma": g, "seed": s}))
         datas.append(data)
-    models, info = train_stack(reps, job.grid, job.hidden, job.steps, progress=progress)
+    models, info = train_stack(reps, job.grid, job.hidden, job.steps, progress=progress, compile=compile)
     records = []
     for m, r, d, mse in zip(models, reps, datas, info["final_train_mse"]):
         keep = pred_dir is not None and r.tag["seed"] == min(job.gammas[r.tag["gamma"]])
@@ -294,7 +294,7 @@ def run_job(job: Job, data_root: Path | str | None, pred_dir: Path | str | None 
             os.replace(tmp, f)
         records.append({**r.tag, "final_train_mse": mse, **ev})
     return {"job": job.to_dict(), "seconds": info["seconds"], "replicas": info["replicas"],
-            "torch_threads": torch.get_num_threads(), "finished": _now(), "records": records}
+            "torch_threads": torch.get_num_threads(), "compiled": bool(compile), "finished": _now(), "records": records}
 
 
 # --------------------------------------------------------------------------------------
