@@ -58,15 +58,27 @@ class Mixture:
         return torch.einsum("ba,bae->be", self.weights, hit.to(self.weights.dtype))
 
 
-def choose_strategy(mix: Mixture) -> str:
-    """Pick the cheapest exact strategy for this batch (thresholds from benchmarks/core.py).
+GATHER_LIMIT = 1 << 22  # floats of gathered per-sample weights the "weights" strategy may copy
 
-    Dense outputs cost ``E`` expert products per row, grouped sparse outputs ``A`` plus a
-    per-expert launch overhead; dense wins unless few of the experts are active.
+
+def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
+    """Pick the exact strategy with the least work for this batch and layer.
+
+    Work in multiply-adds: ``outputs_dense`` B E I O; ``weights`` (gathering the A active
+    experts per sample) B (A + 1) I O plus a copy of B A I O floats; ``outputs_sparse``
+    B A I O but one kernel launch per distinct expert, which in torch costs more than it
+    saves at the sizes of this project (benchmarks/core_training.py, "strategies"). So:
+    gather when few experts are active and the copy stays small (batch-1 inference of baked
+    grids, constant grids), otherwise dense outputs; grouped sparse outputs only for very
+    large grids where dense work would exceed 16x the active work.
     """
-    if mix.indices is None or mix.num_experts <= 16:
+    if mix.indices is None:
         return "outputs_dense"
-    if mix.active * 4 <= mix.num_experts:
+    B, A, E = mix.batch, mix.active, mix.num_experts
+    IO = in_features * out_features
+    if A + 1 < E and B * A * IO <= GATHER_LIMIT:
+        return "weights"
+    if E >= 16 * A:
         return "outputs_sparse"
     return "outputs_dense"
 
@@ -116,7 +128,7 @@ def blend(h, W, b, mix: Mixture, strategy: str = "auto"):
     if W.shape[0] == 1:  # a single expert set: a plain linear layer (MLP)
         return torch.addmm(b[0], h, W[0])
     if strategy == "auto":
-        strategy = choose_strategy(mix)
+        strategy = choose_strategy(mix, W.shape[1], W.shape[2])
     if strategy == "outputs_dense":
         return blend_outputs_dense(h, W, b, mix.dense())
     if strategy == "outputs_sparse":
