@@ -96,10 +96,10 @@ GAITS: tuple[Gait, ...] = (
          (130.0, 270.0), **_CANTER),
     Gait("canter_r", "canter", mirror_offsets(_CANTER_L), 0.40, 0.35, 1.99, 0.07,
          (140.0, 250.0), (130.0, 270.0), **_CANTER),
-    Gait("gallop_l", "gallop", _GALLOP_L, 0.38, 0.33, 1.99, 0.07, (240.0, 400.0),
-         (225.0, 410.0), **_GALLOP),
+    Gait("gallop_l", "gallop", _GALLOP_L, 0.38, 0.33, 1.99, 0.07, (250.0, 420.0),
+         (225.0, 430.0), **_GALLOP),
     Gait("gallop_r", "gallop", mirror_offsets(_GALLOP_L), 0.38, 0.33, 1.99, 0.07,
-         (240.0, 400.0), (225.0, 410.0), **_GALLOP),
+         (250.0, 420.0), (225.0, 430.0), **_GALLOP),
 )
 GAIT_NAMES: tuple[str, ...] = tuple(g.name for g in GAITS)
 LABEL_NAMES: tuple[str, ...] = ("idle", "walk", "pace", "trot", "canter", "gallop")

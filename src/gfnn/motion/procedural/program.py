@@ -30,7 +30,7 @@ class ProgramConfig:
     p_turn_in_place: float = 0.06
     p_same_speed_switch: float = 0.18
     gait_weights: tuple[tuple[str, float], ...] = (
-        ("walk", 0.27), ("pace", 0.23), ("trot", 0.2), ("canter", 0.14), ("gallop", 0.16))
+        ("walk", 0.26), ("pace", 0.22), ("trot", 0.2), ("canter", 0.11), ("gallop", 0.21))
     p_straight: float = 0.35
     turn_fraction: tuple[float, float] = (0.3, 1.0)   # squared, of the envelope
     accel_cm_s2: float = 250.0
