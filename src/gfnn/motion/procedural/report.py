@@ -197,6 +197,73 @@ def _footfalls(cfg: GeneratorConfig, img: Path) -> tuple[Path, dict]:
     return p, info
 
 
+def _showcase_track(cfg: GeneratorConfig):
+    """Idle, walk, trot, gallop, pace, turning walk: a fixed track for figures."""
+    from scipy.ndimage import uniform_filter1d
+
+    from gfnn.motion.procedural.program import ControlTrack
+
+    segs = (("idle", 0, 0, 1.0), ("walk", 70, 0, 2.5), ("trot", 190, 0, 2.5),
+            ("gallop_l", 330, 0, 2.5), ("pace", 100, 0, 2.0), ("walk", 40, 90, 2.5))
+    names = [g.name for g in cfg.gaits]
+    sp, tr, ga = [], [], []
+    for g, v, w, d in segs:
+        n = int(d * cfg.fps)
+        sp += [v] * n
+        tr += [w] * n
+        ga += [names.index(g)] * n
+    win = int(cfg.fps)
+    sp = uniform_filter1d(np.asarray(sp, float), win, mode="nearest")
+    tr = uniform_filter1d(np.asarray(tr, float), win, mode="nearest")
+    return ControlTrack(sp, tr, np.asarray(ga), sp.copy(), tr.copy(), [])
+
+
+def _poses(cfg: GeneratorConfig, img: Path, gif: bool) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    out = []
+    fig, axs = plt.subplots(4, 1, figsize=(12, 9))
+    for ax, (g, v) in zip(axs, (("idle", 0.0), ("walk", 70.0), ("trot", 190.0),
+                                ("gallop_l", 330.0))):
+        track = (steady_track("walk", 0.0, 6.0, ramp_s=7.0) if g == "idle"
+                 else steady_track(g, v, 6.0, ramp_s=2.0))
+        m, _, _ = synthesize(track, cfg, np.random.default_rng(0))
+        P = m.global_positions()
+        par = m.skeleton.parents
+        frames = np.arange(0, 96, 24) if g == "idle" else np.arange(72, 136, 8)
+        for k, t in enumerate(frames):
+            off = k * 90 - P[t, 0, 2]
+            for j in range(1, len(par)):
+                nm = m.skeleton.names[j]
+                col = "tab:blue" if "Left" in nm else "tab:red" if "Right" in nm else "k"
+                ax.plot([P[t, j, 2] + off, P[t, par[j], 2] + off], [P[t, j, 1], P[t, par[j], 1]],
+                        color=col, lw=1.2)
+        ax.set_aspect("equal")
+        ax.axhline(0, color="gray", lw=0.5)
+        ax.set_ylabel(g.split("_")[0])
+        ax.set_xticks([])
+    fig.suptitle("Procedural dog, side view (forward = right; blue left limbs, red right "
+                 "limbs; idle every 24th frame, others every 8th)")
+    p = img / "procedural_poses.png"
+    _savefig(fig, p)
+    plt.close(fig)
+    out.append(p)
+    if gif:
+        from gfnn.motion.procedural.skeleton_dog import FEET, FOOT_JOINTS
+        from gfnn.motion.render import render_clip
+
+        m, lab, _ = synthesize(_showcase_track(cfg), cfg, np.random.default_rng(0))
+        feet = [m.skeleton.names.index(FOOT_JOINTS[f]) for f in FEET]
+        p = render_clip(m, img / "procedural_dog.gif", fps=12, max_seconds=13,
+                        contacts=lab.contacts, feet=feet, dpi=40, size=3.5,
+                        title="procedural dog: idle, walk, trot, gallop, pace, turn")
+        out.append(Path(p))
+    return out
+
+
 def _md(gen: dict, checks: list[dict], meta: dict, imgs: list[Path], docs: Path) -> str:
     L = []
     a = L.append
@@ -328,7 +395,7 @@ def _md(gen: dict, checks: list[dict], meta: dict, imgs: list[Path], docs: Path)
 
 def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs"),
                  json_out: Path = Path("benchmarks/results/gait_stats.json"),
-                 config: GeneratorConfig | None = None) -> list[Path]:
+                 config: GeneratorConfig | None = None, gif: bool = True) -> list[Path]:
     cfg = GeneratorConfig() if config is None else config
     t0 = time.perf_counter()
     res = generate(minutes=minutes, seed=seed, config=cfg)
@@ -343,6 +410,7 @@ def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs")
     imgs = _plots(clip, gen, img, m.fps)
     ff, _ = _footfalls(cfg, img)
     imgs.insert(0, ff)
+    extra = _poses(cfg, img, gif)
     meta = {"command": "", "git_commit": _git_commit(),
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "seed": seed, "minutes": minutes, "fps": cfg.fps, "frames": m.num_frames,
@@ -359,4 +427,4 @@ def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs")
                                   "turn_by_speed": REF.REAL_TURN_BY_SPEED,
                                   "turn_by_trunk_speed": REF.REAL_TURN_BY_TRUNK_SPEED}}
     _atomic_write(Path(json_out), json.dumps(payload, indent=1, default=float))
-    return [md_path, Path(json_out), *imgs]
+    return [md_path, Path(json_out), *imgs, *extra]
