@@ -167,3 +167,18 @@ def test_batch1_row_grid_equals_batched_grid(sizes, data, mode):
     row = np.zeros(int(np.prod(sizes)))
     row[idx] = w
     np.testing.assert_allclose(row, dense, atol=1e-12)
+
+
+def test_blas_thread_control_roundtrip():
+    from gfnn.runtime import get_blas_threads, set_blas_threads
+
+    before = get_blas_threads()
+    if before is None:
+        pytest.skip("numpy is not linked against OpenBLAS here")
+    try:
+        assert set_blas_threads(1) and get_blas_threads() == 1
+    finally:
+        set_blas_threads(before)
+    assert get_blas_threads() == before
+    with pytest.raises(ValueError):
+        set_blas_threads(0)

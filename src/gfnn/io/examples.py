@@ -9,7 +9,8 @@ statistics (some columns constant, one pooled block) and a gamma function. Kinds
 * ``"linear"`` / ``"constant"``  the same GFNN baked to ``baked`` sizes (default 5x7);
 * ``"external"`` cubic GFNN whose gamma the caller passes;
 * ``"minmax"``  cubic GFNN with the minmax gamma on raw columns;
-* ``"mann"``    MANN with ``experts`` experts gated on columns 0..min(3, D)-1;
+* ``"mann"``    MANN with ``experts`` experts gated on columns 0..2, gating hidden (8, 8)
+  (quadruped: 17 gating features and (32, 32), the thesis's Table 4-1 MANN);
 * ``"mlp"``.
 
 ``quadruped=True`` gives the thesis's Table 4-1 size (210 -> 512 -> 512 -> 351).
@@ -61,7 +62,8 @@ def example_predictor(
     torch.manual_seed(seed)
     try:
         if kind == "mann":
-            model = MANN(in_features, out_features, hidden, experts, list(range(3)), (8, 8), activation)
+            gating = (list(range(17)), (32, 32)) if quadruped else (list(range(3)), (8, 8))
+            model = MANN(in_features, out_features, hidden, experts, gating[0], gating[1], activation)
         elif kind == "mlp":
             model = MLP(in_features, out_features, hidden, activation)
         else:
@@ -81,8 +83,8 @@ def example_predictor(
     X = rng.normal(0, 1, (n, in_features)) * rng.uniform(0.5, 3, in_features) + rng.uniform(-2, 2, in_features)
     X[:, -1] = 1.5  # constant column: std -> 1
     Y = rng.normal(0, 1, (n, out_features)) * rng.uniform(0.5, 3, out_features) + rng.uniform(-2, 2, out_features)
-    lay_in = FeatureLayout([("control", K if kind not in ("mann", "mlp") else 3),
-                            ("body", in_features - 1 - (K if kind not in ("mann", "mlp") else 3)), ("bias", 1)])
+    nc = K if kind not in ("mann", "mlp") else (17 if quadruped else 3)
+    lay_in = FeatureLayout([("control", nc), ("body", in_features - 1 - nc), ("bias", 1)])
     lay_out = FeatureLayout([("pose", out_features - 1), ("phase", 1)]) if out_features > 1 else None
     si = compute_stats(X, lay_in, pooled=["body"])
     so = compute_stats(Y)

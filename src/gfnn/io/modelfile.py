@@ -30,6 +30,8 @@ import numpy as np
 FORMAT = "gfnn-model"
 FORMAT_VERSION = 1
 WEIGHT_DTYPES = ("float32", "float16")
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 
 
 class ModelFileError(ValueError):
@@ -68,6 +70,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

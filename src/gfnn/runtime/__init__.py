@@ -10,6 +10,7 @@ from gfnn.runtime.gamma import GammaFunction, gamma_from_spec, register_gamma, r
 from gfnn.runtime.kernel import ExpertLayer, mlp_forward
 from gfnn.runtime.model import RuntimeModel, load_runtime
 from gfnn.runtime.normalize import NormStats, compute_stats
+from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
 __all__ = [
     "ExpertLayer",
@@ -17,6 +18,8 @@ __all__ = [
     "NormStats",
     "RuntimeModel",
     "compute_stats",
+    "get_blas_threads",
+    "set_blas_threads",
     "gamma_from_spec",
     "load_runtime",
     "mlp_forward",

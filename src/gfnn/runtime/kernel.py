@@ -106,8 +106,15 @@ class ExpertLayer:
             out = np.zeros(self.O, np.float32)
             nz = w[0] != 0
             ie, we = idx[0][nz], w[0][nz]
-            for e, c in zip(ie.tolist(), we.tolist()):
-                out += np.float32(c) * (h1 @ self.expert(e))
+            if self.W.dtype == np.float32:
+                W = self.W
+                for e, c in zip(ie.tolist(), we.tolist()):
+                    y = h1 @ W[e]
+                    y *= c
+                    out += y
+            else:
+                for e, c in zip(ie.tolist(), we.tolist()):
+                    out += np.float32(c) * (h1 @ self.expert(e))
             out += we @ self.b[ie]
             return out[None]
         out = np.zeros((B, self.O), np.float32)

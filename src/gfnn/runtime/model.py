@@ -227,14 +227,20 @@ class RuntimeModel:
 
 
 def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_invalid: str = "raise",
-                 verify: bool = True, layout: str = "auto") -> RuntimeModel:
+                 verify: bool = True, layout: str = "auto", blas_threads: int | None = None) -> RuntimeModel:
     """Load a model file (:mod:`gfnn.io.modelfile`) for numpy inference.
 
     ``weights_dtype``: storage of the expert weights in memory, ``"float32"`` (default, also
     for files saved with float16 weights: fastest in numpy) or ``"float16"`` (half the
     memory; numpy has no float16 GEMM, so each expert block is converted on use - slower). ``layout``: "auto" (dense when every expert is always
     active, else sparse), "dense" or "sparse" (see :mod:`gfnn.runtime.kernel`).
+    ``blas_threads``: if given, set numpy's OpenBLAS thread count (process-wide; 1 is
+    best for per-frame work, see :mod:`gfnn.runtime.threads`).
     """
+    if blas_threads is not None:
+        from gfnn.runtime.threads import set_blas_threads
+
+        set_blas_threads(blas_threads)
     from gfnn.io.modelfile import read_model_file
 
     header, arrays = read_model_file(path, verify=verify)
