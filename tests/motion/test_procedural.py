@@ -199,6 +199,8 @@ def test_config_frozen_and_hash_stable():
     d = dataclasses.replace(a, program=dataclasses.replace(a.program, p_idle=0.2))
     assert config_hash(d) != config_hash(a)
     assert generate(minutes=0.1, seed=0).config_hash == config_hash(a)
+    with pytest.raises(ValueError, match="fps"):
+        GeneratorConfig(fps=0.0)
 
 
 def test_cli_generate(tmp_path):

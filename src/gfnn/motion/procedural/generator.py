@@ -72,6 +72,17 @@ class GeneratorConfig:
     lean_per_turn: float = 0.015        # deg of roll per (m/s * deg/s)
     version: str = "1"
 
+    def __post_init__(self) -> None:
+        checks = {"fps": self.fps > 0, "transition_s": self.transition_s > 0,
+                  "min_stance_s": self.min_stance_s >= 0, "min_swing_s": self.min_swing_s >= 0,
+                  "ik_passes": self.ik_passes >= 1, "reach_margin": 0 < self.reach_margin <= 1,
+                  "gaits": any(g.label == "idle" for g in self.gaits)
+                  and any(g.label == "walk" for g in self.gaits)}
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"GeneratorConfig: invalid field(s) {bad}: "
+                             f"{ {k: getattr(self, k) for k in bad} }")
+
 
 def _to_jsonable(x):
     if is_dataclass(x):
