@@ -111,6 +111,7 @@ def test_truncated_and_garbage_header(saved):
         (lambda h: h["model"].update(grid_sizes=[3, "4"]), "model.grid_sizes"),
         (lambda h: h["model"].update(mode="quadratic"), "model.mode"),
         (lambda h: h.update(weights_dtype="int8"), "weights_dtype"),
+        (lambda h: h["grid"].update(sizes=[4, 4]), "grid"),
         (lambda h: h.update(gamma=None), "gamma"),
         (lambda h: h["layout"]["input"]["blocks"].pop(), "layout.input"),
     ],

@@ -68,3 +68,16 @@ def test_onnx_from_model_file(tmp_path):
     x = pred.example_inputs[:3]
     with torch.no_grad():
         assert _rel(_run(path, x), pred(torch.from_numpy(x)).numpy()) <= 1e-5
+
+
+@pytest.mark.parametrize("grid, periodic, activation", [((5, 6), (False, True), "relu"), ((4,), (True,), "elu")])
+def test_onnx_cubic_large_grid_and_pfnn(tmp_path, grid, periodic, activation):
+    # 5x6: non-merged clamped windows and periodic wrap, traced with gathered weights;
+    # (4,) periodic + elu: the PFNN configuration
+    pred = example_predictor("cubic", grid=grid, periodic=periodic, activation=activation)
+    path = export_onnx(pred, tmp_path / "m.onnx")
+    x = pred.example_inputs[:8].copy()
+    x[:4, : len(grid)] *= 5  # clamped ends / several periods
+    with torch.no_grad():
+        ref = pred(torch.from_numpy(x)).numpy()
+    assert _rel(_run(path, x), ref) <= 1e-5

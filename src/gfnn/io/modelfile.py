@@ -178,6 +178,11 @@ def validate_header(h: Any, path) -> dict:
         if max(gf) >= cfg["in_features"]:
             raise ModelFileError(path, "model.gating_features", "index outside the input")
         _int_list(cfg, "gating_hidden", path, "model.", allow_empty=True)
+    if "grid" in h and h["grid"] is not None:
+        gi = h["grid"]
+        if kind != "gfnn" or not isinstance(gi, dict) or (
+            gi.get("sizes"), gi.get("periodic"), gi.get("mode")) != (cfg["grid_sizes"], cfg["periodic"], cfg["mode"]):
+            raise ModelFileError(path, "grid", "does not match model.grid_sizes/periodic/mode")
     wd = _req(h, "weights_dtype", str, path)
     if wd not in WEIGHT_DTYPES:
         raise ModelFileError(path, "weights_dtype", f"must be one of {WEIGHT_DTYPES}, got {wd!r}")
@@ -289,6 +294,17 @@ def _to_predictor(obj, **kw):
     return Predictor(obj, **kw)
 
 
+def _grid_info(cfg: dict) -> dict | None:
+    """Redundant, human-readable grid summary (the model config is authoritative)."""
+    if cfg["type"] != "gfnn":
+        return None
+    from gfnn.grid import active_count
+
+    return {"sizes": list(cfg["grid_sizes"]), "periodic": list(cfg["periodic"]), "mode": cfg["mode"],
+            "num_experts": math.prod(cfg["grid_sizes"]),
+            "active_experts": active_count(cfg["grid_sizes"], cfg["mode"])}
+
+
 def build_header(pred, weights_dtype: str = "float32", meta: dict | None = None) -> dict:
     """The JSON header of a Predictor (without the tensors' sha256/bytes/index)."""
     import gfnn
@@ -301,6 +317,7 @@ def build_header(pred, weights_dtype: str = "float32", meta: dict | None = None)
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "model": cfg,
         "weights_dtype": weights_dtype,
+        "grid": _grid_info(cfg),
         "gamma": pred.gamma_spec(),
         "layout": {"input": pred.input_layout.to_dict(), "output": pred.output_layout.to_dict()},
         "normalization": {
