@@ -1,0 +1,173 @@
+"""Controller: conventions (oracle replay), NaN-proof control, divergence detection, BVH."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gfnn.locomotion.controller import (Control, ControllerConfig, ControlWarning, Controller, DivergenceError,
+                                        RandomStick, Stick, frames_to_motion, save_rollout_bvh)
+
+
+class Oracle:
+    """Returns the data's y for consecutive frames and records the inputs it is given."""
+
+    def __init__(self, y):
+        self.y, self.k, self.seen = y, 0, []
+
+    def predict(self, x):
+        self.seen.append(np.asarray(x, np.float64))
+        out = self.y[self.k]
+        self.k += 1
+        return out
+
+
+def test_oracle_replay_reproduces_the_clip_and_its_inputs(small_data):
+    """With the blend off, a model that outputs the data's y makes the controller rebuild
+    the data's root path, facing, joints and - once its own history is full - the data's
+    input vectors: every frame-of-reference convention of features and runtime agrees."""
+    d = small_data
+    sel = d.clip_train == 0
+    x, y, t = d.x_train[sel].astype(np.float64), d.y_train[sel].astype(np.float64), d.frame_train[sel]
+    from gfnn.locomotion.dataset import load_clips
+    from gfnn.locomotion.features import character_frames
+
+    clips, _, spec, _, skel = load_clips("synthetic", minutes=0.5, test_minutes=0.25, seed=3)
+    g = next(iter(clips.values())).global_positions()
+    root, yaw = character_frames(g, spec)
+    k0, n = 100, 60
+    oracle = Oracle(y[k0:k0 + n])
+    c = Controller(oracle, spec, initial_input=x[k0], skeleton=skel,
+                   config=ControllerConfig(blend_pos=0.0, blend_dir=0.0, diverge_bone_ratio=(0.0, 1e9)),
+                   root=root[t[k0]], yaw=float(yaw[t[k0]]))
+    c.joint_pos = g[t[k0]].copy()             # world joints of the start frame
+    frames = c.rollout(None, n)
+    T = t[k0] + 1 + np.arange(n)
+    np.testing.assert_allclose(np.stack([f.root for f in frames]), root[T], atol=1e-3)
+    np.testing.assert_allclose(np.unwrap([f.yaw for f in frames]), yaw[T], atol=1e-6)
+    np.testing.assert_allclose(np.stack([f.joint_positions for f in frames]), g[T], atol=1e-3)
+    seen = np.stack(oracle.seen)
+    full = spec.past_frames + 1
+    np.testing.assert_allclose(seen[full:], x[k0 + full:k0 + n], atol=2e-3)
+
+
+def _assert_finite(frames):
+    for f in frames:
+        assert np.isfinite(f.joint_positions).all() and np.isfinite(f.joint_rotations).all()
+        assert np.isfinite(f.root).all() and math.isfinite(f.yaw)
+
+
+bad = st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e30, -1e30, 1e7])
+num = st.floats(-10, 10) | bad
+speeds = st.floats(-500, 2000) | bad
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.lists(st.tuples(num, speeds), min_size=1, max_size=6))
+def test_never_emits_nan_under_nan_or_absurd_control(tiny_runtime, controls):
+    rt, _ = tiny_runtime
+    c = Controller(rt)
+    frames = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for d, v in controls:
+            frames += c.rollout(Control(d, v), 5)
+    _assert_finite(frames)
+    assert all(0.0 <= f.control.speed <= c.config.max_speed for f in frames)
+    assert all(-math.pi <= f.control.direction < math.pi for f in frames)
+
+
+def test_bad_control_is_ignored_or_clamped_with_a_warning(tiny_runtime):
+    rt, _ = tiny_runtime
+    c = Controller(rt)
+    c.step(Control(0.3, 100.0))
+    with pytest.warns(ControlWarning, match="direction"):
+        f = c.step(Control(float("nan"), 120.0))
+    assert f.control.direction == pytest.approx(0.3) and f.control.speed == 120.0
+    with pytest.warns(ControlWarning, match="clamped"):
+        f = c.step(Control(0.1, 1e9))
+    assert f.control.speed == c.config.max_speed
+    with pytest.warns(ControlWarning, match="not finite"):
+        f = c.step(Control(0.1, float("inf")))
+    assert f.control.speed == c.config.max_speed      # previous speed kept
+    assert c.report.control_ignored == 2 and c.report.control_clamped == 1
+
+
+class Exploding:
+    """A model that behaves (copies a fixed sane output) until frame k, then returns junk."""
+
+    def __init__(self, rt, k, junk):
+        self.rt, self.k, self.n, self.junk = rt, k, 0, junk
+        self.header = rt.header
+
+    def predict(self, x):
+        self.n += 1
+        y = self.rt.predict(x)
+        if self.n > self.k:
+            return self.junk(y)
+        return y
+
+
+@pytest.mark.parametrize("junk,reason", [(lambda y: np.full_like(y, np.nan), "non_finite"),
+                                         (lambda y: y * 1e4, None)])
+def test_divergence_is_detected_reported_and_never_leaks(tiny_runtime, junk, reason):
+    rt, _ = tiny_runtime
+    m = Exploding(rt, 10, junk)
+    c = Controller(m)
+    with pytest.warns(RuntimeWarning, match="diverged at frame 10"):
+        frames = c.rollout(Stick(0.0, 100.0), 20)
+    _assert_finite(frames)
+    assert c.report.diverged and c.report.first_divergence == 10 and c.report.rejected == 10
+    if reason:
+        assert c.report.reasons == {reason: 10}
+    assert [f.diverged for f in frames] == [False] * 10 + [True] * 10
+    np.testing.assert_array_equal(frames[-1].joint_positions, frames[9].joint_positions)
+    c2 = Controller(Exploding(rt, 3, junk), config=ControllerConfig(on_divergence="raise"))
+    with pytest.raises(DivergenceError):
+        c2.rollout(Stick(0.0, 100.0), 10)
+
+
+def test_stick_moves_the_root_along_the_predicted_displacement(small_data, tiny_runtime):
+    """The root moves by m rotated by the current yaw: a model predicting a constant
+    forward step moves the character along its facing, whatever the start yaw."""
+    rt, _ = tiny_runtime
+    from gfnn.locomotion.features import output_layout
+
+    class Forward:
+        header = rt.header
+
+        def predict(self, x):
+            y = np.asarray(rt.predict(x), np.float64).copy()
+            lay = output_layout()
+            y[lay.slice("root_disp")] = [5.0, 0.0]
+            y[lay.slice("root_turn")] = 0.0
+            return y
+
+    for yaw0 in (0.0, math.pi / 2, -2.0):
+        c = Controller(Forward(), yaw=yaw0, config=ControllerConfig(diverge_bone_ratio=(0.0, 1e9)))
+        frames = c.rollout(Stick(yaw0, 120.0), 10)
+        r = frames[-1].root
+        np.testing.assert_allclose(r, [50 * math.sin(yaw0), 0.0, 50 * math.cos(yaw0)], atol=1e-6)
+
+
+def test_random_stick_stream_and_bvh(tiny_runtime, tmp_path):
+    rt, _ = tiny_runtime
+    c = Controller(rt, config=ControllerConfig(diverge_bone_ratio=(0.0, 1e9)))
+    gen = c.stream(RandomStick(seed=1), frames=30)
+    frames = list(gen)
+    assert len(frames) == 30 and frames[-1].index == 30
+    _assert_finite(frames)
+    assert frames[0].gamma is not None and frames[0].gamma.shape == (2,)
+    m = frames_to_motion(frames, c.skeleton)
+    assert m.num_frames == 30 and m.num_joints == 27
+    np.testing.assert_allclose(m.global_positions()[:, 0], np.stack([f.joint_positions[0] for f in frames]),
+                               atol=1e-6)
+    p = save_rollout_bvh(frames, c.skeleton, tmp_path / "r.bvh")
+    from gfnn.motion import load_bvh
+
+    assert load_bvh(p).num_frames == 30

@@ -1,0 +1,98 @@
+"""Evaluation metrics on hand-made trajectories with known errors; path geometry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gfnn.locomotion.evaluate import (actual_speed, bootstrap_ratio, error_stats, evaluate_path,
+                                      evaluate_trajectory, motion_quality, plot_path, plot_speed)
+from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
+
+
+def _circle(R=1000.0):
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    return ClosedPath.from_control_points(np.stack([R * np.sin(a), R * np.cos(a)], 1), spacing=2.0)
+
+
+def test_constant_offset_and_constant_speed_give_the_known_errors():
+    path = _circle()
+    fps, v, off = 24.0, 100.0, 10.0
+    T = 1200                                              # 50 s, well under a lap (62.8 m)
+    s = np.arange(T) * v / fps
+    p = path.point_at(s)
+    t = path.tangent_at(s)
+    n = np.stack([-t[:, 1], t[:, 0]], 1)                  # left normal in (x, z)
+    q = p + off * n
+    roots = np.stack([q[:, 0], np.zeros(T), q[:, 1]], 1)
+    r = evaluate_trajectory(roots, path, SpeedProfile(((0.0, 150.0), (1.0, 150.0))), fps)
+    assert r["path"]["mean"] == pytest.approx(off, abs=0.2)
+    assert r["path"]["sd"] < 0.3
+    # the offset curve is 1 % longer or shorter than the path (R = 10 m): speed 100 +- 1
+    assert r["speed"]["median"] == pytest.approx(50.0, abs=1.5)
+    assert r["laps"] == pytest.approx(v * T / fps / path.length, abs=0.01)
+
+
+def test_actual_speed_is_a_centred_one_second_average():
+    fps = 24.0
+    v = np.r_[np.zeros(48), np.full(48, 120.0)]
+    x = np.concatenate([[0.0], np.cumsum(v[:-1] / fps)])
+    roots = np.stack([np.zeros_like(x), np.zeros_like(x), x], 1)
+    a = actual_speed(roots, fps, 1.0)
+    assert a[10] == pytest.approx(0.0, abs=1e-9) and a[-10] == pytest.approx(120.0)
+    assert a[47] == pytest.approx(60.0, abs=120 / 24 + 1e-9)   # half way through the ramp
+    assert np.all(np.diff(a[30:70]) >= -1e-9)
+    assert actual_speed(roots, fps, 2.0)[52] < a[52]           # longer window, slower response
+
+
+def test_error_stats_and_bootstrap():
+    s = error_stats(np.array([1.0, 2.0, 3.0, np.nan]))
+    assert s == {"median": 2.0, "mean": 2.0, "sd": pytest.approx(math.sqrt(2 / 3)), "n": 3}
+    r = bootstrap_ratio([30.0, 30.0, 30.0], [60.0, 60.0, 60.0])
+    assert r["ratio"] == 0.5 and r["ci95"] == [0.5, 0.5]
+    r = bootstrap_ratio([30, 32, 34, 31, 33, 32], [50, 80, 60, 75, 55, 70])
+    assert r["ci95"][0] < r["ratio"] < r["ci95"][1] < 1.0
+    sd = bootstrap_ratio([1, 2, 3], [10, 20, 30], stat="sd")
+    assert sd["ratio"] == pytest.approx(0.1)
+
+
+def test_evaluation_path_is_fixed_and_closed():
+    p = evaluation_path()
+    assert p.length == pytest.approx(13071.26, abs=0.5)
+    np.testing.assert_allclose(p.point_at(0.0), [0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(p.point_at(p.length), p.point_at(0.0), atol=1e-9)
+    prof = evaluation_speed_profile()
+    assert prof(0.0) == prof(1.0) == 60.0 and prof(0.5) == 300.0
+    assert p.distance(p.points[::50] + [0.0, 0.0]).max() < 1e-6
+
+
+def test_motion_quality_of_a_static_pose_is_clean(small_data):
+    from gfnn.motion.procedural import dog_skeleton
+
+    g = dog_skeleton().rest_global_positions() + [0.0, 46.5, 0.0]
+    P = np.repeat(g[None], 60, axis=0)
+    q = motion_quality(P, small_data.skeleton, small_data.spec.feet)
+    assert q["bone_length_rel_error_max"] < 1e-6 and q["jerk_mean_cm_s3"] == 0.0
+    assert q["foot_sliding_mean_cm_s"] == 0.0 and q["contact_fraction"] == [1.0] * 4
+    stretched = P.copy()
+    stretched[:, 4] += [0.0, 0.0, 5.0]                   # Head moved 5 cm forward: two bones change
+    assert motion_quality(stretched, small_data.skeleton, small_data.spec.feet)["bone_length_rel_error_max"] > 0.1
+
+
+def test_evaluate_path_runs_a_controller_and_plots(tiny_runtime, tmp_path):
+    import warnings
+
+    from gfnn.locomotion.controller import Controller, ControllerConfig
+
+    rt, _ = tiny_runtime
+    c = Controller(rt, config=ControllerConfig(diverge_bone_ratio=(0.0, 1e9)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = evaluate_path(c, max_seconds=3.0)
+    assert r["frames"] == 72 and not r["completed"]
+    assert len(r["path_error"]) == 72 and np.isfinite(r["speed_error"]).all()
+    assert set(r["speed_other_windows"]) == {"0.5s", "2s"}
+    assert plot_path(tmp_path / "p.png", trajectories={"m": np.stack([f.root for f in r["frames_list"]])}).is_file()
+    assert plot_speed(tmp_path / "s.png", {"m": r}).is_file()

@@ -1,0 +1,128 @@
+"""Eq. 4.1-4.3 values, torch == numpy, the registry round trip and the direction axis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gfnn.grid import grid_weights
+from gfnn.locomotion.features import LocomotionSpec, future_columns, input_layout
+from gfnn.locomotion.gamma import (LocomotionGamma, expert_angles, grid_coordinates, locomotion_gamma,
+                                   velocity_direction)
+from gfnn.runtime.gamma import gamma_from_spec, registered_gammas
+
+
+def _row(future):
+    x = np.zeros((1, input_layout().size), np.float32)
+    x[0, future_columns()] = np.asarray(future, np.float32).ravel()
+    return x
+
+
+def test_straight_line_speed_and_direction():
+    v = 150.0
+    r = np.stack([np.arange(6) * 4 * v / 24, np.zeros(6)], 1)      # (forward, left)
+    V, A = velocity_direction(r)
+    assert V == pytest.approx(v)
+    assert A == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_allclose(grid_coordinates(V, A), [0.5, 0.5])
+
+
+def test_eq_4_1_sums_segment_lengths_over_the_time_span():
+    # a right angle: 3 segments forward of 10 cm then 2 to the left of 10 cm: 50 cm in 20 frames
+    r = np.array([[0, 0], [10, 0], [20, 0], [30, 0], [30, 10], [30, 20]], float)
+    V, A = velocity_direction(r)
+    assert V == pytest.approx(50.0 / (20 / 24.0))
+    assert A == pytest.approx(math.atan2(20, 30), abs=1e-4)
+
+
+@pytest.mark.parametrize("end,gamma1", [((0, 100), 0.75), ((0, -100), 0.25), ((-100, 1e-9), 1.0),
+                                        ((-100, -1e-9), 0.0), ((100, 100), 0.625)])
+def test_direction_gamma_values(end, gamma1):
+    r = np.linspace([0.0, 0.0], end, 6)
+    V, A = velocity_direction(r)
+    assert grid_coordinates(V, A)[0] == pytest.approx(gamma1, abs=1e-5)  # eps = 1e-3 cm of eq. 4.2
+
+
+def test_velocity_is_clamped_at_vmax_and_vmax_is_configurable():
+    r = np.stack([np.arange(6) * 4 * 600 / 24, np.zeros(6)], 1)
+    V, A = velocity_direction(r)
+    assert grid_coordinates(V, A)[1] == 1.0
+    assert grid_coordinates(V, A, v_max=1200)[1] == pytest.approx(0.5)
+
+
+def test_standing_still_is_straight_ahead_even_with_signed_zeros():
+    for z in (0.0, -0.0):
+        r = np.full((6, 2), z)
+        V, A = velocity_direction(r)
+        assert V == 0.0 and A == pytest.approx(0.0, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-400, 400), min_size=10, max_size=10))
+def test_numpy_and_torch_twins_agree_and_stay_in_the_unit_square(vals):
+    fut = np.concatenate([[0.0, 0.0], vals])
+    x = _row(fut)
+    g = locomotion_gamma()
+    a = g.numpy(x, None)
+    b = g.torch(torch.from_numpy(x), None).numpy()
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert ((a >= 0) & (a <= 1)).all()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(-2.5, 2.5), st.floats(30, 280))
+def test_rotating_the_trajectory_shifts_the_direction(phi, speed):
+    r = np.stack([np.arange(6) * 4 * speed / 24, np.zeros(6)], 1)
+    c, s = math.cos(phi), math.sin(phi)
+    rr = r @ np.array([[c, s], [-s, c]])
+    V, A = velocity_direction(rr)
+    assert A == pytest.approx(phi, abs=1e-4)
+    assert V == pytest.approx(speed, rel=1e-6)
+
+
+def test_registered_and_round_trips_through_its_spec():
+    assert "locomotion" in registered_gammas()
+    g = locomotion_gamma(v_max=250.0)
+    spec = g.spec()
+    assert spec["module"] == "gfnn.locomotion.gamma"
+    h = gamma_from_spec(spec)
+    assert isinstance(h, LocomotionGamma) and h == g and h.v_max == 250.0
+    with pytest.raises(ValueError):
+        LocomotionGamma([1, 2, 3])
+    with pytest.raises(ValueError):
+        LocomotionGamma([0, 1, 2, 3], v_max=0.0)
+
+
+def test_direction_axis_knots_clamped_vs_periodic():
+    np.testing.assert_allclose(expert_angles(3, periodic=False), [-math.pi, 0.0, math.pi])
+    np.testing.assert_allclose(expert_angles(3, periodic=True), [-math.pi, -math.pi / 3, math.pi / 3])
+
+
+def test_clamped_axis_puts_straight_ahead_on_one_expert_periodic_splits_it():
+    # gamma of straight-ahead locomotion at half VMax
+    g = np.array([[0.5, 0.5]])
+    w_clamped = grid_weights(g, (3, 3), (False, False)).reshape(3, 3)
+    assert w_clamped[1, 1] == pytest.approx(1.0)             # the middle expert alone
+    w_periodic = grid_weights(g, (3, 3), (True, False)).reshape(3, 3)
+    dirw = w_periodic.sum(axis=1)                               # weight per direction expert
+    np.testing.assert_allclose(dirw, [-1 / 8, 9 / 16, 9 / 16], atol=1e-6)
+    # and a full left turn (A = +pi) is a different expert from a full right one when clamped
+    left = grid_weights(np.array([[1.0, 0.2]]), (3, 3), (False, False)).reshape(3, 3).sum(1)
+    right = grid_weights(np.array([[0.0, 0.2]]), (3, 3), (False, False)).reshape(3, 3).sum(1)
+    np.testing.assert_allclose(left, [0, 0, 1], atol=1e-9)
+    np.testing.assert_allclose(right, [1, 0, 0], atol=1e-9)
+
+
+def test_gamma_of_the_training_data_uses_the_future_columns(small_data):
+    s = LocomotionSpec()
+    assert len(future_columns(s)) == 12
+    g = locomotion_gamma(s).numpy(small_data.x_train, None)
+    fut = small_data.x_train[:, future_columns(s)].reshape(-1, 6, 2)
+    np.testing.assert_allclose(fut[:, 0], 0.0, atol=1e-6)     # r^t_0 is the current point
+    V, A = velocity_direction(fut)
+    np.testing.assert_allclose(g, grid_coordinates(V, A), atol=1e-5)

@@ -1,0 +1,83 @@
+"""Smoke training through the CLI, model files on the numpy runtime, parameter counts."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from gfnn.locomotion.cli import app
+from gfnn.locomotion.train import (MODEL_KINDS, THESIS_PARAMS, LocomotionTrainConfig, build_model,
+                                   mann_gating_features)
+
+runner = CliRunner()
+
+
+def test_thesis_parameter_counts_and_the_17_gating_features():
+    for kind in ("gfnn", "mann8", "mann9"):
+        m = build_model(LocomotionTrainConfig(model=kind))
+        assert sum(p.numel() for p in m.parameters()) == THESIS_PARAMS[kind], kind
+    g = mann_gating_features()
+    assert len(g) == 17 == len(set(g))
+    assert set(MODEL_KINDS) == {"gfnn", "mann8", "mann9", "mlp"}
+
+
+def _train(tmp_path, model, steps, *extra):
+    out = tmp_path / model
+    args = ["train", "--model", model, "--data", "synthetic", "--steps", str(steps), "--out", str(out),
+            "--minutes", "0.4", "--test-minutes", "0.2", "--hidden", "8,8", "--kde-n", "500",
+            "--val-every", "4", "--checkpoint-every", "4", "--no-progress", *extra]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    return out, json.loads(r.output)
+
+
+@pytest.mark.parametrize("model", ["gfnn", "mann8"])
+def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
+    out, summary = _train(tmp_path, model, 6)
+    assert summary["steps"] == 6 and np.isfinite(summary["loss"])
+    run = json.loads((out / "run.json").read_text())
+    assert run["config"]["model"] == model and run["config"]["lr"] == 1e-4
+    assert (run["restructure"] is not None) == (model == "gfnn")     # thesis default
+    from gfnn.runtime import load_runtime
+
+    rt = load_runtime(out / "model.json")
+    h = rt.header
+    assert h["layout"]["input"]["size"] == 210 and h["layout"]["output"]["size"] == 351
+    assert (h["gamma"] or {}).get("name") == ("locomotion" if model == "gfnn" else None)
+    x = np.asarray(h["meta"]["locomotion"]["initial_input"], np.float32)
+    assert rt.predict(x).shape == (351,)
+    # resume continues from the checkpoint to a longer schedule
+    _, s2 = _train(tmp_path, model, 8, "--resume")
+    assert s2["steps"] == 8
+    r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--bvh",
+                            str(tmp_path / "r.bvh"), "--json"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    assert rep["frames"] == 24 and (tmp_path / "r.bvh").is_file()
+
+
+def test_bake_cli_gives_a_linear_model(tmp_path):
+    out, _ = _train(tmp_path, "gfnn", 2)
+    r = runner.invoke(app, ["bake", str(out / "model.json"), "--sizes", "5", "--out", str(tmp_path / "lin5")])
+    assert r.exit_code == 0, r.output
+    from gfnn.runtime import load_runtime
+
+    cub, lin = load_runtime(out / "model.json"), load_runtime(tmp_path / "lin5.json")
+    assert lin.mode == "linear" and lin.grid_sizes == (5, 5)
+    x = np.asarray(cub.header["meta"]["locomotion"]["initial_input"], np.float32)
+    assert np.isfinite(lin.predict(x)).all()
+
+
+def test_bad_options_are_reported(tmp_path):
+    r = runner.invoke(app, ["train", "--model", "pfnn", "--out", str(tmp_path / "x")])
+    assert r.exit_code != 0 and "model must be one of" in r.output
+    r = runner.invoke(app, ["train", "--hidden", "a,b", "--out", str(tmp_path / "x")])
+    assert r.exit_code != 0
+
+
+def test_features_command_prints_the_layout():
+    r = runner.invoke(app, ["features"])
+    assert r.exit_code == 0 and "input: 210 columns" in r.output and "output: 351 columns" in r.output
