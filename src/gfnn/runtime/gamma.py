@@ -173,6 +173,17 @@ class SigmoidGamma(GammaFunction):
         return {"columns": list(self.columns)}
 
     def numpy(self, x_raw, x_norm):
+        if x_norm.shape[0] == 1:  # batch 1: plain floats beat array overhead
+            row = x_norm[0]
+            out = []
+            for c in self.columns:
+                v = float(row[c])
+                if v >= 0:
+                    out.append(1.0 / (1.0 + math.exp(-v)))
+                else:
+                    e = math.exp(v)
+                    out.append(e / (1.0 + e))
+            return np.asarray([out], dtype=x_norm.dtype)
         z = x_norm[:, self.columns]
         # numerically stable logistic in float32: exp of a non-positive number only
         e = np.exp(-np.abs(z))
