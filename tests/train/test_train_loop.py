@@ -64,7 +64,9 @@ def test_crash_and_resume_is_bit_identical(tmp_path, sampling):
     """An uninterrupted run and one that crashed mid-interval and resumed agree exactly:
     parameters, Adam state, dropout masks (global RNG) and batch order are all restored."""
     data, val = make_data(200), make_data(64, 1)
-    cfg = TrainConfig(steps=230, l2=0.5, sampling=sampling, batch_size=48, **FAST)
+    # log rows every 30 steps, checkpoints every 50: the resumed window is half-full
+    cfg = TrainConfig(steps=230, l2=0.5, sampling=sampling, batch_size=48,
+                      **{**FAST, "log_every": 30})
     ref = make_model(2, dropout=0.2)
     r_ref = train(ref, data, cfg, val_data=val, out_dir=tmp_path / "ref")
 

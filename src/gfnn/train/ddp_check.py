@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="out dir (checkpoints + CSV)")
     ap.add_argument("--dump", type=Path, default=None, help="write rank<r>.safetensors here")
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--log-every", type=int, default=5)
+    ap.add_argument("--val-every", type=int, default=10)
     args = ap.parse_args(argv)
 
     import torch
@@ -54,7 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         x = torch.rand(1024, 2, generator=g) * 2 - 1
         y = torch.sin(3 * x[:, :1]) * torch.cos(2 * x[:, 1:])
         cfg = TrainConfig(steps=args.steps, batch_size=args.batch_size, seed=args.seed,
-                          lr=1e-3, l2=0.1, progress=False, log_every=5, val_every=10,
+                          lr=1e-3, l2=0.1, progress=False, log_every=args.log_every,
+                          val_every=args.val_every,
                           checkpoint_every=10)
         res = train(model, {"x": x, "y": y}, cfg, val_data={"x": x[:256], "y": y[:256]},
                     out_dir=args.out, resume=args.resume)

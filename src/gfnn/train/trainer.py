@@ -321,7 +321,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
     sampler = BatchSampler(n, cfg.batch_size, cfg.sampling, cfg.seed)
 
     step, wall0, history = 0, 0.0, []
-    win_loss, win_steps = 0.0, 0
+    win_loss, win_steps = 0.0, 0.0  # data-loss sum and step count since the last log row
     csv_log = CsvLog(out / LOG_CSV) if (out is not None and main) else None
     ck_path = latest_checkpoint(out) if (resume and out is not None) else None
     if ck_path is not None:
@@ -341,8 +341,9 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
             torch.cuda.set_rng_state(ck.tensors[f"rng/cuda/rank{rank}"].clone(), device)
         step = ck.step
         wall0 = float(ck.meta.get("wall_time", 0.0))
-        win_loss = float(ck.meta.get("window", {}).get("loss", 0.0))
-        win_steps = int(ck.meta.get("window", {}).get("steps", 0))
+        if rank == 0:  # the window sums were saved summed over the ranks
+            win_loss = float(ck.meta.get("window", {}).get("loss", 0.0))
+            win_steps = float(ck.meta.get("window", {}).get("steps", 0.0))
         if csv_log is not None:
             history = csv_log.truncate_to(step)
         log.info("resumed from %s at step %d", ck.path, step)
@@ -379,6 +380,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
     def checkpoint(at: int) -> None:
         nonlocal last_ckpt
         rng_all = ddp.all_gather_tensor(torch.get_rng_state())
+        window = ddp.all_reduce_sum([win_loss, float(win_steps)])
         cuda_all = (ddp.all_gather_tensor(torch.cuda.get_rng_state(device))
                     if device.type == "cuda" else [])
         if not main or out is None:
@@ -399,7 +401,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
             "optimizer": {"name": opt_name, **opt_meta},
             "sampler": s_meta,
             "wall_time": wall0 + time.perf_counter() - session_t0,
-            "window": {"loss": win_loss, "steps": win_steps},
+            "window": {"loss": window[0], "steps": window[1]},
             "log": {"csv": LOG_CSV, "rows": len(history), "last_step": at},
             "l2": {"reading": cfg.l2_reading, "lambda": cfg.l2, "coefficient": coef,
                    "parameters": [n_ for n_, _ in reg]},
@@ -453,7 +455,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
                     "samples_per_s": win_samples / max(now - win_t0, 1e-9),
                     "wall_time": wall0 + now - session_t0,
                 }
-                win_loss, win_steps, win_samples, win_t0 = 0.0, 0, 0, now
+                win_loss, win_steps, win_samples, win_t0 = 0.0, 0.0, 0, now
                 last_loss = row["loss"]
                 if val is not None:
                     last_val = val
