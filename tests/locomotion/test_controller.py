@@ -101,14 +101,14 @@ def test_bad_control_is_ignored_or_clamped_with_a_warning(tiny_runtime):
 class Exploding:
     """A model that behaves (copies a fixed sane output) until frame k, then returns junk."""
 
-    def __init__(self, rt, k, junk):
-        self.rt, self.k, self.n, self.junk = rt, k, 0, junk
+    def __init__(self, rt, k, junk, until=10**9):
+        self.rt, self.k, self.n, self.junk, self.until = rt, k, 0, junk, until
         self.header = rt.header
 
     def predict(self, x):
         self.n += 1
         y = self.rt.predict(x)
-        if self.n > self.k:
+        if self.k < self.n <= self.until:
             return self.junk(y)
         return y
 
@@ -130,6 +130,45 @@ def test_divergence_is_detected_reported_and_never_leaks(tiny_runtime, junk, rea
     c2 = Controller(Exploding(rt, 3, junk), config=ControllerConfig(on_divergence="raise"))
     with pytest.raises(DivergenceError):
         c2.rollout(Stick(0.0, 100.0), 10)
+
+
+def test_recovery_after_consecutive_rejections(tiny_runtime):
+    rt, _ = tiny_runtime
+    m = Exploding(rt, 5, lambda y: np.full_like(y, np.nan), until=25)
+    c = Controller(m, config=ControllerConfig(recover_after=6, diverge_bone_ratio=(0.0, 1e9)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        frames = c.rollout(Stick(0.0, 80.0), 40)
+    _assert_finite(frames)
+    assert c.report.rejected == 20 and c.report.recoveries == 3
+    assert not any(f.diverged for f in frames[25:])
+
+
+def test_bone_check_uses_the_median_ratio(tiny_runtime):
+    rt, _ = tiny_runtime
+    from gfnn.locomotion.features import output_layout
+
+    lay = output_layout()
+
+    class Collapse:
+        header = rt.header
+
+        def __init__(self, scale):
+            self.scale = scale
+
+        def predict(self, x):
+            y = np.asarray(rt.predict(x), np.float64).copy()
+            y[lay.slice("joint_pos")] *= self.scale      # shrink the whole skeleton
+            return y
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = Controller(Collapse(0.05), config=ControllerConfig(joint_blend=1.0))
+        c.rollout(Stick(0.0, 0.0), 3)
+        assert c.report.reasons.get("bone_length") == 3
+        c = Controller(Collapse(1.0), config=ControllerConfig(joint_blend=1.0))
+        c.rollout(Stick(0.0, 0.0), 3)
+        assert "bone_length" not in c.report.reasons
 
 
 def test_stick_moves_the_root_along_the_predicted_displacement(small_data, tiny_runtime):

@@ -26,9 +26,13 @@ Every frame (24 fps) the controller
 
 Divergence: a frame whose output is non-finite, moves the root faster than
 ``diverge_root_speed``, puts a joint farther than ``diverge_joint_radius`` from the root or
-a bone outside ``diverge_bone_ratio`` times its rest length is *rejected*: the previous
-pose is emitted again (never a NaN pose), the event is counted in :attr:`Controller.report`
-and, with ``on_divergence="raise"``, :class:`DivergenceError` is raised instead.
+whose *median* bone-length ratio (predicted / rest) leaves ``diverge_bone_ratio`` (the
+skeleton collapsing or inflating; single-bone drift is a quality measure, not divergence)
+is *rejected*: the previous pose is emitted again (never a NaN pose), the event is counted
+in :attr:`Controller.report` and, with ``on_divergence="raise"``, :class:`DivergenceError`
+is raised instead. After ``recover_after`` consecutive rejected frames the pose and the
+predicted trajectory are re-initialised from the start pose at the current root and yaw
+(``report.recoveries``), so a live character does not freeze for good.
 
 Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
 :meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
@@ -75,8 +79,9 @@ class ControllerConfig:
     max_abs_direction: float = 1e6        # |direction| beyond this (rad) is treated as invalid
     diverge_root_speed: float = 1000.0    # cm/s
     diverge_joint_radius: float = 300.0   # cm from the root
-    diverge_bone_ratio: tuple[float, float] = (0.5, 2.0)
+    diverge_bone_ratio: tuple[float, float] = (0.5, 2.0)   # bounds of the median ratio
     on_divergence: str = "hold"           # "hold" (emit the last good pose) or "raise"
+    recover_after: int = 12               # consecutive rejections before a pose reset (0: never)
 
     def __post_init__(self):
         if self.on_divergence not in ("hold", "raise"):
@@ -115,6 +120,7 @@ class RolloutReport:
     reasons: dict = field(default_factory=dict)
     control_ignored: int = 0
     control_clamped: int = 0
+    recoveries: int = 0
 
     @property
     def diverged(self) -> bool:
@@ -123,7 +129,8 @@ class RolloutReport:
     def to_dict(self) -> dict:
         return {"frames": self.frames, "rejected": self.rejected, "diverged": self.diverged,
                 "first_divergence": self.first_divergence, "reasons": dict(self.reasons),
-                "control_ignored": self.control_ignored, "control_clamped": self.control_clamped}
+                "control_ignored": self.control_ignored, "control_clamped": self.control_clamped,
+                "recoveries": self.recoveries}
 
 
 # ---------------------------------------------------------------------------------------
@@ -253,6 +260,18 @@ class Controller:
         H = s.past_frames + 1
         self._hist_root = np.repeat(self.root[None], H, axis=0)
         self._hist_yaw = np.full(H, self.yaw)
+        self._init_pose()
+        self.v_target = np.zeros(3)
+        self._rejected_run = 0
+        self._control = Control(self.yaw, 0.0)
+        self.last_gamma: np.ndarray | None = None
+        self.last_input: np.ndarray | None = None
+        self.report = RolloutReport()
+        self._warned: set[str] = set()
+
+    def _init_pose(self) -> None:
+        """Pose, velocities and predicted future from the start input, at the current root."""
+        s = self.spec
         parts = unpack_input(self._x0, s)
         fut_p = parts["traj_pos"][s.past:]
         fut_d = parts["traj_dir"][s.past:]
@@ -261,12 +280,6 @@ class Controller:
         self.joint_pos = self.root + char_to_world(parts["joint_pos"], self.yaw)
         self.joint_vel = char_to_world(parts["joint_vel"], self.yaw)
         self.joint_rot = np.tile(yaw_quat(self.yaw), (s.num_joints, 1))
-        self.v_target = np.zeros(3)
-        self._control = Control(self.yaw, 0.0)
-        self.last_gamma: np.ndarray | None = None
-        self.last_input: np.ndarray | None = None
-        self.report = RolloutReport()
-        self._warned: set[str] = set()
 
     def _warn(self, kind: str, msg: str) -> None:
         if kind not in self._warned:
@@ -342,7 +355,8 @@ class Controller:
         if self._bone_child is not None and len(self._bone_child):
             L = np.linalg.norm(pos[self._bone_child] - pos[self._bone_parent], axis=1) / self._bone_rest
             lo, hi = cfg.diverge_bone_ratio
-            if (L < lo).any() or (L > hi).any():
+            med = float(np.median(L))
+            if not lo <= med <= hi:
                 return "bone_length"
         return None
 
@@ -395,7 +409,14 @@ class Controller:
                 raise DivergenceError(f"rollout diverged at frame {self.index}: {reason}")
             # hold: keep the state, stop the character (no NaN ever leaves the controller)
             self.joint_vel = np.zeros_like(self.joint_vel)
+            self._rejected_run += 1
+            if cfg.recover_after and self._rejected_run >= cfg.recover_after:
+                self._init_pose()
+                self.v_target = np.zeros(3)
+                self._rejected_run = 0
+                self.report.recoveries += 1
         else:
+            self._rejected_run = 0
             self.root, self.yaw = root_new, yaw_new
             self.joint_pos, self.joint_vel, self.joint_rot = pos, jv, rot
             self._fut_root = root_new + char_to_world(unplanar(out["traj_pos"]), yaw_new)
