@@ -249,3 +249,66 @@ def path(out: Path = typer.Option(Path("path.png"), help="PNG of the evaluation 
     from gfnn.locomotion.evaluate import plot_path
 
     typer.echo(str(plot_path(out)))
+
+
+@app.command()
+def experiment(
+    root: Path = typer.Option(Path("runs/locomotion"), help="folder of the jobs (resumable)"),
+    datasets: str = typer.Option("synthetic,dog"),
+    entries: str = typer.Option("", help="comma-separated entries (default: all of the protocol)"),
+    seeds: str = typer.Option("", help="seeds for every entry (default: protocol: 0-2, 0-5 headline)"),
+    steps: int = typer.Option(300_000, help="schedule (record shorter ones in the results)"),
+    free_minutes: float = typer.Option(10.0),
+    dry_run: bool = typer.Option(False, help="print the job list only"),
+):
+    """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md)."""
+    from gfnn.locomotion.experiment import ENTRIES, plan, run_job
+
+    ents = [e for e in entries.split(",") if e] or list(ENTRIES)
+    sds = tuple(_ints_or_zero(seeds)) if seeds else None
+    jobs = plan([d for d in datasets.split(",") if d], ents, sds, steps)
+    for j in jobs:
+        typer.echo(f"{j.dataset:9s} {j.entry:26s} seed {j.seed} steps {j.steps} -> {j.folder(root)}")
+        if not dry_run:
+            r = run_job(j, root, free_minutes)
+            typer.echo(f"   path mean {r['path']['mean']:.1f} cm, speed mean {r['speed']['mean']:.1f} cm/s")
+
+
+@app.command()
+def report(
+    root: Path = typer.Option(Path("runs/locomotion")),
+    json_out: Path = typer.Option(Path("benchmarks/results/locomotion.json"), "--json"),
+    page: Path = typer.Option(Path("docs/results/locomotion.md")),
+    datasets: str = typer.Option("synthetic,dog"),
+):
+    """Aggregate finished jobs into locomotion.json (SPEC keys) and the results page."""
+    from gfnn.locomotion.experiment import aggregate, results_markdown
+
+    res = aggregate(root, [d for d in datasets.split(",") if d])
+    _write_json(json_out, res)
+    page.parent.mkdir(parents=True, exist_ok=True)
+    tmp = page.with_name(f".{page.name}.tmp")
+    tmp.write_text(results_markdown(res))
+    os.replace(tmp, page)
+    typer.echo(f"{json_out}\n{page}")
+
+
+@app.command("table41")
+def table41(
+    models: list[str] = typer.Argument(..., help="NAME=MODEL_FILE pairs"),
+    repeats: int = typer.Option(200),
+    threads: int = typer.Option(1, help="torch threads"),
+):
+    """Table 4-1: parameters, flops, ms per frame (numpy, torch), memory, in one process."""
+    import torch
+
+    from gfnn.locomotion.experiment import measure_table_4_1
+
+    torch.set_num_threads(threads)
+    pairs = {}
+    for m in models:
+        if "=" not in m:
+            raise typer.BadParameter(f"expected NAME=MODEL_FILE, got {m!r}")
+        k, v = m.split("=", 1)
+        pairs[k] = v
+    typer.echo(json.dumps(_clean(measure_table_4_1(pairs, repeats)), indent=1))

@@ -1,0 +1,362 @@
+"""The pre-registered locomotion experiment: plan, run (resumable), aggregate, report.
+
+Implements ``docs/results/locomotion_protocol.md``: the entries of §1 on the datasets of §3,
+seeds per entry, each trained with :func:`gfnn.locomotion.train.train_locomotion` (or baked
+from its cubic GFNN), evaluated on the fixed path (§6-7) and on free rollouts, then
+aggregated into the ``locomotion.json`` contract of SPEC.md::
+
+    {"datasets": {"synthetic"|"dog": {"models": {"gfnn_cubic_3x3"|"mann8"|...:
+        {"path_mean": cm, "speed_mean": cm/s, ...}}}}}
+
+Every job lives in ``<root>/<dataset>/<entry>/seed<k>/`` (checkpoints, ``model.json``,
+``run.json``, ``eval/eval.json``), so an interrupted run resumes job by job and inside a
+training run from its last checkpoint. Nothing here chooses anything from evaluation
+results.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import time
+import warnings
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gfnn.locomotion.train import LocomotionTrainConfig
+
+__all__ = ["ENTRIES", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
+           "aggregate", "results_markdown", "measure_table_4_1"]
+
+#: entry -> (model kind, restructure, bake grid or None); protocol §1
+ENTRIES: dict[str, tuple[str, bool, int | None]] = {
+    "gfnn_cubic_3x3": ("gfnn", True, None),
+    "gfnn_cubic_3x3_norestruct": ("gfnn", False, None),
+    **{f"gfnn_linear_{n}": ("gfnn", True, n) for n in (3, 5, 7, 9, 11)},
+    "mann8": ("mann8", False, None),
+    "mann8_restruct": ("mann8", True, None),
+    "mann9": ("mann9", False, None),
+    "mann9_restruct": ("mann9", True, None),
+}
+
+#: Table 4-2 (path cm, speed cm/s): median, mean, sd
+THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
+    "gfnn_cubic_3x3": {"path": (5.7, 8.8, 8.7), "speed": (22.5, 32.2, 29.9)},
+    "gfnn_cubic_3x3_norestruct": {"path": (7.7, 9.6, 7.6), "speed": (23.6, 40.3, 41.9)},
+    "gfnn_linear_3": {"path": (5.0, 10.6, 11.6), "speed": (23.9, 45.0, 51.8)},
+    "gfnn_linear_5": {"path": (6.5, 11.9, 11.5), "speed": (21.1, 42.0, 48.0)},
+    "gfnn_linear_7": {"path": (6.0, 10.3, 10.4), "speed": (21.2, 39.3, 43.9)},
+    "gfnn_linear_9": {"path": (6.2, 9.5, 9.4), "speed": (21.5, 37.0, 40.0)},
+    "gfnn_linear_11": {"path": (6.0, 9.2, 9.1), "speed": (22.1, 35.7, 37.6)},
+    "mann8": {"path": (6.6, 8.4, 8.0), "speed": (41.3, 67.6, 63.0)},
+    "mann8_restruct": {"path": (51.3, 46.9, 32.9), "speed": (77.7, 82.9, 51.3)},
+    "mann9": {"path": (7.7, 10.0, 7.8), "speed": (47.0, 65.3, 53.9)},
+    "mann9_restruct": {"path": (38.5, 41.1, 28.6), "speed": (73.5, 83.9, 55.2)},
+}
+#: six-seed figures of §4.5.1: mean of the mean errors +- sd across seeds
+THESIS_SEEDS = {"mann8": {"path": (8.5, 1.3), "speed": (64.9, 13.9)},
+                "gfnn_cubic_3x3": {"path": (9.5, 0.9), "speed": (32.0, 1.4)}}
+
+DEFAULT_SEEDS = {"gfnn_cubic_3x3": (0, 1, 2, 3, 4, 5), "mann8": (0, 1, 2, 3, 4, 5)}
+
+
+@dataclass(frozen=True)
+class Job:
+    dataset: str
+    entry: str
+    seed: int
+    steps: int
+
+    @property
+    def kind(self) -> str:
+        return ENTRIES[self.entry][0]
+
+    @property
+    def restructure(self) -> bool:
+        return ENTRIES[self.entry][1]
+
+    @property
+    def bake(self) -> int | None:
+        return ENTRIES[self.entry][2]
+
+    def folder(self, root: Path) -> Path:
+        return Path(root) / self.dataset / self.entry / f"seed{self.seed}"
+
+    def trained_from(self) -> Job | None:
+        """A baked entry comes from the cubic GFNN of the same dataset, seed and schedule."""
+        return replace(self, entry="gfnn_cubic_3x3") if self.bake else None
+
+    def config(self, **overrides) -> LocomotionTrainConfig:
+        return LocomotionTrainConfig(model=self.kind, data=self.dataset, seed=self.seed, steps=self.steps,
+                                     restructure=self.restructure, **overrides)
+
+
+def plan(datasets=("synthetic", "dog"), entries=None, seeds: dict | tuple | None = None,
+         steps: int | dict = 300_000) -> list[Job]:
+    """Jobs in protocol order: headline runs first (cubic GFNN, MANN 8; seed 0), then the
+    rest by seed. ``seeds``: tuple for every entry or dict entry -> tuple (default: 0-2,
+    0-5 for GFNN cubic and MANN 8); ``steps``: int or dict entry -> int."""
+    entries = list(entries or ENTRIES)
+    unknown = [e for e in entries if e not in ENTRIES]
+    if unknown:
+        raise ValueError(f"unknown entries {unknown}; known: {list(ENTRIES)}")
+
+    def seeds_of(e):
+        if isinstance(seeds, dict):
+            return tuple(seeds.get(e, (0, 1, 2)))
+        if seeds is not None:
+            return tuple(seeds)
+        return DEFAULT_SEEDS.get(e, (0, 1, 2))
+
+    def steps_of(e):
+        return int(steps.get(e, 300_000)) if isinstance(steps, dict) else int(steps)
+
+    datasets = list(datasets)
+    jobs = [Job(d, e, s, steps_of(e)) for d in datasets for e in entries for s in seeds_of(e)]
+    head = {"gfnn_cubic_3x3", "mann8"}
+    return sorted(jobs, key=lambda j: (j.seed != 0 or j.entry not in head, j.seed, list(ENTRIES).index(j.entry),
+                                       datasets.index(j.dataset)))
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                              text=True, timeout=10).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_seeds=(0, 1, 2),
+            evaluate: bool = True, max_seconds: float = 285.0, **overrides) -> dict:
+    """Train (resuming) or bake the job's model, then evaluate it (skipped when done)."""
+    from gfnn.locomotion.train import bake_model_file, train_locomotion
+
+    root = Path(root)
+    out = job.folder(root)
+    model = out / "model.json"
+    if job.bake:
+        src = job.trained_from()
+        src_model = src.folder(root) / "model.json"
+        if not src_model.is_file() or not _finished(src.folder(root), src.steps):
+            run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, **overrides)
+        if not model.is_file():
+            bake_model_file(src_model, job.bake, "linear", out / "model")
+            _write_json(out / "run.json", {"baked_from": str(src_model), "steps": src.steps,
+                                           "config": job.config(**overrides).to_dict(), "bake": job.bake})
+    elif not _finished(out, job.steps):
+        train_locomotion(job.config(**overrides), out, resume=True)
+    if evaluate and not (out / "eval" / "eval.json").is_file():
+        evaluate_job(model, out / "eval", free_minutes, free_seeds, max_seconds)
+    return json.loads((out / "eval" / "eval.json").read_text()) if evaluate else {}
+
+
+def _finished(folder: Path, steps: int) -> bool:
+    f = folder / "run.json"
+    if not (folder / "model.json").is_file() or not f.is_file():
+        return False
+    return int(json.loads(f.read_text()).get("steps", -1)) >= steps
+
+
+def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_minutes: float = 10.0,
+                 free_seeds=(0, 1, 2), max_seconds: float = 285.0) -> dict:
+    """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``."""
+    from gfnn.locomotion.controller import load_controller, save_rollout_bvh
+    from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality
+
+    out = Path(out)
+    c = load_controller(model_file)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = evaluate_path(c, max_seconds=max_seconds)
+    frames = r.pop("frames_list")
+    P = np.stack([f.joint_positions for f in frames])
+    res: dict[str, Any] = {"model_file": str(model_file), "path": r["path"], "speed": r["speed"],
+                           "speed_other_windows": r["speed_other_windows"], "completed": r["completed"],
+                           "lap_time_s": r["lap_time_s"], "report": r["report"], "lap_eval_s": time.perf_counter() - t0}
+    if c.skeleton is not None:
+        res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps)
+        save_rollout_bvh(frames, c.skeleton, out / "evaluation_lap.bvh", c.spec.fps)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
+             requested_speed=r["requested_speed"], actual_speed=r["actual_speed"],
+             roots=np.stack([f.root for f in frames]))
+    if free_minutes > 0:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            res["free_rollouts"] = [free_rollout(c, free_minutes, s) for s in free_seeds]
+    _write_json(out / "eval.json", res)
+    return res
+
+
+def _clean(x):
+    if isinstance(x, (np.floating, np.integer)):
+        x = x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    return x
+
+
+def _write_json(path: Path, obj) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(_clean(obj), indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+# ---------------------------------------------------------------------------------------
+# aggregation
+# ---------------------------------------------------------------------------------------
+def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_seed: int = 0) -> dict:
+    """Collect every finished job under ``root`` into the ``locomotion.json`` structure."""
+    from gfnn.locomotion.evaluate import bootstrap_ratio
+
+    root = Path(root)
+    out: dict[str, Any] = {
+        "protocol": "docs/results/locomotion_protocol.md", "git_commit": _git_commit(),
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+                    "cpus": os.cpu_count()},
+        "thesis": {"table_4_2": THESIS_TABLE_4_2, "seeds": THESIS_SEEDS},
+        "datasets": {},
+    }
+    for ds in datasets:
+        models: dict[str, Any] = {}
+        hashes = set()
+        for entry in ENTRIES:
+            runs = []
+            for sd in sorted((root / ds / entry).glob("seed*")):
+                ev = sd / "eval" / "eval.json"
+                if not ev.is_file():
+                    continue
+                e = json.loads(ev.read_text())
+                run = json.loads((sd / "run.json").read_text()) if (sd / "run.json").is_file() else {}
+                src = (run.get("data") or {}).get("source") or {}
+                if src.get("generator_config_hash"):
+                    hashes.add(src["generator_config_hash"])
+                free = e.get("free_rollouts") or []
+                runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
+                             "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
+                             "diverged": e["report"]["diverged"],
+                             "free_rollouts_diverged": [f["diverged"] for f in free],
+                             "quality": {k: v for k, v in (e.get("quality") or {}).items() if k != "duty_by_speed"},
+                             "val_loss": run.get("val_loss")})
+            if not runs:
+                continue
+            pm = np.array([r["path"]["mean"] for r in runs])
+            sm = np.array([r["speed"]["mean"] for r in runs])
+            stat = {}
+            for k in ("path", "speed"):
+                for q in ("median", "mean", "sd"):
+                    stat[f"{k}_{q}"] = float(np.mean([r[k][q] for r in runs]))
+            stat.update({
+                "seeds": [r["seed"] for r in runs], "steps": [r["steps"] for r in runs],
+                "path_mean_sd_across_seeds": float(pm.std(ddof=1)) if len(pm) > 1 else None,
+                "speed_mean_sd_across_seeds": float(sm.std(ddof=1)) if len(sm) > 1 else None,
+                "completed_laps": int(sum(r["completed"] for r in runs)), "runs": runs,
+                "thesis": THESIS_TABLE_4_2.get(entry),
+            })
+            models[entry] = stat
+        claims = {}
+        if "gfnn_cubic_3x3" in models and "mann8" in models:
+            g = [r["speed"]["mean"] for r in models["gfnn_cubic_3x3"]["runs"]]
+            m = [r["speed"]["mean"] for r in models["mann8"]["runs"]]
+            gp = [r["path"]["mean"] for r in models["gfnn_cubic_3x3"]["runs"]]
+            mp = [r["path"]["mean"] for r in models["mann8"]["runs"]]
+            claims["speed_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(g, m, seed=bootstrap_seed),
+                                                          "thesis": 32.2 / 67.6}
+            claims["path_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(gp, mp, seed=bootstrap_seed),
+                                                         "thesis": 8.8 / 8.4}
+            if len(g) > 1 and len(m) > 1:
+                claims["speed_seed_sd_ratio_gfnn_over_mann8"] = {
+                    **bootstrap_ratio(g, m, seed=bootstrap_seed, stat="sd"), "thesis": 1.4 / 13.9}
+        out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes)}
+    return out
+
+
+def results_markdown(res: dict) -> str:
+    """The results page: Table 4-2 beside the thesis, seed statistics, claims."""
+    lines = ["# Locomotion results (thesis ch. 4)", "",
+             f"Protocol: `{res['protocol']}`. Commit `{res['git_commit']}`, {res['date']}.", ""]
+    for ds, d in res["datasets"].items():
+        lines += [f"## Dataset `{ds}`", ""]
+        if d.get("generator_config_hashes"):
+            lines += [f"Generator config hash: `{', '.join(d['generator_config_hashes'])}`", ""]
+        lines += ["| model | seeds | steps | path median | path mean | path sd | speed median | speed mean | "
+                  "speed sd | thesis path mean | thesis speed mean |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, m in d["models"].items():
+            th = m.get("thesis") or {"path": (None,) * 3, "speed": (None,) * 3}
+            sd_p = f" +- {m['path_mean_sd_across_seeds']:.1f}" if m.get("path_mean_sd_across_seeds") else ""
+            sd_s = f" +- {m['speed_mean_sd_across_seeds']:.1f}" if m.get("speed_mean_sd_across_seeds") else ""
+            lines.append(f"| {name} | {len(m['seeds'])} | {sorted(set(s for s in m['steps'] if s))} | "
+                         f"{m['path_median']:.1f} | {m['path_mean']:.1f}{sd_p} | {m['path_sd']:.1f} | "
+                         f"{m['speed_median']:.1f} | {m['speed_mean']:.1f}{sd_s} | {m['speed_sd']:.1f} | "
+                         f"{th['path'][1]} | {th['speed'][1]} |")
+        if d.get("claims"):
+            lines += ["", "| claim | ours | 95 % CI | thesis |", "|---|---|---|---|"]
+            for k, c in d["claims"].items():
+                lines.append(f"| {k} | {c['ratio']:.3f} | [{c['ci95'][0]:.3f}, {c['ci95'][1]:.3f}] | "
+                             f"{c['thesis']:.3f} |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------
+# Table 4-1
+# ---------------------------------------------------------------------------------------
+def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 200, warmup: int = 20) -> dict:
+    """Parameters, flops (``gfnn.nn.cost``, one convention), ms per frame at batch 1 on the
+    numpy runtime and the torch Predictor, and expert-weight memory, in one process.
+
+    Thread counts are whatever the process has (set ``OMP_NUM_THREADS``/``torch.set_num_threads``
+    before calling; the results record them)."""
+    import torch
+
+    from gfnn.io import load_model
+    from gfnn.nn.cost import cost
+    from gfnn.runtime import load_runtime
+
+    rows = {}
+    for name, f in model_files.items():
+        rt = load_runtime(f)
+        pred = load_model(f)
+        x = np.asarray(rt.header["meta"]["locomotion"]["initial_input"], np.float32)[None]
+        xt = torch.from_numpy(x)
+
+        def t_np():
+            rt.predict(x)
+
+        def t_torch():
+            with torch.no_grad():
+                pred(xt)
+
+        times = {}
+        for key, fn in (("numpy", t_np), ("torch", t_torch)):
+            for _ in range(warmup):
+                fn()
+            ts = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                fn()
+                ts.append(time.perf_counter() - t0)
+            times[key] = float(np.median(ts) * 1e3)
+        c = cost(pred.model)
+        rows[name] = {"parameters": int(sum(p.numel() for p in pred.model.parameters())),
+                      "flops": int(c.flops), "cost": _clean(c.to_dict()),
+                      "ms_numpy": times["numpy"], "ms_torch": times["torch"],
+                      "weight_mib": rt.weight_bytes / 2 ** 20, "torch_threads": torch.get_num_threads()}
+    return rows

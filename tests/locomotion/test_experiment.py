@@ -1,0 +1,57 @@
+"""The protocol's job plan, a tiny end-to-end job (train -> bake -> evaluate) and aggregation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gfnn.locomotion.experiment import ENTRIES, Job, aggregate, plan, results_markdown, run_job
+
+
+def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
+    jobs = plan()
+    assert [(j.entry, j.seed, j.dataset) for j in jobs[:4]] == [
+        ("gfnn_cubic_3x3", 0, "synthetic"), ("gfnn_cubic_3x3", 0, "dog"),
+        ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
+    per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
+    assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
+    assert len(jobs) == 2 * (6 + 6 + 3 * 9)
+    with pytest.raises(ValueError):
+        plan(entries=["pfnn"])
+    j = Job("synthetic", "gfnn_linear_7", 1, 1000)
+    assert j.bake == 7 and j.trained_from().entry == "gfnn_cubic_3x3" and j.restructure
+
+
+def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
+    over = dict(minutes=0.4, test_minutes=0.2, hidden=(8, 8), kde_n=300, val_every=0, checkpoint_every=0,
+                log_every=0, progress=False)
+    for entry in ("gfnn_linear_5", "mann8"):
+        r = run_job(Job("synthetic", entry, 0, 3), tmp_path, free_minutes=0.02, free_seeds=(0,),
+                    max_seconds=1.0, **over)
+        assert np.isfinite(r["path"]["mean"]) and r["lap_time_s"] == pytest.approx(1.0)
+    assert (tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json").is_file()
+    assert (tmp_path / "synthetic/gfnn_linear_5/seed0/eval/evaluation_lap.bvh").is_file()
+    # a fabricated second seed of the headline pair, to exercise the across-seed claims
+    for entry, speed in (("gfnn_cubic_3x3", 30.0), ("mann8", 60.0)):
+        d = tmp_path / "synthetic" / entry / "seed1" / "eval"
+        d.mkdir(parents=True)
+        ev = {"path": {"median": 1, "mean": 2, "sd": 3}, "speed": {"median": 1, "mean": speed, "sd": 3},
+              "completed": True, "lap_time_s": 95.0, "report": {"diverged": False}}
+        (d / "eval.json").write_text(json.dumps(ev))
+    (tmp_path / "synthetic/gfnn_cubic_3x3/seed0/eval").mkdir()     # trained as the bake's source only
+    (tmp_path / "synthetic/gfnn_cubic_3x3/seed0/eval/eval.json").write_text(json.dumps(
+        {**ev, "speed": {"median": 1, "mean": 34.0, "sd": 3}}))
+    (tmp_path / "synthetic/mann8/seed0/eval/eval.json").write_text(json.dumps(
+        {**ev, "speed": {"median": 1, "mean": 80.0, "sd": 3}}))
+    res = aggregate(tmp_path, datasets=("synthetic",))
+    m = res["datasets"]["synthetic"]["models"]
+    assert set(m) == {"gfnn_cubic_3x3", "gfnn_linear_5", "mann8"}
+    assert m["gfnn_cubic_3x3"]["speed_mean"] == pytest.approx(32.0) and m["mann8"]["seeds"] == [0, 1]
+    assert m["mann8"]["speed_mean_sd_across_seeds"] == pytest.approx(np.std([80, 60], ddof=1))
+    c = res["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]
+    assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
+    assert res["datasets"]["synthetic"]["generator_config_hashes"]
+    page = results_markdown(res)
+    assert "gfnn_cubic_3x3" in page and "speed_mean_ratio_gfnn_over_mann8" in page
