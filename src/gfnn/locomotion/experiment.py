@@ -32,7 +32,7 @@ import numpy as np
 from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
-           "aggregate", "results_markdown", "measure_table_4_1"]
+           "aggregate", "results_markdown", "measure_table_4_1", "timing_input"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -318,9 +318,25 @@ def results_markdown(res: dict) -> str:
 # ---------------------------------------------------------------------------------------
 # Table 4-1
 # ---------------------------------------------------------------------------------------
+def timing_input(rt) -> np.ndarray:
+    """A (1, 210) input for timing: the model's start pose with a future trajectory at 130
+    cm/s towards 20 deg left, so gamma = (0.556, 0.433) lies off every knot of the 3..11
+    grids (at a knot a baked linear grid blends a single expert and times unfairly fast)."""
+    from gfnn.locomotion.features import LocomotionSpec, future_columns
+
+    meta = rt.header["meta"]["locomotion"]
+    spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
+    x = np.asarray(meta["initial_input"], np.float32).copy()
+    a = np.radians(20.0)
+    d = np.arange(spec.future) * spec.step / spec.fps * 130.0
+    x[future_columns(spec)] = np.stack([d * np.cos(a), d * np.sin(a)], 1).ravel()
+    return x[None]
+
+
 def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 200, warmup: int = 20) -> dict:
     """Parameters, flops (``gfnn.nn.cost``, one convention), ms per frame at batch 1 on the
-    numpy runtime and the torch Predictor, and expert-weight memory, in one process.
+    numpy runtime and the torch Predictor, and expert-weight memory, in one process
+    (input: :func:`timing_input`).
 
     Thread counts are whatever the process has (set ``OMP_NUM_THREADS``/``torch.set_num_threads``
     before calling; the results record them)."""
@@ -334,7 +350,7 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
     for name, f in model_files.items():
         rt = load_runtime(f)
         pred = load_model(f)
-        x = np.asarray(rt.header["meta"]["locomotion"]["initial_input"], np.float32)[None]
+        x = timing_input(rt)
         xt = torch.from_numpy(x)
 
         def t_np():

@@ -51,7 +51,7 @@ from gfnn.locomotion.features import (LocomotionSpec, future_columns, input_layo
 from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
 
 __all__ = ["LocomotionTrainConfig", "MODEL_KINDS", "mann_gating_features", "build_model",
-           "train_locomotion", "prepare_training_data", "THESIS_PARAMS"]
+           "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file"]
 
 log = logging.getLogger("gfnn.locomotion")
 
