@@ -12,6 +12,11 @@ import typer
 app = typer.Typer(no_args_is_help=True, help="Benchmarks reproducing the thesis's evaluations.")
 
 
+@app.callback()
+def _bench() -> None:
+    """Benchmarks reproducing the thesis's evaluations (results under benchmarks/results/)."""
+
+
 def _split(values: list[str] | None) -> list[str]:
     out: list[str] = []
     for v in values or []:
@@ -31,9 +36,12 @@ def synthetic(
     seeds: list[str] = typer.Option(None, "--seeds", help="seeds (repeat or comma-separate; default 0,1,2)"),
     minmax_seeds: list[str] = typer.Option(
         None, "--minmax-seeds", help="seeds of the min-max gamma variant (default: first seed; 'none' to skip)"),
+    grids: list[str] = typer.Option(None, "--grids", help="only these grid sides, e.g. 1,5 (1 = the MLP; default all)"),
     out: Path = typer.Option(Path("runs/bench/synthetic"), "--out", help="folder for synthetic.json and job records"),
     data: Path = typer.Option(None, "--data", help="stored datasets (default: the repo's benchmarks/data/synthetic)"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
+    compile: bool = typer.Option(False, "--compile/--no-compile",
+                                 help="torch.compile the training step (pays off for long runs)"),
 ) -> None:
     """Train the Table 3-1 / 3-3 models on the synthetic problems and write synthetic.json."""
     import torch
@@ -58,6 +66,11 @@ def synthetic(
     if data is None:
         data = (root / "benchmarks" / "data" / "synthetic") if root else out / "data"
     jobs = default_jobs(probs, steps, seed_list, mm, mm)
+    sides = {int(g) for g in _split(grids)}
+    if sides:
+        jobs = [j for j in jobs if j.grid[0] in sides]
+        if not jobs:
+            raise typer.BadParameter(f"no Table 3-1/3-3 model has a grid side in {sorted(sides)}", param_hint="--grids")
     jobs_dir = out / "jobs"
     jobs_dir.mkdir(parents=True, exist_ok=True)
     meta = {"command": "gfnn bench synthetic " + " ".join(
@@ -72,7 +85,7 @@ def synthetic(
                 bar.advance(total)
                 continue
             t = bar.add_task(f"{job.name} ({sum(1 for _ in job.replicas_spec())} runs)", total=job.steps)
-            rec = run_job(job, data, out / "pred", progress=lambda s, _t=t: bar.update(_t, completed=s))
+            rec = run_job(job, data, out / "pred", progress=lambda s, _t=t: bar.update(_t, completed=s), compile=compile)
             write_json_atomic(rec_path, rec)
             write_json_atomic(out / "synthetic.json", aggregate(jobs_dir, data, jobs, meta))
             bar.remove_task(t)
