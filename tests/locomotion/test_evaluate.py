@@ -96,3 +96,20 @@ def test_evaluate_path_runs_a_controller_and_plots(tiny_runtime, tmp_path):
     assert set(r["speed_other_windows"]) == {"0.5s", "2s"}
     assert plot_path(tmp_path / "p.png", trajectories={"m": np.stack([f.root for f in r["frames_list"]])}).is_file()
     assert plot_speed(tmp_path / "s.png", {"m": r}).is_file()
+
+
+def test_dataset_contact_reference_and_side_by_side_render(tmp_path, small_data):
+    from gfnn.locomotion.evaluate import dataset_contact_profile, render_side_by_side
+
+    ref = dataset_contact_profile("synthetic", minutes=0.5, seed=3)
+    duty = ref["duty_by_speed"]
+    assert set(duty) == {"0-50", "50-120", "120-200", "200+"}
+    moving = [d for b, d in duty.items() if d["frames"] > 50 and b != "0-50"]
+    assert moving and all(0.1 < v < 0.9 for d in moving for v in d["duty"])   # feet alternate
+    assert min(duty["0-50"]["duty"]) > max(moving[-1]["duty"])                 # slower: longer stance
+    from gfnn.motion.procedural import dog_skeleton
+
+    g = dog_skeleton().rest_global_positions() + [0.0, 46.5, 0.0]
+    P = np.repeat(g[None], 6, axis=0) + np.arange(6)[:, None, None] * [0.0, 0.0, 5.0]
+    out = render_side_by_side({"a": P, "b": P}, small_data.skeleton, tmp_path / "x.gif", max_seconds=0.25)
+    assert out.is_file() and out.stat().st_size > 0

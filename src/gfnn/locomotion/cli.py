@@ -208,7 +208,8 @@ def data_cmd(
     kde_n: int = typer.Option(30_000),
     v_max: float = typer.Option(300.0),
 ):
-    """Grid-coordinate plots of a dataset and its KDE restructuring summary."""
+    """Grid-coordinate plots of a dataset, its KDE restructuring summary and the duty factors
+    per speed band (the contact-pattern reference for rollouts)."""
     import numpy as np
 
     from gfnn.locomotion.dataset import build_dataset
@@ -225,8 +226,12 @@ def data_cmd(
     r = restructure(g, kde_n, seed)
     plot_gamma(out / "gamma.png", groups)
     plot_density(out / "density.png", g, g[r.indices])
+    from gfnn.locomotion.evaluate import dataset_contact_profile
+
+    contacts = dataset_contact_profile(data, minutes=minutes, seed=seed)
     _write_json(out / "kde.json", {"data": d.summary(), "kde": r.summary(),
-                                   "gamma_mean": g.mean(0).tolist(), "gamma_sd": g.std(0).tolist()})
+                                   "gamma_mean": g.mean(0).tolist(), "gamma_sd": g.std(0).tolist(),
+                                   "contact_reference": contacts["duty_by_speed"]})
     typer.echo(json.dumps(_clean(r.summary()), indent=1))
 
 
@@ -312,3 +317,25 @@ def table41(
         k, v = m.split("=", 1)
         pairs[k] = v
     typer.echo(json.dumps(_clean(measure_table_4_1(pairs, repeats)), indent=1))
+
+
+@app.command()
+def render(
+    bvh_files: list[Path] = typer.Argument(..., help="rollout BVH files (e.g. DIR/eval/evaluation_lap.bvh)"),
+    out: Path = typer.Option(..., help="GIF (or MP4) path"),
+    names: str = typer.Option("", help="comma-separated labels (default: parent folder names)"),
+    seconds: float = typer.Option(20.0, help="length of the video"),
+    spacing: float = typer.Option(150.0, help="lateral spacing between the characters (cm)"),
+):
+    """Render rollouts side by side (e.g. GFNN and MANN on the evaluation path)."""
+    from gfnn.locomotion.dataset import skeleton_dict
+    from gfnn.locomotion.evaluate import render_side_by_side
+    from gfnn.motion import load_bvh
+
+    labels = [n for n in names.split(",") if n] or [p.parent.parent.name or p.stem for p in bvh_files]
+    if len(labels) != len(bvh_files):
+        raise typer.BadParameter("give one name per BVH file")
+    motions = [load_bvh(p) for p in bvh_files]
+    pos = {lab: m.global_positions() for lab, m in zip(labels, motions)}
+    typer.echo(str(render_side_by_side(pos, skeleton_dict(motions[0].skeleton), out, motions[0].fps, spacing,
+                                       seconds)))

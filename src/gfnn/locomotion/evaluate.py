@@ -32,7 +32,7 @@ import numpy as np
 from gfnn.locomotion.controller import Controller, PathFollower, RandomStick
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
-__all__ = ["actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
+__all__ = ["render_side_by_side", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
            "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS",
            "plot_path", "plot_speed", "plot_gamma", "plot_density", "table_4_2_markdown"]
 
@@ -358,3 +358,48 @@ def plot_density(out, original: np.ndarray, restructured: np.ndarray, resolution
         ax.set_xlabel("gamma_1 (direction)")
         ax.set_ylabel("gamma_2 (velocity)")
     return _save(fig, out)
+
+
+def dataset_contact_profile(source: str = "synthetic", minutes: float = 20.0, seed: int = 0, spec=None) -> dict:
+    """Contact statistics (duty per speed band, contact fraction, sliding) of a dataset's
+    training clips, the reference the rollouts' contact pattern is compared with."""
+    from gfnn.locomotion.dataset import load_clips
+
+    train, _, spec, _, skel = load_clips(source, minutes=minutes, test_minutes=0.1, seed=seed, spec=spec)
+    per = {}
+    tot = {}
+    for name, m in train.items():
+        if m.num_frames < 30:
+            continue
+        cp = contact_profile(m.global_positions(), skel, spec.feet, spec.fps)
+        per[name] = {k: v for k, v in cp.items() if k != "contacts"}
+        for band, d in cp["duty_by_speed"].items():
+            t = tot.setdefault(band, {"frames": 0, "contact_frames": np.zeros(len(spec.feet))})
+            if d["frames"]:
+                t["frames"] += d["frames"]
+                t["contact_frames"] += np.asarray(d["duty"]) * d["frames"]
+    pooled = {b: {"frames": t["frames"], "duty": (t["contact_frames"] / max(t["frames"], 1)).tolist()}
+              for b, t in tot.items()}
+    return {"source": source, "duty_by_speed": pooled, "clips": per}
+
+
+def render_side_by_side(positions: dict[str, np.ndarray], skeleton: dict, out, fps: float = 24.0,
+                        spacing_cm: float = 150.0, max_seconds: float | None = 20.0) -> Path:
+    """One GIF/MP4 of several rollouts side by side (e.g. GFNN and MANN on the evaluation
+    path): the world joint positions ``(T, J, 3)`` of each, shifted by ``spacing_cm`` along
+    x, drawn as one stick figure per model (:func:`gfnn.motion.render.render_clip`; the
+    camera follows the first). The renderer draws one hierarchy, so a thin line links each
+    extra character's root to the first one's."""
+    from gfnn.motion.render import render_clip
+
+    names = list(positions)
+    T = min(len(p) for p in positions.values())
+    J = len(skeleton["names"])
+    par = np.asarray(skeleton["parents"], dtype=np.int64)
+    P = np.concatenate([np.asarray(positions[n][:T], dtype=np.float64) + [k * spacing_cm, 0.0, 0.0]
+                        for k, n in enumerate(names)], axis=1)
+    parents = np.concatenate([np.where(par >= 0, par + k * J, -1 if k == 0 else 0) for k in range(len(names))])
+    big = {"names": [f"{n}:{j}" for n in names for j in skeleton["names"]], "parents": parents.tolist(),
+           "offsets": np.tile(np.asarray(skeleton["offsets"], dtype=np.float64), (len(names), 1)).tolist()}
+    m = _positions_motion(P, big, fps)
+    return render_clip(m, out, max_seconds=max_seconds, title=" | ".join(names))
