@@ -91,6 +91,7 @@ def train(
     log_every: int = typer.Option(500),
     threads: int = typer.Option(1, help="torch threads (0: torch default)"),
     progress: bool = typer.Option(True, help="progress bar"),
+    device: str = typer.Option("cpu", help="torch device (cpu, cuda)"),
 ):
     """Train a locomotion model and save OUT/model.json + .safetensors and OUT/run.json."""
     from gfnn.locomotion.train import LocomotionTrainConfig, train_locomotion
@@ -102,7 +103,7 @@ def train(
             hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
             v_max=v_max, restructure=restructure, kde_n=kde_n, pooled=pooled, mirror=mirror,
             val_every=val_every, checkpoint_every=checkpoint_every, log_every=log_every,
-            num_threads=threads, progress=progress)
+            num_threads=threads, progress=progress, device=device)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
     r = train_locomotion(cfg, out, resume=resume)

@@ -101,6 +101,7 @@ class LocomotionTrainConfig:
     log_every: int = 500
     num_threads: int = 1
     progress: bool = True
+    device: str = "cpu"                 # torch device of the model and batches ("cuda" untested here)
 
     def __post_init__(self):
         if self.model not in MODEL_KINDS:
@@ -225,7 +226,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
         torch.set_num_threads(cfg.num_threads)
     prep = prepare_training_data(cfg, out, data)
     spec, ins, outs = prep["spec"], prep["in_stats"], prep["out_stats"]
-    model = build_model(cfg, spec)
+    model = build_model(cfg, spec).to(cfg.device)
 
     def tensors(x, y, g):
         d = {"x": torch.from_numpy(ins.apply(x)), "y": torch.from_numpy(outs.apply(y))}
@@ -237,6 +238,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
     val = tensors(prep["x_val"], prep["y_val"], prep["gamma_val"]) if len(prep["x_val"]) else None
     result = train(model, train_data, cfg.train_config(), val_data=val, out_dir=out, resume=resume,
                    callbacks=callbacks)
+    model = model.cpu()
     data_ = prep["data"]
     meta = {"locomotion": {
         "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
