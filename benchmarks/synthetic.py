@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/synthetic.py --workers 2            # full: 100 000 steps, seeds 0 1 2
     .venv/bin/python benchmarks/synthetic.py --steps 2000 --work runs/synth_quick --out /tmp/q
+    .venv/bin/python benchmarks/synthetic.py --report                # plots + docs/results/synthetic.md
 
 Every job (one architecture on its problems, gamma mappings and seeds, trained as one
 stack) is claimed by one worker process (an O_EXCL claim file), written to
@@ -41,6 +42,8 @@ def parse(argv=None):
     ap.add_argument("--no-compile", action="store_true", help="eager training steps (no torch.compile)")
     ap.add_argument("--take-reserved", action="store_true",
                     help="a worker may take jobs whose claim file says 'reserved' (hand-over from a running run)")
+    ap.add_argument("--report", action="store_true",
+                    help="only redraw docs/images/synthetic_*.png and the results part of docs/results/synthetic.md")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     return ap.parse_args(argv)
 
@@ -121,6 +124,13 @@ def main(argv=None) -> None:
     a.out = a.out.resolve()
     if a.worker:
         worker(a)
+        return
+    if a.report:
+        from gfnn.bench.synth_report import make_report
+
+        for im in make_report(a.out / "synthetic.json", a.work, a.data, ROOT / "docs" / "results" / "synthetic.md",
+                              ROOT / "docs" / "images"):
+            print(im.relative_to(ROOT), f"{im.stat().st_size // 1024} KB")
         return
     (a.work / "claims").mkdir(parents=True, exist_ok=True)
     for c in (a.work / "claims").iterdir():  # claims of a killed run
