@@ -81,3 +81,39 @@ def test_bad_options_are_reported(tmp_path):
 def test_features_command_prints_the_layout():
     r = runner.invoke(app, ["features"])
     assert r.exit_code == 0 and "input: 210 columns" in r.output and "output: 351 columns" in r.output
+
+
+def test_bvh_folder_source_matches_the_clips(tmp_path):
+    from gfnn.locomotion.dataset import build_dataset
+    from gfnn.locomotion.features import extract_features
+    from gfnn.motion import save_bvh
+    from gfnn.motion.procedural import generate
+
+    clips = [generate(minutes=0.15, seed=s).motion for s in (1, 2, 3)]
+    for i, m in enumerate(clips):
+        save_bvh(m, tmp_path / f"take{i}.bvh")
+    d = build_dataset(str(tmp_path), test_fraction=0.34)
+    assert d.x_train.shape[1] == 210 and len(d.clips_test) == 1 and len(d.clips_train) == 2
+    i = int(d.clips_test[0][-1])
+    ref = extract_features(clips[i])
+    np.testing.assert_allclose(d.x_test, ref.x, atol=2e-2)
+    np.testing.assert_allclose(d.y_test, ref.y, atol=2e-2)
+
+
+def test_controller_runs_cubic_linear_and_constant_runtimes(tmp_path):
+    import warnings
+
+    from gfnn.locomotion.controller import ControllerConfig, Stick, load_controller
+    from gfnn.locomotion.train import bake_model_file
+
+    out, _ = _train(tmp_path, "gfnn", 2)
+    files = {"cubic": out / "model.json",
+             "linear": bake_model_file(out / "model.json", 7, "linear", tmp_path / "lin7"),
+             "constant": bake_model_file(out / "model.json", 9, "constant", tmp_path / "const9")}
+    for mode, f in files.items():
+        c = load_controller(f, config=ControllerConfig(diverge_bone_ratio=(0.0, 1e9)))
+        assert c.model.mode == mode
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            frames = c.rollout(Stick(0.2, 120.0), 12)
+        assert all(np.isfinite(f.joint_positions).all() for f in frames)
