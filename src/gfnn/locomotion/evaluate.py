@@ -337,6 +337,7 @@ def plot_gamma(out, gammas: dict[str, np.ndarray], max_points: int = 20_000, see
         ax.set_ylabel("gamma_2 (velocity)")
     for ax in axes.ravel()[n:]:
         ax.axis("off")
+    fig.tight_layout()
     return _save(fig, out)
 
 
