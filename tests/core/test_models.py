@@ -191,3 +191,16 @@ def test_bake_rejects_bad_input():
         bake(MLP(2, 1, (4,)), (5, 5))
     with pytest.raises(ValueError, match="cubic"):
         bake(bake(m, 5), 9)
+
+
+def test_single_frame_sparse_path_keeps_gradients_at_knots():
+    """At a knot the neighbours' weights are 0 but their derivatives are not."""
+    torch.manual_seed(6)
+    m = GFNN(3, 2, (5,), (5,), (False,), dtype=torch.float64)
+    x = torch.randn(1, 3, dtype=torch.float64)
+    g = torch.tensor([[0.5]], dtype=torch.float64, requires_grad=True)  # exactly on knot 2
+    (ga,) = torch.autograd.grad(m(x, g, strategy="outputs_sparse").sum(), g)
+    g2 = g.detach().clone().requires_grad_(True)
+    (gb,) = torch.autograd.grad(m(x, g2, strategy="outputs_dense").sum(), g2)
+    torch.testing.assert_close(ga, gb)
+    assert ga.abs().item() > 0

@@ -68,14 +68,17 @@ def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
     experts per sample) B (A + 1) I O plus a copy of B A I O floats; ``outputs_sparse``
     B A I O but one kernel launch per distinct expert, which in torch costs more than it
     saves at the sizes of this project (benchmarks/core_training.py, "strategies"). So:
-    gather when few experts are active and the copy stays small (batch-1 inference of baked
-    grids, constant grids), otherwise dense outputs; grouped sparse outputs only for very
+    one product per active expert for a single frame; gather when few experts are active
+    and the copy stays small (small batches of baked or constant grids), otherwise dense
+    outputs; grouped sparse outputs only for very
     large grids where dense work would exceed 16x the active work.
     """
     if mix.indices is None:
         return "outputs_dense"
     B, A, E = mix.batch, mix.active, mix.num_experts
     IO = in_features * out_features
+    if B == 1 and A < E:  # one frame: read just the active experts' blocks, no copies
+        return "outputs_sparse"
     if A + 1 < E and B * A * IO <= GATHER_LIMIT:
         return "weights"
     if E >= 16 * A:
@@ -93,6 +96,13 @@ def blend_outputs_dense(h: torch.Tensor, W: torch.Tensor, b: torch.Tensor, wd: t
 def blend_outputs_sparse(h, W, b, idx: torch.Tensor, w: torch.Tensor):
     """Rows grouped by active expert; idx, w (B, A) with distinct indices per row."""
     B = h.shape[0]
+    if B == 1:  # one frame: a product per active expert, straight from its weight block
+        out = h.new_zeros((1, W.shape[2]))
+        keep_zeros = w.requires_grad  # a zero weight can still have a non-zero gradient
+        for e, c in zip(idx[0].tolist(), w[0].unbind()):
+            if keep_zeros or c.item() != 0.0:
+                out = out + c * torch.addmm(b[e], h, W[e])
+        return out
     out = h.new_zeros((B, W.shape[2]))
     flat_e = idx.reshape(-1)
     flat_w = w.reshape(-1)

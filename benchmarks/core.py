@@ -1,0 +1,213 @@
+"""Core benchmarks of issue 2: per-frame latency, crowds and float16 storage of the runtimes.
+
+    .venv/bin/python benchmarks/core.py [--rounds 9] [--frames 60] [--quick]
+
+All models are quadruped size (thesis Table 4-1: 210 -> 512 -> 512 -> 351) with random
+weights (`gfnn.io.examples.example_predictor`, gamma = sigmoid of two input columns):
+latency does not depend on what the weights learned. Every variant runs through the same
+numpy kernel (`gfnn.runtime`), one BLAS thread, and through torch (one thread, no_grad).
+Ratios are taken round by round against MANN 8 measured in the same round (noisy shared
+machine), reported as the median with a bootstrap 95 % CI. The memory-bandwidth floor is
+the bytes of weights one frame must read (`gfnn.nn.cost`) over the read bandwidth measured
+here on a buffer of the same size. Training throughput lives in benchmarks/core_training.py.
+Writes benchmarks/results/core.json; docs/results/core.md is written by hand from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from _common import RESULTS, interleaved, metadata, ratio_ci, write_json
+from gfnn.io.examples import example_predictor
+from gfnn.nn.cost import cost
+from gfnn.runtime.model import RuntimeModel
+from gfnn.runtime.threads import set_blas_threads
+
+FRAME_MS = 1000 / 60
+
+
+def models():
+    out = {"gfnn_cubic_3x3": example_predictor("cubic", grid=(3, 3), periodic=(False, False), quadruped=True)}
+    for n in (3, 5, 7, 9, 11):
+        out[f"gfnn_linear_{n}x{n}"] = example_predictor("linear", grid=(3, 3), periodic=(False, False), baked=(n, n), quadruped=True)
+    out["gfnn_constant_11x11"] = example_predictor("constant", grid=(3, 3), periodic=(False, False), baked=(11, 11), quadruped=True)
+    out["mann8"] = example_predictor("mann", experts=8, quadruped=True)
+    out["mann9"] = example_predictor("mann", experts=9, quadruped=True)
+    out["mlp"] = example_predictor("mlp", quadruped=True)
+    return out
+
+
+def inputs(pred, T: int, pattern: str, seed: int = 0) -> np.ndarray:
+    """T frames of raw inputs; the two gamma columns follow a smooth path or jump at random."""
+    rng = np.random.default_rng(seed)
+    mean = pred.input_norm.mean.double().numpy()
+    std = pred.input_norm.std.double().numpy()
+    x = mean + std * rng.normal(0, 1, (T, mean.shape[0]))
+    t = np.arange(T)
+    if pattern == "smooth":
+        z = np.stack([2.5 * np.sin(2 * np.pi * t / 480), 2.5 * np.cos(2 * np.pi * t / 300)], 1)
+        x = mean + std * (0.02 * rng.normal(0, 1, x.shape))  # slowly varying state too
+        x[:, :2] = mean[:2] + std[:2] * z
+    else:
+        x[:, :2] = mean[:2] + std[:2] * rng.normal(0, 2.0, (T, 2))
+    return x.astype(np.float32)
+
+
+def bandwidth(nbytes: int, reps: int = 20) -> float:
+    """Read bandwidth (bytes/s) summing a float32 buffer of ``nbytes`` (best of reps)."""
+    a = np.ones(max(nbytes // 4, 1024), np.float32)
+    a.sum()
+    best = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        a.sum()
+        best = min(best, time.perf_counter() - t)
+    return a.nbytes / best
+
+
+def latency(preds, rounds: int, frames: int) -> dict:
+    res = {}
+    rts = {k: RuntimeModel.from_predictor(p) for k, p in preds.items()}
+    for pattern in ("smooth", "random"):
+        xs = {k: inputs(p, frames, pattern) for k, p in preds.items()}
+        fns = {}
+        for k in preds:
+            rt, x = rts[k], xs[k]
+            fns[f"numpy:{k}"] = (lambda rt=rt, x=x: [rt.predict(x[t : t + 1]) for t in range(len(x))])
+            p, xt = preds[k], torch.from_numpy(xs[k])
+
+            def run_torch(p=p, xt=xt):
+                with torch.no_grad():
+                    for t in range(len(xt)):
+                        p(xt[t : t + 1])
+
+            fns[f"torch:{k}"] = run_torch
+        t = interleaved(fns, rounds=rounds, inner=1)
+        rows = {}
+        for key, v in t.items():
+            backend, k = key.split(":")
+            ref = t[f"{backend}:mann8"]
+            c = cost(preds[k].model)
+            ms = v / frames * 1e3
+            floor_ms = c.bytes_touched / BW * 1e3
+            rows.setdefault(k, {})[backend] = {
+                "ms_per_frame": float(np.median(ms)),
+                "ms_per_frame_iqr": [float(np.percentile(ms, 25)), float(np.percentile(ms, 75))],
+                "vs_mann8": ratio_ci(v, ref),
+                "vs_mann9": ratio_ci(v, t[f"{backend}:mann9"]),
+                "vs_floor": float(np.median(ms) / floor_ms),
+            }
+        for k in rows:
+            c = cost(preds[k].model)
+            rows[k]["bytes_touched"] = c.bytes_touched
+            rows[k]["floor_ms"] = c.bytes_touched / BW * 1e3
+            rows[k]["params"], rows[k]["flops"], rows[k]["memory_mib"] = c.params, c.flops, c.memory_mib
+        res[pattern] = rows
+        for k, r in rows.items():
+            print(f"[{pattern}] {k:20s} numpy {r['numpy']['ms_per_frame']:7.3f} ms (x{r['numpy']['vs_mann8']['ratio']:.2f} MANN8)"
+                  f"  torch {r['torch']['ms_per_frame']:7.3f} ms (x{r['torch']['vs_mann8']['ratio']:.2f})  floor {r['floor_ms']:.3f} ms")
+    return res
+
+
+def crowds(preds, rounds: int, sizes=(250, 1000, 2000)) -> dict:
+    """Characters per 60 Hz frame, batched through the runtime (rows grouped by expert)."""
+    res = {}
+    kinds = ["gfnn_cubic_3x3", "gfnn_linear_5x5", "gfnn_linear_11x11", "gfnn_constant_11x11", "mann8", "mlp"]
+    rts = {k: RuntimeModel.from_predictor(preds[k]) for k in kinds}
+    held = inputs(preds["gfnn_cubic_3x3"], 2000, "smooth", seed=7)  # held-out frames
+    ref = rts["gfnn_cubic_3x3"].predict(held)
+    scale = ref.std(axis=0).clip(1e-6)
+    for N in sizes:
+        x = inputs(preds["gfnn_cubic_3x3"], N, "random", seed=N)
+        fns = {k: (lambda rt=rts[k], x=x: rt.predict(x)) for k in kinds}
+        t = interleaved(fns, rounds=max(3, rounds // 3), inner=1)
+        res[N] = {}
+        for k in kinds:
+            sec = float(np.median(t[k]))
+            res[N][k] = {"ms": sec * 1e3, "characters_per_frame": float(N * FRAME_MS / (sec * 1e3))}
+    for k in kinds:
+        if k.startswith("gfnn"):
+            y = rts[k].predict(held)
+            nrmse = float(np.sqrt((((y - ref) / scale) ** 2).mean()))
+            for N in sizes:
+                res[N][k]["nrmse_vs_cubic"] = nrmse
+    for N in sizes:
+        print(f"[crowd N={N}] " + "  ".join(f"{k} {v['characters_per_frame']:.0f}/frame" for k, v in res[N].items()))
+    return {str(k): v for k, v in res.items()}
+
+
+def gemm_rate() -> float:
+    """float32 GEMM flop rate of this machine at the crowd shape (1000 x 512 x 512)."""
+    a = np.random.rand(1000, 512).astype(np.float32)
+    b = np.random.rand(512, 512).astype(np.float32)
+    a @ b
+    best = np.inf
+    for _ in range(20):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    return 2 * 1000 * 512 * 512 / best
+
+
+def float16(rounds: int, frames: int) -> dict:
+    out = {}
+    for kind, kw in (("gfnn_cubic_3x3", dict(kind="cubic", grid=(3, 3), periodic=(False, False))), ("mann8", dict(kind="mann", experts=8))):
+        p = example_predictor(quadruped=True, **kw)
+        r32 = RuntimeModel.from_predictor(p)
+        r16 = RuntimeModel.from_predictor(p, weights_dtype="float16")
+        x = inputs(p, frames, "smooth")
+        y32, y16 = r32.predict(x), r16.predict(x)
+        t = interleaved({"f32": lambda: [r32.predict(x[i : i + 1]) for i in range(frames)],
+                         "f16": lambda: [r16.predict(x[i : i + 1]) for i in range(frames)]}, rounds=max(3, rounds // 3), inner=1)
+        out[kind] = {
+            "max_abs_err_vs_f32": float(np.abs(y16 - y32).max()),
+            "nrmse_vs_f32": float(np.sqrt((((y16 - y32) / y32.std(0).clip(1e-6)) ** 2).mean())),
+            "ms_f32": float(np.median(t["f32"]) / frames * 1e3),
+            "ms_f16": float(np.median(t["f16"]) / frames * 1e3),
+            "weight_bytes_f32": int(sum(L.nbytes for L in r32.layers)),
+            "weight_bytes_f16": int(sum(L.nbytes for L in r16.layers)),
+        }
+        print(f"[float16] {kind}: {out[kind]}")
+    return out
+
+
+def main(argv=None):
+    global BW
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rounds", type=int, default=9)
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--quick", action="store_true", help="fewer rounds/frames (smoke run)")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.rounds, a.frames = 3, 10
+    torch.set_num_threads(1)
+    set_blas_threads(1)
+    preds = models()
+    BW = bandwidth(cost(preds["gfnn_cubic_3x3"].model).bytes_touched)
+    bw_dram = bandwidth(1 << 30, reps=3)
+    print(f"read bandwidth: {BW / 1e9:.1f} GB/s (weights-sized buffer), {bw_dram / 1e9:.1f} GB/s (1 GiB)")
+    out = {
+        "meta": metadata(seeds=[0]),
+        "protocol": {"rounds": a.rounds, "frames": a.frames, "blas_threads": 1, "torch_threads": 1,
+                     "weights": "random (example_predictor); latency does not depend on trained values"},
+        "bandwidth_gb_s": {"weights_sized": BW / 1e9, "dram_1gib": bw_dram / 1e9},
+        "gemm_gflop_s_1000x512x512": gemm_rate() / 1e9,
+    }
+    out["latency"] = latency(preds, a.rounds, a.frames)
+    write_json(RESULTS / "core.json", out)
+    out["crowds"] = crowds(preds, a.rounds)
+    write_json(RESULTS / "core.json", out)
+    out["float16"] = float16(a.rounds, a.frames)
+    write_json(RESULTS / "core.json", out)
+    print(json.dumps({"written": str(RESULTS / "core.json")}))
+
+
+BW = 1.0
+
+if __name__ == "__main__":
+    main()
