@@ -117,3 +117,13 @@ def test_controller_runs_cubic_linear_and_constant_runtimes(tmp_path):
             warnings.simplefilter("ignore")
             frames = c.rollout(Stick(0.2, 120.0), 12)
         assert all(np.isfinite(f.joint_positions).all() for f in frames)
+
+
+def test_stream_command_emits_json_frames_and_survives_bad_control(tmp_path):
+    out, _ = _train(tmp_path, "gfnn", 2)
+    lines = '{"direction": 0.3, "speed": 120}\nnot json\n{"direction": NaN, "speed": 1e9}\n'
+    r = runner.invoke(app, ["stream", str(out / "model.json"), "--frames", "5"], input=lines)
+    assert r.exit_code == 0, r.output
+    recs = [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
+    assert [f["frame"] for f in recs] == [1, 2, 3, 4, 5]
+    assert all(np.isfinite(np.asarray(f["joints"])).all() and len(f["joints"]) == 27 for f in recs)

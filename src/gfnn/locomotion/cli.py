@@ -340,3 +340,88 @@ def render(
     pos = {lab: m.global_positions() for lab, m in zip(labels, motions)}
     typer.echo(str(render_side_by_side(pos, skeleton_dict(motions[0].skeleton), out, motions[0].fps, spacing,
                                        seconds)))
+
+
+@app.command()
+def stream(
+    model_file: Path = typer.Argument(...),
+    frames: int = typer.Option(0, help="frames to emit (0: one per control line / until stdin closes)"),
+    realtime: bool = typer.Option(False, help="live mode: emit at the model's frame rate, control read as it comes"),
+    precision: int = typer.Option(2, help="decimals of the positions (cm)"),
+):
+    """Pose stream as JSON lines: control ``{"direction": rad, "speed": cm/s}`` lines on stdin,
+    one frame per line on stdout (index, root, yaw, joint positions and rotations, diverged).
+
+    Batch mode (default): control line k drives frame k (the last control holds if
+    ``--frames`` asks for more). ``--realtime``: a reader thread applies each control line
+    from the next frame on while frames are emitted at 24 fps, until ``--frames`` or the end
+    of stdin. Unparsable lines are reported on stderr and skipped; NaN or absurd values go
+    to the controller, which ignores or clamps them.
+    """
+    import sys
+    import threading
+    import time
+    import warnings
+
+    import numpy as np
+
+    from gfnn.locomotion.controller import Control, load_controller
+
+    c = load_controller(model_file)
+
+    def parse(line: str):
+        line = line.strip()
+        if not line:
+            return None
+        try:
+            d = json.loads(line)
+            return Control(float(d["direction"]), float(d["speed"]))
+        except (ValueError, KeyError, TypeError) as exc:
+            typer.echo(f"ignored control line {line[:80]!r}: {exc}", err=True)
+            return None
+
+    def emit(f):
+        rec = {"frame": f.index, "root": [round(v, precision) for v in f.root.tolist()],
+               "yaw": round(float(f.yaw), 5), "joints": np.round(f.joint_positions, precision).tolist(),
+               "rotations": np.round(f.joint_rotations, 5).tolist(), "diverged": bool(f.diverged)}
+        sys.stdout.write(json.dumps(rec) + "\n")
+        sys.stdout.flush()
+
+    warnings.simplefilter("ignore")
+    if not realtime:
+        ctrl = Control(0.0, 0.0)
+        n = 0
+        for line in sys.stdin:
+            k = parse(line)
+            if k is None:
+                continue
+            ctrl = k
+            if frames and n >= frames:
+                break
+            emit(c.step(ctrl))
+            n += 1
+        while frames and n < frames:
+            emit(c.step(ctrl))
+            n += 1
+        return
+    state = {"control": Control(0.0, 0.0), "eof": False}
+    lock = threading.Lock()
+
+    def reader():
+        for line in sys.stdin:
+            k = parse(line)
+            if k is not None:
+                with lock:
+                    state["control"] = k
+        state["eof"] = True
+
+    threading.Thread(target=reader, daemon=True).start()
+    t0, n = time.perf_counter(), 0
+    while (frames == 0 and not state["eof"]) or (frames and n < frames):
+        with lock:
+            ctrl = state["control"]
+        emit(c.step(ctrl))
+        n += 1
+        wait = t0 + n / c.spec.fps - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
