@@ -168,7 +168,12 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
                           data: LocomotionData | None = None) -> dict[str, Any]:
     """Dataset (cached as ``<out>/data.npz``), gamma, restructuring, normalisation."""
     t0 = time.perf_counter()
-    key = data_key(**cfg.data_args())
+    extra = {}
+    if cfg.data == "synthetic":   # a changed generator must not reuse a cached dataset
+        from gfnn.motion.procedural import config_hash
+
+        extra["generator_config_hash"] = config_hash()
+    key = data_key(**cfg.data_args(), **extra)
     cache = Path(out_dir) / "data.npz" if out_dir is not None else None
     if data is None and cache is not None and cache.is_file():
         d = LocomotionData.load(cache)
