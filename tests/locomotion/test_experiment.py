@@ -55,3 +55,19 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert res["datasets"]["synthetic"]["generator_config_hashes"]
     page = results_markdown(res)
     assert "gfnn_cubic_3x3" in page and "speed_mean_ratio_gfnn_over_mann8" in page
+
+
+def test_train_groups_trains_seeds_together_then_jobs_only_evaluate(tmp_path):
+    from gfnn.locomotion.experiment import train_groups
+
+    over = dict(minutes=0.4, test_minutes=0.2, hidden=(8, 8), kde_n=300, val_every=0, checkpoint_every=0,
+                log_every=0, progress=False)
+    jobs = plan(datasets=("synthetic",), entries=["gfnn_linear_3"], seeds=(0, 1), steps=2)
+    done = train_groups(jobs, tmp_path, **over)
+    assert done == [("synthetic", "gfnn_cubic_3x3", [0, 1])]
+    for s in (0, 1):
+        run = json.loads((tmp_path / f"synthetic/gfnn_cubic_3x3/seed{s}/run.json").read_text())
+        assert run["ensemble"] == [0, 1] and run["steps"] == 2
+    assert train_groups(jobs, tmp_path, **over) == []          # nothing left to train
+    r = run_job(jobs[0], tmp_path, free_minutes=0.0, max_seconds=0.5, **over)
+    assert np.isfinite(r["path"]["mean"])

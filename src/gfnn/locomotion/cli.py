@@ -70,6 +70,7 @@ def train(
     out: Path = typer.Option(..., help="output folder (checkpoints, logs, model file)"),
     resume: bool = typer.Option(False, help="continue from the latest checkpoint in --out"),
     seed: int = typer.Option(0, help="model initialisation / batch / dropout seed"),
+    seeds: str = typer.Option("", help="several seeds trained at once (e.g. 0,1,2): OUT/seed<k>/model.json"),
     data_seed: int = typer.Option(0, help="generator seed (synthetic) or split seed; KDE seed"),
     minutes: float = typer.Option(20.0, help="synthetic training minutes"),
     test_minutes: float = typer.Option(3.5, help="synthetic test minutes"),
@@ -106,6 +107,13 @@ def train(
             num_threads=threads, progress=progress, device=device)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
+    if seeds:
+        from gfnn.locomotion.train import train_seeds
+
+        r = train_seeds(cfg, _ints_or_zero(seeds), out, resume=resume)
+        typer.echo(json.dumps(_clean([{k: run[k] for k in ("model_file", "parameters", "steps", "val_loss")}
+                                      for run in r["runs"]]), indent=1))
+        return
     r = train_locomotion(cfg, out, resume=resume)
     typer.echo(json.dumps(_clean({k: r[k] for k in ("model_file", "parameters", "steps", "loss", "val_loss",
                                                     "wall_time_s", "restructure")}), indent=1))
@@ -266,13 +274,17 @@ def experiment(
     steps: int = typer.Option(300_000, help="schedule (record shorter ones in the results)"),
     free_minutes: float = typer.Option(10.0),
     dry_run: bool = typer.Option(False, help="print the job list only"),
+    ensemble: bool = typer.Option(False, help="train all seeds of an entry in one process first"),
 ):
     """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md)."""
-    from gfnn.locomotion.experiment import ENTRIES, plan, run_job
+    from gfnn.locomotion.experiment import ENTRIES, plan, run_job, train_groups
 
     ents = [e for e in entries.split(",") if e] or list(ENTRIES)
     sds = tuple(_ints_or_zero(seeds)) if seeds else None
     jobs = plan([d for d in datasets.split(",") if d], ents, sds, steps)
+    if ensemble and not dry_run:
+        for ds, entry, group in train_groups(jobs, root):
+            typer.echo(f"trained {ds} {entry} seeds {group} together")
     for j in jobs:
         typer.echo(f"{j.dataset:9s} {j.entry:26s} seed {j.seed} steps {j.steps} -> {j.folder(root)}")
         if not dry_run:

@@ -32,7 +32,7 @@ import numpy as np
 from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
-           "aggregate", "results_markdown", "measure_table_4_1", "timing_input"]
+           "aggregate", "results_markdown", "measure_table_4_1", "timing_input", "train_groups"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -154,6 +154,29 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
     if evaluate and not (out / "eval" / "eval.json").is_file():
         evaluate_job(model, out / "eval", free_minutes, free_seeds, max_seconds)
     return json.loads((out / "eval" / "eval.json").read_text()) if evaluate else {}
+
+
+def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[tuple[str, str, list[int]]]:
+    """Train the unfinished seeds of each (dataset, entry) together with
+    :func:`gfnn.locomotion.train.train_seeds` (baked entries excluded: they come from the
+    cubic GFNN's seeds). The members land in the same ``seed<k>`` folders as single jobs,
+    so :func:`run_job` then only evaluates them. Returns the groups trained."""
+    from gfnn.locomotion.train import train_seeds
+
+    root = Path(root)
+    groups: dict[tuple[str, str, int], list[int]] = {}
+    for j in jobs:
+        src = j.trained_from() or j
+        if not _finished(src.folder(root), src.steps):
+            groups.setdefault((src.dataset, src.entry, src.steps), [])
+            if src.seed not in groups[(src.dataset, src.entry, src.steps)]:
+                groups[(src.dataset, src.entry, src.steps)].append(src.seed)
+    done = []
+    for (ds, entry, steps), seeds in groups.items():
+        job = Job(ds, entry, seeds[0], steps)
+        train_seeds(job.config(**overrides), sorted(seeds), root / ds / entry, resume=True)
+        done.append((ds, entry, sorted(seeds)))
+    return done
 
 
 def _finished(folder: Path, steps: int) -> bool:

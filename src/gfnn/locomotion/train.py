@@ -51,7 +51,7 @@ from gfnn.locomotion.features import (LocomotionSpec, future_columns, input_layo
 from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
 
 __all__ = ["LocomotionTrainConfig", "MODEL_KINDS", "mann_gating_features", "build_model",
-           "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file"]
+           "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file", "train_seeds"]
 
 log = logging.getLogger("gfnn.locomotion")
 
@@ -287,3 +287,72 @@ def bake_model_file(src: str | os.PathLike, sizes: int | tuple[int, int], mode: 
     out = Predictor(baked, pred.input_norm.stats(), pred.output_norm.stats(), pred.gamma_spec(),
                     pred.input_layout, pred.output_layout, meta=meta)
     return save_model(dst, out)
+
+
+def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, resume: bool = False,
+                data: LocomotionData | None = None) -> dict[str, Any]:
+    """Train ``cfg.model`` for several seeds at once (:class:`gfnn.locomotion.ensemble.SeedEnsemble`).
+
+    Checkpoints and the log go to ``<out>/ensemble``; each member is saved as
+    ``<out>/seed<k>/model.json`` + ``run.json`` (with ``"ensemble": [seeds]``), like a
+    single-seed run of :func:`train_locomotion`. The batch order (and the KDE draw) follow
+    ``seeds[0]`` and ``cfg.data_seed``; members differ by initialisation and dropout.
+    """
+    import torch
+
+    from gfnn.io import save_model
+    from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_loss
+    from gfnn.nn.predictor import Predictor
+    from gfnn.train import train
+
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {seeds}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    prep = prepare_training_data(cfg, out, data)
+    spec, ins, outs = prep["spec"], prep["in_stats"], prep["out_stats"]
+    ens = SeedEnsemble([build_model(replace(cfg, seed=s), spec) for s in seeds]).to(cfg.device)
+
+    def tensors(x, y, g):
+        d = {"x": torch.from_numpy(ins.apply(x)), "y": torch.from_numpy(outs.apply(y))}
+        if cfg.model == "gfnn":
+            d["gamma"] = torch.from_numpy(np.asarray(g, np.float32))
+        return d
+
+    tcfg = replace(cfg, seed=seeds[0], l2=cfg.l2 * len(seeds)).train_config()
+    val = tensors(prep["x_val"], prep["y_val"], prep["gamma_val"]) if len(prep["x_val"]) else None
+    result = train(ens, tensors(prep["x"], prep["y"], prep["gamma"]), tcfg, loss=ensemble_loss(cfg.loss),
+                   val_data=val, out_dir=out / "ensemble", resume=resume)
+    ens = ens.cpu()
+    data_ = prep["data"]
+    runs = []
+    for i, s in enumerate(seeds):
+        member = ens.member(i)
+        c = replace(cfg, seed=s)
+        meta = {"locomotion": {
+            "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
+            "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
+            "train": {**c.to_dict(), "ensemble": seeds}, "data": data_.summary(), "restructure": prep["restructure"],
+            "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
+        }}
+        pred = Predictor(member, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
+                         input_layout(spec), output_layout(spec), meta=meta)
+        sd = out / f"seed{s}"
+        path = save_model(sd / "model", pred)
+        val_i = None
+        if val is not None:
+            with torch.no_grad():
+                p = member(val["x"], val["gamma"]) if cfg.model == "gfnn" else member(val["x"])
+                val_i = float(((p - val["y"]) ** 2).sum(-1).mean() if cfg.loss == "sse" else ((p - val["y"]) ** 2).mean())
+        run = {"config": c.to_dict(), "ensemble": seeds, "model_file": str(path),
+               "parameters": int(sum(p.numel() for p in member.parameters())),
+               "thesis_parameters": THESIS_PARAMS.get(cfg.model), "steps": result.step,
+               "start_step": result.start_step, "val_loss": val_i, "ensemble_loss": result.loss,
+               "wall_time_s": result.wall_time, "data": data_.summary(), "restructure": prep["restructure"],
+               "train_examples_used": int(len(prep["x"])), "torch_threads": torch.get_num_threads()}
+        _atomic_json(sd / "run.json", run)
+        runs.append(run)
+    return {"seeds": seeds, "runs": runs, "result": result}

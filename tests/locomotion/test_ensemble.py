@@ -1,0 +1,77 @@
+"""Several seeds in one process: members equal the single models, steps equal single steps."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_loss
+from gfnn.locomotion.train import LocomotionTrainConfig, build_model
+
+
+def _models(kind, seeds, dropout=0.0):
+    cfg = LocomotionTrainConfig(model=kind, hidden=(16, 16), gating_hidden=(4, 4), dropout=dropout)
+    return [build_model(replace(cfg, seed=s)) for s in seeds]
+
+
+def _batch(n=12, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.randn(n, 210, generator=g), torch.rand(n, 2, generator=g), torch.randn(n, 351, generator=g)
+
+
+@pytest.mark.parametrize("kind", ["gfnn", "mann8", "mlp"])
+def test_members_equal_the_models_they_were_built_from(kind):
+    ms = _models(kind, (0, 1, 2))
+    ens = SeedEnsemble(ms).eval()
+    x, g, _ = _batch()
+    with torch.no_grad():
+        out = ens(x, g)
+        for i, m in enumerate(ms):
+            ref = m.eval()(x, g) if kind == "gfnn" else m.eval()(x)
+            torch.testing.assert_close(out[i], ref, rtol=1e-5, atol=1e-5)
+            mi = ens.member(i)
+            for (n, p), (_, q) in zip(mi.named_parameters(), m.named_parameters()):
+                torch.testing.assert_close(p, q)
+    assert not torch.equal(out[0], out[1])
+
+
+@pytest.mark.parametrize("kind", ["gfnn", "mann8"])
+def test_an_ensemble_step_is_each_members_own_step(kind):
+    """With dropout off and the same batches, training the ensemble (L2 x S) moves every
+    member exactly as training it alone."""
+    from gfnn.train import TrainConfig, train
+
+    x, g, y = _batch(64)
+    data = {"x": x, "y": y, **({"gamma": g} if kind == "gfnn" else {})}
+    cfg = TrainConfig(steps=3, batch_size=8, lr=1e-2, l2=1.0, loss="sse", seed=5, progress=False, log_every=0,
+                      val_every=0, checkpoint_every=0)
+    ms = _models(kind, (0, 1))
+    ens = SeedEnsemble(ms)
+    train(ens, data, cfg.replace(l2=2.0), loss=ensemble_loss("sse"))
+    for i, m in enumerate(_models(kind, (0, 1))):
+        train(m, data, cfg)
+        for (n, p), (_, q) in zip(ens.member(i).named_parameters(), m.named_parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6, msg=n)
+
+
+def test_train_seeds_cli_writes_one_model_per_seed(tmp_path):
+    from typer.testing import CliRunner
+
+    from gfnn.locomotion.cli import app
+    from gfnn.runtime import load_runtime
+
+    r = CliRunner().invoke(app, ["train", "--model", "gfnn", "--seeds", "0,3", "--steps", "4", "--out",
+                                 str(tmp_path), "--minutes", "0.4", "--test-minutes", "0.2", "--hidden", "8,8",
+                                 "--kde-n", "300", "--no-progress", "--val-every", "2", "--checkpoint-every", "2"])
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    outs = [load_runtime(tmp_path / f"seed{s}" / "model.json") for s in (0, 3)]
+    x = np.asarray(outs[0].header["meta"]["locomotion"]["initial_input"], np.float32)
+    a, b = outs[0].predict(x), outs[1].predict(x)
+    assert a.shape == (351,) and not np.allclose(a, b)
+    run = json.loads((tmp_path / "seed3" / "run.json").read_text())
+    assert run["ensemble"] == [0, 3] and run["config"]["seed"] == 3 and run["steps"] == 4
+    assert (tmp_path / "ensemble" / "checkpoints").is_dir()
