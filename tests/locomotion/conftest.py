@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 
@@ -17,8 +16,6 @@ def small_data():
 def tiny_runtime(small_data):
     """A GFNN 3x3 with 8x8 experts wrapped with real statistics, layouts and the
     locomotion gamma, on the numpy runtime (header meta as a model file would carry)."""
-    import torch
-
     from gfnn.io.modelfile import build_header
     from gfnn.locomotion.dataset import normalization
     from gfnn.locomotion.features import input_layout, output_layout
