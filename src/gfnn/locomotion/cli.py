@@ -85,7 +85,7 @@ def train(
     restructure: Optional[bool] = typer.Option(None, "--restructure/--no-restructure",
                                                help="KDE restructuring (default: GFNN yes, MANN/MLP no)"),
     kde_n: int = typer.Option(30_000, help="restructured dataset size"),
-    pooled: bool = typer.Option(True, help="pool the std within each feature block"),
+    pooling: str = typer.Option("component", help="std pooling: component, block or none"),
     mirror: bool = typer.Option(False, help="add mirrored training takes"),
     val_every: int = typer.Option(5_000),
     checkpoint_every: int = typer.Option(5_000),
@@ -102,7 +102,7 @@ def train(
             model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
             test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, dropout=dropout,
             hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
-            v_max=v_max, restructure=restructure, kde_n=kde_n, pooled=pooled, mirror=mirror,
+            v_max=v_max, restructure=restructure, kde_n=kde_n, pooling=pooling, mirror=mirror,
             val_every=val_every, checkpoint_every=checkpoint_every, log_every=log_every,
             num_threads=threads, progress=progress, device=device)
     except ValueError as exc:

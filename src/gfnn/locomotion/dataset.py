@@ -18,15 +18,24 @@ Examples never straddle clips; the split is by take, never by frame. ``mirror=Tr
 adds left/right mirrored copies of the *training* takes (MANN mirrors its data; the
 thesis does not say, so it is off by default).
 
-Normalisation (:func:`normalization`): mean per column; std **pooled within each layout
-block** by default (the PFNN choice). Why: a block is one physical quantity in one unit
-(cm, cm/s, unit vectors, rad); pooling keeps the proportions inside it, so the squared
-error of eq. 4.6 weighs a centimetre the same on every joint instead of magnifying the
-columns that hardly vary (the root joint's own position, end-site rotations, the lateral
-components of a mostly straight trajectory), which per-column std turns into
-high-variance noise. Constant columns (``r^t_0 = 0``, ``d^t_0 = (1, 0)`` and their output
-twins) get mean = their value and, if their whole block is constant, std 1, so they
-normalise to exactly 0 (:func:`gfnn.runtime.normalize.compute_stats`).
+Normalisation (:func:`normalization`): mean per column; the std is pooled over groups of
+columns that hold one quantity (PFNN's idea), ``pooling="component"`` by default:
+
+* the planar blocks (``traj_pos``, ``traj_dir``, ``root_disp``) pool each *component*
+  over the trajectory samples: all forward (cos) components share one std, all lateral
+  (sin) components another. Forward and lateral are different quantities in the character
+  frame - one carries the speed, the other the drift - and pooling them together makes the
+  lateral errors almost free in eq. 4.6 (measured on the procedural data: lateral root
+  displacement std 0.97 cm/frame, forward 4.6, pooled 3.35);
+* every other block (joint positions, velocities, rotations, ``root_turn``) pools as a
+  whole, as PFNN does for joints: one unit, and the pose keeps its proportions, so a
+  centimetre weighs the same on every joint instead of magnifying the columns that hardly
+  vary (the root joint's own position, end-site rotations), which per-column std turns into
+  high-variance noise.
+
+``pooling="block"`` pools every block as a whole, ``"none"`` uses per-column std.
+Constant columns (``r^t_0 = 0``, ``d^t_0 = (1, 0)`` and their output twins) equal their
+mean and normalise to exactly 0; a group of only constant columns gets std 1.
 """
 
 from __future__ import annotations
@@ -43,7 +52,8 @@ import numpy as np
 from gfnn.locomotion.features import (LocomotionFeatures, LocomotionSpec, extract_features,
                                       input_layout, output_layout)
 
-__all__ = ["LocomotionData", "build_dataset", "load_clips", "normalization", "skeleton_dict",
+__all__ = ["LocomotionData", "build_dataset", "load_clips", "normalization", "pooled_stats", "pooling_groups",
+           "POOLINGS", "skeleton_dict",
            "SYNTHETIC_TEST_SEED_OFFSET"]
 
 SYNTHETIC_TEST_SEED_OFFSET = 10_000
@@ -230,11 +240,55 @@ def data_key(**kw) -> str:
     return hashlib.sha256(json.dumps(kw, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def normalization(x: np.ndarray, y: np.ndarray, spec: LocomotionSpec | None = None, pooled: bool = True):
-    """``(input NormStats, output NormStats)``: mean per column, std pooled within each
-    block when ``pooled`` (module docstring), constant columns handled."""
-    from gfnn.runtime.normalize import compute_stats
+POOLINGS = ("component", "block", "none")
+PLANAR_BLOCKS = ("traj_pos", "traj_dir", "root_disp")
 
+
+def pooling_groups(layout, pooling: str = "component") -> tuple[np.ndarray, list[str]]:
+    """Group id per column and the group names (see the module docstring)."""
+    if pooling not in POOLINGS:
+        raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
+    g = np.empty(layout.size, np.int64)
+    names: list[str] = []
+    for b in layout.blocks:
+        if pooling == "none":
+            for c in range(b.size):
+                g[b.offset + c] = len(names)
+                names.append(f"{b.name}[{c}]")
+        elif pooling == "component" and b.name in PLANAR_BLOCKS and b.size % 2 == 0:
+            for c, comp in enumerate(("forward", "left") if b.name != "traj_dir" else ("cos", "sin")):
+                g[b.offset + c:b.stop:2] = len(names)
+                names.append(f"{b.name}/{comp}")
+        else:
+            g[b.slice] = len(names)
+            names.append(b.name)
+    return g, names
+
+
+def pooled_stats(x: np.ndarray, layout, pooling: str = "component", eps: float = 1e-6):
+    """:class:`gfnn.runtime.normalize.NormStats` with the std pooled over
+    :func:`pooling_groups` (pooled std = sqrt of the mean per-column variance of a group)."""
+    from gfnn.runtime.normalize import NormStats
+
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != layout.size or len(x) < 1:
+        raise ValueError(f"x must have shape (N >= 1, {layout.size}), got {x.shape}")
+    if not np.isfinite(x).all():
+        raise ValueError("data is not finite; clean it before computing statistics")
+    groups, names = pooling_groups(layout, pooling)
+    mean, var = x.mean(0), x.var(0)
+    const_col = np.sqrt(var) <= eps * np.maximum(1.0, np.abs(mean))
+    n = len(names)
+    cnt = np.bincount(groups, minlength=n)
+    gvar = np.bincount(groups, weights=var, minlength=n) / cnt
+    gconst = np.bincount(groups, weights=(~const_col).astype(float), minlength=n) == 0
+    std = np.where(gconst[groups], 1.0, np.sqrt(gvar[groups]))
+    pooled = [nm for k, nm in enumerate(names) if cnt[k] > 1]
+    return NormStats(mean, std, pooled, gconst[groups])   # "constant": std set to 1
+
+
+def normalization(x: np.ndarray, y: np.ndarray, spec: LocomotionSpec | None = None,
+                  pooling: str = "component"):
+    """``(input NormStats, output NormStats)`` (module docstring)."""
     s = spec or LocomotionSpec()
-    return (compute_stats(x, input_layout(s), pooled=bool(pooled)),
-            compute_stats(y, output_layout(s), pooled=bool(pooled)))
+    return pooled_stats(x, input_layout(s), pooling), pooled_stats(y, output_layout(s), pooling)

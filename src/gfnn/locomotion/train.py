@@ -88,7 +88,7 @@ class LocomotionTrainConfig:
     v_max: float = VMAX_CM_S
     restructure: bool | None = None     # None: GFNN yes, MANN/MLP no (thesis)
     kde_n: int = 30_000
-    pooled: bool = True
+    pooling: str = "component"         # normalisation groups (gfnn.locomotion.dataset)
     steps: int = 300_000
     batch_size: int = 32
     lr: float = 1e-4
@@ -105,6 +105,10 @@ class LocomotionTrainConfig:
     def __post_init__(self):
         if self.model not in MODEL_KINDS:
             raise ValueError(f"model must be one of {MODEL_KINDS}, got {self.model!r}")
+        from gfnn.locomotion.dataset import POOLINGS
+
+        if self.pooling not in POOLINGS:
+            raise ValueError(f"pooling must be one of {POOLINGS}, got {self.pooling!r}")
         self.hidden = tuple(int(h) for h in self.hidden)
         self.grid = tuple(int(g) for g in self.grid)
         self.gating_hidden = tuple(int(h) for h in self.gating_hidden)
@@ -196,7 +200,7 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
         r = restructure(g_train, n=cfg.kde_n, seed=cfg.data_seed)
         idx = r.indices
         restructure_info = r.summary()
-    in_stats, out_stats = normalization(data.x_train, data.y_train, spec, cfg.pooled)
+    in_stats, out_stats = normalization(data.x_train, data.y_train, spec, cfg.pooling)
     return {"data": data, "spec": spec, "gamma_fn": gamma_fn, "indices": idx,
             "x": data.x_train[idx], "y": data.y_train[idx], "gamma": g_train[idx],
             "x_val": data.x_test, "y_val": data.y_test, "gamma_val": g_test,
