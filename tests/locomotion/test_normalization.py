@@ -24,7 +24,7 @@ def test_component_groups_split_forward_and_lateral():
 
 def test_stats_follow_the_groups_and_constant_columns_normalise_to_zero(small_data):
     x, y = small_data.x_train, small_data.y_train
-    ins, outs = normalization(x, y)
+    ins, outs = normalization(x, y, pooling="component")
     lay = output_layout()
     sd = outs.std[lay.slice("root_disp")]
     raw = y[:, lay.slice("root_disp")].std(0)
@@ -48,6 +48,13 @@ def test_a_fully_constant_group_gets_std_one():
     lay = output_layout()
     y = np.random.default_rng(0).normal(size=(50, lay.size))
     y[:, lay.slice("root_turn")] = 0.25
-    st = pooled_stats(y, lay)
+    st = pooled_stats(y, lay, "component")
     assert st.std[lay.offset("root_turn")] == 1.0 and st.constant[lay.offset("root_turn")]
     np.testing.assert_array_equal(st.apply(y)[:, lay.offset("root_turn")], 0.0)
+
+
+def test_default_is_block_pooling(small_data):
+    ins, outs = normalization(small_data.x_train, small_data.y_train)
+    ref = compute_stats(small_data.y_train, output_layout(), pooled=True)
+    np.testing.assert_allclose(outs.std, ref.std, rtol=1e-5)
+    assert set(ins.pooled) == set(input_layout().block_names)

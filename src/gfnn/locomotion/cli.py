@@ -85,7 +85,7 @@ def train(
     restructure: Optional[bool] = typer.Option(None, "--restructure/--no-restructure",
                                                help="KDE restructuring (default: GFNN yes, MANN/MLP no)"),
     kde_n: int = typer.Option(30_000, help="restructured dataset size"),
-    pooling: str = typer.Option("component", help="std pooling: component, block or none"),
+    pooling: str = typer.Option("block", help="std pooling: block (PFNN), component or none"),
     mirror: bool = typer.Option(False, help="add mirrored training takes"),
     val_every: int = typer.Option(5_000),
     checkpoint_every: int = typer.Option(5_000),

@@ -18,22 +18,25 @@ Examples never straddle clips; the split is by take, never by frame. ``mirror=Tr
 adds left/right mirrored copies of the *training* takes (MANN mirrors its data; the
 thesis does not say, so it is off by default).
 
-Normalisation (:func:`normalization`): mean per column; the std is pooled over groups of
-columns that hold one quantity (PFNN's idea), ``pooling="component"`` by default:
+Normalisation (:func:`normalization`): mean per column; the std pooled over groups of
+columns that hold one quantity, ``pooling="block"`` by default (PFNN's choice): every layout
+block shares one std. A block is one quantity in one unit (cm, cm/s, unit vectors, rad);
+pooling keeps its proportions, so the squared error of eq. 4.6 weighs a centimetre the
+same on every joint, and - decisive at runtime - an input that the control pushes beyond
+the data (a sharp requested turn puts the future trajectory's lateral components far out)
+stays a moderate number of *block* standard deviations instead of many standard
+deviations of a nearly constant column. Per-column std (``"none"``) turns the columns that
+hardly vary (the root joint's own position, end-site rotations, the forward/cos parts of
+near-future directions) into high-variance noise.
 
-* the planar blocks (``traj_pos``, ``traj_dir``, ``root_disp``) pool each *component*
-  over the trajectory samples: all forward (cos) components share one std, all lateral
-  (sin) components another. Forward and lateral are different quantities in the character
-  frame - one carries the speed, the other the drift - and pooling them together makes the
-  lateral errors almost free in eq. 4.6 (measured on the procedural data: lateral root
-  displacement std 0.97 cm/frame, forward 4.6, pooled 3.35);
-* every other block (joint positions, velocities, rotations, ``root_turn``) pools as a
-  whole, as PFNN does for joints: one unit, and the pose keeps its proportions, so a
-  centimetre weighs the same on every joint instead of magnifying the columns that hardly
-  vary (the root joint's own position, end-site rotations), which per-column std turns into
-  high-variance noise.
+``pooling="component"`` pools the planar blocks (``traj_pos``, ``traj_dir``,
+``root_disp``) per component (forward / lateral, cos / sin) over the trajectory samples
+and the other blocks whole. It weighs lateral errors more (lateral root displacement std
+0.97 cm/frame vs 4.6 forward on the procedural data, 3.35 pooled) but makes controlled
+inputs extreme: in a sanity run (128-unit GFNN, 8 000 steps; not a result) the normalised
+input reached |z| = 15.8 within 2 s of the evaluation path against 3.3 with block pooling,
+and the rollout diverged. It is kept as an ablation.
 
-``pooling="block"`` pools every block as a whole, ``"none"`` uses per-column std.
 Constant columns (``r^t_0 = 0``, ``d^t_0 = (1, 0)`` and their output twins) equal their
 mean and normalise to exactly 0; a group of only constant columns gets std 1.
 """
@@ -244,7 +247,7 @@ POOLINGS = ("component", "block", "none")
 PLANAR_BLOCKS = ("traj_pos", "traj_dir", "root_disp")
 
 
-def pooling_groups(layout, pooling: str = "component") -> tuple[np.ndarray, list[str]]:
+def pooling_groups(layout, pooling: str = "block") -> tuple[np.ndarray, list[str]]:
     """Group id per column and the group names (see the module docstring)."""
     if pooling not in POOLINGS:
         raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
@@ -265,7 +268,7 @@ def pooling_groups(layout, pooling: str = "component") -> tuple[np.ndarray, list
     return g, names
 
 
-def pooled_stats(x: np.ndarray, layout, pooling: str = "component", eps: float = 1e-6):
+def pooled_stats(x: np.ndarray, layout, pooling: str = "block", eps: float = 1e-6):
     """:class:`gfnn.runtime.normalize.NormStats` with the std pooled over
     :func:`pooling_groups` (pooled std = sqrt of the mean per-column variance of a group)."""
     from gfnn.runtime.normalize import NormStats
@@ -288,7 +291,7 @@ def pooled_stats(x: np.ndarray, layout, pooling: str = "component", eps: float =
 
 
 def normalization(x: np.ndarray, y: np.ndarray, spec: LocomotionSpec | None = None,
-                  pooling: str = "component"):
+                  pooling: str = "block"):
     """``(input NormStats, output NormStats)`` (module docstring)."""
     s = spec or LocomotionSpec()
     return pooled_stats(x, input_layout(s), pooling), pooled_stats(y, output_layout(s), pooling)

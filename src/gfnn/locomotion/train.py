@@ -88,7 +88,7 @@ class LocomotionTrainConfig:
     v_max: float = VMAX_CM_S
     restructure: bool | None = None     # None: GFNN yes, MANN/MLP no (thesis)
     kde_n: int = 30_000
-    pooling: str = "component"         # normalisation groups (gfnn.locomotion.dataset)
+    pooling: str = "block"             # normalisation groups (gfnn.locomotion.dataset)
     steps: int = 300_000
     batch_size: int = 32
     lr: float = 1e-4
