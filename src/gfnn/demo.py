@@ -21,7 +21,6 @@ def demo(
 ) -> None:
     """Train a GFNN and an MLP on a synthetic 2-D function and compare them."""
     import json
-    import os
 
     import matplotlib
 
@@ -36,6 +35,7 @@ def demo(
     from gfnn.bench.synth_problems import ackley, dense_grid
     from gfnn.bench.synth_stack import predict
     from gfnn.bench.synthetic import run_problem
+    from gfnn.fsutil import atomic_path, atomic_write_text
 
     torch.set_num_threads(1)  # tiny models: more threads only add synchronisation cost
     console = Console()
@@ -79,14 +79,13 @@ def demo(
         axes[1, j].set_title(f"|error|, mean {np.abs(pred - truth).mean():.3f}")
     fig.colorbar(im, ax=axes[1, 1:].tolist(), shrink=0.8)
     png = out / "demo_ackley_small.png"
-    fig.savefig(png, dpi=80)
+    with atomic_path(png, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=80)
     plt.close(fig)
     summary = {
         "problem": "ackley_small", "region": region, "steps": steps, "seed": seed,
         "models": [{k: r[k] for k in ("grid", "hidden", "params", "median", "mean", "sd", "seconds")}
                    | {"dense_mean": r["dense"]["mean"], "thesis_mean": m[3]} for m, r in zip(models, results)],
     }
-    tmp = out / "demo_summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, out / "demo_summary.json")
+    atomic_write_text(out / "demo_summary.json", json.dumps(summary, indent=2))
     console.print(f"wrote {png} and {out / 'demo_summary.json'}")

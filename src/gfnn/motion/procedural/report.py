@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_path, atomic_write_text
 from gfnn.motion.procedural import reference as REF
 from gfnn.motion.procedural.generator import GeneratorConfig, config_hash, generate, synthesize
 from gfnn.motion.procedural.program import steady_track
@@ -37,18 +38,9 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _savefig(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
 
 
 def _f(x, nd=2):
@@ -420,11 +412,11 @@ def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs")
                        f"--minutes {minutes:g} --seed {seed}]")
     md = _md(gen, checks, meta, imgs, Path(docs))
     md_path = Path(docs) / "results" / "gait_stats.md"
-    _atomic_write(md_path, md)
+    atomic_write_text(md_path, md)
     payload = {**meta, "stats_params": params_dict(), "generated": gen, "checks": checks,
                "real_reference": {"source": "../shared/data/dog/stats/gait_stats.json "
                                   "(pooled_all)", "gaits": REF.REAL_GAITS,
                                   "turn_by_speed": REF.REAL_TURN_BY_SPEED,
                                   "turn_by_trunk_speed": REF.REAL_TURN_BY_TRUNK_SPEED}}
-    _atomic_write(Path(json_out), json.dumps(payload, indent=1, default=float))
+    atomic_write_text(Path(json_out), json.dumps(payload, indent=1, default=float))
     return [md_path, Path(json_out), *imgs, *extra]

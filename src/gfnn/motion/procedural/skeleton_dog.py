@@ -16,6 +16,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from gfnn.motion.dog import DOG_JOINTS, DOG_PARENTS
+
 __all__ = [
     "DOG_JOINTS",
     "DOG_PARENTS",
@@ -28,22 +30,7 @@ __all__ = [
     "dog_skeleton",
 ]
 
-DOG_JOINTS: tuple[str, ...] = (
-    "Hips", "Spine", "Spine1", "Neck", "Head", "HeadSite",
-    "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftHandSite",
-    "RightShoulder", "RightArm", "RightForeArm", "RightHand", "RightHandSite",
-    "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftFootSite",
-    "RightUpLeg", "RightLeg", "RightFoot", "RightFootSite",
-    "Tail", "Tail1", "Tail1Site",
-)
-DOG_PARENTS: tuple[int, ...] = (
-    -1, 0, 1, 2, 3, 4,
-    2, 6, 7, 8, 9,
-    2, 11, 12, 13, 14,
-    0, 16, 17, 18,
-    0, 20, 21, 22,
-    0, 24, 25,
-)
+# the real dog's joint names and topology (one declaration, in gfnn.motion.dog)
 
 #: Foot order used by labels and statistics (stats uses LH as the phase reference).
 FEET: tuple[str, ...] = ("LF", "RF", "LH", "RH")
