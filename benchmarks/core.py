@@ -59,14 +59,18 @@ def inputs(pred, T: int, pattern: str, seed: int = 0) -> np.ndarray:
 
 
 def bandwidth(nbytes: int, reps: int = 20) -> float:
-    """Read bandwidth (bytes/s) summing a float32 buffer of ``nbytes`` (best of reps)."""
-    a = np.ones(max(nbytes // 4, 1024), np.float32)
-    a.sum()
+    """Read bandwidth (bytes/s) over a float32 buffer of ``nbytes``: the best of a plain
+    sum and a BLAS matrix-vector product over the same bytes (the faster streaming read)."""
+    n = max(nbytes // 4 // 512, 1)
+    a = np.ones((n, 512), np.float32)
+    v = np.ones(n, np.float32)
     best = np.inf
-    for _ in range(reps):
-        t = time.perf_counter()
-        a.sum()
-        best = min(best, time.perf_counter() - t)
+    for f in (a.sum, lambda: v @ a):
+        f()
+        for _ in range(reps):
+            t = time.perf_counter()
+            f()
+            best = min(best, time.perf_counter() - t)
     return a.nbytes / best
 
 

@@ -1,0 +1,131 @@
+"""Write docs/results/core.md and its plots from benchmarks/results/core{,_training}.json.
+
+    .venv/bin/python benchmarks/core_report.py
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RES = ROOT / "benchmarks" / "results"
+DOC = ROOT / "docs" / "results" / "core.md"
+IMG = ROOT / "docs" / "images"
+
+THESIS_MS = {"gfnn_cubic_3x3": 7.91, "gfnn_linear_3x3": 3.89, "gfnn_linear_5x5": 3.85, "gfnn_linear_7x7": 3.87,
+             "gfnn_linear_9x9": 3.82, "gfnn_linear_11x11": 3.75, "mann8": 5.67, "mann9": 6.13}
+THESIS_MEM = {"gfnn_cubic_3x3": 18.9, "gfnn_linear_3x3": 18.9, "gfnn_linear_5x5": 52.5, "gfnn_linear_7x7": 102.9,
+              "gfnn_linear_9x9": 170.2, "gfnn_linear_11x11": 254.2, "mann8": 16.8, "mann9": 18.9}
+
+
+def ci(r):
+    return f"{r['ratio']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]"
+
+
+def main():
+    core = json.loads((RES / "core.json").read_text())
+    tr = json.loads((RES / "core_training.json").read_text()) if (RES / "core_training.json").exists() else None
+    L = []
+    m = core["meta"]
+    L += ["# Core benchmarks (issue 2)", "",
+          f"Machine: {m['machine']['cpu']}, {m['machine']['cores']} cores (shared with other jobs while measured: load "
+          f"average {m['machine']['load_avg_at_start'][0]:.1f} at the start), torch {m['machine']['torch']}, numpy {m['machine']['numpy']}. "
+          f"Commit `{m['git_commit'][:10]}`, {m['date']}. Commands: `cd benchmarks && ../.venv/bin/python core.py` "
+          "(latency, crowds, float16) and `../.venv/bin/python core_training.py` (training throughput, strategies); "
+          "this page: `../.venv/bin/python core_report.py`.", "",
+          "Every timing is a ratio against a baseline measured in the same round (rounds alternate between variants); "
+          "the figure is the median over rounds with a bootstrap 95 % CI. Absolute milliseconds are given for scale only: "
+          "this 2-core virtual machine was running other jobs, and the thesis's i7-7700K numbers are not comparable in "
+          "absolute terms.", ""]
+    if tr:
+        L += ["## Training throughput (forward + backward + fused Adam), quadruped size", "",
+              "\"naive\" blends full weight matrices per sample, then multiplies (the PFNN/MANN reference approach, our "
+              "`strategy=\"weights\"`); \"ours\" is the expert-output blending chosen by `strategy=\"auto\"`.", "",
+              "| model | batch | ours samples/s | naive samples/s | speed-up (95 % CI) | target |", "|---|---|---|---|---|---|"]
+        for r in tr["training"]:
+            tgt = ">= 3x" if r["batch"] == 32 else ""
+            L.append(f"| {r['model']} | {r['batch']} | {r['samples_per_s']['ours']:.0f} | {r['samples_per_s']['naive']:.0f} | "
+                     f"{ci(r['speedup_vs_naive'])} | {tgt} |")
+        L += ["", "Strategy timings (forward + backward, 64 -> 128 -> 128 -> 64, ms) behind `choose_strategy`:", "",
+              "| grid | batch | outputs_dense | outputs_sparse | weights | fastest | auto picks |", "|---|---|---|---|---|---|---|"]
+        for r in tr["strategies"]:
+            ms = r["ms"]
+            L.append(f"| {r['case']} | {r['batch']} | {ms['outputs_dense']:.2f} | {ms['outputs_sparse']:.2f} | {ms['weights']:.2f} | "
+                     f"{r['fastest']} | {', '.join(r['auto_picks'])} |")
+        L.append("")
+    bw = core["bandwidth_gb_s"]
+    L += ["## Per-frame latency (batch 1)", "",
+          f"numpy runtime (`gfnn.runtime`, 1 BLAS thread) and torch (1 thread, no_grad), quadruped size "
+          f"(210 -> 512 -> 512 -> 351, random weights), {core['protocol']['frames']} frames x {core['protocol']['rounds']} rounds. "
+          f"Floor = bytes of weights a frame must read / read bandwidth measured on a buffer of the same size "
+          f"({bw['weights_sized']:.1f} GB/s; {bw['dram_1gib']:.1f} GB/s on 1 GiB). "
+          "Thesis targets of the issue: cubic <= 1.15x MANN 8 and <= 1.05x MANN 9; baked linear <= 0.6x MANN 8 (smooth). "
+          "Thesis Table 4-1: cubic 1.40x MANN 8, linear 0.69x.", ""]
+    for pattern in ("smooth", "random"):
+        rows = core["latency"][pattern]
+        L += [f"### gamma: {pattern} {'(a slow trajectory, real use)' if pattern == 'smooth' else '(jumps every frame, worst case)'}", "",
+              "| model | params | memory MiB (thesis) | numpy ms | numpy / MANN 8 | numpy / MANN 9 | numpy / floor | torch ms | torch / MANN 8 | thesis ms (/ MANN 8) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for k, r in rows.items():
+            t = THESIS_MS.get(k)
+            th = f"{t:.2f} ({t / THESIS_MS['mann8']:.2f})" if t else ""
+            mem = f"{r['memory_mib']:.1f}" + (f" ({THESIS_MEM[k]})" if k in THESIS_MEM else "")
+            L.append(f"| {k} | {r['params']:,} | {mem} | {r['numpy']['ms_per_frame']:.3f} | {ci(r['numpy']['vs_mann8'])} | "
+                     f"{ci(r['numpy']['vs_mann9'])} | {r['numpy']['vs_floor']:.2f} | {r['torch']['ms_per_frame']:.3f} | "
+                     f"{ci(r['torch']['vs_mann8'])} | {th} |")
+        L.append("")
+    # plot
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    names = list(core["latency"]["smooth"])
+    for j, pattern in enumerate(("smooth", "random")):
+        vals = [core["latency"][pattern][k]["numpy"]["vs_mann8"]["ratio"] for k in names]
+        ax.bar([i + 0.38 * j for i in range(len(names))], vals, 0.38, label=f"ours, numpy, {pattern}")
+    ax.scatter([i for i, k in enumerate(names) if k in THESIS_MS], [THESIS_MS[k] / THESIS_MS["mann8"] for k in names if k in THESIS_MS],
+               color="k", marker="_", s=300, label="thesis Table 4-1", zorder=3)
+    ax.axhline(1, color="grey", lw=0.6)
+    ax.set_xticks(range(len(names)), [n.replace("gfnn_", "") for n in names], rotation=30, fontsize=7)
+    ax.set_ylabel("time per frame / MANN 8")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(IMG / "core_latency.png", dpi=80)
+    plt.close(fig)
+    L += ["![latency relative to MANN 8](../images/core_latency.png)", ""]
+    cr = core["crowds"]
+    L += ["## Crowds: characters per 60 Hz frame (16.7 ms), 2 cores", "",
+          "Batched runtime call, rows grouped by active expert (one product per distinct expert over just its rows). "
+          f"float32 GEMM rate measured at 1000 x 512 x 512: {core['gemm_gflop_s_1000x512x512']:.0f} GFLOP/s, so one "
+          f"MLP-sized forward per character caps a frame at about "
+          f"{core['gemm_gflop_s_1000x512x512'] * 1e9 * (1 / 60) / 1.1e6:.0f} characters before any blending. "
+          "NRMSE: one-step output error of each runtime against the cubic model on 2 000 held-out frames (random weights, "
+          "so a proxy until the locomotion model is trained). Target of the issue: 1 000 characters with NRMSE <= 0.01.", "",
+          "| runtime | " + " | ".join(f"N = {n}" for n in cr) + " | NRMSE vs cubic |", "|---|" + "---|" * (len(cr) + 1)]
+    kinds = list(next(iter(cr.values())))
+    for k in kinds:
+        nr = next(iter(cr.values()))[k].get("nrmse_vs_cubic")
+        L.append(f"| {k} | " + " | ".join(f"{cr[n][k]['characters_per_frame']:.0f}" for n in cr) + f" | {'' if nr is None else f'{nr:.4f}'} |")
+    L.append("")
+    f16 = core["float16"]
+    L += ["## float16 storage of expert weights", "",
+          "| model | weights f32 -> f16 (MiB) | max abs err | NRMSE vs f32 | ms f32 | ms f16 |", "|---|---|---|---|---|---|"]
+    for k, r in f16.items():
+        L.append(f"| {k} | {r['weight_bytes_f32'] / 2**20:.1f} -> {r['weight_bytes_f16'] / 2**20:.1f} | {r['max_abs_err_vs_f32']:.2e} | "
+                 f"{r['nrmse_vs_f32']:.4f} | {r['ms_f32']:.3f} | {r['ms_f16']:.3f} |")
+    L += ["", "numpy has no float16 matrix product: half storage halves memory but converting blocks to float32 per "
+          "frame costs more than the bandwidth it saves, so float16 is a memory option here, not a way past the "
+          "bandwidth floor. An engine with native half-precision GEMV (or Sentis) is where it would pay.", ""]
+    DOC.parent.mkdir(parents=True, exist_ok=True)
+    extra = (ROOT / "benchmarks" / "core_discussion.md")
+    if extra.exists():
+        L += [extra.read_text()]
+    DOC.write_text("\n".join(L) + "\n")
+    print(f"wrote {DOC}")
+
+
+if __name__ == "__main__":
+    main()
