@@ -210,3 +210,40 @@ def test_random_stick_stream_and_bvh(tiny_runtime, tmp_path):
     from gfnn.motion import load_bvh
 
     assert load_bvh(p).num_frames == 30
+
+
+def test_optional_turn_limit_follows_the_data_envelope(tiny_runtime, small_data):
+    from gfnn.locomotion.train import turn_envelope
+
+    rt, _ = tiny_runtime
+    env = turn_envelope(small_data.y_train, small_data.spec)
+    r = np.asarray(env["max_turn_rad_s"])
+    assert (np.diff(r) <= 1e-12).all() and r[0] > 0                 # non-increasing, positive
+    header = {**rt.header, "meta": {**rt.header["meta"],
+                                    "locomotion": {**rt.header["meta"]["locomotion"], "turn_envelope": env}}}
+
+    class WithEnvelope:
+        def __init__(self):
+            self.header = header
+
+        def predict(self, x):
+            return rt.predict(x)
+
+    with pytest.raises(ValueError, match="turn_envelope"):
+        Controller(rt, config=ControllerConfig(limit_turn=True))
+    cfg = ControllerConfig(limit_turn=True, diverge_bone_ratio=(0.0, 1e9))
+    c = Controller(WithEnvelope(), config=cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dirs = []
+        for _ in range(10):
+            c.step(Control(math.pi - 0.01, 250.0))          # reversal requested
+            dirs.append(c.desired_direction)
+    steps = np.abs(np.diff(np.r_[0.0, dirs]))
+    lim = c.max_turn_rate(0.0) / 24.0
+    assert (steps <= lim + 1e-9).all() and dirs[-1] < math.pi - 0.02
+    free = Controller(WithEnvelope(), config=ControllerConfig(diverge_bone_ratio=(0.0, 1e9)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        free.step(Control(math.pi - 0.01, 250.0))
+    assert free.desired_direction == pytest.approx(math.pi - 0.01)

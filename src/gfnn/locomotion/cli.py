@@ -143,14 +143,15 @@ def rollout(
     random_seed: Optional[int] = typer.Option(None, help="random stick control with this seed instead"),
     bvh: Optional[Path] = typer.Option(None, help="write the rollout as BVH"),
     json_out: bool = typer.Option(False, "--json", help="print the report as JSON"),
+    limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
 ):
     """Run the controller with a constant stick (or random control) and report."""
     import numpy as np
 
-    from gfnn.locomotion.controller import RandomStick, Stick, load_controller, save_rollout_bvh
+    from gfnn.locomotion.controller import ControllerConfig, RandomStick, Stick, load_controller, save_rollout_bvh
     from gfnn.locomotion.evaluate import actual_speed
 
-    c = load_controller(model_file)
+    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn))
     ctrl = RandomStick(random_seed, fps=c.spec.fps) if random_seed is not None else Stick(direction, speed)
     frames = c.rollout(ctrl, int(round(seconds * c.spec.fps)))
     roots = np.stack([f.root for f in frames])
@@ -360,6 +361,7 @@ def stream(
     frames: int = typer.Option(0, help="frames to emit (0: one per control line / until stdin closes)"),
     realtime: bool = typer.Option(False, help="live mode: emit at the model's frame rate, control read as it comes"),
     precision: int = typer.Option(2, help="decimals of the positions (cm)"),
+    limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
 ):
     """Pose stream as JSON lines: control ``{"direction": rad, "speed": cm/s}`` lines on stdin,
     one frame per line on stdout (index, root, yaw, joint positions and rotations, diverged).
@@ -377,9 +379,9 @@ def stream(
 
     import numpy as np
 
-    from gfnn.locomotion.controller import Control, load_controller
+    from gfnn.locomotion.controller import Control, ControllerConfig, load_controller
 
-    c = load_controller(model_file)
+    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn))
 
     def parse(line: str):
         line = line.strip()

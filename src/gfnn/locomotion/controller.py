@@ -34,6 +34,13 @@ is raised instead. After ``recover_after`` consecutive rejected frames the pose 
 predicted trajectory are re-initialised from the start pose at the current root and yaw
 (``report.recoveries``), so a live character does not freeze for good.
 
+Optional turn limit (``limit_turn=True``; off in the evaluation protocol): the direction
+used in step 3 turns towards the requested one at most at the rate the training data
+shows at the current speed (``meta.locomotion.turn_envelope``: 99th percentile of the
+turn rate per 25 cm/s speed band, written by training), so a live user's stick reversal
+at a gallop becomes a wide turn the network has seen instead of a request outside the
+data.
+
 Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
 :meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
 turn them into a :class:`gfnn.motion.Motion` / BVH file on the model's skeleton.
@@ -82,6 +89,8 @@ class ControllerConfig:
     diverge_bone_ratio: tuple[float, float] = (0.5, 2.0)   # bounds of the median ratio
     on_divergence: str = "hold"           # "hold" (emit the last good pose) or "raise"
     recover_after: int = 12               # consecutive rejections before a pose reset (0: never)
+    limit_turn: bool = False              # turn the requested direction at most at the data's rate
+    turn_margin: float = 1.0              # x the model file's turn envelope (meta.locomotion.turn_envelope)
 
     def __post_init__(self):
         if self.on_divergence not in ("hold", "raise"):
@@ -246,6 +255,13 @@ class Controller:
             self._bone_rest = np.linalg.norm(off[self._bone_child], axis=1)
         else:
             self._bone_child = None
+        env = meta.get("turn_envelope")
+        self._envelope = None
+        if env:
+            self._envelope = (np.asarray(env["speed_cm_s"], dtype=np.float64),
+                              np.asarray(env["max_turn_rad_s"], dtype=np.float64))
+        if self.config.limit_turn and self._envelope is None:
+            raise ValueError("limit_turn needs meta.locomotion.turn_envelope in the model file")
         self._wpos = _blend_weights(spec.future, self.config.blend_pos)
         self._wdir = _blend_weights(spec.future, self.config.blend_dir)
         self.reset(root, yaw)
@@ -264,6 +280,7 @@ class Controller:
         self.v_target = np.zeros(3)
         self._rejected_run = 0
         self._control = Control(self.yaw, 0.0)
+        self.desired_direction = self.yaw
         self.last_gamma: np.ndarray | None = None
         self.last_input: np.ndarray | None = None
         self.report = RolloutReport()
@@ -313,11 +330,23 @@ class Controller:
         return Control(float(wrap_angle(d)), vc)
 
     # -- one frame -------------------------------------------------------------------
+    def max_turn_rate(self, speed: float) -> float:
+        """Largest turn rate (rad/s) of the training data at ``speed`` (cm/s), x margin."""
+        sp, w = self._envelope
+        return float(np.interp(speed, sp, w)) * self.config.turn_margin
+
     def _blend_future(self, ctrl: Control) -> tuple[np.ndarray, np.ndarray]:
         s, cfg = self.spec, self.config
         dt = s.dt
+        if cfg.limit_turn:
+            d = float(wrap_angle(ctrl.direction - self.desired_direction))
+            lim = self.max_turn_rate(float(np.linalg.norm(self.v_target))) * dt
+            self.desired_direction = float(wrap_angle(self.desired_direction + max(-lim, min(lim, d))))
+        else:
+            self.desired_direction = ctrl.direction
+        direction = self.desired_direction
         a = 1.0 - math.exp(-dt / cfg.control_tau_s) if cfg.control_tau_s > 0 else 1.0
-        v_req = ctrl.speed * np.array([math.sin(ctrl.direction), 0.0, math.cos(ctrl.direction)])
+        v_req = ctrl.speed * np.array([math.sin(direction), 0.0, math.cos(direction)])
         self.v_target = self.v_target + a * (v_req - self.v_target)
         step = self.v_target * (s.step * dt)
         pred = self._fut_root - self._fut_root[0] + self.root  # re-anchor at the current root
@@ -325,7 +354,7 @@ class Controller:
         w = self._wpos[1:, None]
         disp = (1.0 - w) * disp + w * step[None]
         fut = np.concatenate([self.root[None], self.root + np.cumsum(disp, axis=0)])
-        dy = wrap_angle(ctrl.direction - self._fut_yaw)
+        dy = wrap_angle(direction - self._fut_yaw)
         fyaw = self._fut_yaw + self._wdir * dy
         fyaw[0] = self.yaw
         return fut, fyaw

@@ -50,7 +50,8 @@ from gfnn.locomotion.features import (LocomotionSpec, future_columns, input_layo
 from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
 
 __all__ = ["LocomotionTrainConfig", "MODEL_KINDS", "mann_gating_features", "build_model",
-           "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file", "train_seeds"]
+           "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file", "train_seeds",
+           "turn_envelope"]
 
 log = logging.getLogger("gfnn.locomotion")
 
@@ -157,6 +158,35 @@ def build_model(cfg: LocomotionTrainConfig, spec: LocomotionSpec | None = None):
     return MLP(nin, nout, cfg.hidden, activation="relu", dropout=cfg.dropout)
 
 
+def turn_envelope(y: np.ndarray, spec: LocomotionSpec, band: float = 25.0, q: float = 95.0,
+                  min_count: int = 50) -> dict:
+    """The data's turning envelope: per ``band``-wide speed band (root speed ``|m| fps``),
+    the ``q``-th percentile of ``|omega| fps`` (rad/s). Bands with fewer than ``min_count``
+    examples take the next slower band's value; the envelope is then made non-increasing
+    (below the band that turns sharpest, its rate: the slow bands hold few turns on the
+    spot, whose root - the Hips behind the trunk centre - sweeps at walking speed; above
+    it, faster never turns sharper, which also keeps the facing jitter of a few fast frames
+    out). Used by the controller's optional turn limit."""
+    lay = output_layout(spec)
+    sp = np.linalg.norm(y[:, lay.slice("root_disp")], axis=1) * spec.fps
+    w = np.abs(y[:, lay.offset("root_turn")]) * spec.fps
+    edges = np.arange(0.0, max(float(sp.max()), band) + band, band)
+    centres, rates = [], []
+    last = float(np.percentile(w, q)) if len(w) else 0.0
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (sp >= lo) & (sp < hi)
+        if sel.sum() >= min_count:
+            last = float(np.percentile(w[sel], q))
+        centres.append(0.5 * (lo + hi))
+        rates.append(last)
+    r = np.asarray(rates)
+    k = int(np.argmax(r))
+    r[:k] = r[k]                            # slower than the sharpest band: turning on the spot
+    r[k:] = np.minimum.accumulate(r[k:])
+    return {"speed_cm_s": [round(c, 2) for c in centres], "max_turn_rad_s": [round(float(v), 5) for v in r],
+            "band_cm_s": band, "percentile": q}
+
+
 def _idle_example(x: np.ndarray, spec: LocomotionSpec) -> np.ndarray:
     """A training input row of the character standing still (lowest speed), to start the
     controller from."""
@@ -251,6 +281,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
     meta = {"locomotion": {
         "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
         "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
+        "turn_envelope": turn_envelope(data_.y_train, spec),
         "train": cfg.to_dict(), "data": data_.summary(), "restructure": prep["restructure"],
         "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
     }}
@@ -338,6 +369,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
         meta = {"locomotion": {
             "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
             "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
+            "turn_envelope": turn_envelope(data_.y_train, spec),
             "train": {**c.to_dict(), "ensemble": seeds}, "data": data_.summary(), "restructure": prep["restructure"],
             "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
         }}
