@@ -247,3 +247,27 @@ def test_optional_turn_limit_follows_the_data_envelope(tiny_runtime, small_data)
         warnings.simplefilter("ignore")
         free.step(Control(math.pi - 0.01, 250.0))
     assert free.desired_direction == pytest.approx(math.pi - 0.01)
+
+
+def test_optional_acceleration_limit(tiny_runtime):
+    rt, _ = tiny_runtime
+    header = {**rt.header, "meta": {**rt.header["meta"], "locomotion": {
+        **rt.header["meta"]["locomotion"], "acceleration_limit_cm_s2": 240.0}}}
+
+    class WithLimit:
+        def __init__(self):
+            self.header = header
+
+        def predict(self, x):
+            return rt.predict(x)
+
+    c = Controller(WithLimit(), config=ControllerConfig(limit_accel=True, diverge_bone_ratio=(0.0, 1e9)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sp = []
+        for _ in range(6):
+            c.step(Control(0.0, 300.0))
+            sp.append(c.desired_speed)
+    np.testing.assert_allclose(sp, 10.0 * np.arange(1, 7))          # 240 cm/s^2 / 24 fps
+    with pytest.raises(ValueError, match="acceleration"):
+        Controller(rt, config=ControllerConfig(limit_accel=True))

@@ -53,8 +53,9 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     _, s2 = _train(tmp_path, model, 8, "--resume")
     assert s2["steps"] == 8
     assert h["meta"]["locomotion"]["turn_envelope"]["max_turn_rad_s"]
+    assert h["meta"]["locomotion"]["acceleration_limit_cm_s2"] > 0
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--bvh",
-                            str(tmp_path / "r.bvh"), "--json", "--limit-turn"])
+                            str(tmp_path / "r.bvh"), "--json", "--limit-turn", "--limit-accel"])
     assert r.exit_code == 0, r.output
     rep = json.loads(r.output)
     assert rep["frames"] == 24 and (tmp_path / "r.bvh").is_file()

@@ -144,6 +144,7 @@ def rollout(
     bvh: Optional[Path] = typer.Option(None, help="write the rollout as BVH"),
     json_out: bool = typer.Option(False, "--json", help="print the report as JSON"),
     limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
+    limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
 ):
     """Run the controller with a constant stick (or random control) and report."""
     import numpy as np
@@ -151,7 +152,7 @@ def rollout(
     from gfnn.locomotion.controller import ControllerConfig, RandomStick, Stick, load_controller, save_rollout_bvh
     from gfnn.locomotion.evaluate import actual_speed
 
-    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn))
+    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel))
     ctrl = RandomStick(random_seed, fps=c.spec.fps) if random_seed is not None else Stick(direction, speed)
     frames = c.rollout(ctrl, int(round(seconds * c.spec.fps)))
     roots = np.stack([f.root for f in frames])
@@ -362,6 +363,7 @@ def stream(
     realtime: bool = typer.Option(False, help="live mode: emit at the model's frame rate, control read as it comes"),
     precision: int = typer.Option(2, help="decimals of the positions (cm)"),
     limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
+    limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
 ):
     """Pose stream as JSON lines: control ``{"direction": rad, "speed": cm/s}`` lines on stdin,
     one frame per line on stdout (index, root, yaw, joint positions and rotations, diverged).
@@ -381,7 +383,7 @@ def stream(
 
     from gfnn.locomotion.controller import Control, ControllerConfig, load_controller
 
-    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn))
+    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel))
 
     def parse(line: str):
         line = line.strip()

@@ -39,7 +39,8 @@ used in step 3 turns towards the requested one at most at the rate the training 
 shows at the current speed (``meta.locomotion.turn_envelope``: 99th percentile of the
 turn rate per 25 cm/s speed band, written by training), so a live user's stick reversal
 at a gallop becomes a wide turn the network has seen instead of a request outside the
-data.
+data. Likewise ``limit_accel=True`` changes the requested speed at most at the data's
+acceleration (``meta.locomotion.acceleration_limit_cm_s2``, 95th percentile).
 
 Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
 :meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
@@ -91,6 +92,8 @@ class ControllerConfig:
     recover_after: int = 12               # consecutive rejections before a pose reset (0: never)
     limit_turn: bool = False              # turn the requested direction at most at the data's rate
     turn_margin: float = 1.0              # x the model file's turn envelope (meta.locomotion.turn_envelope)
+    limit_accel: bool = False             # change the requested speed at most at the data's rate
+    accel_margin: float = 1.0             # x meta.locomotion.acceleration_limit_cm_s2
 
     def __post_init__(self):
         if self.on_divergence not in ("hold", "raise"):
@@ -262,6 +265,9 @@ class Controller:
                               np.asarray(env["max_turn_rad_s"], dtype=np.float64))
         if self.config.limit_turn and self._envelope is None:
             raise ValueError("limit_turn needs meta.locomotion.turn_envelope in the model file")
+        self._accel = meta.get("acceleration_limit_cm_s2")
+        if self.config.limit_accel and not self._accel:
+            raise ValueError("limit_accel needs meta.locomotion.acceleration_limit_cm_s2 in the model file")
         self._wpos = _blend_weights(spec.future, self.config.blend_pos)
         self._wdir = _blend_weights(spec.future, self.config.blend_dir)
         self.reset(root, yaw)
@@ -281,6 +287,7 @@ class Controller:
         self._rejected_run = 0
         self._control = Control(self.yaw, 0.0)
         self.desired_direction = self.yaw
+        self.desired_speed = 0.0
         self.last_gamma: np.ndarray | None = None
         self.last_input: np.ndarray | None = None
         self.report = RolloutReport()
@@ -345,8 +352,14 @@ class Controller:
         else:
             self.desired_direction = ctrl.direction
         direction = self.desired_direction
+        if cfg.limit_accel:
+            dv = ctrl.speed - self.desired_speed
+            lim = float(self._accel) * cfg.accel_margin * dt
+            self.desired_speed += max(-lim, min(lim, dv))
+        else:
+            self.desired_speed = ctrl.speed
         a = 1.0 - math.exp(-dt / cfg.control_tau_s) if cfg.control_tau_s > 0 else 1.0
-        v_req = ctrl.speed * np.array([math.sin(direction), 0.0, math.cos(direction)])
+        v_req = self.desired_speed * np.array([math.sin(direction), 0.0, math.cos(direction)])
         self.v_target = self.v_target + a * (v_req - self.v_target)
         step = self.v_target * (s.step * dt)
         pred = self._fut_root - self._fut_root[0] + self.root  # re-anchor at the current root

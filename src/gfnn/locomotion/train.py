@@ -51,7 +51,7 @@ from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
 
 __all__ = ["LocomotionTrainConfig", "MODEL_KINDS", "mann_gating_features", "build_model",
            "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file", "train_seeds",
-           "turn_envelope"]
+           "turn_envelope", "acceleration_limit"]
 
 log = logging.getLogger("gfnn.locomotion")
 
@@ -187,6 +187,29 @@ def turn_envelope(y: np.ndarray, spec: LocomotionSpec, band: float = 25.0, q: fl
             "band_cm_s": band, "percentile": q}
 
 
+def acceleration_limit(data: LocomotionData, q: float = 95.0) -> float:
+    """The ``q``-th percentile of |d speed / dt| (cm/s^2) of the training clips: root speed
+    ``|m| fps`` of consecutive frames, smoothed over 0.25 s. Used by the controller's
+    optional acceleration limit."""
+    from scipy.ndimage import uniform_filter1d
+
+    lay = output_layout(data.spec)
+    fps = data.spec.fps
+    acc = []
+    for c in np.unique(data.clip_train):
+        sel = np.flatnonzero(data.clip_train == c)
+        order = sel[np.argsort(data.frame_train[sel])]
+        f = data.frame_train[order]
+        sp = np.linalg.norm(data.y_train[order][:, lay.slice("root_disp")], axis=1) * fps
+        if len(sp) < 8:
+            continue
+        sp = uniform_filter1d(sp, size=max(1, int(round(0.25 * fps))), mode="nearest")
+        ok = np.diff(f) == 1
+        acc.append(np.abs(np.diff(sp))[ok] * fps)
+    a = np.concatenate(acc) if acc else np.zeros(1)
+    return float(np.percentile(a, q))
+
+
 def _idle_example(x: np.ndarray, spec: LocomotionSpec) -> np.ndarray:
     """A training input row of the character standing still (lowest speed), to start the
     controller from."""
@@ -282,6 +305,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
         "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
         "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
         "turn_envelope": turn_envelope(data_.y_train, spec),
+        "acceleration_limit_cm_s2": acceleration_limit(data_),
         "train": cfg.to_dict(), "data": data_.summary(), "restructure": prep["restructure"],
         "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
     }}
@@ -370,6 +394,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
             "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
             "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
             "turn_envelope": turn_envelope(data_.y_train, spec),
+            "acceleration_limit_cm_s2": acceleration_limit(data_),
             "train": {**c.to_dict(), "ensemble": seeds}, "data": data_.summary(), "restructure": prep["restructure"],
             "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
         }}
