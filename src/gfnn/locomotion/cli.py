@@ -175,31 +175,9 @@ def evaluate(
     name: str = typer.Option("", help="model name in plots/JSON (default: the file stem's folder)"),
 ):
     """Evaluation lap (Table 4-2 statistics, fig. 4-7) + motion quality + free rollouts."""
-    import numpy as np
+    from gfnn.locomotion.experiment import evaluate_job
 
-    from gfnn.locomotion.controller import load_controller, save_rollout_bvh
-    from gfnn.locomotion.evaluate import (evaluate_path, free_rollout, motion_quality, plot_path,
-                                          plot_speed)
-
-    c = load_controller(model_file)
-    name = name or model_file.parent.name or model_file.stem
-    r = evaluate_path(c)
-    frames = r.pop("frames_list")
-    P = np.stack([f.joint_positions for f in frames])
-    res = {"model_file": str(model_file), "name": name, "path": r["path"], "speed": r["speed"],
-           "speed_other_windows": r["speed_other_windows"], "completed": r["completed"],
-           "lap_time_s": r["lap_time_s"], "report": r["report"]}
-    if c.skeleton is not None:
-        res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps)
-        if bvh:
-            res["bvh"] = str(save_rollout_bvh(frames, c.skeleton, out / "evaluation_lap.bvh", c.spec.fps))
-    plot_path(out / "path.png", trajectories={name: np.stack([f.root for f in frames])})
-    plot_speed(out / "speed.png", {name: r})
-    if free_minutes > 0:
-        res["free_rollouts"] = [free_rollout(c, free_minutes, s) for s in _ints_or_zero(free_seeds)]
-    np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
-             requested_speed=r["requested_speed"], actual_speed=r["actual_speed"])
-    _write_json(out / "eval.json", res)
+    res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh)
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
 
 

@@ -187,12 +187,15 @@ def _finished(folder: Path, steps: int) -> bool:
 
 
 def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_minutes: float = 10.0,
-                 free_seeds=(0, 1, 2), max_seconds: float = 285.0) -> dict:
-    """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``."""
+                 free_seeds=(0, 1, 2), max_seconds: float = 285.0, name: str = "", plots: bool = True,
+                 bvh: bool = True) -> dict:
+    """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``
+    (+ ``evaluation_lap.npz``/``.bvh``, ``path.png`` (fig. 4-6a) and ``speed.png`` (fig. 4-7))."""
     from gfnn.locomotion.controller import load_controller, save_rollout_bvh
-    from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality
+    from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality, plot_path, plot_speed
 
     out = Path(out)
+    name = name or Path(model_file).parent.name or Path(model_file).stem
     c = load_controller(model_file)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
@@ -200,13 +203,17 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
         r = evaluate_path(c, max_seconds=max_seconds)
     frames = r.pop("frames_list")
     P = np.stack([f.joint_positions for f in frames])
-    res: dict[str, Any] = {"model_file": str(model_file), "path": r["path"], "speed": r["speed"],
+    res: dict[str, Any] = {"model_file": str(model_file), "name": name, "path": r["path"], "speed": r["speed"],
                            "speed_other_windows": r["speed_other_windows"], "completed": r["completed"],
                            "lap_time_s": r["lap_time_s"], "report": r["report"], "lap_eval_s": time.perf_counter() - t0}
+    out.mkdir(parents=True, exist_ok=True)
     if c.skeleton is not None:
         res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps)
-        save_rollout_bvh(frames, c.skeleton, out / "evaluation_lap.bvh", c.spec.fps)
-    out.mkdir(parents=True, exist_ok=True)
+        if bvh:
+            res["bvh"] = str(save_rollout_bvh(frames, c.skeleton, out / "evaluation_lap.bvh", c.spec.fps))
+    if plots:
+        plot_path(out / "path.png", trajectories={name: np.stack([f.root for f in frames])})
+        plot_speed(out / "speed.png", {name: r})
     np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
              requested_speed=r["requested_speed"], actual_speed=r["actual_speed"],
              roots=np.stack([f.root for f in frames]))
