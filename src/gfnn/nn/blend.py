@@ -58,31 +58,35 @@ class Mixture:
         return torch.einsum("ba,bae->be", self.weights, hit.to(self.weights.dtype))
 
 
-GATHER_LIMIT = 1 << 22  # floats of gathered per-sample weights the "weights" strategy may copy
+GATHER_LIMIT = 1 << 23  # floats of gathered per-sample weights the "weights" strategy may copy
+SINGLE_FRAME_LOOP = 1 << 18  # above this many active weights, one frame loops over experts
 
 
 def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
-    """Pick the exact strategy with the least work for this batch and layer.
+    """Pick the exact strategy for this batch and layer (rules fitted to the measurements
+    of benchmarks/core_training.py, "strategies", one torch thread; see docs/results/core.md).
 
-    Work in multiply-adds: ``outputs_dense`` B E I O; ``weights`` (gathering the A active
-    experts per sample) B (A + 1) I O plus a copy of B A I O floats; ``outputs_sparse``
-    B A I O but one kernel launch per distinct expert, which in torch costs more than it
-    saves at the sizes of this project (benchmarks/core_training.py, "strategies"). So:
-    one product per active expert for a single frame; gather when few experts are active
-    and the copy stays small (small batches of baked or constant grids), otherwise dense
-    outputs; grouped sparse outputs only for very
-    large grids where dense work would exceed 16x the active work.
+    Work in multiply-adds per row: ``outputs_dense`` E I O; ``weights`` (A + 1) I O plus a
+    copy of A I O floats, which costs several multiply-adds' worth of memory traffic and
+    collapses once the copy leaves the caches; ``outputs_sparse`` A I O but one kernel
+    launch per distinct expert, which only pays for a single frame of large layers.
+
+    * every expert active (cubic grids with N <= 4, MANN): ``outputs_dense``;
+    * one frame: ``outputs_sparse`` (a product per active expert block, no copies) for
+      large layers, ``weights`` (gather, blend, one product) for small ones;
+    * a batch: ``weights`` while the gathered copy stays under GATHER_LIMIT floats and its
+      work (copy counted 4x) beats dense outputs, else ``outputs_dense``.
     """
     if mix.indices is None:
         return "outputs_dense"
     B, A, E = mix.batch, mix.active, mix.num_experts
+    if A >= E:
+        return "outputs_dense"
     IO = in_features * out_features
-    if B == 1 and A < E:  # one frame: read just the active experts' blocks, no copies
-        return "outputs_sparse"
-    if A + 1 < E and B * A * IO <= GATHER_LIMIT:
+    if B == 1:
+        return "outputs_sparse" if A * IO > SINGLE_FRAME_LOOP else "weights"
+    if B * A * IO <= GATHER_LIMIT and 4 * A + A + 1 < E:
         return "weights"
-    if E >= 16 * A:
-        return "outputs_sparse"
     return "outputs_dense"
 
 
