@@ -129,3 +129,22 @@ def test_stream_command_emits_json_frames_and_survives_bad_control(tmp_path):
     recs = [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
     assert [f["frame"] for f in recs] == [1, 2, 3, 4, 5]
     assert all(np.isfinite(np.asarray(f["joints"])).all() and len(f["joints"]) == 27 for f in recs)
+
+
+def test_locomotion_gamma_exports_to_onnx(tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+    from gfnn.io import export_onnx
+    from gfnn.locomotion.features import future_columns
+    from gfnn.runtime import load_runtime
+
+    out, _ = _train(tmp_path, "gfnn", 2)
+    p = export_onnx(out / "model.json", tmp_path / "m.onnx")
+    rt = load_runtime(out / "model.json")
+    d = np.load(out / "data.npz", allow_pickle=False)
+    x = d["x_test"][:16].astype(np.float32)
+    x[0, future_columns()] = 0.0                       # standing still: eq. 4.2's eps
+    x[1, future_columns()] = np.linspace([0, 0], [-50, 1e-6], 6).ravel()   # straight back
+    s = ort.InferenceSession(str(p))
+    y = s.run(None, {s.get_inputs()[0].name: x})[0]
+    np.testing.assert_allclose(y, rt.predict(x), atol=1e-4, rtol=1e-4)
