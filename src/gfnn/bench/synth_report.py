@@ -147,7 +147,7 @@ def plot_surfaces_and_errors(problem: str, pred_dir: Path, image_dir: Path, side
     for ax in axes.ravel()[len(errs):]:
         ax.axis("off")
     fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8, label="|error|")
-    fig.suptitle(f"{TITLES[problem]}: absolute error on the 200 x 200 grid (seed 0)", fontsize=10)
+    fig.suptitle(f"{TITLES[problem]}: absolute error on the 200 x 200 grid (seed 0)", fontsize=10, y=1.03)
     p = image_dir / f"synthetic_{problem}_errors.png"
     _save(fig, p)
     out.append(p)
@@ -273,6 +273,22 @@ def _extras_table(pe: dict) -> list[str]:
     return lines
 
 
+THESIS_MLP = {"rosenbrock": 266.5, "ackley": 1.776, "ackley_small": 0.424, "ackley_revised": 1.597}
+
+
+def _constant_predictor(problem: str, res: dict) -> float | None:
+    """Seed-averaged mean |y_test - mean(y_train)| (what a model that learned nothing scores)."""
+    root = Path(__file__).resolve().parents[3] / "benchmarks" / "data" / "synthetic"
+    vals = []
+    for s in res.get("seeds", [0]):
+        try:
+            d = stored_dataset(PROBLEMS[problem], s, root)
+        except OSError:
+            return None
+        vals.append(float(np.abs(d["y_test"] - d["y_train"].mean()).mean()))
+    return float(np.mean(vals)) if vals else None
+
+
 def write_markdown(res: dict, doc_path: Path, images: list[Path]) -> None:
     head = doc_path.read_text().split(MARKER)[0].rstrip() + "\n\n" if doc_path.exists() else "# Synthetic evaluation\n\n"
     L = [MARKER, "", "## Results", "",
@@ -296,8 +312,24 @@ def write_markdown(res: dict, doc_path: Path, images: list[Path]) -> None:
               f"Region x in {region[0]}, y in {region[1]}; {pe['n_train']} train / {pe['n_test']} test points; "
               f"function {pe['function']}.", ""]
         L += _main_table(pe, p == "ackley_revised")
-        L += ["", _ratio_line(pe), "", "Beyond the thesis (baked runtimes, gamma mapping, time):", ""]
+        const = _constant_predictor(p, res)
+        L += ["", _ratio_line(pe) + (f" A constant predictor (training mean) scores a mean of {_f(const)}." if const else ""), "", "Beyond the thesis (baked runtimes, gamma mapping, time):", ""]
         L += _extras_table(pe)
+        L += [""]
+    probe_path = doc_path.parents[2] / "benchmarks" / "results" / "synthetic_probe.json" if len(doc_path.parents) > 2 else None
+    if probe_path is not None and probe_path.exists():
+        pr = json.loads(probe_path.read_text())
+        L += ["### Probe: preprocessing variants of the MLP baseline", "",
+              f"`{pr['command']}` ({pr['steps']} steps, seed {pr['seed']}, MLP {pr['hidden']}); mean absolute test "
+              "error (dense-grid mean in brackets). `paper` is the main protocol; the thesis's MLP row and a "
+              "constant predictor (the training mean) are given for scale.", "",
+              "| problem | paper | raw_y (output not normalised) | raw_xy (nothing normalised) | gamma_in (input = sigmoid(norm. x)) | thesis MLP | constant predictor |",
+              "|---|---|---|---|---|---|---|"]
+        for p, rv in pr["results"].items():
+            const = _constant_predictor(p, res)
+            cells = [f"{_f(rv[v]['mean'])} ({_f(rv[v]['dense_mean'])})" if v in rv else "-"
+                     for v in ("paper", "raw_y", "raw_xy", "gamma_in")]
+            L.append(f"| {TITLES[p]} | " + " | ".join(cells) + f" | {_f(THESIS_MLP.get(p))} | {_f(const)} |")
         L += [""]
     L += ["### Figures", ""]
     for im in images:
