@@ -28,6 +28,46 @@ def ci(r):
     return f"{r['ratio']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]"
 
 
+def cost_section() -> list[str]:
+    """Parameters, flops and memory: the thesis's figures under their own conventions, then ours."""
+    from gfnn.nn import GFNN, MANN, MLP
+    from gfnn.nn.bake import bake
+    from gfnn.nn.cost import cost, thesis_flops_table_3, thesis_flops_table_4_1
+
+    L = ["## Cost accounting (`gfnn.nn.cost`)", "",
+         "Each thesis figure recomputed under the convention it was printed with (see the module docstring and "
+         "SPEC's known slips), then every model under one convention (2 flops per multiply-add, what the library "
+         "runs: active experts blended directly with tensor-product weights) beside eq. 3.8's recursion count.", "",
+         "| table | model | params (thesis) | flops, thesis convention (printed) | flops, ours | eq. 3.8 + F_MLP | memory MiB |",
+         "|---|---|---|---|---|---|---|"]
+    t31 = [((1, 1), 100, 10501, 20801), ((2, 2), 48, 10180, 27960), ((3, 3), 31, 10053, 24587), ((4, 4), 23, 10320, 23852),
+           ((5, 5), 18, 10375, 15352), ((6, 6), 14, 9612, 9884), ((7, 7), 12, 10045, 7594)]
+    t33 = [((1, 1), 250, 63751, 190752), ((7, 7), 33, 61495, 46402), ((10, 10), 22, 59500, 22004), ((14, 14), 15, 58996, 11140),
+           ((15, 15), 14, 60075, 9884)]
+    for tab, rows in (("3-1", t31), ("3-3", t33)):
+        for g, h, p, f in rows:
+            m = MLP(2, 1, (h, h)) if g == (1, 1) else GFNN(2, 1, (h, h), g)
+            c = cost(m)
+            tf = thesis_flops_table_3(g, (h, h), mlp_plus_T=(tab == "3-3" and g == (1, 1)))
+            L.append(f"| {tab} | {'MLP' if g == (1, 1) else 'x'.join(map(str, g))} {h},{h} | {c.params:,} ({p:,}) | "
+                     f"{tf:,} ({f:,}) | {c.flops:,} | {'' if c.flops_eq_3_8 is None else f'{c.flops_eq_3_8:,}'} | {c.memory_mib:.3f} |")
+    base = GFNN(210, 351, (512, 512), (3, 3))
+    q = [("GFNN cubic 3x3", base, thesis_flops_table_4_1("cubic"), 12119323, 4956759),
+         ("GFNN linear 3x3", bake(base, (3, 3), "linear"), thesis_flops_table_4_1("linear"), 3307237, 4956759),
+         ("GFNN linear 11x11", bake(base, (11, 11), "linear"), thesis_flops_table_4_1("linear"), 3307237, 4956759),
+         ("MANN 8", MANN(210, 351, (512, 512), 8, list(range(17))), thesis_flops_table_4_1("mann", num_experts=8), 9365492, 4407904),
+         ("MANN 9", MANN(210, 351, (512, 512), 9, list(range(17))), thesis_flops_table_4_1("mann", num_experts=9), 10466994, 4958688)]
+    for name, m, tf, f, p in q:
+        c = cost(m)
+        params = p if "linear" in name else c.params  # a baked model keeps the trained model's parameters
+        L.append(f"| 4-1 | {name} | {params:,} ({p:,}) | {tf:,} ({f:,}) | {c.flops:,} | "
+                 f"{'' if c.flops_eq_3_8 is None else f'{c.flops_eq_3_8:,}'} | {c.memory_mib:.1f} |")
+    L += ["", "Under one convention the cubic 3x3 GFNN costs 1.12x MANN 8's flops (9 vs 8 expert evaluations), not the "
+          "1.29x that Table 4-1's mixed figures suggest; the baked linear runtimes cost 4 expert evaluations "
+          "(about 4.4 M flops, where Table 4-1 prints 3.3 M by counting the 2^K T multiplies of eq. 3.12 without their adds).", ""]
+    return L
+
+
 def main():
     core = json.loads((RES / "core.json").read_text())
     tr = json.loads((RES / "core_training.json").read_text()) if (RES / "core_training.json").exists() else None
@@ -119,6 +159,7 @@ def main():
     L += ["", "numpy has no float16 matrix product: half storage halves memory but converting blocks to float32 per "
           "frame costs more than the bandwidth it saves, so float16 is a memory option here, not a way past the "
           "bandwidth floor. An engine with native half-precision GEMV (or Sentis) is where it would pay.", ""]
+    L += cost_section()
     DOC.parent.mkdir(parents=True, exist_ok=True)
     extra = (ROOT / "benchmarks" / "core_discussion.md")
     if extra.exists():
