@@ -9,6 +9,8 @@ alone would make files 0600). Pure standard library: importable by the numpy run
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -62,3 +64,22 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """UTF-8 text version of :func:`atomic_write_bytes`."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def json_clean(x):
+    """Make ``x`` strict JSON: numpy scalars/arrays to Python, NaN/Inf to None, keys to str."""
+    if hasattr(x, "tolist") and type(x).__module__ == "numpy":  # numpy scalar or array
+        x = x.tolist()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {str(k): json_clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_clean(v) for v in x]
+    return x
+
+
+def write_json(path: str | os.PathLike, obj, indent: int | None = 1) -> Path:
+    """Atomically write ``obj`` (cleaned by :func:`json_clean`) as JSON; returns the path."""
+    atomic_write_text(path, json.dumps(json_clean(obj), indent=indent) + "\n")
+    return Path(path)

@@ -8,25 +8,15 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from gfnn.fsutil import atomic_write_text
+from gfnn.fsutil import json_clean as _clean
 
 app = typer.Typer(no_args_is_help=True, help="Behaviour planning state machines (thesis §5.5).")
-
-
-def _clean(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    return x
 
 
 def _write(path: Path, text: str) -> None:

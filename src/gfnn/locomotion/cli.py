@@ -15,41 +15,16 @@ Defaults are the thesis's (Adam lr 1e-4, 300 000 steps, batch 32, dropout 0.3, L
 from __future__ import annotations
 
 import json
-import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Optional
 
 import typer
 
+from gfnn.fsutil import atomic_write_text
+from gfnn.fsutil import json_clean as _clean
+from gfnn.fsutil import write_json as _write_json
+
 app = typer.Typer(no_args_is_help=True, help="Quadruped locomotion controller (thesis ch. 4).")
-
-
-def _clean(x):
-    import numpy as np
-
-    if isinstance(x, (np.floating, np.integer)):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    return x
-
-
-def _write_json(path: Path, obj) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(json.dumps(_clean(obj), indent=1) + "\n")
-    os.replace(tmp, path)
-    return path
 
 
 def _ints(text: str, what: str) -> tuple[int, ...]:
@@ -284,10 +259,7 @@ def report(
 
     res = aggregate(root, [d for d in datasets.split(",") if d])
     _write_json(json_out, res)
-    page.parent.mkdir(parents=True, exist_ok=True)
-    tmp = page.with_name(f".{page.name}.tmp")
-    tmp.write_text(results_markdown(res))
-    os.replace(tmp, page)
+    atomic_write_text(page, results_markdown(res))
     typer.echo(f"{json_out}\n{page}")
 
 

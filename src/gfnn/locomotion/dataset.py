@@ -46,12 +46,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_path
 from gfnn.locomotion.features import (LocomotionFeatures, LocomotionSpec, extract_features,
                                       input_layout, output_layout)
 
@@ -100,17 +100,11 @@ class LocomotionData:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"clips_train": self.clips_train, "clips_test": self.clips_test,
                 "spec": self.spec.to_dict(), "source": self.source, "skeleton": self.skeleton}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp.npz")
-        os.close(fd)
-        try:
+        with atomic_path(path, suffix=".tmp.npz") as tmp:
             np.savez(tmp, x_train=self.x_train, y_train=self.y_train, x_test=self.x_test,
                      y_test=self.y_test, clip_train=self.clip_train, clip_test=self.clip_test,
                      frame_train=self.frame_train, frame_test=self.frame_test,
                      meta=np.asarray(json.dumps(meta)))
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         return path
 
     @classmethod

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from gfnn.fsutil import json_clean as _clean
+from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
@@ -223,29 +225,6 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
             res["free_rollouts"] = [free_rollout(c, free_minutes, s) for s in free_seeds]
     _write_json(out / "eval.json", res)
     return res
-
-
-def _clean(x):
-    if isinstance(x, (np.floating, np.integer)):
-        x = x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    return x
-
-
-def _write_json(path: Path, obj) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(_clean(obj), indent=1) + "\n")
-    os.replace(tmp, path)
-    return path
 
 
 # ---------------------------------------------------------------------------------------
