@@ -34,6 +34,8 @@ def parse(argv=None):
                     help="seeds of the min-max gamma variant on the Table 3-2 problems (default: first seed)")
     ap.add_argument("--revised-minmax-seeds", type=int, nargs="*", default=None,
                     help="seeds of the min-max variant on the revised Ackley (default: first seed)")
+    ap.add_argument("--extra-minmax-seeds", type=int, nargs="*", default=[],
+                    help="append jobs '<name>_minmax' training the min-max variant on these seeds too")
     ap.add_argument("--problem", nargs="+", default=None)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", type=Path, default=ROOT / "runs" / "synthetic")
@@ -51,7 +53,8 @@ def parse(argv=None):
 def jobs_of(a):
     from gfnn.bench.synthetic import PROBLEMS, default_jobs
 
-    return default_jobs(a.problem or tuple(PROBLEMS), a.steps, a.seeds, a.minmax_seeds, a.revised_minmax_seeds)
+    return default_jobs(a.problem or tuple(PROBLEMS), a.steps, a.seeds, a.minmax_seeds, a.revised_minmax_seeds,
+                        a.extra_minmax_seeds)
 
 
 def meta_of(a) -> dict:
@@ -128,6 +131,7 @@ def main(argv=None) -> None:
     if a.report:
         from gfnn.bench.synth_report import make_report
 
+        fold(a, jobs_of(a))  # re-fold every finished job with this code
         for im in make_report(a.out / "synthetic.json", a.work, a.data, ROOT / "docs" / "results" / "synthetic.md",
                               ROOT / "docs" / "images"):
             print(im.relative_to(ROOT), f"{im.stat().st_size // 1024} KB")

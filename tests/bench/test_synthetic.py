@@ -198,8 +198,10 @@ def test_job_and_aggregate_keys(tmp_path):
     job = syn.Job("t", ("ackley_small",), (2, 2), (4, 4), (0, 1), 20, {"sigmoid": (0, 1), "minmax": (0,)})
     rec = syn.run_job(job, tmp_path / "data", tmp_path / "pred")
     syn.write_json_atomic(tmp_path / "jobs" / "t.json", rec)
+    extra = syn.Job("t_minmax", ("ackley_small",), (2, 2), (4, 4), (1,), 20, {"minmax": (1,)})
+    syn.write_json_atomic(tmp_path / "jobs" / "t_minmax.json", syn.run_job(extra, tmp_path / "data"))
     missing = syn.Job("u", ("ackley_small",), (3, 3), (4, 4), (0,), 20, {"sigmoid": (0,)})
-    out = syn.aggregate(tmp_path / "jobs", tmp_path / "data", [job, missing], {"command": "x"})
+    out = syn.aggregate(tmp_path / "jobs", tmp_path / "data", [job, extra, missing], {"command": "x"})
     json.dumps(out)
     assert out["missing_jobs"] == ["u"]
     (m,) = out["problems"]["ackley_small"]["models"]
@@ -207,7 +209,9 @@ def test_job_and_aggregate_keys(tmp_path):
         assert k in m
     assert m["grid"] == [2, 2] and m["seeds"] == [0, 1] and m["steps"] == 20
     assert m["mean"] == pytest.approx(np.mean([s["mean"] for s in m["per_seed"]]))
-    assert out["problems"]["ackley_small"]["variants"]["gamma_minmax"]["models"][0]["seeds"] == [0]
+    (mm,) = out["problems"]["ackley_small"]["variants"]["gamma_minmax"]["models"]
+    assert mm["seeds"] == [0, 1]  # merged across the two job files
+    assert set(mm["stack_replicas"]) == {"t", "t_minmax"}
     assert (tmp_path / "pred" / "ackley_small__sigmoid__2x2__seed0.npy").exists()
 
 

@@ -236,7 +236,8 @@ class Job:
 
 def default_jobs(problems: Sequence[str] = tuple(PROBLEMS), steps: int = 100_000,
                  seeds: Sequence[int] = (0, 1, 2), minmax_seeds: Sequence[int] | None = None,
-                 revised_minmax_seeds: Sequence[int] | None = None) -> list[Job]:
+                 revised_minmax_seeds: Sequence[int] | None = None,
+                 extra_minmax_seeds: Sequence[int] = ()) -> list[Job]:
     """The benchmark's jobs, most informative first.
 
     Table 3-2 problems share one stack per architecture (all three problems have 160
@@ -261,6 +262,10 @@ def default_jobs(problems: Sequence[str] = tuple(PROBLEMS), steps: int = 100_000
              "t33_10x10", "t32_4x4", "t32_7x7", "t32_6x6", "t33_12x12", "t33_15x15", "t33_9x9",
              "t33_11x11", "t33_13x13", "t33_8x8"]
     jobs = sorted(t32 + t33, key=lambda j: order.index(j.name) if j.name in order else len(order))
+    extra = tuple(int(x) for x in extra_minmax_seeds)
+    if extra:  # more seeds of the min-max variant, after everything else
+        jobs += [Job(f"{j.name}_minmax", j.problems, j.grid, j.hidden, extra, steps, {"minmax": extra})
+                 for j in jobs if j.grid != (1, 1)]
     unknown = set(problems) - set(PROBLEMS)
     if unknown:
         raise ValueError(f"unknown problems {sorted(unknown)}; known: {sorted(PROBLEMS)}")
@@ -361,12 +366,15 @@ def machine() -> str:
     return f"{cpu}; {os.cpu_count()} logical CPUs; {platform.system()} {platform.release()}; python {platform.python_version()}"
 
 
-def _model_entry(recs: list[dict], job_rec: dict) -> dict:
-    recs = sorted(recs, key=lambda r: r["seed"])
-    job = job_rec["job"]
+def _model_entry(pairs: list[tuple[dict, dict]]) -> dict:
+    """One model's entry from its (replica record, job record) pairs, possibly from several jobs."""
+    pairs = sorted(pairs, key=lambda p: p[0]["seed"])
+    recs = [r for r, _ in pairs]
+    job = pairs[0][1]["job"]
     keys = ("median", "mean", "sd")
     per_seed = [{"seed": r["seed"], **{k: r["test"][k] for k in keys},
                  "dense_mean": r["dense"]["mean"], "final_train_mse": r["final_train_mse"]} for r in recs]
+    jobs_used = {jr["job"]["name"]: jr for _, jr in pairs}
     e = {
         "grid": job["grid"],
         "hidden": job["hidden"],
@@ -383,9 +391,10 @@ def _model_entry(recs: list[dict], job_rec: dict) -> dict:
                               if len(recs) > 1 else 0.0},
         "final_train_mse": float(np.mean([r["final_train_mse"] for r in recs])),
         "per_seed": per_seed,
-        "train_seconds": job_rec["seconds"] / job_rec["replicas"],
-        "stack_seconds": job_rec["seconds"],
-        "stack_replicas": job_rec["replicas"],
+        "train_seconds": float(np.mean([jr["seconds"] / jr["replicas"] for _, jr in pairs])),
+        "stack_seconds": {n: jr["seconds"] for n, jr in jobs_used.items()},
+        "stack_replicas": {n: jr["replicas"] for n, jr in jobs_used.items()},
+        "compiled_step": {n: bool(jr.get("compiled", False)) for n, jr in jobs_used.items()},
     }
     if "baked" in recs[0]:
         e["baked"] = {
@@ -420,20 +429,25 @@ def aggregate(job_dir: Path | str, data_root: Path | str | None, expected: Seque
         except (OSError, json.JSONDecodeError) as exc:
             raise ValueError(f"{f}: unreadable job record ({exc})") from exc
     problems: dict[str, dict] = {}
+    groups: dict[tuple, list] = {}
     for jr in job_recs:
-        groups: dict[tuple[str, str], list] = {}
+        j = jr["job"]
         for r in jr["records"]:
-            groups.setdefault((r["problem"], r["gamma"]), []).append(r)
-        for (p, g), recs in groups.items():
-            pe = problems.setdefault(p, {"models": [], "variants": {}})
-            entry = _model_entry(recs, jr)
-            th = _thesis_for(p, entry["grid"][0])
-            if th is not None:
-                entry["thesis"] = th
-            if g == "sigmoid":
-                pe["models"].append(entry)
-            else:
-                pe["variants"].setdefault(f"gamma_{g}", {"models": []})["models"].append(entry)
+            key = (r["problem"], r["gamma"], tuple(j["grid"]), tuple(j["hidden"]), j["steps"])
+            groups.setdefault(key, []).append((r, jr))
+    for (p, g, *_), pairs in sorted(groups.items()):
+        seeds = [r["seed"] for r, _ in pairs]
+        if len(seeds) != len(set(seeds)):
+            raise ValueError(f"{p}/{g}: seed trained twice across job files {sorted({jr['job']['name'] for _, jr in pairs})}")
+        pe = problems.setdefault(p, {"models": [], "variants": {}})
+        entry = _model_entry(pairs)
+        th = _thesis_for(p, entry["grid"][0])
+        if th is not None:
+            entry["thesis"] = th
+        if g == "sigmoid":
+            pe["models"].append(entry)
+        else:
+            pe["variants"].setdefault(f"gamma_{g}", {"models": []})["models"].append(entry)
     seeds_all = set()
     for p, pe in problems.items():
         prob = PROBLEMS[p]
