@@ -44,6 +44,8 @@ def parse(argv=None):
     ap.add_argument("--no-compile", action="store_true", help="eager training steps (no torch.compile)")
     ap.add_argument("--take-reserved", action="store_true",
                     help="a worker may take jobs whose claim file says 'reserved' (hand-over from a running run)")
+    ap.add_argument("--timing", action="store_true",
+                    help="only time one model alone per architecture (eager, 1 thread) into <work>/timing.json")
     ap.add_argument("--report", action="store_true",
                     help="only redraw docs/images/synthetic_*.png and the results part of docs/results/synthetic.md")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -60,7 +62,7 @@ def jobs_of(a):
 def meta_of(a) -> dict:
     from gfnn.bench.synthetic import git_commit, machine
 
-    argv = [x for x in sys.argv[1:] if x not in ("--worker", "--take-reserved")]
+    argv = [x for x in sys.argv[1:] if x not in ("--worker", "--take-reserved", "--report", "--timing")]
     return {"command": " ".join([".venv/bin/python", "benchmarks/synthetic.py", *argv]),
             "git_commit": git_commit(ROOT), "machine": machine(), "steps": a.steps}
 
@@ -71,7 +73,10 @@ def fold(a, jobs) -> None:
     lock = a.work / "aggregate.lock"
     with open(lock, "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
-        res = aggregate(a.work / "jobs", a.data, jobs, meta_of(a))
+        meta = meta_of(a)
+        if (a.work / "timing.json").exists():
+            meta["timing_single_model"] = json.loads((a.work / "timing.json").read_text())
+        res = aggregate(a.work / "jobs", a.data, jobs, meta)
         write_json_atomic(a.out / "synthetic.json", res)
 
 
@@ -127,6 +132,17 @@ def main(argv=None) -> None:
     a.out = a.out.resolve()
     if a.worker:
         worker(a)
+        return
+    if a.timing:
+        import torch
+
+        from gfnn.bench.synthetic import machine, time_models, write_json_atomic
+
+        torch.set_num_threads(1)
+        t = {"machine": machine(), "note": "one model alone, eager, 1 torch thread, batch 32", "models": time_models(data_root=a.data)}
+        write_json_atomic(a.work / "timing.json", t)
+        for m in t["models"]:
+            print(m["grid"], m["hidden"], f"{m['ms_per_step']:.2f} ms/step")
         return
     if a.report:
         from gfnn.bench.synth_report import make_report

@@ -502,6 +502,24 @@ def aggregate(job_dir: Path | str, data_root: Path | str | None, expected: Seque
     return out
 
 
+def time_models(steps: int = 1500, warmup: int = 100, data_root=None) -> list[dict]:
+    """Wall time of one model trained alone (eager, batch 32) for every Table 3-1 / 3-3
+    architecture: seconds per step and the implied time of a 100 000-step run."""
+    from gfnn.bench.synth_stack import Replica, train_stack
+
+    out = []
+    for table, problem, models in (("3-1", "rosenbrock", MODELS_T31), ("3-3", "ackley_revised", MODELS_T33)):
+        d = stored_dataset(PROBLEMS[problem], 0, data_root)
+        rep = Replica(d["x_train"], d["y_train"], "sigmoid", 0, 0)
+        for grid, hidden in models:
+            _, w = train_stack([rep], grid, hidden, warmup)
+            _, info = train_stack([rep], grid, hidden, steps)
+            per = info["seconds"] / steps
+            out.append({"table": table, "grid": list(grid), "hidden": list(hidden), "steps_timed": steps,
+                        "ms_per_step": per * 1e3, "seconds_per_100k_steps": per * 1e5})
+    return out
+
+
 def write_json_atomic(path: Path | str, obj) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
