@@ -83,3 +83,17 @@ def write_json(path: str | os.PathLike, obj, indent: int | None = 1) -> Path:
     """Atomically write ``obj`` (cleaned by :func:`json_clean`) as JSON; returns the path."""
     atomic_write_text(path, json.dumps(json_clean(obj), indent=indent) + "\n")
     return Path(path)
+
+
+def save_figure(fig, path: str | os.PathLike, close: bool = True, **savefig_kw) -> Path:
+    """Atomically save a matplotlib figure (format from the suffix); close it by default."""
+    path = Path(path)
+    try:
+        with atomic_path(path, suffix=path.suffix or ".png") as tmp:
+            fig.savefig(tmp, **savefig_kw)
+    finally:
+        if close:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+    return path

@@ -6,11 +6,10 @@ matplotlib is imported inside the function (it is not needed to run behaviours).
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
 from pathlib import Path
 
+from gfnn.fsutil import save_figure
 from gfnn.behaviour.directions import DISPLAY, STRIKES, counter_direction, direction_vector, to_player_frame
 
 __all__ = ["draw_directions"]
@@ -77,18 +76,7 @@ def draw_directions(path: str | Path, example: str = "down_left") -> Path:
     fig.suptitle("Strike labels name the direction the blade travels, in the performer's own frame; "
                  "the frames differ by a left/right mirror", fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return save_figure(fig, path, dpi=110, format="png")
 
 
 if __name__ == "__main__":  # pragma: no cover

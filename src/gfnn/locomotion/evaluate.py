@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import save_figure
 from gfnn.locomotion.controller import Controller, PathFollower, RandomStick
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
@@ -241,22 +242,7 @@ def table_4_2_markdown(rows: dict[str, dict]) -> str:
 # plots
 # ---------------------------------------------------------------------------------------
 def _save(fig, out) -> Path:
-    import tempfile
-
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.stem + ".", suffix=out.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=110, bbox_inches="tight")
 
 
 def plot_path(out, path: ClosedPath | None = None, profile: SpeedProfile | None = None,

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_path, save_figure
 from gfnn.motion.skeleton import Motion
 
 __all__ = ["foot_contacts", "box_smooth", "plot_contacts", "render_clip", "skeleton_lines"]
@@ -105,18 +105,7 @@ def foot_contacts(motion: Motion, feet: Sequence[str | int], height: float = 3.0
 
 
 def _atomic_save(fig, out: Path, **kw) -> Path:
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.stem + ".", suffix=out.suffix)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, **kw)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return out
+    return save_figure(fig, out, close=False, **kw)
 
 
 def plot_contacts(contacts: np.ndarray, fps: float, labels: Sequence[str], out=None,
@@ -267,14 +256,9 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
         writer = FFMpegWriter(fps=src_fps / step)
     else:
         writer = PillowWriter(fps=src_fps / step)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.stem + ".", suffix=suffix)
-    os.close(fd)
     try:
-        anim.save(tmp, writer=writer, dpi=dpi)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
+        with atomic_path(out, suffix=suffix) as tmp:
+            anim.save(tmp, writer=writer, dpi=dpi)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         plt.close(fig)
     return out

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gfnn.fsutil import atomic_path, atomic_write_text
+from gfnn.fsutil import atomic_write_text, save_figure
 from gfnn.motion.procedural import reference as REF
 from gfnn.motion.procedural.generator import GeneratorConfig, config_hash, generate, synthesize
 from gfnn.motion.procedural.program import steady_track
@@ -39,8 +39,7 @@ def _git_commit() -> str:
 
 
 def _savefig(fig, path: Path) -> None:
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, close=False, dpi=110, bbox_inches="tight")
 
 
 def _f(x, nd=2):
