@@ -342,3 +342,20 @@ def test_action_order_variables_and_chain_context(write_machine):
         {"type": "chain", "d": "down", "name": "go"},
     ]
     assert b.state == "A" and b.variables == {"n": 2}
+
+
+def test_failing_event_is_all_or_nothing():
+    """An action that fails on entry must not leave the machine stuck in a transient state."""
+    from gfnn.behaviour import Behaviour, Event, load_machine
+
+    b = Behaviour(load_machine("sword_fighting"), preset="D", seed=0)
+    b.tick(0.1, ["is_close"])
+    assert b.state == "Defending"
+    before = (list(b.trace), b.time)
+    with pytest.raises(Exception):
+        b.tick(0.1, [Event("player_attacked", {"direction": "No gesture"})])
+    assert b.state == "Defending"
+    assert list(b.trace) == before[0]
+    b.tick(0.1, [Event("player_attacked", {"direction": "Left"})])  # a valid strike still works
+    assert b.state in ("Attacking", "Defending")
+    assert any(t.target == "CounterAttack" for t in b.trace)

@@ -191,7 +191,13 @@ class Behaviour:
         return self._flush()
 
     def tick(self, dt: float, events: Iterable[EventLike] = ()) -> list[Output]:
-        """Advance time by ``dt`` seconds, fire due timers, then deliver ``events``."""
+        """Advance time by ``dt`` seconds, fire due timers, then deliver ``events``.
+
+        Each timer firing and each event is all-or-nothing: if an action or guard raises
+        (say, an event whose payload the machine cannot use), the machine is restored to
+        its state before that firing or event and the error propagates; later ticks run
+        normally.
+        """
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a finite number >= 0, got {dt!r}")
         out = self.start() if not self.started else []
@@ -202,19 +208,48 @@ class Behaviour:
             ft, order, tr = self._timers[i]
             if ft > t_end:
                 break
-            self.time = max(self.time, ft)
-            self._timers.pop(i)
-            ctx = {"name": "timer"}
-            if self._accept(tr, ctx, 0):
-                self._take(tr, ctx, 0)
-            else:  # declined (guard or draw): re-arm this timer from now
-                d = self._delay(tr)
-                if d > 0.0:  # a zero delay would retry forever within one instant
-                    self._timers.append((self.time + d, order, tr))
+            snap = self._snapshot()
+            try:
+                self.time = max(self.time, ft)
+                self._timers.pop(i)
+                ctx = {"name": "timer"}
+                if self._accept(tr, ctx, 0):
+                    self._take(tr, ctx, 0)
+                else:  # declined (guard or draw): re-arm this timer from now
+                    d = self._delay(tr)
+                    if d > 0.0:  # a zero delay would retry forever within one instant
+                        self._timers.append((self.time + d, order, tr))
+            except Exception:
+                self._restore(snap)
+                raise
         self.time = t_end
         for e in events:
-            self._deliver(_as_event(e))
+            snap = self._snapshot()
+            try:
+                self._deliver(_as_event(e))
+            except Exception:  # all or nothing: the machine stays as it was before this event
+                self._restore(snap)
+                raise
         return out + self._flush()
+
+    def _snapshot(self) -> tuple:
+        return (self.time, self.state, self.entered_at, list(self._timers), dict(self.variables),
+                dict(self._occupancy), dict(self.event_counts), dict(self.transition_counts),
+                dict(self.declined_counts), len(self.trace), len(self._out),
+                self.rng.bit_generator.state)
+
+    def _restore(self, snap: tuple) -> None:
+        (self.time, self.state, self.entered_at, timers, variables, occ, ev, tr, dec, n_trace, n_out,
+         rng_state) = snap
+        self._timers = timers
+        self.variables = variables
+        self._occupancy = defaultdict(float, occ)
+        self.event_counts = defaultdict(int, ev)
+        self.transition_counts = defaultdict(int, tr)
+        self.declined_counts = defaultdict(int, dec)
+        del self.trace[n_trace:]
+        del self._out[n_out:]
+        self.rng.bit_generator.state = rng_state
 
     def dispatch(self, event: EventLike) -> list[Output]:
         """Deliver one event now, without advancing time."""
