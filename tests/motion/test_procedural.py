@@ -107,7 +107,7 @@ def test_bvh_round_trip(tmp_path):
     assert np.array_equal(back.skeleton.parents, res.motion.skeleton.parents)
     assert back.num_frames == res.motion.num_frames
     err = np.abs(back.global_positions() - res.motion.global_positions()).max()
-    assert err < 1e-3, err
+    assert err < 1e-5, err  # the issue's round-trip bound (cm)
 
 
 def test_no_foot_sliding_during_contact(clip2):
@@ -234,3 +234,17 @@ def test_stats_reproduce_reference_on_real_data():
         clips.append(c)
     pace = pooled_stats(clips)["gait"]["per_gait"]["pace"]
     assert abs(pace["limb_phase"]["circ_mean"] - 0.07) < 0.03
+
+
+@pytest.mark.parametrize("gait,speed", [("gallop_l", 396.0), ("gallop_r", 380.0), ("canter_l", 300.0)])
+def test_leg_bones_do_not_twist_in_one_frame(gait, speed):
+    """Regression: the leg-plane normal once flipped when a reaching fore leg pointed along
+    the body axis, twisting the leg bones by ~180 deg in one frame at fast gallop."""
+    cfg = G.GeneratorConfig()
+    m, _, _ = G.synthesize(steady_track(gait, speed, 20.0), cfg, np.random.default_rng(0))
+    Gq = m.global_rotations()
+    ang = 2 * np.degrees(np.arccos(np.clip(np.abs((Gq[1:] * Gq[:-1]).sum(-1)), 0, 1)))
+    names = m.skeleton.names
+    legs = [names.index(n) for n in ("LeftArm", "RightArm", "LeftForeArm", "RightForeArm",
+                                     "LeftUpLeg", "RightUpLeg", "LeftLeg", "RightLeg")]
+    assert ang[:, legs].max() < 100.0

@@ -493,8 +493,12 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
                 R[:, sh] = R_s1 @ _rx(scap)
             place(top)                                  # Arm / UpLeg joint from its girdle
             a = P[:, top]
-            body_fwd = (R_s1 if fore else R_h)[:, :, 2]
-            normal = ik.normalize(np.cross(body_fwd, s - a))
+            # leg-plane normal: the body's lateral axis made perpendicular to the leg. (The
+            # cross product of forward and the leg flips sign when a reaching fore leg
+            # points along the body axis, twisting the joints by 180 deg in one frame.)
+            lat = (R_s1 if fore else R_h)[:, :, 0]
+            d = ik.normalize(s - a)
+            normal = ik.normalize(lat - np.sum(lat * d, axis=-1, keepdims=True) * d)
             # toe bone direction: rest direction (yaw only) folded back during swing
             u_sw = np.where(contacts[:, f], 0.0, 1.0)
             fold = np.radians(95.0 if fore else 35.0) * np.sin(np.pi * swing_u) * u_sw * moving
