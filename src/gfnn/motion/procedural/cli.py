@@ -16,7 +16,7 @@ app = typer.Typer(no_args_is_help=True, add_completion=False,
 
 
 def generate(
-    out: Path = typer.Argument(..., help="output folder"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder"),
     minutes: float = typer.Option(25.0, help="minutes of motion at 24 fps"),
     seed: int = typer.Option(0, help="random seed (output is deterministic by seed)"),
     bvh: bool = typer.Option(True, help="also write the BVH file"),
