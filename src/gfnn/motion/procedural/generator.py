@@ -502,6 +502,8 @@ def synthesize(track: ControlTrack, cfg: GeneratorConfig, rng: np.random.Generat
             # toe bone direction: rest direction (yaw only) folded back during swing
             u_sw = np.where(contacts[:, f], 0.0, 1.0)
             fold = np.radians(95.0 if fore else 35.0) * np.sin(np.pi * swing_u) * u_sw * moving
+            # a re-planned (shortened) swing ends the fold abruptly: spread it over 5 frames
+            fold = uniform_filter1d(fold, size=5, mode="nearest")
             toe = ik.rotate_about(toe0, normal, fold)
             j1, j2, end = ik.three_bone(a, s, normal, lens, toe, bend=-1.0 if fore else 1.0)
             miss = contacts[:, f] & (np.linalg.norm(end - s, axis=-1) > tol)
