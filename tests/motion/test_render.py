@@ -116,3 +116,12 @@ def test_cli_convert_dog_without_data(tmp_path):
     r = CliRunner().invoke(app, ["convert-dog", "--out", str(tmp_path / "o"),
                                  "--data", str(tmp_path / "nothing" / "dog")])
     assert r.exit_code == 1 and "not found" in r.output
+
+
+def test_render_cli_rejects_bad_output_cleanly(tmp_path):
+    from typer.testing import CliRunner
+
+    from gfnn.motion.cli import app
+
+    r = CliRunner().invoke(app, ["render", str(tmp_path / "missing.bvh"), "--out", str(tmp_path / "x.xyz")])
+    assert r.exit_code == 2 and "must end in .gif or .mp4" in r.output

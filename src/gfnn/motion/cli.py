@@ -85,8 +85,15 @@ def render(
     units_per_cm: float = typer.Option(1.0, help="file units per cm (0.01 for metres)"),
 ) -> None:
     """Render CLIP as an animated stick figure (camera follows the root)."""
+    import shutil
+
     from gfnn.motion.render import foot_contacts, render_clip
 
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise typer.BadParameter(f"{out}: the output must end in .gif or .mp4", param_hint="--out")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise typer.BadParameter(f"{out}: MP4 needs ffmpeg on PATH; write a .gif instead", param_hint="--out")
     m = load_clip(clip)
     m = m.trim(int(round(start * m.fps)))
     names = m.skeleton.names
