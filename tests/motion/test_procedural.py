@@ -248,3 +248,15 @@ def test_leg_bones_do_not_twist_in_one_frame(gait, speed):
     legs = [names.index(n) for n in ("LeftArm", "RightArm", "LeftForeArm", "RightForeArm",
                                      "LeftUpLeg", "RightUpLeg", "LeftLeg", "RightLeg")]
     assert ang[:, legs].max() < 100.0
+
+
+def test_trot_and_pace_at_the_same_speed():
+    """As real dogs do, trot and pace both occur at equal speeds (not a function of speed):
+    over 25 minutes of control program, some 10 cm/s bin holds >= 5 s of each."""
+    tr = run_program(ProgramConfig(), 24 * 60 * 25, 24.0, np.random.default_rng(0))
+    labels = np.asarray([g.label for g in GAITS])[tr.gait]
+    bins = np.arange(0, 420, 10)
+    ht, _ = np.histogram(tr.speed[labels == "trot"], bins)
+    hp, _ = np.histogram(tr.speed[labels == "pace"], bins)
+    both = (ht >= 120) & (hp >= 120)
+    assert both.any(), list(zip(bins, ht, hp))
