@@ -116,18 +116,18 @@ def plot_surfaces_and_errors(problem: str, pred_dir: Path, image_dir: Path, side
     n = len(panels) + 1
     cols = 4
     rows = int(np.ceil(n / cols))
-    sub = slice(None, None, 4)  # 50 x 50 surface mesh
+    sub = slice(None, None, 2)  # 100 x 100 surface mesh
     gx, gy = np.meshgrid(xs[sub], ys[sub], indexing="ij")
     zmin, zmax = float(z.min()), float(z.max())
     fig = plt.figure(figsize=(3.2 * cols, 2.8 * rows))
     for i, (title, zz) in enumerate([("function", z), *panels]):
         ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
         ax.plot_surface(gx, gy, np.clip(zz[sub, sub], zmin - 0.2 * (zmax - zmin), zmax + 0.2 * (zmax - zmin)),
-                        cmap="viridis", vmin=zmin, vmax=zmax, linewidth=0, antialiased=False, rcount=50, ccount=50)
+                        cmap="viridis", vmin=zmin, vmax=zmax, linewidth=0, antialiased=False, rcount=100, ccount=100)
         ax.set_zlim(zmin, zmax)
         ax.set_title(title, fontsize=9)
         ax.tick_params(labelsize=6)
-    fig.suptitle(f"{TITLES[problem]}: reconstructions (seed 0)", fontsize=10)
+    fig.suptitle(f"{TITLES[problem]}: reconstructions (seed 0)", fontsize=10, y=1.02)
     p = image_dir / f"synthetic_{problem}_surfaces.png"
     _save(fig, p)
     out.append(p)
@@ -179,7 +179,8 @@ def plot_error_distributions(work_dir: Path, image_dir: Path) -> list[Path]:
                       rotation=45)
         ax.set_yscale("log")
         ax.set_title(f"{TITLES[p]} (test, all seeds)", fontsize=9)
-        ax.set_ylabel("|error|")
+    axes[0][0].set_ylabel("|error| (log scale)")
+    fig.subplots_adjust(wspace=0.25)
     p = image_dir / "synthetic_error_distributions.png"
     _save(fig, p)
     return [p]
