@@ -255,21 +255,19 @@ def _ratio_line(pe: dict) -> str:
 
 def _extras_table(pe: dict) -> list[str]:
     mm = {m["grid"][0]: m for m in pe.get("variants", {}).get("gamma_minmax", {}).get("models", [])}
-    lines = ["| model | cubic mean (3 seeds) | baked linear 2x: grid, mean | baked constant 2x: mean | "
-             "sigmoid gamma, seed 0: mean / dense mean | min-max gamma, seed 0: mean / dense mean | train s per model |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| model | cubic, sigmoid gamma: mean / dense mean | baked linear 2x: grid, mean | baked constant 2x: mean | "
+             "min-max gamma: mean ± seed SD / dense mean (seeds) | train s per model (stack share) |",
+             "|---|---|---|---|---|---|"]
     for m in pe["models"]:
         b = m.get("baked", {})
-        s0 = next((s for s in m["per_seed"] if s["seed"] == 0), None)
-        v = mm.get(m["grid"][0])
-        v0 = next((s for s in v["per_seed"] if s["seed"] == 0), None) if v and m["grid"][0] > 1 else None
+        v = mm.get(m["grid"][0]) if m["grid"][0] > 1 else None
         lin = b.get("linear")
         con = b.get("constant")
         lines.append(
-            f"| {_label(m)} | {_f(m['mean'])} | "
+            f"| {_label(m)} | {_f(m['mean'])} / {_f(m['dense']['mean'])} | "
             + (f"{lin['grid'][0]}x{lin['grid'][1]}, {_f(lin['mean'])} | {_f(con['mean'])} | " if lin else "- | - | ")
-            + (f"{_f(s0['mean'])} / {_f(s0['dense_mean'])} | " if s0 else "- | ")
-            + (f"{_f(v0['mean'])} / {_f(v0['dense_mean'])} | " if v0 else "- | ")
+            + (f"{_f(v['mean'])} ± {_f(v['seed_spread']['mean'])} / {_f(v['dense']['mean'])} ({','.join(map(str, v['seeds']))}) | "
+               if v else "- | ")
             + f"{m['train_seconds']:.0f} |")
     return lines
 
