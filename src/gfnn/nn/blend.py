@@ -92,7 +92,12 @@ def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
 
 def blend_outputs_dense(h: torch.Tensor, W: torch.Tensor, b: torch.Tensor, wd: torch.Tensor):
     """h (B, I), W (E, I, O), b (E, O), wd (B, E) dense weights -> (B, O)."""
-    y = torch.matmul(h, W)  # (E, B, O): h broadcast over experts, one bmm
+    # (E, B, O): one bmm with h broadcast over the experts by a stride-0 view. Not
+    # ``torch.matmul(h, W)``: for a 2-D x 3-D product matmul folds the experts into the
+    # rows and copies the whole transposed weight tensor, forward and backward (measured:
+    # 2.4x slower per layer at B = 32, 9 x 512 x 512; benchmarks/results/core_training.json).
+    E = W.shape[0]
+    y = torch.bmm(h.unsqueeze(0).expand(E, *h.shape), W)
     y = torch.einsum("be,ebo->bo", wd, y)
     return y + wd @ b
 
