@@ -204,3 +204,22 @@ def test_single_frame_sparse_path_keeps_gradients_at_knots():
     (gb,) = torch.autograd.grad(m(x, g2, strategy="outputs_dense").sum(), g2)
     torch.testing.assert_close(ga, gb)
     assert ga.abs().item() > 0
+
+
+def test_choose_strategy_follows_the_fitted_rules():
+    """The documented rules of gfnn.nn.blend.choose_strategy (fitted to core_training.py)."""
+    from gfnn.nn.blend import Mixture, choose_strategy
+
+    def mix(B, A, E):
+        idx = torch.arange(A).repeat(B, 1) if A < E else None
+        return Mixture(E, torch.full((B, A), 1.0 / A), idx)
+
+    big = (512, 512)
+    assert choose_strategy(mix(32, 9, 9), *big) == "outputs_dense"       # cubic 3x3: all active
+    assert choose_strategy(Mixture(8, torch.full((32, 8), 0.125)), *big) == "outputs_dense"  # MANN
+    assert choose_strategy(mix(1, 16, 64), *big) == "outputs_dense"      # cubic 8x8, one frame
+    assert choose_strategy(mix(1, 4, 121), *big) == "outputs_sparse"     # linear 11x11, one frame
+    assert choose_strategy(mix(1, 4, 121), 64, 128) == "weights"         # same, small layer
+    assert choose_strategy(mix(32, 4, 121), *big) == "outputs_dense"     # batches: one GEMM
+    assert choose_strategy(mix(32, 1, 400), 64, 64) == "weights"         # huge grid, tiny layer
+    assert choose_strategy(mix(4096, 1, 400), *big) == "outputs_dense"   # gather too large

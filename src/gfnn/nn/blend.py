@@ -60,22 +60,27 @@ class Mixture:
 
 GATHER_LIMIT = 1 << 23  # floats of gathered per-sample weights the "weights" strategy may copy
 SINGLE_FRAME_LOOP = 1 << 18  # above this many active weights, one frame loops over experts
+#: a multiply-add of the per-sample "weights" strategy (gather + GEMV per row, memory bound)
+#: costs about this many of the batched ``outputs_dense`` GEMM's (fitted: 33-40 measured)
+WEIGHTS_COST = 50
 
 
 def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
     """Pick the exact strategy for this batch and layer (rules fitted to the measurements
     of benchmarks/core_training.py, "strategies", one torch thread; see docs/results/core.md).
 
-    Work in multiply-adds per row: ``outputs_dense`` E I O; ``weights`` (A + 1) I O plus a
-    copy of A I O floats, which costs several multiply-adds' worth of memory traffic and
-    collapses once the copy leaves the caches; ``outputs_sparse`` A I O but one kernel
-    launch per distinct expert, which only pays for a single frame of large layers.
+    Work in multiply-adds per row: ``outputs_dense`` E I O as one batched GEMM (compute
+    bound, cache friendly); ``weights`` a gather + blend of A I O weights and a GEMV per row
+    ((2A + 1) I O, memory bound: each of its multiply-adds costs ~WEIGHTS_COST of the
+    GEMM's); ``outputs_sparse`` A I O but one kernel launch per distinct expert, which only
+    pays for a single frame of large layers.
 
     * every expert active (cubic grids with N <= 4, MANN): ``outputs_dense``;
-    * one frame: ``outputs_sparse`` (a product per active expert block, no copies) for
-      large layers, ``weights`` (gather, blend, one product) for small ones;
-    * a batch: ``weights`` while the gathered copy stays under GATHER_LIMIT floats and its
-      work (copy counted 4x) beats dense outputs, else ``outputs_dense``.
+    * one frame: ``outputs_dense`` while E <= 4 A (dense cubic grids), else
+      ``outputs_sparse`` (a product per active expert block, no copies) for large layers
+      and ``weights`` (gather, blend, one product) for small ones;
+    * a batch: ``outputs_dense`` unless the grid is so large that E > WEIGHTS_COST (2A + 1)
+      and the gathered copy stays under GATHER_LIMIT floats.
     """
     if mix.indices is None:
         return "outputs_dense"
@@ -84,8 +89,10 @@ def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
         return "outputs_dense"
     IO = in_features * out_features
     if B == 1:
+        if E <= 4 * A:
+            return "outputs_dense"
         return "outputs_sparse" if A * IO > SINGLE_FRAME_LOOP else "weights"
-    if B * A * IO <= GATHER_LIMIT and 4 * A + A + 1 < E:
+    if B * A * IO <= GATHER_LIMIT and E > WEIGHTS_COST * (2 * A + 1):
         return "weights"
     return "outputs_dense"
 
