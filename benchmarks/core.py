@@ -118,35 +118,68 @@ def latency(preds, rounds: int, frames: int) -> dict:
     return res
 
 
+CROWD_THREADS = 2  # "on the 2 cores" (issue 2): numpy BLAS and torch both get every core
+
+
 def crowds(preds, rounds: int, sizes=(250, 1000, 2000)) -> dict:
-    """Characters per 60 Hz frame, batched through the runtime (rows grouped by expert)."""
+    """Characters per 60 Hz frame, one batched call per frame on both cores: the numpy
+    runtime (float32, rows grouped by active expert) and the torch crowd runtime
+    (:class:`gfnn.nn.crowd.CrowdRuntime`, bfloat16 weights: AMX/AVX512-BF16 GEMMs)."""
+    from gfnn.nn.crowd import CrowdRuntime
+
+    set_blas_threads(CROWD_THREADS)
+    torch.set_num_threads(CROWD_THREADS)
     res = {}
     kinds = ["gfnn_cubic_3x3", "gfnn_linear_5x5", "gfnn_linear_11x11", "gfnn_constant_11x11", "mann8", "mlp"]
     rts = {k: RuntimeModel.from_predictor(preds[k]) for k in kinds}
+    for k in ("gfnn_cubic_3x3", "mann8", "mlp"):
+        rts[f"{k}:bf16"] = CrowdRuntime(preds[k], dtype="bfloat16")
     held = inputs(preds["gfnn_cubic_3x3"], 2000, "smooth", seed=7)  # held-out frames
     ref = rts["gfnn_cubic_3x3"].predict(held)
     scale = ref.std(axis=0).clip(1e-6)
     for N in sizes:
         x = inputs(preds["gfnn_cubic_3x3"], N, "random", seed=N)
-        fns = {k: (lambda rt=rts[k], x=x: rt.predict(x)) for k in kinds}
-        t = interleaved(fns, rounds=max(3, rounds // 3), inner=1)
+        # numpy (OpenBLAS threads) and torch (OpenMP threads) are timed in separate groups:
+        # each pool's threads spin for a while after a call and would steal the cores from
+        # the other's next call if the two were interleaved.
+        t = {}
+        for group in ([k for k in rts if ":" not in k], [k for k in rts if ":" in k]):
+            fns = {k: (lambda rt=rts[k], x=x: rt.predict(x)) for k in group}
+            t.update(interleaved(fns, rounds=rounds, inner=1))
+            time.sleep(0.5)
         res[N] = {}
-        for k in kinds:
+        for k in rts:
             sec = float(np.median(t[k]))
-            res[N][k] = {"ms": sec * 1e3, "characters_per_frame": float(N * FRAME_MS / (sec * 1e3))}
-    for k in kinds:
-        if k.startswith("gfnn"):
-            y = rts[k].predict(held)
-            nrmse = float(np.sqrt((((y - ref) / scale) ** 2).mean()))
-            for N in sizes:
-                res[N][k]["nrmse_vs_cubic"] = nrmse
+            q1, q3 = np.percentile(t[k], [25, 75])
+            res[N][k] = {"ms": sec * 1e3, "characters_per_frame": float(N * FRAME_MS / (sec * 1e3)),
+                         "characters_per_frame_iqr": [float(N * FRAME_MS / (q3 * 1e3)), float(N * FRAME_MS / (q1 * 1e3))],
+                         "rounds": len(t[k])}
+    for k in rts:
+        base = k.split(":")[0]
+        y = rts[k].predict(held)
+        # NRMSE over the held-out outputs' own spread (strict: random-weight nets vary little
+        # over these inputs) and over the model's output normalisation std ("normalised")
+        norm_sd = preds[base].output_norm.std.numpy().clip(1e-6)
+        if base.startswith("gfnn"):  # one-step error against the float32 cubic model
+            err = {"nrmse_vs_cubic": float(np.sqrt((((y - ref) / scale) ** 2).mean())),
+                   "nrmse_normalised_vs_cubic": float(np.sqrt((((y - ref) / norm_sd) ** 2).mean()))}
+        else:  # reduced precision against the same model in float32
+            y32 = rts[base].predict(held)
+            sc = y32.std(axis=0).clip(1e-6)
+            err = {"nrmse_vs_float32": float(np.sqrt((((y - y32) / sc) ** 2).mean())),
+                   "nrmse_normalised_vs_float32": float(np.sqrt((((y - y32) / norm_sd) ** 2).mean()))}
+        for N in sizes:
+            res[N][k].update(err)
     for N in sizes:
         print(f"[crowd N={N}] " + "  ".join(f"{k} {v['characters_per_frame']:.0f}/frame" for k, v in res[N].items()))
-    return {str(k): v for k, v in res.items()}
+    set_blas_threads(1)
+    torch.set_num_threads(1)
+    return {"threads": CROWD_THREADS, **{str(k): v for k, v in res.items()}}
 
 
-def gemm_rate() -> float:
-    """float32 GEMM flop rate of this machine at the crowd shape (1000 x 512 x 512)."""
+def gemm_rate(threads: int = 1) -> float:
+    """float32 GEMM flop rate of this machine at the crowd shape (1000 x 512 x 512), numpy."""
+    set_blas_threads(threads)
     a = np.random.rand(1000, 512).astype(np.float32)
     b = np.random.rand(512, 512).astype(np.float32)
     a @ b
@@ -155,7 +188,23 @@ def gemm_rate() -> float:
         t = time.perf_counter()
         a @ b
         best = min(best, time.perf_counter() - t)
+    set_blas_threads(1)
     return 2 * 1000 * 512 * 512 / best
+
+
+def torch_gemm_rate(dtype, threads: int) -> float:
+    """torch GEMM flop rate at the cubic crowd layer shape (1000 x 512 x 9*512)."""
+    torch.set_num_threads(threads)
+    a = torch.rand(1000, 512).to(dtype)
+    b = torch.rand(512, 9 * 512).to(dtype)
+    a @ b
+    best = np.inf
+    for _ in range(10):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    torch.set_num_threads(1)
+    return 2 * 1000 * 512 * 9 * 512 / best
 
 
 def float16(rounds: int, frames: int) -> dict:
@@ -186,12 +235,20 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=9)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--quick", action="store_true", help="fewer rounds/frames (smoke run)")
+    ap.add_argument("--only", choices=("crowds",), help="re-measure one section, keep the rest of core.json")
     a = ap.parse_args(argv)
     if a.quick:
         a.rounds, a.frames = 3, 10
     torch.set_num_threads(1)
     set_blas_threads(1)
     preds = models()
+    if a.only == "crowds":
+        out = json.loads((RESULTS / "core.json").read_text())
+        out["meta_crowds"] = metadata(seeds=[0])
+        out["crowds"] = crowds(preds, a.rounds)
+        write_json(RESULTS / "core.json", out)
+        print(json.dumps({"written": str(RESULTS / "core.json"), "section": "crowds"}))
+        return
     BW = bandwidth(cost(preds["gfnn_cubic_3x3"].model).bytes_touched)
     bw_dram = bandwidth(1 << 30, reps=3)
     print(f"read bandwidth: {BW / 1e9:.1f} GB/s (weights-sized buffer), {bw_dram / 1e9:.1f} GB/s (1 GiB)")
@@ -201,6 +258,9 @@ def main(argv=None):
                      "weights": "random (example_predictor); latency does not depend on trained values"},
         "bandwidth_gb_s": {"weights_sized": BW / 1e9, "dram_1gib": bw_dram / 1e9},
         "gemm_gflop_s_1000x512x512": gemm_rate() / 1e9,
+        "gemm_gflop_s_crowd": {"numpy_float32_2_threads_1000x512x512": gemm_rate(CROWD_THREADS) / 1e9,
+                               "torch_float32_2_threads_1000x512x4608": torch_gemm_rate(torch.float32, CROWD_THREADS) / 1e9,
+                               "torch_bfloat16_2_threads_1000x512x4608": torch_gemm_rate(torch.bfloat16, CROWD_THREADS) / 1e9},
     }
     out["latency"] = latency(preds, a.rounds, a.frames)
     write_json(RESULTS / "core.json", out)

@@ -136,19 +136,38 @@ def main():
     fig.savefig(IMG / "core_latency.png", dpi=80)
     plt.close(fig)
     L += ["![latency relative to MANN 8](../images/core_latency.png)", ""]
-    cr = core["crowds"]
-    L += ["## Crowds: characters per 60 Hz frame (16.7 ms), 2 cores", "",
-          "Batched runtime call, rows grouped by active expert (one product per distinct expert over just its rows). "
-          f"float32 GEMM rate measured at 1000 x 512 x 512: {core['gemm_gflop_s_1000x512x512']:.0f} GFLOP/s, so one "
-          f"MLP-sized forward per character caps a frame at about "
-          f"{core['gemm_gflop_s_1000x512x512'] * 1e9 * (1 / 60) / 1.1e6:.0f} characters before any blending. "
-          "NRMSE: one-step output error of each runtime against the cubic model on 2 000 held-out frames (random weights, "
-          "so a proxy until the locomotion model is trained). Target of the issue: 1 000 characters with NRMSE <= 0.01.", "",
-          "| runtime | " + " | ".join(f"N = {n}" for n in cr) + " | NRMSE vs cubic |", "|---|" + "---|" * (len(cr) + 1)]
+    cr = {k: v for k, v in core["crowds"].items() if k != "threads"}
+    g = core.get("gemm_gflop_s_crowd", {})
+    g32 = g.get("numpy_float32_2_threads_1000x512x512", core["gemm_gflop_s_1000x512x512"])
+    gbf = g.get("torch_bfloat16_2_threads_1000x512x4608")
+    L += [f"## Crowds: characters per 60 Hz frame (16.7 ms), {core['crowds'].get('threads', 1)} cores", "",
+          "One batched call per frame for N characters. numpy runtime (float32): rows grouped by active expert "
+          "(one product per distinct expert over just its rows). `:bf16`: the torch crowd runtime "
+          "(`gfnn.nn.crowd.CrowdRuntime`), every expert in one bfloat16 product per layer (AMX / AVX512-BF16 via "
+          "oneDNN), then the per-character expert blend as a bfloat16 product accumulated in float32; biases, "
+          "normalisation, gamma and gating in float32. Numpy and torch runtimes are timed in separate interleaved "
+          "groups (their thread pools spin after each call and would steal each other's cores). "
+          f"GEMM rates measured here: numpy float32 {g32:.0f} GFLOP/s (1000 x 512 x 512)"
+          + (f", torch float32 {g['torch_float32_2_threads_1000x512x4608']:.0f} and bfloat16 {gbf:.0f} GFLOP/s "
+             "(1000 x 512 x 4608)" if gbf else "")
+          + f"; at the float32 rate one MLP-sized forward (1.1 MFLOP) per character caps a frame at about "
+          f"{g32 * 1e9 * (1 / 60) / 1.1e6:.0f} characters before any blending. "
+          "NRMSE: one-step output error on 2 000 held-out frames, against the float32 cubic model for GFNN runtimes and "
+          "against the same model in float32 for MANN/MLP, divided by the spread of the reference outputs over those "
+          "frames (strict: random-weight networks vary little over them, 0.06-0.4 of the output normalisation std) "
+          "and, in the last column, by the model's output normalisation std (random weights: a proxy; the trained locomotion models "
+          "are measured in docs/results/locomotion.md when they exist). Target of the issue: 1 000 characters "
+          "with NRMSE <= 0.01. Cells: median characters per frame over the rounds [interquartile range].", "",
+          "| runtime | " + " | ".join(f"N = {n}" for n in cr) + " | NRMSE | NRMSE normalised |", "|---|" + "---|" * (len(cr) + 2)]
     kinds = list(next(iter(cr.values())))
     for k in kinds:
-        nr = next(iter(cr.values()))[k].get("nrmse_vs_cubic")
-        L.append(f"| {k} | " + " | ".join(f"{cr[n][k]['characters_per_frame']:.0f}" for n in cr) + f" | {'' if nr is None else f'{nr:.4f}'} |")
+        first = next(iter(cr.values()))[k]
+        nr = first.get("nrmse_vs_cubic", first.get("nrmse_vs_float32"))
+        nn_ = first.get("nrmse_normalised_vs_cubic", first.get("nrmse_normalised_vs_float32"))
+        def cell(r):
+            iqr = r.get("characters_per_frame_iqr")
+            return f"{r['characters_per_frame']:.0f}" + (f" [{iqr[0]:.0f}, {iqr[1]:.0f}]" if iqr else "")
+        L.append(f"| {k} | " + " | ".join(cell(cr[n][k]) for n in cr) + f" | {'' if nr is None else f'{nr:.4f}'} | {'' if nn_ is None else f'{nn_:.4f}'} |")
     L.append("")
     f16 = core["float16"]
     L += ["## float16 storage of expert weights", "",

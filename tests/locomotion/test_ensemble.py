@@ -55,7 +55,9 @@ def test_an_ensemble_step_is_each_members_own_step(kind):
     for i, m in enumerate(_models(kind, (0, 1))):
         train(m, data, cfg)
         for (n, p), (_, q) in zip(ens.member(i).named_parameters(), m.named_parameters()):
-            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6, msg=n)
+            # atol: Adam (lr 1e-2) turns float rounding of a near-zero gradient into ~1e-6
+            # moves; a wrong step would be off by ~lr
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=n)
 
 
 def test_train_seeds_cli_writes_one_model_per_seed(tmp_path):

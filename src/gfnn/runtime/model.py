@@ -28,11 +28,11 @@ import numpy as np
 
 from gfnn.grid import active_count, axis_weights, sparse_grid_weights
 from gfnn.runtime.gamma import gamma_from_spec
+from gfnn.runtime.guard import ON_INVALID, RowGuard
 from gfnn.runtime.kernel import ExpertLayer, activate, mlp_forward
 from gfnn.runtime.normalize import NormStats
 from gfnn.runtime.rowgrid import grid_row
 
-ON_INVALID = ("raise", "hold")
 
 
 def _softmax(z: np.ndarray) -> np.ndarray:
@@ -46,7 +46,7 @@ class RuntimeModel:
 
     def __init__(self, header: dict, arrays: dict[str, np.ndarray], weights_dtype: str | None = None,
                  on_invalid: str = "raise", layout: str = "auto"):
-        if on_invalid not in ON_INVALID:
+        if on_invalid not in ON_INVALID:  # checked first, before any array is touched
             raise ValueError(f"on_invalid must be one of {ON_INVALID}, got {on_invalid!r}")
         cfg = header["model"]
         self.header, self.config = header, cfg
@@ -81,9 +81,7 @@ class RuntimeModel:
         n = len(cfg["hidden"]) + 1
         self.layers = [ExpertLayer(arrays[f"model.layers.{i}.weight"], arrays[f"model.layers.{i}.bias"],
                                    layout, self.weights_dtype) for i in range(n)]
-        self._last_good_x: np.ndarray | None = None
-        self._last_good_g: np.ndarray | None = None
-        self.last_replaced: np.ndarray = np.zeros(0, np.int64)
+        self._guard = RowGuard(on_invalid)
 
     @classmethod
     def from_predictor(cls, predictor, **kw) -> RuntimeModel:
@@ -103,47 +101,10 @@ class RuntimeModel:
         return sum(L.nbytes for L in self.layers)
 
     # -- evaluation -----------------------------------------------------------------
-    def _validate(self, x: np.ndarray, gamma: np.ndarray | None):
-        ok = np.isfinite(x).all(axis=1)
-        if gamma is not None:
-            ok &= np.isfinite(gamma).all(axis=1)
-        if ok.all():
-            if self.on_invalid == "hold":
-                    self._remember(x, gamma, np.arange(x.shape[0]))
-            self.last_replaced = np.zeros(0, np.int64)
-            return x, gamma
-        bad = np.flatnonzero(~ok)
-        r = int(bad[0])
-        if self.on_invalid == "raise" or self._last_good_x is None or self._last_good_x.shape[0] <= bad.max():
-            cols = np.flatnonzero(~np.isfinite(x[r])).tolist()
-            what = f"x columns {cols}" if cols else "gamma"
-            raise ValueError(f"input row {r} is not finite ({what}); pass finite input or use on_invalid='hold'"
-                             + (" (no good input seen yet at that row)" if self.on_invalid == "hold" else ""))
-        x = x.copy()
-        x[bad] = self._last_good_x[bad]
-        if gamma is not None:
-            gamma = gamma.copy()
-            gamma[bad] = self._last_good_g[bad]
-        good = np.flatnonzero(ok)
-        self._remember(x, gamma, good)
-        self.last_replaced = bad
-        return x, gamma
-
-    def _remember(self, x, gamma, rows):
-        B = x.shape[0]
-        if self._last_good_x is None or self._last_good_x.shape[0] < B:
-            old_x, old_g = self._last_good_x, self._last_good_g
-            self._last_good_x = np.zeros((B, x.shape[1]), np.float32)
-            self._last_good_g = None if gamma is None else np.zeros((B, gamma.shape[1]), np.float32)
-            if old_x is not None:
-                self._last_good_x[: old_x.shape[0]] = old_x
-                if old_g is not None and self._last_good_g is not None:
-                    self._last_good_g[: old_g.shape[0]] = old_g
-        self._last_good_x[rows] = x[rows]
-        if gamma is not None:
-            if self._last_good_g is None:
-                self._last_good_g = np.zeros((self._last_good_x.shape[0], gamma.shape[1]), np.float32)
-            self._last_good_g[rows] = gamma[rows]
+    @property
+    def last_replaced(self) -> np.ndarray:
+        """Rows replaced by the last call (``on_invalid="hold"``)."""
+        return self._guard.last_replaced
 
     def expert_weights(self, x_raw: np.ndarray, x_norm: np.ndarray, gamma=None):
         """``(idx, w)`` sparse (GFNN) or ``(None, w)`` dense (MANN) expert weights."""
@@ -212,7 +173,7 @@ class RuntimeModel:
                 gamma = gamma[None]
             if gamma.ndim != 2 or gamma.shape[0] != x.shape[0]:
                 raise ValueError(f"gamma must have shape ({x.shape[0]}, K), got {gamma.shape}")
-        x, gamma = self._validate(x, gamma)
+        x, gamma = self._guard.check(x, gamma)
         x_norm = self.input_stats.apply(x)
         idx, w = self.expert_weights(x, x_norm, gamma)
         y = self.output_stats.invert(self.predict_normalized(x_norm, idx, w))
