@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from gfnn.locomotion.experiment import ENTRIES, Job, aggregate, plan, results_markdown, run_job
+from gfnn.locomotion.experiment import ENTRIES, Job, aggregate, plan, run_job
+from gfnn.locomotion.report import plateau_schedule, verdict, write_report
 
 
 def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
@@ -53,8 +54,51 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     c = res["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]
     assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
     assert res["datasets"]["synthetic"]["generator_config_hashes"]
-    page = results_markdown(res)
-    assert "gfnn_cubic_3x3" in page and "speed_mean_ratio_gfnn_over_mann8" in page
+    out = write_report(tmp_path, tmp_path / "res" / "locomotion.json", tmp_path / "docs" / "results" / "loc.md",
+                       datasets=("synthetic",))
+    page = (tmp_path / "docs" / "results" / "loc.md").read_text()
+    assert "gfnn_cubic_3x3" in page and "lower mean speed error than MANN 8" in page
+    d = out["datasets"]["synthetic"]
+    # two seeds each: a real verdict; ratio CI entirely below 1 here
+    assert d["claims"]["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == "reproduced"
+    assert d["claims"]["speed_seed_sd_ratio_gfnn_over_mann8"]["verdict"] in ("reproduced", "not reproduced",
+                                                                             "inconclusive")
+    assert d["schedule"]["S"] is None and d["figures"]["speed"].endswith("locomotion_synthetic_speed.png")
+    assert (tmp_path / "docs" / "images" / "locomotion_synthetic_speed.png").is_file()
+    assert set(out["table_4_1"]["rows"]) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8"}
+    assert "## Table 4-1, measured" in page and json.loads((tmp_path / "res" / "locomotion.json").read_text())
+
+
+def test_plateau_schedule_follows_the_protocol_rule():
+    def curve(f):
+        return [(s, f(s)) for s in range(5_000, 300_001, 5_000)]
+
+    fast = curve(lambda s: 10.0 + 100.0 * np.exp(-s / 10_000))   # flat (< 1 %) from about 75 000
+    slow = curve(lambda s: 10.0 + 100.0 * np.exp(-s / 30_000))
+    r_fast, r_both = plateau_schedule([fast]), plateau_schedule([fast, slow])
+    assert r_fast["S"] == 75_000 and r_both["S"] > r_fast["S"]
+    s = r_both["S"]  # the rule holds at S for both curves and fails at S - 25 000 for one
+    for c in (fast, slow):
+        m = dict(c)
+        assert min(v for t, v in c if s < t <= s + 50_000) > 0.99 * m[s]
+    assert any(min(v for t, v in c if s - 25_000 < t <= s + 25_000) <= 0.99 * dict(c)[s - 25_000]
+               for c in (fast, slow))
+    assert plateau_schedule([curve(lambda s: 1e6 / s)])["S"] is None   # never flat within 300 000
+    assert plateau_schedule([fast[:10]])["S"] is None                   # too short to judge
+    assert plateau_schedule([])["S"] is None
+
+
+def test_verdict_rules():
+    assert verdict([0.4, 0.6], "below1", 3, 3) == "reproduced"
+    assert verdict([1.0, 1.4], "below1", 3, 3) == "not reproduced"
+    assert verdict([0.8, 1.2], "below1", 3, 3) == "inconclusive"
+    assert verdict([0.4, 0.6], "below1", 1, 3) == "insufficient seeds"
+    assert verdict([0.9, 1.1], "within", 6, 6) == "reproduced"
+    assert verdict([1.3, 1.6], "within", 6, 6) == "not reproduced"
+    assert verdict([1.1, 1.4], "within", 6, 6) == "inconclusive"
+    assert verdict([1.1, 1.4], "above1", 3, 3) == "reproduced"
+    with pytest.raises(ValueError):
+        verdict([0, 1], "sideways", 3, 3)
 
 
 def test_train_groups_trains_seeds_together_then_jobs_only_evaluate(tmp_path):

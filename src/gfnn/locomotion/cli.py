@@ -253,13 +253,16 @@ def report(
     json_out: Path = typer.Option(Path("benchmarks/results/locomotion.json"), "--json"),
     page: Path = typer.Option(Path("docs/results/locomotion.md")),
     datasets: str = typer.Option("synthetic,dog"),
+    table41: bool = typer.Option(True, help="measure Table 4-1 on the seed-0 models (about a minute)"),
+    discussion: Path = typer.Option(Path("benchmarks/locomotion_discussion.md"),
+                                    help="hand-written discussion appended to the page (if it exists)"),
 ):
-    """Aggregate finished jobs into locomotion.json (SPEC keys) and the results page."""
-    from gfnn.locomotion.experiment import aggregate, results_markdown
+    """Aggregate finished jobs into locomotion.json (SPEC keys), judge the claims by the
+    protocol's rules, measure Table 4-1, draw figs. 4-6a/4-7, and write the results page."""
+    from gfnn.locomotion.report import write_report
 
-    res = aggregate(root, [d for d in datasets.split(",") if d])
-    _write_json(json_out, res)
-    atomic_write_text(page, results_markdown(res))
+    write_report(root, json_out, page, [d for d in datasets.split(",") if d], table41=table41,
+                 discussion=discussion)
     typer.echo(f"{json_out}\n{page}")
 
 

@@ -34,7 +34,7 @@ from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
-           "aggregate", "results_markdown", "measure_table_4_1", "timing_input", "train_groups"]
+           "aggregate", "measure_table_4_1", "timing_input", "train_groups"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -295,33 +295,6 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     **bootstrap_ratio(g, m, seed=bootstrap_seed, stat="sd"), "thesis": 1.4 / 13.9}
         out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes)}
     return out
-
-
-def results_markdown(res: dict) -> str:
-    """The results page: Table 4-2 beside the thesis, seed statistics, claims."""
-    lines = ["# Locomotion results (thesis ch. 4)", "",
-             f"Protocol: `{res['protocol']}`. Commit `{res['git_commit']}`, {res['date']}.", ""]
-    for ds, d in res["datasets"].items():
-        lines += [f"## Dataset `{ds}`", ""]
-        if d.get("generator_config_hashes"):
-            lines += [f"Generator config hash: `{', '.join(d['generator_config_hashes'])}`", ""]
-        lines += ["| model | seeds | steps | path median | path mean | path sd | speed median | speed mean | "
-                  "speed sd | thesis path mean | thesis speed mean |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-        for name, m in d["models"].items():
-            th = m.get("thesis") or {"path": (None,) * 3, "speed": (None,) * 3}
-            sd_p = f" +- {m['path_mean_sd_across_seeds']:.1f}" if m.get("path_mean_sd_across_seeds") else ""
-            sd_s = f" +- {m['speed_mean_sd_across_seeds']:.1f}" if m.get("speed_mean_sd_across_seeds") else ""
-            lines.append(f"| {name} | {len(m['seeds'])} | {sorted(set(s for s in m['steps'] if s))} | "
-                         f"{m['path_median']:.1f} | {m['path_mean']:.1f}{sd_p} | {m['path_sd']:.1f} | "
-                         f"{m['speed_median']:.1f} | {m['speed_mean']:.1f}{sd_s} | {m['speed_sd']:.1f} | "
-                         f"{th['path'][1]} | {th['speed'][1]} |")
-        if d.get("claims"):
-            lines += ["", "| claim | ours | 95 % CI | thesis |", "|---|---|---|---|"]
-            for k, c in d["claims"].items():
-                lines.append(f"| {k} | {c['ratio']:.3f} | [{c['ci95'][0]:.3f}, {c['ci95'][1]:.3f}] | "
-                             f"{c['thesis']:.3f} |")
-        lines.append("")
-    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,0 +1,362 @@
+"""The locomotion results page: ``benchmarks/results/locomotion.json`` and
+``docs/results/locomotion.md`` (thesis Tables 4-1, 4-2, figs. 4-6a, 4-7) from a run folder.
+
+Everything here reads finished jobs written by :mod:`gfnn.locomotion.experiment`; nothing
+selects a model, checkpoint or seed. The rules applied are those of
+``docs/results/locomotion_protocol.md``: the schedule S of §4 (:func:`plateau_schedule`)
+and the claim verdicts of the 2026-12-13 amendment (:func:`verdict`).
+
+    gfnn locomotion report --root runs/locomotion
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from gfnn.fsutil import atomic_write_text, write_json
+from gfnn.locomotion.experiment import ENTRIES, THESIS_SEEDS, THESIS_TABLE_4_2, aggregate, measure_table_4_1
+from gfnn.train.logs import read_log
+
+__all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "write_report", "report_markdown"]
+
+HEADLINE = ("gfnn_cubic_3x3", "mann8")
+#: Table 4-1 of the thesis: ms per frame (i7-7700K, Unity) and memory MiB
+THESIS_TABLE_4_1 = {
+    "gfnn_cubic_3x3": {"parameters": 4_956_759, "ms": 7.91, "mib": 18.9},
+    **{f"gfnn_linear_{n}": {"parameters": n * n * 550_751, "ms": ms, "mib": mib}
+       for n, ms, mib in ((3, 3.89, 18.9), (5, 3.85, 52.5), (7, 3.87, 102.9), (9, 3.82, 170.2), (11, 3.75, 254.2))},
+    "mann8": {"parameters": 4_407_904, "ms": 5.67, "mib": 16.8},
+    "mann9": {"parameters": 4_958_688, "ms": 6.13, "mib": 18.9},
+}
+
+
+# ---------------------------------------------------------------------------------------
+# schedule S (protocol §4)
+# ---------------------------------------------------------------------------------------
+def val_curve(folder: str | os.PathLike) -> list[tuple[int, float]]:
+    """``(step, validation loss)`` pairs of a training folder's ``train_log.csv``."""
+    return [(int(r["step"]), float(r["val_loss"])) for r in read_log(Path(folder) / "train_log.csv")
+            if r.get("val_loss") is not None]
+
+
+def plateau_schedule(curves: Sequence[Sequence[tuple[int, float]]], unit: int = 25_000, window: int = 50_000,
+                     tol: float = 0.01, max_steps: int = 300_000) -> dict[str, Any]:
+    """Protocol §4: the smallest multiple ``s`` of ``unit`` after which the validation loss
+    of *every* curve improved by less than ``tol`` (relative) over the following ``window``
+    steps, i.e. ``min(v(t) for s < t <= s + window) > (1 - tol) v(s)``. Needs every curve to
+    reach ``s + window``; returns ``{"S": s or None, "reason": ...}`` (None: no plateau
+    within the curves, the full schedule applies)."""
+    if not curves or any(len(c) == 0 for c in curves):
+        return {"S": None, "reason": "missing validation curve"}
+    maps = [dict(c) for c in curves]
+    last = min(max(m) for m in maps)
+    s = unit
+    while s + window <= min(last, max_steps):
+        ok = True
+        for m in maps:
+            if s not in m:
+                ok = False
+                break
+            later = [v for t, v in m.items() if s < t <= s + window]
+            if not later or min(later) <= (1.0 - tol) * m[s]:
+                ok = False
+                break
+        if ok:
+            return {"S": s, "reason": f"validation loss improved < {tol:.0%} over the {window} steps after {s} "
+                                      f"for every headline model"}
+        s += unit
+    return {"S": None, "reason": f"no plateau found up to step {last} (curves end there)"}
+
+
+# ---------------------------------------------------------------------------------------
+# claims (protocol §7 and the verdict amendment)
+# ---------------------------------------------------------------------------------------
+def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8, high: float = 1.25) -> str:
+    """``"reproduced" | "not reproduced" | "inconclusive" | "insufficient seeds"`` for a ratio
+    interval ``ci`` under ``rule``: "below1", "above1" or "within" ([low, high])."""
+    if n_a < 2 or n_b < 2:
+        return "insufficient seeds"
+    lo, hi = float(ci[0]), float(ci[1])
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return "inconclusive"
+    if rule == "below1":
+        return "reproduced" if hi < 1 else ("not reproduced" if lo >= 1 else "inconclusive")
+    if rule == "above1":
+        return "reproduced" if lo > 1 else ("not reproduced" if hi <= 1 else "inconclusive")
+    if rule == "within":
+        if low <= lo and hi <= high:
+            return "reproduced"
+        return "not reproduced" if (hi < low or lo > high) else "inconclusive"
+    raise ValueError(f"unknown rule {rule!r}")
+
+
+def _means(models: dict, entry: str, key: str = "speed") -> list[float]:
+    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])]
+
+
+def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
+    """Claims (d) and (e): restructuring, and linear bakes against cubic."""
+    from gfnn.locomotion.evaluate import bootstrap_ratio
+
+    out: dict[str, dict] = {}
+
+    def add(name, a, b, rule, thesis, claim):
+        if a and b:
+            r = bootstrap_ratio(a, b, seed=bootstrap_seed)
+            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim}
+
+    T = THESIS_TABLE_4_2
+    add("speed_mean_ratio_gfnn_restruct_over_norestruct", _means(models, "gfnn_cubic_3x3"),
+        _means(models, "gfnn_cubic_3x3_norestruct"), "below1",
+        T["gfnn_cubic_3x3"]["speed"][1] / T["gfnn_cubic_3x3_norestruct"]["speed"][1], "d: restructuring helps GFNN")
+    add("speed_mean_ratio_mann8_restruct_over_mann8", _means(models, "mann8_restruct"), _means(models, "mann8"),
+        "above1", T["mann8_restruct"]["speed"][1] / T["mann8"]["speed"][1], "d: restructuring hurts MANN 8")
+    for n in (3, 5, 7, 9, 11):
+        add(f"speed_mean_ratio_linear{n}_over_cubic", _means(models, f"gfnn_linear_{n}"),
+            _means(models, "gfnn_cubic_3x3"), "above1",
+            T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
+    add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
+        "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
+    return out
+
+
+RULES = {  # claim key -> (rule, label)
+    "speed_mean_ratio_gfnn_over_mann8": ("below1", "a: GFNN cubic lower mean speed error than MANN 8"),
+    "path_mean_ratio_gfnn_over_mann8": ("within", "b: similar mean path error (ratio in [0.8, 1.25])"),
+    "speed_seed_sd_ratio_gfnn_over_mann8": ("below1", "c: GFNN less seed-sensitive (sd of mean speed error)"),
+}
+
+
+def judge(claims: dict[str, dict]) -> dict[str, dict]:
+    """Add ``rule``, ``claim`` and ``verdict`` to every claim (and ``size_matched`` to (a))."""
+    for k, c in claims.items():
+        rule, label = RULES.get(k, (c.get("rule"), c.get("claim")))
+        c["rule"], c["claim"] = rule, label
+        c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"])
+        if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] != "insufficient seeds":
+            c["size_matched"] = bool(c["ci95"][0] <= 32.2 / 67.6 <= c["ci95"][1])
+    return claims
+
+
+# ---------------------------------------------------------------------------------------
+# Table 4-1 and figures
+# ---------------------------------------------------------------------------------------
+def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
+    """Measured Table 4-1 on the dataset's seed-0 models (linear bakes made on the fly from the
+    cubic model when their entries are not evaluated yet), one process, one thread."""
+    import torch
+
+    from gfnn.locomotion.train import bake_model_file
+    from gfnn.runtime.threads import set_blas_threads
+
+    files: dict[str, str] = {}
+    cubic = root / dataset / "gfnn_cubic_3x3" / "seed0" / "model.json"
+    with tempfile.TemporaryDirectory() as tmp:
+        if cubic.is_file():
+            files["gfnn_cubic_3x3"] = str(cubic)
+            for n in (3, 5, 7, 9, 11):
+                f = root / dataset / f"gfnn_linear_{n}" / "seed0" / "model.json"
+                files[f"gfnn_linear_{n}"] = str(f if f.is_file() else bake_model_file(cubic, n, "linear",
+                                                                                       Path(tmp) / f"l{n}"))
+        for e in ("mann8", "mann9"):
+            f = root / dataset / e / "seed0" / "model.json"
+            if f.is_file():
+                files[e] = str(f)
+        if not files:
+            return {}
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        set_blas_threads(1)
+        try:
+            rows = measure_table_4_1(files, repeats=repeats)
+        finally:
+            torch.set_num_threads(threads)
+    ref = rows.get("mann8", {}).get("ms_numpy")
+    for k, r in rows.items():
+        r["thesis"] = THESIS_TABLE_4_1.get(k)
+        if ref:
+            r["numpy_vs_mann8"] = r["ms_numpy"] / ref
+    return {"dataset": dataset, "threads": 1, "repeats": repeats, "rows": rows}
+
+
+def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
+    f = root / ds / entry / f"seed{seed}" / "eval" / "evaluation_lap.npz"
+    if not f.is_file():
+        return None
+    z = np.load(f)
+    d = {k: z[k] for k in z.files}
+    e = np.abs(d["actual_speed"] - d["requested_speed"])
+    ok = np.isfinite(e)
+    d["speed"] = {"mean": float(e[ok].mean()) if ok.any() else float("nan")}
+    d["path"] = {"mean": float(np.nanmean(d["path_error"]))}
+    return d
+
+
+def figures(root: Path, ds: str, images: Path) -> dict[str, str]:
+    """fig. 4-7 (requested vs actual speed), fig. 4-6a (path + trajectories) for the seed-0
+    headline models, and the headline validation curves. Returns name -> file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gfnn.fsutil import save_figure
+    from gfnn.locomotion.evaluate import plot_path, plot_speed
+
+    out: dict[str, str] = {}
+    laps = {e: _lap(root, ds, e) for e in ("gfnn_cubic_3x3", "mann8")}
+    laps = {e: v for e, v in laps.items() if v is not None}
+    if laps:
+        out["speed"] = str(plot_speed(images / f"locomotion_{ds}_speed.png", laps))
+        out["path"] = str(plot_path(images / f"locomotion_{ds}_path.png",
+                                    trajectories={e: v["roots"] for e, v in laps.items()}))
+    curves = {e: val_curve(root / ds / e / "seed0") for e in HEADLINE}
+    curves = {e: c for e, c in curves.items() if c}
+    if curves:
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        for e, c in curves.items():
+            s, v = zip(*c)
+            ax.plot(s, v, label=e)
+        ax.set_xlabel("step")
+        ax.set_ylabel("validation loss (eq. 4.6)")
+        ax.set_yscale("log")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{ds}: headline validation curves (test split, every 5 000 steps)", fontsize=9)
+        out["val"] = str(save_figure(fig, images / f"locomotion_{ds}_val.png", dpi=110, bbox_inches="tight"))
+    gif = images / f"locomotion_{ds}_side_by_side.gif"  # made by `gfnn locomotion render` (slow: not here)
+    if gif.is_file():
+        out["gif"] = str(gif)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# the page
+# ---------------------------------------------------------------------------------------
+def _f(v, nd=1):
+    return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def report_markdown(res: dict, page_dir: Path) -> str:
+    L = ["# Locomotion results (thesis ch. 4)", "",
+         f"Protocol: [`locomotion_protocol.md`](locomotion_protocol.md) (pre-registered; verdict rules and the "
+         f"schedule rule in its amendments). Commit `{res['git_commit'][:10]}`, {res['date']}, "
+         f"{res['machine']['cpus']} CPUs ({res['machine']['processor'] or res['machine']['platform']}). "
+         "Made by `gfnn locomotion experiment --root runs/locomotion ...` (the jobs) and "
+         "`gfnn locomotion report --root runs/locomotion` (this page and `benchmarks/results/locomotion.json`).", ""]
+    status = res.get("status", [])
+    if status:
+        L += ["**Status.** " + " ".join(status), ""]
+    for ds, d in res["datasets"].items():
+        L += [f"## Dataset `{ds}`", ""]
+        if d.get("generator_config_hashes"):
+            L += [f"Generator config hash: `{', '.join(d['generator_config_hashes'])}`.", ""]
+        sch = d.get("schedule") or {}
+        if sch:
+            L += [f"Schedule S (protocol §4): **{sch.get('S') or 'not determined'}** — {sch.get('reason', '')}.", ""]
+        if not d["models"]:
+            L += ["No evaluated run yet.", ""]
+            continue
+        L += ["### Table 4-2: path (cm) and speed (cm/s) errors on the evaluation lap", "",
+              "Ours: per run the median, mean and sd over the lap's frames, averaged over seeds; `+-` the sd across "
+              "seeds of the per-run mean. Thesis: Table 4-2 (one run each).", "",
+              "| model | seeds | steps | path median | path mean | path sd | speed median | speed mean | speed sd "
+              "| thesis path (med / mean / sd) | thesis speed (med / mean / sd) | laps completed | free rollouts diverged |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, m in d["models"].items():
+            th = m.get("thesis")
+            sdp = f" +- {m['path_mean_sd_across_seeds']:.1f}" if m.get("path_mean_sd_across_seeds") else ""
+            sds = f" +- {m['speed_mean_sd_across_seeds']:.1f}" if m.get("speed_mean_sd_across_seeds") else ""
+            div = sum(sum(bool(x) for x in r["free_rollouts_diverged"]) for r in m["runs"])
+            nfree = sum(len(r["free_rollouts_diverged"]) for r in m["runs"])
+            L.append(f"| {name} | {', '.join(map(str, m['seeds']))} | {sorted(set(s for s in m['steps'] if s))} | "
+                     f"{_f(m['path_median'])} | {_f(m['path_mean'])}{sdp} | {_f(m['path_sd'])} | "
+                     f"{_f(m['speed_median'])} | {_f(m['speed_mean'])}{sds} | {_f(m['speed_sd'])} | "
+                     + (" / ".join(map(str, th["path"])) + " | " + " / ".join(map(str, th["speed"])) if th else " | ")
+                     + f" | {m['completed_laps']}/{len(m['runs'])} | {div}/{nfree} |")
+        if d.get("claims"):
+            L += ["", "### Claims", "",
+                  "Ratios GFNN / MANN (or as named) with 95 % percentile bootstrap intervals over seeds; verdict by "
+                  "the pre-registered rules.", "",
+                  "| claim | ratio | 95 % CI | seeds (a, b) | thesis ratio | verdict |", "|---|---|---|---|---|---|"]
+            for k, c in d["claims"].items():
+                extra = ""
+                if "size_matched" in c:
+                    extra = " (size matched)" if c["size_matched"] else " (size not matched)"
+                L.append(f"| {c.get('claim', k)} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
+                         f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']}{extra} |")
+        q = [(n, r) for n, m in d["models"].items() for r in m["runs"] if r.get("quality")]
+        if q:
+            L += ["", "### Motion quality on the evaluation lap (stand-in for the §4.5.2 user study)", "",
+                  "| model | seed | foot sliding in contact (cm/s) | bone length error mean / max | jerk mean (m/s^3) "
+                  "| diverged frames |", "|---|---|---|---|---|---|"]
+            for n, r in q:
+                qq = r["quality"]
+                L.append(f"| {n} | {r['seed']} | {_f(qq.get('foot_sliding_mean_cm_s'))} | "
+                         f"{_f(qq.get('bone_length_rel_error_mean'), 3)} / {_f(qq.get('bone_length_rel_error_max'), 3)}"
+                         f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'} |")
+        figs = d.get("figures") or {}
+        for key, cap in (("speed", "Requested vs actual speed along the lap (fig. 4-7), seed 0"),
+                         ("path", "The evaluation path and the seed-0 root trajectories (fig. 4-6a)"),
+                         ("val", "Validation loss of the headline runs (the schedule rule's input)"),
+                         ("gif", "GFNN cubic 3x3 and MANN 8 (seed 0) following the evaluation path, side by side")):
+            if key in figs:
+                L += ["", f"![{cap}]({os.path.relpath(figs[key], page_dir)})", "", f"*{cap}.*"]
+        L.append("")
+    t41 = res.get("table_4_1") or {}
+    if t41.get("rows"):
+        L += ["## Table 4-1, measured", "",
+              f"Dataset `{t41['dataset']}` seed-0 models, batch 1, one thread, median of {t41['repeats']} calls after 20 "
+              "warm-up calls (protocol §7). Thesis: i7-7700K inside Unity; compare ratios, not milliseconds.", "",
+              "| model | parameters | flops | weights MiB (thesis) | numpy ms | numpy / MANN 8 | torch ms | thesis ms (/ MANN 8) |",
+              "|---|---|---|---|---|---|---|---|"]
+        tm = THESIS_TABLE_4_1["mann8"]["ms"]
+        for k, r in t41["rows"].items():
+            th = r.get("thesis") or {}
+            L.append(f"| {k} | {r['parameters']:,} | {r['flops']:,} | {r['weight_mib']:.1f} ({th.get('mib', '')}) | "
+                     f"{r['ms_numpy']:.3f} | {_f(r.get('numpy_vs_mann8'), 2)} | {r['ms_torch']:.3f} | "
+                     + (f"{th['ms']} ({th['ms'] / tm:.2f})" if th.get("ms") else "") + " |")
+        L.append("")
+    return "\n".join(L) + "\n"
+
+
+def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str | os.PathLike,
+                 datasets: Sequence[str] = ("synthetic", "dog"), images: str | os.PathLike | None = None,
+                 table41: bool = True, discussion: str | os.PathLike | None = None) -> dict:
+    """Aggregate, judge, measure Table 4-1, draw the figures; write the JSON and the page."""
+    root, page = Path(root), Path(page)
+    images = Path(images) if images else page.parent.parent / "images"
+    res = aggregate(root, list(datasets))
+    status = []
+    for ds in datasets:
+        d = res["datasets"][ds]
+        d["claims"] = judge({**d.get("claims", {}), **extra_claims(d["models"])})
+        curves = {e: val_curve(root / ds / e / "seed0") for e in HEADLINE}
+        done = {e: (root / ds / e / "seed0" / "model.json").is_file() for e in HEADLINE}
+        d["schedule"] = {**(plateau_schedule(list(curves.values())) if all(done.values())
+                            else {"S": None, "reason": "headline runs not finished"}),
+                         "curves": {e: c for e, c in curves.items()}}
+        d["figures"] = figures(root, ds, images)
+        have = sorted(d["models"])
+        missing = [e for e in ENTRIES if e not in d["models"]]
+        status.append(f"`{ds}`: evaluated {', '.join(have) if have else 'nothing yet'}"
+                      + (f"; not yet run: {', '.join(missing)}." if missing else "."))
+    res["status"] = status
+    res["thesis"]["table_4_1"] = THESIS_TABLE_4_1
+    res["thesis"]["seeds"] = THESIS_SEEDS
+    if table41:
+        for ds in datasets:
+            t = table_4_1(root, ds)
+            if t:
+                res["table_4_1"] = t
+                break
+    write_json(json_out, res)
+    text = report_markdown(res, page.parent)
+    if discussion and Path(discussion).is_file():
+        text += "\n" + Path(discussion).read_text()
+    atomic_write_text(page, text)
+    return res
