@@ -235,19 +235,23 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=9)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--quick", action="store_true", help="fewer rounds/frames (smoke run)")
-    ap.add_argument("--only", choices=("crowds",), help="re-measure one section, keep the rest of core.json")
+    ap.add_argument("--only", choices=("crowds", "latency"), help="re-measure one section, keep the rest of core.json")
     a = ap.parse_args(argv)
     if a.quick:
         a.rounds, a.frames = 3, 10
     torch.set_num_threads(1)
     set_blas_threads(1)
     preds = models()
-    if a.only == "crowds":
+    if a.only:
         out = json.loads((RESULTS / "core.json").read_text())
-        out["meta_crowds"] = metadata(seeds=[0])
-        out["crowds"] = crowds(preds, a.rounds)
+        out[f"meta_{a.only}"] = metadata(seeds=[0])
+        if a.only == "latency":
+            BW = out["bandwidth_gb_s"]["weights_sized"] * 1e9
+            out["latency"] = latency(preds, a.rounds, a.frames)
+        else:
+            out["crowds"] = crowds(preds, a.rounds)
         write_json(RESULTS / "core.json", out)
-        print(json.dumps({"written": str(RESULTS / "core.json"), "section": "crowds"}))
+        print(json.dumps({"written": str(RESULTS / "core.json"), "section": a.only}))
         return
     BW = bandwidth(cost(preds["gfnn_cubic_3x3"].model).bytes_touched)
     bw_dram = bandwidth(1 << 30, reps=3)

@@ -78,7 +78,12 @@ def main():
           f"average {m['machine']['load_avg_at_start'][0]:.1f} at the start), torch {m['machine']['torch']}, numpy {m['machine']['numpy']}. "
           f"Commit `{m['git_commit'][:10]}`, {m['date']}. Commands: `cd benchmarks && ../.venv/bin/python core.py` "
           "(latency, crowds, float16) and `../.venv/bin/python core_training.py` (training throughput, strategies); "
-          "this page: `../.venv/bin/python core_report.py`.", "",
+          "this page: `../.venv/bin/python core_report.py`."
+          + "".join(f" The {sec} section was re-measured alone (`core.py --only {sec}`) at commit "
+                    f"`{core[f'meta_{sec}']['git_commit'][:10]}`, {core[f'meta_{sec}']['date']}."
+                    for sec in ("latency", "crowds") if f"meta_{sec}" in core)
+          + " Every run of this page's benchmarks in this session was made with the issue-5 training runs "
+          "paused (SIGSTOP), so the load average at the start reflects them only as a lagging average.", "",
           "Every timing is a ratio against a baseline measured in the same round (rounds alternate between variants); "
           "the figure is the median over rounds with a bootstrap 95 % CI. Absolute milliseconds are given for scale only: "
           "this 2-core virtual machine was running other jobs, and the thesis's i7-7700K numbers are not comparable in "

@@ -217,7 +217,9 @@ def test_choose_strategy_follows_the_fitted_rules():
     big = (512, 512)
     assert choose_strategy(mix(32, 9, 9), *big) == "outputs_dense"       # cubic 3x3: all active
     assert choose_strategy(Mixture(8, torch.full((32, 8), 0.125)), *big) == "outputs_dense"  # MANN
-    assert choose_strategy(mix(1, 16, 64), *big) == "outputs_dense"      # cubic 8x8, one frame
+    assert choose_strategy(mix(1, 16, 64), 64, 128) == "outputs_dense"   # cubic 8x8, one frame
+    assert choose_strategy(mix(1, 16, 64), *big) == "outputs_sparse"     # same, large layer
+    assert choose_strategy(mix(1, 4, 9), *big) == "outputs_sparse"       # linear 3x3 quadruped frame
     assert choose_strategy(mix(1, 4, 121), *big) == "outputs_sparse"     # linear 11x11, one frame
     assert choose_strategy(mix(1, 4, 121), 64, 128) == "weights"         # same, small layer
     assert choose_strategy(mix(32, 4, 121), *big) == "outputs_dense"     # batches: one GEMM

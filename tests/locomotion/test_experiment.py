@@ -55,7 +55,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
     assert res["datasets"]["synthetic"]["generator_config_hashes"]
     out = write_report(tmp_path, tmp_path / "res" / "locomotion.json", tmp_path / "docs" / "results" / "loc.md",
-                       datasets=("synthetic",))
+                       datasets=("synthetic",), lap_seconds=1.0)
     page = (tmp_path / "docs" / "results" / "loc.md").read_text()
     assert "gfnn_cubic_3x3" in page and "lower mean speed error than MANN 8" in page
     d = out["datasets"]["synthetic"]
@@ -67,6 +67,9 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert (tmp_path / "docs" / "images" / "locomotion_synthetic_speed.png").is_file()
     assert set(out["table_4_1"]["rows"]) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8"}
     assert "## Table 4-1, measured" in page and json.loads((tmp_path / "res" / "locomotion.json").read_text())
+    crowd = out["crowd"]["rows"]["gfnn_cubic_3x3"]
+    assert 0 < crowd["nrmse_normalised_vs_float32"] < 0.05 and crowd["characters_per_frame"] > 0
+    assert np.isfinite(crowd["lap_bf16"]["path_mean"]) and "## Crowd runtime on the trained models" in page
 
 
 def test_plateau_schedule_follows_the_protocol_rule():

@@ -49,6 +49,8 @@ def test_crowd_matches_per_character_calls_and_blocks():
     x = _inputs(pred, 6)
     one = np.concatenate([rt.predict(x[i : i + 1]) for i in range(6)])
     assert np.allclose(CrowdRuntime(pred, dtype="float32", block=4).predict(x), one, atol=1e-5)
+    assert np.allclose(rt.predict(x[2]), one[2], atol=1e-6) and rt.predict(x[2]).shape == one[2].shape
+    assert rt.header["model"]["type"] == "gfnn" and "meta" in rt.header
     assert np.allclose(rt.predict(x), one, atol=1e-5)
 
 

@@ -184,6 +184,66 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     return {"dataset": dataset, "threads": 1, "repeats": repeats, "rows": rows}
 
 
+def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, threads: int = 2,
+                max_seconds: float = 285.0) -> dict:
+    """The bfloat16 crowd runtime (:mod:`gfnn.nn.crowd`) on the trained seed-0 headline models:
+    one-step NRMSE against the float32 numpy runtime on the test split (over the reference
+    outputs' spread and over the output normalisation std), characters per 60 Hz frame at
+    ``n`` characters on ``threads`` cores, and the evaluation lap driven by it (path/speed
+    means beside the float32 model's, protocol §5-7 settings)."""
+    import time
+    import warnings
+
+    import torch
+
+    from gfnn.locomotion.controller import Controller
+    from gfnn.locomotion.evaluate import evaluate_path
+    from gfnn.nn.crowd import CrowdRuntime
+    from gfnn.runtime import load_runtime
+
+    out = {}
+    for entry in HEADLINE:
+        folder = root / dataset / entry / "seed0"
+        if not (folder / "model.json").is_file() or not (folder / "data.npz").is_file():
+            continue
+        x = np.load(folder / "data.npz")["x_test"][:2000].astype(np.float32)
+        fp = load_runtime(folder / "model.json")
+        bf = CrowdRuntime.load(folder / "model.json", dtype="bfloat16")
+        y32, y16 = fp.predict(x), bf.predict(x)
+        sd = fp.output_stats.std.clip(1e-6)
+        row = {"nrmse_vs_float32": float(np.sqrt((((y16 - y32) / y32.std(0).clip(1e-6)) ** 2).mean())),
+               "nrmse_normalised_vs_float32": float(np.sqrt((((y16 - y32) / sd) ** 2).mean()))}
+        old = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            xs = x[np.arange(n) % len(x)]
+            bf.predict(xs)
+            ts = []
+            for _ in range(rounds):
+                t0 = time.perf_counter()
+                bf.predict(xs)
+                ts.append(time.perf_counter() - t0)
+            row.update({"characters": n, "threads": threads, "ms": float(np.median(ts) * 1e3),
+                        "characters_per_frame": float(n * (1000 / 60) / (np.median(ts) * 1e3))})
+            torch.set_num_threads(1)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                lap = evaluate_path(Controller(CrowdRuntime.load(folder / "model.json", dtype="bfloat16")),
+                                    max_seconds=max_seconds)
+        finally:
+            torch.set_num_threads(old)
+        row["lap_bf16"] = {"path_mean": lap["path"]["mean"], "speed_mean": lap["speed"]["mean"],
+                           "completed": lap["completed"], "diverged": lap["report"]["diverged"]}
+        ev = folder / "eval" / "eval.json"
+        if ev.is_file():
+            import json
+
+            e = json.loads(ev.read_text())
+            row["lap_float32"] = {"path_mean": e["path"]["mean"], "speed_mean": e["speed"]["mean"]}
+        out[entry] = row
+    return out
+
+
 def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
     f = root / ds / entry / f"seed{seed}" / "eval" / "evaluation_lap.npz"
     if not f.is_file():
@@ -307,6 +367,41 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             if key in figs:
                 L += ["", f"![{cap}]({os.path.relpath(figs[key], page_dir)})", "", f"*{cap}.*"]
         L.append("")
+    crowd = res.get("crowd") or {}
+    if crowd.get("rows"):
+        L += ["## Crowd runtime on the trained models (issue 2's crowd target)", "",
+              f"`gfnn.nn.crowd.CrowdRuntime` (bfloat16 weights, AMX) on the `{crowd['dataset']}` seed-0 models: "
+              "one-step NRMSE against the float32 runtime on 2 000 test-split inputs (over the reference outputs' "
+              "spread / over the output normalisation std), characters per 60 Hz frame, and the evaluation lap "
+              "driven by the bfloat16 runtime beside the float32 model's lap. Target: 1 000 characters, NRMSE <= 0.01, "
+              "lap errors within 10 % of cubic's.", "",
+              "| model | NRMSE | NRMSE normalised | characters per frame | lap path mean bf16 (f32) | lap speed mean bf16 (f32) |",
+              "|---|---|---|---|---|---|"]
+        for k, r in crowd["rows"].items():
+            f32 = r.get("lap_float32") or {}
+            L.append(f"| {k} | {r['nrmse_vs_float32']:.4f} | {r['nrmse_normalised_vs_float32']:.4f} | "
+                     f"{r.get('characters_per_frame', 0):.0f} (N = {r.get('characters')}, {r.get('threads')} threads) | "
+                     f"{r['lap_bf16']['path_mean']:.1f} ({_f(f32.get('path_mean'))}) | "
+                     f"{r['lap_bf16']['speed_mean']:.1f} ({_f(f32.get('speed_mean'))}) |")
+        L.append("")
+    data = res.get("data") or {}
+    if data:
+        L += ["## Data: grid coordinates (fig. 4-4) and KDE restructuring (fig. 4-5)", "",
+              "From `gfnn locomotion data --data <dataset>` (benchmarks/results/locomotion_data.json). The thesis kept "
+              "\"close to 10 000 distinct examples\" of ~28 000.", "",
+              "| dataset | original examples | restructured | distinct kept | fraction | max / min probability |",
+              "|---|---|---|---|---|---|"]
+        for ds, dd in data.items():
+            k = dd["kde"]
+            L.append(f"| {ds} | {k['n_original']:,} | {k['n_restructured']:,} | {k['n_distinct']:,} | "
+                     f"{k['distinct_fraction']:.2f} | {k['max_over_min_probability']:.0f} |")
+        for ds in data:
+            for kind, cap in (("gamma", "fig. 4-4, grid coordinates of the training examples"),
+                              ("density", "fig. 4-5, density before and after restructuring")):
+                img = page_dir.parent / "images" / "locomotion_data" / f"{ds}_{kind}.png"
+                if img.is_file():
+                    L += ["", f"![{ds}: {cap}]({os.path.relpath(img, page_dir)})", "", f"*{ds}: {cap}.*"]
+        L.append("")
     t41 = res.get("table_4_1") or {}
     if t41.get("rows"):
         L += ["## Table 4-1, measured", "",
@@ -326,7 +421,8 @@ def report_markdown(res: dict, page_dir: Path) -> str:
 
 def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str | os.PathLike,
                  datasets: Sequence[str] = ("synthetic", "dog"), images: str | os.PathLike | None = None,
-                 table41: bool = True, discussion: str | os.PathLike | None = None) -> dict:
+                 table41: bool = True, discussion: str | os.PathLike | None = None,
+                 lap_seconds: float = 285.0) -> dict:
     """Aggregate, judge, measure Table 4-1, draw the figures; write the JSON and the page."""
     root, page = Path(root), Path(page)
     images = Path(images) if images else page.parent.parent / "images"
@@ -353,7 +449,15 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
             t = table_4_1(root, ds)
             if t:
                 res["table_4_1"] = t
+                c = crowd_check(root, ds, max_seconds=lap_seconds)
+                if c:
+                    res["crowd"] = {"dataset": ds, "rows": c}
                 break
+    data_json = Path(json_out).parent / "locomotion_data.json"
+    if data_json.is_file():
+        import json
+
+        res["data"] = {k: v for k, v in json.loads(data_json.read_text()).items() if isinstance(v, dict)}
     write_json(json_out, res)
     text = report_markdown(res, page.parent)
     if discussion and Path(discussion).is_file():

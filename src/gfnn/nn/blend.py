@@ -76,9 +76,10 @@ def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
     pays for a single frame of large layers.
 
     * every expert active (cubic grids with N <= 4, MANN): ``outputs_dense``;
-    * one frame: ``outputs_dense`` while E <= 4 A (dense cubic grids), else
-      ``outputs_sparse`` (a product per active expert block, no copies) for large layers
-      and ``weights`` (gather, blend, one product) for small ones;
+    * one frame: ``outputs_sparse`` (a product per active expert block, no copies) for
+      large layers (memory bound: read only the A active experts); for small layers
+      ``outputs_dense`` while E <= 4 A (dense cubic grids), else ``weights`` (gather,
+      blend, one product);
     * a batch: ``outputs_dense`` unless the grid is so large that E > WEIGHTS_COST (2A + 1)
       and the gathered copy stays under GATHER_LIMIT floats.
     """
@@ -89,9 +90,9 @@ def choose_strategy(mix: Mixture, in_features: int, out_features: int) -> str:
         return "outputs_dense"
     IO = in_features * out_features
     if B == 1:
-        if E <= 4 * A:
-            return "outputs_dense"
-        return "outputs_sparse" if A * IO > SINGLE_FRAME_LOOP else "weights"
+        if A * IO > SINGLE_FRAME_LOOP:  # large layers: read only the active experts' blocks
+            return "outputs_sparse"
+        return "outputs_dense" if E <= 4 * A else "weights"
     if B * A * IO <= GATHER_LIMIT and E > WEIGHTS_COST * (2 * A + 1):
         return "weights"
     return "outputs_dense"

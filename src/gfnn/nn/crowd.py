@@ -49,7 +49,7 @@ def _pad(n: int) -> int:
 class CrowdRuntime:
     """Batched inference of a :class:`gfnn.nn.predictor.Predictor` for crowds.
 
-    ``predict(x (N, D), gamma=None) -> y (N, O)`` numpy float32, raw (un-normalised) units,
+    ``predict(x (N, D) or (D,), gamma=None) -> y (N, O) or (O,)`` numpy float32, raw units,
     like :meth:`gfnn.runtime.RuntimeModel.predict`; ``on_invalid`` as there
     (:mod:`gfnn.runtime.guard`). ``threads`` sets torch's intra-op threads (process-wide).
     Calls with more than ``block`` characters run in blocks of that many rows (measured on
@@ -95,6 +95,12 @@ class CrowdRuntime:
         return cls(load_model(path), **kw)
 
     @property
+    def header(self) -> dict:
+        """The model file's metadata, as :class:`gfnn.runtime.RuntimeModel` exposes it (so a
+        :class:`gfnn.locomotion.controller.Controller` can drive this runtime)."""
+        return {"model": self.predictor.model.config(), "meta": dict(self.predictor.meta)}
+
+    @property
     def last_replaced(self) -> np.ndarray:
         return self._guard.last_replaced
 
@@ -117,6 +123,8 @@ class CrowdRuntime:
     def predict(self, x, gamma=None) -> np.ndarray:
         p = self.predictor
         x = np.asarray(x, dtype=np.float32)
+        if x.ndim == 1:  # one character (what a per-frame controller passes)
+            return self.predict(x[None], None if gamma is None else np.asarray(gamma, np.float32)[None])[0]
         if x.ndim != 2 or x.shape[1] != p.in_features:
             raise ValueError(f"expected x of shape (characters, {p.in_features}), got {x.shape}")
         if gamma is not None:
