@@ -121,13 +121,15 @@ class LocomotionTrainConfig:
         return (self.model == "gfnn") if self.restructure is None else bool(self.restructure)
 
     def train_config(self):
+        """The core trainer's config: every :class:`gfnn.train.TrainConfig` field this config
+        also declares (with the thesis's defaults here) is passed on by name; the trainer's
+        other fields keep its defaults."""
+        from dataclasses import fields
+
         from gfnn.train import TrainConfig
 
-        return TrainConfig(steps=self.steps, batch_size=self.batch_size, lr=self.lr, l2=self.l2,
-                           l2_reading=self.l2_reading, loss=self.loss, seed=self.seed,
-                           val_every=self.val_every, checkpoint_every=self.checkpoint_every,
-                           log_every=self.log_every, progress=self.progress,
-                           num_threads=self.num_threads)
+        mine = {f.name for f in fields(self)}
+        return TrainConfig(**{f.name: getattr(self, f.name) for f in fields(TrainConfig) if f.name in mine})
 
     def data_args(self) -> dict:
         return {"source": self.data, "minutes": self.minutes, "test_minutes": self.test_minutes,
