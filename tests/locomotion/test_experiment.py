@@ -54,6 +54,12 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     c = res["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]
     assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
     assert res["datasets"]["synthetic"]["generator_config_hashes"]
+    (tmp_path / "res").mkdir()
+    kde = {"n_original": 100, "n_restructured": 300, "n_distinct": 60, "distinct_fraction": 0.6,
+           "max_over_min_probability": 9.0}
+    (tmp_path / "res" / "locomotion_data.json").write_text(json.dumps(
+        {"synthetic": {"kde": kde, "contact_reference": {"0-50": {"frames": 5, "duty": [0.5, 0.5, 0.5, 0.5]}}},
+         "command": "test"}))
     out = write_report(tmp_path, tmp_path / "res" / "locomotion.json", tmp_path / "docs" / "results" / "loc.md",
                        datasets=("synthetic",), lap_seconds=1.0)
     page = (tmp_path / "docs" / "results" / "loc.md").read_text()
@@ -70,6 +76,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     crowd = out["crowd"]["rows"]["gfnn_cubic_3x3"]
     assert 0 < crowd["nrmse_normalised_vs_float32"] < 0.05 and crowd["characters_per_frame"] > 0
     assert np.isfinite(crowd["lap_bf16"]["path_mean"]) and "## Crowd runtime on the trained models" in page
+    assert "| synthetic | 100 | 300 | 60 | 0.60 | 9 |" in page
 
 
 def test_plateau_schedule_follows_the_protocol_rule():

@@ -359,6 +359,24 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 L.append(f"| {n} | {r['seed']} | {_f(qq.get('foot_sliding_mean_cm_s'))} | "
                          f"{_f(qq.get('bone_length_rel_error_mean'), 3)} / {_f(qq.get('bone_length_rel_error_max'), 3)}"
                          f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'} |")
+        duty = d.get("duty") or {}
+        if duty.get("models"):
+            bands = list(duty["reference"])
+            L += ["", "### Foot-contact pattern: duty factor per speed band (mean over the 4 feet)", "",
+                  "Fraction of frames each foot is in detected contact, by the root speed (1 s window) of the frame; "
+                  "the data's reference is the training take (`gfnn locomotion data`). Frames per band in brackets.", "",
+                  "| source | " + " | ".join(f"{b} cm/s" for b in bands) + " |", "|---|" + "---|" * len(bands)]
+
+            def cells(db):
+                out = []
+                for b in bands:
+                    r = db.get(b) or {}
+                    v = [x for x in r.get("duty", []) if x is not None and np.isfinite(x)]
+                    out.append(f"{np.mean(v):.2f} ({r.get('frames', 0)})" if v else f"- ({r.get('frames', 0)})")
+                return " | ".join(out)
+            L.append(f"| training data | {cells(duty['reference'])} |")
+            for name, db in duty["models"].items():
+                L.append(f"| {name} (evaluation lap) | {cells(db)} |")
         figs = d.get("figures") or {}
         for key, cap in (("speed", "Requested vs actual speed along the lap (fig. 4-7), seed 0"),
                          ("path", "The evaluation path and the seed-0 root trajectories (fig. 4-6a)"),
@@ -458,6 +476,17 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         import json
 
         res["data"] = {k: v for k, v in json.loads(data_json.read_text()).items() if isinstance(v, dict)}
+        for ds in datasets:
+            ref = (res["data"].get(ds) or {}).get("contact_reference")
+            if ref:
+                models = {}
+                for e in HEADLINE:
+                    ev = root / ds / e / "seed0" / "eval" / "eval.json"
+                    if ev.is_file():
+                        q = json.loads(ev.read_text()).get("quality") or {}
+                        if q.get("duty_by_speed"):
+                            models[f"{e} seed 0"] = q["duty_by_speed"]
+                res["datasets"][ds]["duty"] = {"reference": ref, "models": models}
     write_json(json_out, res)
     text = report_markdown(res, page.parent)
     if discussion and Path(discussion).is_file():
