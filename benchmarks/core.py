@@ -177,19 +177,25 @@ def crowds(preds, rounds: int, sizes=(250, 1000, 2000)) -> dict:
     return {"threads": CROWD_THREADS, **{str(k): v for k, v in res.items()}}
 
 
+def _best_rate(product, flops: float, reps: int) -> float:
+    """Best-of-``reps`` flop rate of ``product()`` after one warm-up call."""
+    product()
+    best = np.inf
+    for _ in range(reps):
+        t = time.perf_counter()
+        product()
+        best = min(best, time.perf_counter() - t)
+    return flops / best
+
+
 def gemm_rate(threads: int = 1) -> float:
     """float32 GEMM flop rate of this machine at the crowd shape (1000 x 512 x 512), numpy."""
     set_blas_threads(threads)
     a = np.random.rand(1000, 512).astype(np.float32)
     b = np.random.rand(512, 512).astype(np.float32)
-    a @ b
-    best = np.inf
-    for _ in range(20):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
+    rate = _best_rate(lambda: a @ b, 2 * 1000 * 512 * 512, 20)
     set_blas_threads(1)
-    return 2 * 1000 * 512 * 512 / best
+    return rate
 
 
 def torch_gemm_rate(dtype, threads: int) -> float:
@@ -197,14 +203,9 @@ def torch_gemm_rate(dtype, threads: int) -> float:
     torch.set_num_threads(threads)
     a = torch.rand(1000, 512).to(dtype)
     b = torch.rand(512, 9 * 512).to(dtype)
-    a @ b
-    best = np.inf
-    for _ in range(10):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
+    rate = _best_rate(lambda: a @ b, 2 * 1000 * 512 * 9 * 512, 10)
     torch.set_num_threads(1)
-    return 2 * 1000 * 512 * 9 * 512 / best
+    return rate
 
 
 def float16(rounds: int, frames: int) -> dict:

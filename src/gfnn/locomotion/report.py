@@ -301,6 +301,10 @@ def _f(v, nd=1):
     return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
+def _image(path, caption: str, page_dir: Path) -> list[str]:
+    return ["", f"![{caption}]({os.path.relpath(path, page_dir)})", "", f"*{caption}.*"]
+
+
 def report_markdown(res: dict, page_dir: Path) -> str:
     L = ["# Locomotion results (thesis ch. 4)", "",
          f"Protocol: [`locomotion_protocol.md`](locomotion_protocol.md) (pre-registered; verdict rules and the "
@@ -383,7 +387,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                          ("val", "Validation loss of the headline runs (the schedule rule's input)"),
                          ("gif", "GFNN cubic 3x3 and MANN 8 (seed 0) following the evaluation path, side by side")):
             if key in figs:
-                L += ["", f"![{cap}]({os.path.relpath(figs[key], page_dir)})", "", f"*{cap}.*"]
+                L += _image(figs[key], cap, page_dir)
         L.append("")
     crowd = res.get("crowd") or {}
     if crowd.get("rows"):
@@ -418,7 +422,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                               ("density", "fig. 4-5, density before and after restructuring")):
                 img = page_dir.parent / "images" / "locomotion_data" / f"{ds}_{kind}.png"
                 if img.is_file():
-                    L += ["", f"![{ds}: {cap}]({os.path.relpath(img, page_dir)})", "", f"*{ds}: {cap}.*"]
+                    L += _image(img, f"{ds}: {cap}", page_dir)
         L.append("")
     t41 = res.get("table_4_1") or {}
     if t41.get("rows"):
