@@ -77,9 +77,14 @@ def bandwidth(nbytes: int, reps: int = 20) -> float:
 def latency(preds, rounds: int, frames: int) -> dict:
     res = {}
     rts = {k: RuntimeModel.from_predictor(p) for k, p in preds.items()}
+    # baked linear grids also in the opt-in "cells" layout (one GEMV per layer, duplicated weights)
+    cells = {f"{k}:cells": RuntimeModel.from_predictor(p, layout="cells") for k, p in preds.items() if "_linear_" in k}
     for pattern in ("smooth", "random"):
         xs = {k: inputs(p, frames, pattern) for k, p in preds.items()}
         fns = {}
+        for ck, rt in cells.items():
+            x = xs[ck.split(":")[0]]
+            fns[f"numpy:{ck}"] = (lambda rt=rt, x=x: [rt.predict(x[t : t + 1]) for t in range(len(x))])
         for k in preds:
             rt, x = rts[k], xs[k]
             fns[f"numpy:{k}"] = (lambda rt=rt, x=x: [rt.predict(x[t : t + 1]) for t in range(len(x))])
@@ -94,9 +99,9 @@ def latency(preds, rounds: int, frames: int) -> dict:
         t = interleaved(fns, rounds=rounds, inner=1)
         rows = {}
         for key, v in t.items():
-            backend, k = key.split(":")
+            backend, k = key.split(":", 1)
             ref = t[f"{backend}:mann8"]
-            c = cost(preds[k].model)
+            c = cost(preds[k.split(":")[0]].model)
             ms = v / frames * 1e3
             floor_ms = c.bytes_touched / BW * 1e3
             rows.setdefault(k, {})[backend] = {
@@ -107,14 +112,17 @@ def latency(preds, rounds: int, frames: int) -> dict:
                 "vs_floor": float(np.median(ms) / floor_ms),
             }
         for k in rows:
-            c = cost(preds[k].model)
+            c = cost(preds[k.split(":")[0]].model)
             rows[k]["bytes_touched"] = c.bytes_touched
             rows[k]["floor_ms"] = c.bytes_touched / BW * 1e3
             rows[k]["params"], rows[k]["flops"], rows[k]["memory_mib"] = c.params, c.flops, c.memory_mib
+            if k in cells:  # resident weights of the duplicated layout
+                rows[k]["memory_mib"] = cells[k].weight_bytes / 2 ** 20
         res[pattern] = rows
         for k, r in rows.items():
-            print(f"[{pattern}] {k:20s} numpy {r['numpy']['ms_per_frame']:7.3f} ms (x{r['numpy']['vs_mann8']['ratio']:.2f} MANN8)"
-                  f"  torch {r['torch']['ms_per_frame']:7.3f} ms (x{r['torch']['vs_mann8']['ratio']:.2f})  floor {r['floor_ms']:.3f} ms")
+            tr = f"  torch {r['torch']['ms_per_frame']:7.3f} ms (x{r['torch']['vs_mann8']['ratio']:.2f})" if "torch" in r else ""
+            print(f"[{pattern}] {k:26s} numpy {r['numpy']['ms_per_frame']:7.3f} ms (x{r['numpy']['vs_mann8']['ratio']:.2f} MANN8)"
+                  f"{tr}  floor {r['floor_ms']:.3f} ms")
     return res
 
 

@@ -111,19 +111,24 @@ def main():
           f"Floor = bytes of weights a frame must read / read bandwidth measured on a buffer of the same size "
           f"({bw['weights_sized']:.1f} GB/s; {bw['dram_1gib']:.1f} GB/s on 1 GiB). "
           "Thesis targets of the issue: cubic <= 1.15x MANN 8 and <= 1.05x MANN 9; baked linear <= 0.6x MANN 8 (smooth). "
-          "Thesis Table 4-1: cubic 1.40x MANN 8, linear 0.69x.", ""]
+          "Thesis Table 4-1: cubic 1.40x MANN 8, linear 0.69x. Rows `:cells`: the same baked linear models in the "
+          "opt-in `layout=\"cells\"` of the numpy runtime (each cell's four corner experts stored side by side: one "
+          "GEMV per layer per frame, memory column = the duplicated resident weights).", ""]
     for pattern in ("smooth", "random"):
         rows = core["latency"][pattern]
         L += [f"### gamma: {pattern} {'(a slow trajectory, real use)' if pattern == 'smooth' else '(jumps every frame, worst case)'}", "",
               "| model | params | memory MiB (thesis) | numpy ms | numpy / MANN 8 | numpy / MANN 9 | numpy / floor | torch ms | torch / MANN 8 | thesis ms (/ MANN 8) |",
               "|---|---|---|---|---|---|---|---|---|---|"]
-        for k, r in rows.items():
+        base = [k for k in rows if ":" not in k]
+        order = [v for k in base for v in (k, *(c for c in rows if c.startswith(k + ":")))]
+        for k in order:
+            r = rows[k]
             t = THESIS_MS.get(k)
             th = f"{t:.2f} ({t / THESIS_MS['mann8']:.2f})" if t else ""
             mem = f"{r['memory_mib']:.1f}" + (f" ({THESIS_MEM[k]})" if k in THESIS_MEM else "")
+            tcols = (f"{r['torch']['ms_per_frame']:.3f} | {ci(r['torch']['vs_mann8'])}" if "torch" in r else " | ")
             L.append(f"| {k} | {r['params']:,} | {mem} | {r['numpy']['ms_per_frame']:.3f} | {ci(r['numpy']['vs_mann8'])} | "
-                     f"{ci(r['numpy']['vs_mann9'])} | {r['numpy']['vs_floor']:.2f} | {r['torch']['ms_per_frame']:.3f} | "
-                     f"{ci(r['torch']['vs_mann8'])} | {th} |")
+                     f"{ci(r['numpy']['vs_mann9'])} | {r['numpy']['vs_floor']:.2f} | {tcols} | {th} |")
         L.append("")
     # plot
     fig, ax = plt.subplots(figsize=(8, 3.6))

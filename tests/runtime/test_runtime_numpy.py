@@ -182,3 +182,52 @@ def test_blas_thread_control_roundtrip():
     assert get_blas_threads() == before
     with pytest.raises(ValueError):
         set_blas_threads(0)
+
+
+# --- "cells" layout for baked linear grids ------------------------------------------------
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.sampled_from([0.0, 1.0, 0.5, 0.25, 1e-7, 1 - 1e-7]) | st.floats(-0.5, 1.5), min_size=2, max_size=2),
+       st.sampled_from([(False, False), (True, False), (False, True), (True, True)]),
+       st.sampled_from([(2, 3), (3, 3), (5, 4)]))
+def test_linear_cells_equal_the_sparse_linear_weights(g, periodic, sizes):
+    from gfnn.grid import grid_weights
+    from gfnn.runtime.rowgrid import cell_corners, linear_cell_row, linear_cells
+
+    gamma = np.asarray([g], np.float64)
+    cells, w = linear_cells(gamma, sizes, periodic)
+    corners = cell_corners(sizes, periodic)
+    dense = np.zeros(int(np.prod(sizes)))
+    np.add.at(dense, corners[cells[0]], w[0])
+    ref = grid_weights(gamma, sizes, periodic, "linear")[0]
+    assert np.allclose(dense, ref, atol=1e-6) and abs(w.sum() - 1) < 1e-6
+    c1, w1 = linear_cell_row(list(g), sizes, periodic)
+    assert c1 == cells[0] and np.allclose(w1, w[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("periodic", [(False, False), (True, False)])
+def test_cells_layout_equals_sparse_layout_batched_and_single(periodic):
+    pred = example_predictor("linear", grid=(3, 4), baked=(5, 7), periodic=periodic)
+    sparse = RuntimeModel.from_predictor(pred)
+    cells = RuntimeModel.from_predictor(pred, layout="cells")
+    rng = np.random.default_rng(3)
+    x = (pred.input_norm.mean.numpy() + pred.input_norm.std.numpy() * rng.standard_normal((40, 6))).astype(np.float32)
+    ref = _torch(pred, x)
+    assert _rel(cells.predict(x), ref) <= 1e-5
+    assert _rel(np.stack([cells.predict(x[i]) for i in range(40)]), ref) <= 1e-5
+    assert _rel(cells.predict(x), sparse.predict(x)) <= 1e-5
+    # duplicated storage, reported honestly: (cells * 4) / experts times the sparse bytes
+    n_cells = (5 if periodic[0] else 4) * 6
+    assert cells.weight_bytes > sparse.weight_bytes * (n_cells * 4 / 35) * 0.95
+
+
+def test_cells_layout_rejects_what_it_cannot_do():
+    with pytest.raises(ValueError, match="linear"):
+        RuntimeModel.from_predictor(example_predictor("cubic"), layout="cells")
+    with pytest.raises(ValueError, match="linear"):
+        RuntimeModel.from_predictor(example_predictor("mann"), layout="cells")
+    with pytest.raises(ValueError, match="float32"):
+        RuntimeModel.from_predictor(example_predictor("linear"), layout="cells", weights_dtype="float16")
+    from gfnn.runtime.rowgrid import cell_sizes
+
+    with pytest.raises(ValueError, match=">= 2"):
+        cell_sizes((1, 4), (False, False))

@@ -15,7 +15,13 @@ Layer storage (:class:`ExpertLayer`) is chosen once, at load time, for the acces
   active expert (the crowd case: many characters, few distinct experts), one product per
   distinct expert over just its rows, no weight gathers.
 
-Biases enter as ``w @ b`` (B, E) x (E, O) in both cases. Skipping experts of weight exactly
+* ``cells`` - baked *linear* grids only, opt-in: every cell of the grid stores its 2^K
+  corner experts side by side, ``Wcell[c]`` (I, 2^K*O), so a frame is ONE GEMV over one
+  contiguous block (the same bytes as the sparse loop, streamed like MANN's single GEMV)
+  at the price of duplicated weights: (n-1)^2 * 4 / n^2 times the memory for a clamped n x n
+  grid (1.8x at 3x3, 2.6x at 5x5, 3.3x at 11x11).
+
+Biases enter as ``w @ b`` (B, E) x (E, O) in all cases. Skipping experts of weight exactly
 0 is exact. ``float16`` storage keeps W in half precision (half the memory and bytes
 read); products are computed in float32 one expert block at a time (numpy has no float16
 GEMM), so it saves memory, not time - see docs/model_files.md for measured error/speed.
@@ -26,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 ACTIVATIONS = ("relu", "elu", "tanh", "identity")
+LAYOUTS = ("dense", "sparse", "cells")
 
 
 def activate(h: np.ndarray, name: str) -> np.ndarray:
@@ -44,26 +51,40 @@ def activate(h: np.ndarray, name: str) -> np.ndarray:
 class ExpertLayer:
     """One expert-blended linear layer: W (E, I, O), b (E, O), stored for ``layout``."""
 
-    def __init__(self, W: np.ndarray, b: np.ndarray, layout: str = "sparse", dtype: str = "float32"):
+    def __init__(self, W: np.ndarray, b: np.ndarray, layout: str = "sparse", dtype: str = "float32",
+                 corners: np.ndarray | None = None):
         if W.ndim != 3 or b.shape != (W.shape[0], W.shape[2]):
             raise ValueError(f"expert layer needs W (E, I, O) and b (E, O), got {W.shape} and {b.shape}")
-        if layout not in ("dense", "sparse"):
-            raise ValueError(f"layout must be 'dense' or 'sparse', got {layout!r}")
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        if layout == "cells" and (corners is None or dtype != "float32"):
+            raise ValueError("the 'cells' layout needs the cell corner table and float32 weights")
         if dtype not in ("float32", "float16"):
             raise ValueError(f"dtype must be 'float32' or 'float16', got {dtype!r}")
         self.E, self.I, self.O = (int(s) for s in W.shape)
         self.layout = layout if self.E > 1 else "single"
         self.dtype = np.dtype(dtype)
         self.b = np.ascontiguousarray(b, dtype=np.float32)
+        self.Wcell = None
         if self.layout == "dense":
             self.Wcat = np.ascontiguousarray(W.transpose(1, 0, 2).reshape(self.I, self.E * self.O), dtype=self.dtype)
             self.W = None
+        elif self.layout == "cells":  # per cell its corner experts side by side: (C, I, A*O)
+            corners = np.asarray(corners, dtype=np.int64)
+            C, A = corners.shape
+            self.A = A
+            Wf = np.asarray(W, dtype=np.float32)
+            self.Wcell = np.ascontiguousarray(Wf[corners].transpose(0, 2, 1, 3).reshape(C, self.I, A * self.O))
+            self.bcell = np.ascontiguousarray(self.b[corners])  # (C, A, O)
+            self.W = self.Wcat = None
         else:
             self.W = np.ascontiguousarray(W, dtype=self.dtype)
             self.Wcat = None
 
     @property
     def nbytes(self) -> int:
+        if self.Wcell is not None:
+            return int(self.Wcell.nbytes + self.bcell.nbytes)
         w = self.W if self.W is not None else self.Wcat
         return int(w.nbytes + self.b.nbytes)
 
@@ -135,10 +156,33 @@ class ExpertLayer:
                 out[r] += fw[s0:s1, None] * (h[r] @ self.expert(e) + self.b[e])
         return out
 
+    def cells(self, h: np.ndarray, cell: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Linear grids by cell: ``cell`` (B,), corner weights ``w`` (B, A). One GEMV over the
+        cell's (I, A*O) block per frame; batches grouped by cell."""
+        B, A, O = h.shape[0], self.A, self.O
+        if B == 1:
+            c = int(cell[0])
+            y = (h[0] @ self.Wcell[c]).reshape(A, O)
+            out = w[0] @ y
+            out += w[0] @ self.bcell[c]
+            return out[None]
+        out = np.empty((B, O), np.float32)
+        order = np.argsort(cell, kind="stable")
+        cs, starts = np.unique(cell[order], return_index=True)
+        stops = np.append(starts[1:], B)
+        for c, s0, s1 in zip(cs.tolist(), starts.tolist(), stops.tolist()):
+            r = order[s0:s1]
+            y = (h[r] @ self.Wcell[c]).reshape(-1, A, O)
+            out[r] = np.einsum("na,nao->no", w[r], y) + w[r] @ self.bcell[c]
+        return out
+
     def __call__(self, h: np.ndarray, idx: np.ndarray | None, w: np.ndarray | None) -> np.ndarray:
-        """Blend with sparse (idx, w) or dense (idx None, w (B, E)) weights."""
+        """Blend with sparse (idx, w) or dense (idx None, w (B, E)) weights; for the "cells"
+        layout ``idx`` is the cell of each row (B,) and ``w`` its corner weights (B, A)."""
         if self.layout == "single":
             return self.single(h)
+        if self.layout == "cells":
+            return self.cells(h, idx, w)
         if self.layout == "dense":
             if idx is not None:
                 w = dense_weights(idx, w, self.E)

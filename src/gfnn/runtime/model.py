@@ -31,7 +31,7 @@ from gfnn.runtime.gamma import gamma_from_spec
 from gfnn.runtime.guard import ON_INVALID, RowGuard
 from gfnn.runtime.kernel import ExpertLayer, activate, mlp_forward
 from gfnn.runtime.normalize import NormStats
-from gfnn.runtime.rowgrid import grid_row
+from gfnn.runtime.rowgrid import cell_corners, grid_row, linear_cell_row, linear_cells
 
 
 
@@ -77,10 +77,18 @@ class RuntimeModel:
             all_active = True
         if layout == "auto":
             layout = "dense" if all_active else "sparse"
+        corners = None
+        if layout == "cells":
+            if self.kind != "gfnn" or self.mode != "linear":
+                raise ValueError("layout 'cells' is for baked linear GFNN grids "
+                                 f"(this is a {self.kind}{' ' + self.mode if self.kind == 'gfnn' else ''} model)")
+            if self.weights_dtype != "float32":
+                raise ValueError("layout 'cells' stores float32 weights only")
+            corners = cell_corners(self.grid_sizes, self.periodic)
         self.layout = layout
         n = len(cfg["hidden"]) + 1
         self.layers = [ExpertLayer(arrays[f"model.layers.{i}.weight"], arrays[f"model.layers.{i}.bias"],
-                                   layout, self.weights_dtype) for i in range(n)]
+                                   layout, self.weights_dtype, corners) for i in range(n)]
         self._guard = RowGuard(on_invalid)
 
     @classmethod
@@ -118,6 +126,11 @@ class RuntimeModel:
             else:
                 gamma = self.gamma_fn.numpy(x_raw, x_norm)
             gamma = np.asarray(gamma, np.float32)
+            if self.layout == "cells":  # (cell (B,), corner weights (B, 2^K))
+                if gamma.shape[0] == 1 and gamma.ndim == 2 and gamma.shape[1] == len(self.grid_sizes):
+                    c, ww = linear_cell_row(gamma[0].tolist(), self.grid_sizes, self.periodic)
+                    return np.asarray([c], np.int64), np.asarray([ww], np.float32)
+                return linear_cells(gamma, self.grid_sizes, self.periodic)
             if gamma.shape[0] == 1 and gamma.ndim == 2 and gamma.shape[1] == len(self.grid_sizes):
                 ii, ww = grid_row(gamma[0].tolist(), self.grid_sizes, self.periodic, self.mode)
                 if self.layout == "dense":
@@ -194,7 +207,9 @@ def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_i
     ``weights_dtype``: storage of the expert weights in memory, ``"float32"`` (default, also
     for files saved with float16 weights: fastest in numpy) or ``"float16"`` (half the
     memory; numpy has no float16 GEMM, so each expert block is converted on use - slower). ``layout``: "auto" (dense when every expert is always
-    active, else sparse), "dense" or "sparse" (see :mod:`gfnn.runtime.kernel`).
+    active, else sparse), "dense", "sparse" or, for baked linear grids, "cells" (each
+    cell's corner experts stored side by side: one GEMV per layer per frame, duplicated
+    memory; see :mod:`gfnn.runtime.kernel`).
     ``blas_threads``: if given, set numpy's OpenBLAS thread count (process-wide; 1 is
     best for per-frame work, see :mod:`gfnn.runtime.threads`).
     """
