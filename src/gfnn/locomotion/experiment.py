@@ -330,7 +330,8 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
 
     rows = {}
     for name, f in model_files.items():
-        rt = load_runtime(f)
+        # a name ending in ":cells" times the numpy runtime's opt-in cell layout (linear grids)
+        rt = load_runtime(f, layout="cells" if name.endswith(":cells") else "auto")
         pred = load_model(f)
         x = timing_input(rt)
         xt = torch.from_numpy(x)

@@ -163,6 +163,7 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
                 f = root / dataset / f"gfnn_linear_{n}" / "seed0" / "model.json"
                 files[f"gfnn_linear_{n}"] = str(f if f.is_file() else bake_model_file(cubic, n, "linear",
                                                                                        Path(tmp) / f"l{n}"))
+                files[f"gfnn_linear_{n}:cells"] = files[f"gfnn_linear_{n}"]
         for e in ("mann8", "mann9"):
             f = root / dataset / e / "seed0" / "model.json"
             if f.is_file():
@@ -178,7 +179,7 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
             torch.set_num_threads(threads)
     ref = rows.get("mann8", {}).get("ms_numpy")
     for k, r in rows.items():
-        r["thesis"] = THESIS_TABLE_4_1.get(k)
+        r["thesis"] = THESIS_TABLE_4_1.get(k.split(":")[0])
         if ref:
             r["numpy_vs_mann8"] = r["ms_numpy"] / ref
     return {"dataset": dataset, "threads": 1, "repeats": repeats, "rows": rows}
@@ -428,7 +429,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
     if t41.get("rows"):
         L += ["## Table 4-1, measured", "",
               f"Dataset `{t41['dataset']}` seed-0 models, batch 1, one thread, median of {t41['repeats']} calls after 20 "
-              "warm-up calls (protocol §7). Thesis: i7-7700K inside Unity; compare ratios, not milliseconds.", "",
+              "warm-up calls (protocol §7). Thesis: i7-7700K inside Unity; compare ratios, not milliseconds. "
+              "`:cells`: the numpy runtime's opt-in cell layout for linear grids (duplicated weights, one GEMV per "
+              "layer; docs/model_files.md).", "",
               "| model | parameters | flops | weights MiB (thesis) | numpy ms | numpy / MANN 8 | torch ms | thesis ms (/ MANN 8) |",
               "|---|---|---|---|---|---|---|---|"]
         tm = THESIS_TABLE_4_1["mann8"]["ms"]
