@@ -113,3 +113,11 @@ def test_dataset_contact_reference_and_side_by_side_render(tmp_path, small_data)
     P = np.repeat(g[None], 6, axis=0) + np.arange(6)[:, None, None] * [0.0, 0.0, 5.0]
     out = render_side_by_side({"a": P, "b": P}, small_data.skeleton, tmp_path / "x.gif", max_seconds=0.25)
     assert out.is_file() and out.stat().st_size > 0
+    from PIL import Image
+
+    with Image.open(out) as im:  # two panels side by side; 6 frames at 24 fps drawn at 12 fps
+        assert im.size[0] == 2 * im.size[1] and im.n_frames == 3
+    late = render_side_by_side({"a": P}, small_data.skeleton, tmp_path / "y.gif", max_seconds=None,
+                               start_seconds=4 / 24)
+    with Image.open(late) as im:
+        assert im.size[0] == im.size[1] and im.n_frames == 1   # frames 4 (and 5 skipped)

@@ -293,9 +293,11 @@ def render(
     out: Path = typer.Option(..., help="GIF (or MP4) path"),
     names: str = typer.Option("", help="comma-separated labels (default: parent folder names)"),
     seconds: float = typer.Option(20.0, help="length of the video"),
-    spacing: float = typer.Option(150.0, help="lateral spacing between the characters (cm)"),
+    start: float = typer.Option(0.0, help="first second of the rollouts drawn"),
+    fps: float = typer.Option(12.0, help="output frame rate (frame skipping; playback stays real time)"),
 ):
-    """Render rollouts side by side (e.g. GFNN and MANN on the evaluation path)."""
+    """Render rollouts side by side, one panel and camera each (e.g. GFNN and MANN on the
+    evaluation path)."""
     from gfnn.locomotion.dataset import skeleton_dict
     from gfnn.locomotion.evaluate import render_side_by_side
     from gfnn.motion import load_bvh
@@ -305,8 +307,8 @@ def render(
         raise typer.BadParameter("give one name per BVH file")
     motions = [load_bvh(p) for p in bvh_files]
     pos = {lab: m.global_positions() for lab, m in zip(labels, motions)}
-    typer.echo(str(render_side_by_side(pos, skeleton_dict(motions[0].skeleton), out, motions[0].fps, spacing,
-                                       seconds)))
+    typer.echo(str(render_side_by_side(pos, skeleton_dict(motions[0].skeleton), out, motions[0].fps, seconds,
+                                       start, fps)))
 
 
 @app.command()

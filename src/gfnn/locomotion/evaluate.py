@@ -371,22 +371,13 @@ def dataset_contact_profile(source: str = "synthetic", minutes: float = 20.0, se
 
 
 def render_side_by_side(positions: dict[str, np.ndarray], skeleton: dict, out, fps: float = 24.0,
-                        spacing_cm: float = 150.0, max_seconds: float | None = 20.0) -> Path:
+                        max_seconds: float | None = 20.0, start_seconds: float = 0.0,
+                        out_fps: float | None = 12.0) -> Path:
     """One GIF/MP4 of several rollouts side by side (e.g. GFNN and MANN on the evaluation
-    path): the world joint positions ``(T, J, 3)`` of each, shifted by ``spacing_cm`` along
-    x, drawn as one stick figure per model (:func:`gfnn.motion.render.render_clip`; the
-    camera follows the first). The renderer draws one hierarchy, so a thin line links each
-    extra character's root to the first one's."""
-    from gfnn.motion.render import render_clip
+    path): the world joint positions ``(T, J, 3)`` of each in its own panel, each camera
+    following its own character, on one clock (:func:`gfnn.motion.render.render_clips`)."""
+    from gfnn.motion.render import render_clips
 
-    names = list(positions)
-    T = min(len(p) for p in positions.values())
-    J = len(skeleton["names"])
-    par = np.asarray(skeleton["parents"], dtype=np.int64)
-    P = np.concatenate([np.asarray(positions[n][:T], dtype=np.float64) + [k * spacing_cm, 0.0, 0.0]
-                        for k, n in enumerate(names)], axis=1)
-    parents = np.concatenate([np.where(par >= 0, par + k * J, -1 if k == 0 else 0) for k in range(len(names))])
-    big = {"names": [f"{n}:{j}" for n in names for j in skeleton["names"]], "parents": parents.tolist(),
-           "offsets": np.tile(np.asarray(skeleton["offsets"], dtype=np.float64), (len(names), 1)).tolist()}
-    m = _positions_motion(P, big, fps)
-    return render_clip(m, out, max_seconds=max_seconds, title=" | ".join(names))
+    motions = [_positions_motion(np.asarray(p, dtype=np.float64), skeleton, fps) for p in positions.values()]
+    return render_clips(motions, out, fps=out_fps, max_seconds=max_seconds, titles=list(positions),
+                        start_seconds=start_seconds)

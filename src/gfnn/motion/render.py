@@ -25,7 +25,7 @@ import numpy as np
 from gfnn.fsutil import atomic_path, save_figure
 from gfnn.motion.skeleton import Motion
 
-__all__ = ["foot_contacts", "box_smooth", "plot_contacts", "render_clip", "skeleton_lines"]
+__all__ = ["foot_contacts", "box_smooth", "plot_contacts", "render_clip", "render_clips", "skeleton_lines"]
 
 
 def box_smooth(x: np.ndarray, width: int, axis: int = 0) -> np.ndarray:
@@ -173,14 +173,27 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
                 max_seconds: float | None = 10.0, size: float = 4.0, dpi: int = 60,
                 radius: float | None = None, contacts: np.ndarray | None = None,
                 feet: Sequence[int] | None = None, title: str | None = None,
-                up_axis: int = 1, time_offset: float = 0.0) -> Path:
+                up_axis: int = 1, time_offset: float = 0.0, start_seconds: float = 0.0) -> Path:
     """Animated stick figure of ``motion`` to GIF (Pillow) or MP4 (when ffmpeg exists).
 
     The camera follows the root horizontally. ``fps`` (default: the clip's, capped at 24)
     sets the output frame rate by frame skipping. World axes y-up are shown z-up without
     changing handedness (plot axes = world z, x, y). ``contacts`` ``(T, F)`` with ``feet``
-    (joint indices) marks planted feet in red.
+    (joint indices) marks planted feet in red. ``start_seconds``: first time drawn.
     """
+    return render_clips([motion], out, fps, max_seconds, size, dpi, radius,
+                        None if contacts is None else [contacts], feet,
+                        None if title is None else [title], up_axis, time_offset, start_seconds)
+
+
+def render_clips(motions: Sequence[Motion], out: str | os.PathLike, fps: float | None = None,
+                 max_seconds: float | None = 10.0, size: float = 4.0, dpi: int = 60,
+                 radius: float | None = None, contacts: Sequence[np.ndarray] | None = None,
+                 feet: Sequence[int] | None = None, titles: Sequence[str] | None = None,
+                 up_axis: int = 1, time_offset: float = 0.0, start_seconds: float = 0.0) -> Path:
+    """Several clips side by side, one panel each with its own camera following its own
+    root, on one clock (the first clip's frame rate; the shortest clip sets the end). See
+    :func:`render_clip` for the options."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -193,60 +206,69 @@ def render_clip(motion: Motion, out: str | os.PathLike, fps: float | None = None
         raise ValueError(f"render_clip: output must end in .gif or .mp4, got {out.name}")
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise RuntimeError("render_clip: MP4 needs ffmpeg on PATH; write a .gif instead")
-    g = motion.global_positions()
+    if not motions:
+        raise ValueError("render_clip: no clip to draw")
     perm = {1: [2, 0, 1], 2: [0, 1, 2], 0: [1, 2, 0]}[up_axis]
-    g = g[..., perm]  # plot X, Y, Z with Z up
-    src_fps = motion.fps
+    gs = [m.global_positions()[..., perm] for m in motions]  # plot X, Y, Z with Z up
+    src_fps = motions[0].fps
     fps = min(src_fps, 24.0) if fps is None else float(fps)
     step = max(1, int(round(src_fps / fps)))
-    frames = np.arange(0, motion.num_frames, step)
+    T = min(m.num_frames for m in motions)
+    frames = np.arange(int(round(start_seconds * src_fps)), T, step)
     if max_seconds is not None:
-        frames = frames[frames < max_seconds * src_fps]
+        frames = frames[frames < (start_seconds + max_seconds) * src_fps]
     if frames.size == 0:
         raise ValueError("render_clip: the clip has no frames")
-    bones = skeleton_lines(motion.skeleton.parents)
-    ext = g[frames].reshape(-1, 3)
-    if radius is None:
-        span = np.ptp(g[frames[0]], axis=0)
-        radius = 0.8 * float(max(span.max(), 1e-6))
-    zmin = min(float(ext[:, 2].min()), 0.0)
-    ztop = zmin + float(np.clip(float(ext[:, 2].max()) - zmin, 0.5 * radius, 2.0 * radius)) * 1.05
-    fig = plt.figure(figsize=(size, size), dpi=dpi)
-    ax = fig.add_subplot(111, projection="3d")
-    fig.subplots_adjust(0, 0, 1, 1)
-    lines = [ax.plot([], [], [], color="0.2", lw=2)[0] for _ in bones]
-    dots = ax.plot([], [], [], "o", color="tab:red", ms=4, ls="")[0]
-    ttl = ax.text2D(0.03, 0.95, "", transform=ax.transAxes, fontsize=8)
-    name = motion.name if title is None else title
-    grid_n = 5
+    n = len(motions)
+    fig = plt.figure(figsize=(size * n, size), dpi=dpi)
+    fig.subplots_adjust(0, 0, 1, 1, wspace=0.0)
+    panels = []
+    for i, (m, g) in enumerate(zip(motions, gs)):
+        bones = skeleton_lines(m.skeleton.parents)
+        ext = g[frames].reshape(-1, 3)
+        r = radius
+        if r is None:
+            r = 0.8 * float(max(np.ptp(g[frames[0]], axis=0).max(), 1e-6))
+        zmin = min(float(ext[:, 2].min()), 0.0)
+        ztop = zmin + float(np.clip(float(ext[:, 2].max()) - zmin, 0.5 * r, 2.0 * r)) * 1.05
+        ax = fig.add_subplot(1, n, i + 1, projection="3d")
+        lines = [ax.plot([], [], [], color="0.2", lw=2)[0] for _ in bones]
+        dots = ax.plot([], [], [], "o", color="tab:red", ms=4, ls="")[0]
+        ttl = ax.text2D(0.03, 0.95, "", transform=ax.transAxes, fontsize=8)
+        # a static ground grid over the drawn extent (cheap, gives a sense of motion)
+        lo = ext[:, :2].min(0) - r
+        hi = ext[:, :2].max(0) + r
+        gx = np.linspace(lo[0], hi[0], max(20, int((hi[0] - lo[0]) / r * 2)))
+        gy = np.linspace(lo[1], hi[1], max(20, int((hi[1] - lo[1]) / r * 2)))
+        for x in gx:
+            ax.plot([x, x], [lo[1], hi[1]], [0, 0], color="0.85", lw=0.5)
+        for y in gy:
+            ax.plot([lo[0], hi[0]], [y, y], [0, 0], color="0.85", lw=0.5)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_zticks([])
+        ax.set_box_aspect((1, 1, (ztop - zmin) / (2 * r)), zoom=1.0)
+        ax.view_init(elev=18, azim=-60)
+        c = None if contacts is None else contacts[i]
+        name = m.name if titles is None else titles[i]
+        panels.append((ax, g, bones, lines, dots, ttl, r, zmin, ztop, c, name))
 
     def draw(k: int):
         f = frames[k]
-        c = g[f, 0]
-        ax.set_xlim(c[0] - radius, c[0] + radius)
-        ax.set_ylim(c[1] - radius, c[1] + radius)
-        ax.set_zlim(zmin, ztop)
-        for ln, (a, b) in zip(lines, bones):
-            ln.set_data_3d([g[f, a, 0], g[f, b, 0]], [g[f, a, 1], g[f, b, 1]],
-                           [g[f, a, 2], g[f, b, 2]])
-        if contacts is not None and feet is not None:
-            on = np.asarray(feet)[np.asarray(contacts[f], bool)]
-            dots.set_data_3d(g[f, on, 0], g[f, on, 1], g[f, on, 2])
-        ttl.set_text(f"{name}  t={time_offset + f / src_fps:5.2f}s")
-        return [*lines, dots, ttl]
-
-    # a static ground grid around the start (cheap, gives a sense of motion)
-    lo = ext[:, :2].min(0) - radius
-    hi = ext[:, :2].max(0) + radius
-    for x in np.linspace(lo[0], hi[0], grid_n * 4):
-        ax.plot([x, x], [lo[1], hi[1]], [0, 0], color="0.85", lw=0.5)
-    for y in np.linspace(lo[1], hi[1], grid_n * 4):
-        ax.plot([lo[0], hi[0]], [y, y], [0, 0], color="0.85", lw=0.5)
-    ax.set_xticks([])
-    ax.set_yticks([])
-    ax.set_zticks([])
-    ax.set_box_aspect((1, 1, (ztop - zmin) / (2 * radius)), zoom=1.0)
-    ax.view_init(elev=18, azim=-60)
+        artists = []
+        for ax, g, bones, lines, dots, ttl, r, zmin, ztop, c, name in panels:
+            ctr = g[f, 0]
+            ax.set_xlim(ctr[0] - r, ctr[0] + r)
+            ax.set_ylim(ctr[1] - r, ctr[1] + r)
+            ax.set_zlim(zmin, ztop)
+            for ln, (a, b) in zip(lines, bones):
+                ln.set_data_3d([g[f, a, 0], g[f, b, 0]], [g[f, a, 1], g[f, b, 1]], [g[f, a, 2], g[f, b, 2]])
+            if c is not None and feet is not None:
+                on = np.asarray(feet)[np.asarray(c[f], bool)]
+                dots.set_data_3d(g[f, on, 0], g[f, on, 1], g[f, on, 2])
+            ttl.set_text(f"{name}  t={time_offset + f / src_fps:5.2f}s")
+            artists += [*lines, dots, ttl]
+        return artists
 
     from matplotlib.animation import FuncAnimation
 
