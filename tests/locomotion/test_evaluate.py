@@ -54,6 +54,9 @@ def test_error_stats_and_bootstrap():
     assert r["ratio"] == 0.5 and r["ci95"] == [0.5, 0.5]
     r = bootstrap_ratio([30, 32, 34, 31, 33, 32], [50, 80, 60, 75, 55, 70])
     assert r["ci95"][0] < r["ratio"] < r["ci95"][1] < 1.0
+    zero = bootstrap_ratio([1, 2, 3], [5, 5, 6], stat="sd")   # some resampled denominators have sd 0
+    assert zero["ci95"][1] == float("inf")
+    assert 0 < zero["resamples_undefined"] < 1000   # 0/0 (both sds 0): about 1/27 of 10 000, dropped
     sd = bootstrap_ratio([1, 2, 3], [10, 20, 30], stat="sd")
     assert sd["ratio"] == pytest.approx(0.1)
 

@@ -67,8 +67,12 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     d = out["datasets"]["synthetic"]
     # two seeds each: a real verdict; ratio CI entirely below 1 here
     assert d["claims"]["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == "reproduced"
-    assert d["claims"]["speed_seed_sd_ratio_gfnn_over_mann8"]["verdict"] in ("reproduced", "not reproduced",
-                                                                             "inconclusive")
+    # claim (c) needs >= 3 seeds per model (protocol amendment): 2 is not enough
+    assert d["claims"]["speed_seed_sd_ratio_gfnn_over_mann8"]["verdict"] == "insufficient seeds"
+    assert d["excluded"] == [] and len(d["data_fingerprints"]) == 1   # one dataset, one data
+    # the trained seed-0 runs and the bake (via its cubic source); the fabricated seed-1 runs have no data
+    assert sorted(v for vs in d["data_fingerprints"].values() for v in vs) == [
+        "gfnn_cubic_3x3/seed0", "gfnn_linear_5/seed0", "mann8/seed0"]
     assert d["schedule"]["S"] is None and d["figures"]["speed"].endswith("locomotion_synthetic_speed.png")
     assert (tmp_path / "docs" / "images" / "locomotion_synthetic_speed.png").is_file()
     assert set(out["table_4_1"]["rows"]) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8"}
@@ -98,6 +102,36 @@ def test_plateau_schedule_follows_the_protocol_rule():
     assert plateau_schedule([])["S"] is None
 
 
+def test_plateau_schedule_ignores_a_diverged_window():
+    c = [(s, 10.0) for s in range(5_000, 300_001, 5_000)]
+    assert plateau_schedule([c])["S"] == 25_000
+    c2 = [(s, float("nan") if s == 40_000 else v) for s, v in c]
+    assert plateau_schedule([c2])["S"] == 50_000   # windows touching the NaN at 40 000 fail
+
+
+def test_claims_d_e_and_the_combined_verdict():
+    from gfnn.locomotion.report import extra_claims, judge
+
+    def runs(*means):
+        return {"runs": [{"speed": {"mean": m}, "path": {"mean": 1.0}} for m in means]}
+
+    models = {"gfnn_cubic_3x3": runs(30, 31, 32), "gfnn_cubic_3x3_norestruct": runs(40, 41, 42),
+              "mann8": runs(60, 70, 65), "mann8_restruct": runs(80, 85, 90),
+              **{f"gfnn_linear_{n}": runs(45 - n, 46 - n, 47 - n) for n in (3, 5, 7, 9, 11)}}
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_gfnn_restruct_over_norestruct"]["verdict"] == "reproduced"
+    assert c["speed_mean_ratio_mann8_restruct_over_mann8"]["verdict"] == "reproduced"
+    assert c["speed_mean_ratio_linear11_over_linear3"]["verdict"] == "reproduced"
+    assert c["e_combined"]["verdict"] == "reproduced"
+    models["gfnn_linear_11"] = runs(20, 21, 22)        # better than cubic: (e) fails
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_linear11_over_cubic"]["verdict"] == "not reproduced"
+    assert c["e_combined"]["verdict"] == "not reproduced"
+    del models["gfnn_linear_5"]                        # a missing part, the rest reproduced
+    models["gfnn_linear_11"] = runs(34, 35, 36)
+    assert judge(extra_claims(models))["e_combined"]["verdict"] == "insufficient seeds"
+
+
 def test_verdict_rules():
     assert verdict([0.4, 0.6], "below1", 3, 3) == "reproduced"
     assert verdict([1.0, 1.4], "below1", 3, 3) == "not reproduced"
@@ -109,6 +143,15 @@ def test_verdict_rules():
     assert verdict([1.1, 1.4], "above1", 3, 3) == "reproduced"
     with pytest.raises(ValueError):
         verdict([0, 1], "sideways", 3, 3)
+    # boundaries: "below" is strict, "within" inclusive, infinite bounds are bounds, NaN is not
+    assert verdict([0.5, 1.0], "below1", 3, 3) == "inconclusive"
+    assert verdict([1.0, 1.2], "below1", 3, 3) == "not reproduced"
+    assert verdict([0.8, 1.25], "within", 3, 3) == "reproduced"
+    assert verdict([0.5, 1.0], "above1", 3, 3) == "not reproduced"
+    assert verdict([1.0, 1.5], "above1", 3, 3) == "inconclusive"
+    assert verdict([0.2, float("inf")], "below1", 3, 3) == "inconclusive"
+    assert verdict([float("nan"), 0.5], "below1", 3, 3) == "inconclusive"
+    assert verdict([0.2, 0.5], "below1", 2, 3, min_seeds=3) == "insufficient seeds"
 
 
 def test_train_groups_trains_seeds_together_then_jobs_only_evaluate(tmp_path):

@@ -86,3 +86,14 @@ def test_large_baked_grid_is_refused():
     pred = example_predictor("linear", baked=(5, 7))
     with pytest.raises(ValueError, match="numpy"):
         CrowdRuntime(pred)
+
+
+def test_bfloat16_blocks_and_one_character_with_external_gamma():
+    pred = example_predictor("external", grid=(3, 3))
+    x = _inputs(pred, 9)
+    g = np.random.default_rng(2).random((9, 2)).astype(np.float32)
+    whole = CrowdRuntime(pred).predict(x, g)
+    blocks = CrowdRuntime(pred, block=4).predict(x, g)
+    assert np.allclose(whole, blocks, atol=1e-6)         # blocks change nothing but speed
+    one = CrowdRuntime(pred).predict(x[3], g[3])
+    assert one.shape == (pred.out_features,) and np.allclose(one, whole[3], atol=1e-6)

@@ -231,3 +231,37 @@ def test_cells_layout_rejects_what_it_cannot_do():
 
     with pytest.raises(ValueError, match=">= 2"):
         cell_sizes((1, 4), (False, False))
+
+
+@pytest.mark.parametrize("sizes,periodic", [((4,), (False,)), ((3,), (True,)), ((2, 3, 4), (False, True, False))])
+def test_linear_cells_in_one_and_three_dimensions(sizes, periodic):
+    from gfnn.grid import grid_weights
+    from gfnn.runtime.rowgrid import cell_corners, linear_cell_row, linear_cells
+
+    g = np.random.default_rng(len(sizes)).uniform(-0.2, 1.2, (64, len(sizes)))
+    g[0] = 1.0
+    g[1] = 0.0
+    cells, w = linear_cells(g, sizes, periodic)
+    corners = cell_corners(sizes, periodic)
+    assert corners.shape == (int(np.prod([n if p else n - 1 for n, p in zip(sizes, periodic)])), 2 ** len(sizes))
+    dense = np.zeros((64, int(np.prod(sizes))))
+    for r in range(64):
+        np.add.at(dense[r], corners[cells[r]], w[r])
+        c1, w1 = linear_cell_row(g[r].tolist(), sizes, periodic)
+        assert c1 == cells[r] and np.allclose(w1, w[r], atol=1e-6)
+    assert np.allclose(dense, grid_weights(g, sizes, periodic, "linear"), atol=1e-6)
+
+
+def test_row_guard_hold_with_gamma_after_calls_without_it():
+    from gfnn.runtime.guard import RowGuard
+
+    gd = RowGuard("hold")
+    x = np.ones((2, 3), np.float32)
+    gd.check(x, None)                                  # remembered without gamma
+    bad = x.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="no good input"):
+        gd.check(bad, np.zeros((2, 1), np.float32))     # no good gamma for row 0 yet: clear error
+    gd.check(x, np.full((2, 1), 0.5, np.float32))
+    xx, gg = gd.check(bad, np.full((2, 1), np.nan, np.float32))
+    assert np.isfinite(xx).all() and gg.tolist() == [[0.5], [0.5]] and gd.last_replaced.tolist() == [0, 1]

@@ -222,9 +222,14 @@ def bootstrap_ratio(a: Sequence[float], b: Sequence[float], n: int = 10_000, see
     with np.errstate(divide="ignore", invalid="ignore"):
         r = f(a[ia]) / f(b[ib])
         point = float(f(a[None])[0] / f(b[None])[0])
-    r = r[np.isfinite(r)]
-    lo, hi = (np.percentile(r, [2.5, 97.5]) if r.size else (np.nan, np.nan))
-    return {"ratio": point, "ci95": [float(lo), float(hi)], "n_a": int(a.size), "n_b": int(b.size), "stat": stat}
+    # a resample whose denominator is 0 (e.g. every resampled seed equal: sd 0) gives +inf:
+    # kept, as it bounds the interval from above; only 0/0 (NaN) is undefined and dropped
+    nan = np.isnan(r)
+    r = r[~nan]
+    # order statistics (no interpolation: inf - inf would turn an infinite bound into NaN)
+    lo, hi = (np.percentile(r, [2.5, 97.5], method="inverted_cdf") if r.size else (np.nan, np.nan))
+    return {"ratio": point, "ci95": [float(lo), float(hi)], "n_a": int(a.size), "n_b": int(b.size), "stat": stat,
+            "resamples": int(n), "resamples_undefined": int(nan.sum())}
 
 
 def table_4_2_markdown(rows: dict[str, dict]) -> str:

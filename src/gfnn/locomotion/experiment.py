@@ -33,7 +33,7 @@ from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
 
-__all__ = ["ENTRIES", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
+__all__ = ["ENTRIES", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
@@ -66,6 +66,26 @@ THESIS_SEEDS = {"mann8": {"path": (8.5, 1.3), "speed": (64.9, 13.9)},
                 "gfnn_cubic_3x3": {"path": (9.5, 0.9), "speed": (32.0, 1.4)}}
 
 DEFAULT_SEEDS = {"gfnn_cubic_3x3": (0, 1, 2, 3, 4, 5), "mann8": (0, 1, 2, 3, 4, 5)}
+
+#: protocol §3 as amended 2026-12-13 16:05: the default GeneratorConfig of the reported runs
+FROZEN_GENERATOR_HASH = "e729c9a4950880ee2e525bfce731bfc20a295dbc0e898481968e4555e8af267c"
+
+
+def data_fingerprint(folder: str | os.PathLike) -> str | None:
+    """sha256 over the training and test arrays of a run's ``data.npz`` (None if absent):
+    pins the data where a generator *configuration* hash cannot pin generator code."""
+    import hashlib
+
+    f = Path(folder) / "data.npz"
+    if not f.is_file():
+        return None
+    h = hashlib.sha256()
+    with np.load(f, allow_pickle=False) as z:
+        for k in ("x_train", "y_train", "x_test", "y_test"):
+            a = np.ascontiguousarray(z[k])
+            h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -230,8 +250,11 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
 # ---------------------------------------------------------------------------------------
 # aggregation
 # ---------------------------------------------------------------------------------------
-def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_seed: int = 0) -> dict:
-    """Collect every finished job under ``root`` into the ``locomotion.json`` structure."""
+def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_seed: int = 0,
+              frozen_hash: str | None = FROZEN_GENERATOR_HASH) -> dict:
+    """Collect every finished job under ``root`` into the ``locomotion.json`` structure.
+    Synthetic runs whose generator configuration hash is not ``frozen_hash`` are excluded
+    (listed under ``excluded``); every run's data fingerprint is listed."""
     from gfnn.locomotion.evaluate import bootstrap_ratio
 
     root = Path(root)
@@ -246,6 +269,8 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
     for ds in datasets:
         models: dict[str, Any] = {}
         hashes = set()
+        prints: dict[str, list[str]] = {}
+        excluded = []
         for entry in ENTRIES:
             runs = []
             for sd in sorted((root / ds / entry).glob("seed*")):
@@ -255,8 +280,18 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                 e = json.loads(ev.read_text())
                 run = json.loads((sd / "run.json").read_text()) if (sd / "run.json").is_file() else {}
                 src = (run.get("data") or {}).get("source") or {}
-                if src.get("generator_config_hash"):
-                    hashes.add(src["generator_config_hash"])
+                gh = src.get("generator_config_hash")
+                if gh:
+                    hashes.add(gh)
+                if ds == "synthetic" and gh and frozen_hash and gh != frozen_hash:
+                    excluded.append({"run": f"{entry}/{sd.name}", "reason": f"generator config hash {gh[:12]}... "
+                                                                           f"is not the frozen {frozen_hash[:12]}..."})
+                    continue
+                # baked entries have no data.npz of their own: their cubic source's data
+                src_dir = root / ds / "gfnn_cubic_3x3" / sd.name if ENTRIES[entry][2] else sd
+                fp = data_fingerprint(src_dir)
+                if fp:
+                    prints.setdefault(fp, []).append(f"{entry}/{sd.name}")
                 free = e.get("free_rollouts") or []
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
@@ -290,10 +325,11 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                                                           "thesis": 32.2 / 67.6}
             claims["path_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(gp, mp, seed=bootstrap_seed),
                                                          "thesis": 8.8 / 8.4}
-            if len(g) > 1 and len(m) > 1:
+            if len(g) > 1 and len(m) > 1:  # its verdict needs >= 3 seeds each (report.judge)
                 claims["speed_seed_sd_ratio_gfnn_over_mann8"] = {
                     **bootstrap_ratio(g, m, seed=bootstrap_seed, stat="sd"), "thesis": 1.4 / 13.9}
-        out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes)}
+        out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes),
+                               "data_fingerprints": prints, "excluded": excluded}
     return out
 
 

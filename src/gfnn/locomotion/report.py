@@ -63,8 +63,8 @@ def plateau_schedule(curves: Sequence[Sequence[tuple[int, float]]], unit: int = 
                 ok = False
                 break
             later = [v for t, v in m.items() if s < t <= s + window]
-            if not later or min(later) <= (1.0 - tol) * m[s]:
-                ok = False
+            if not later or not np.isfinite([m[s], *later]).all() or min(later) <= (1.0 - tol) * m[s]:
+                ok = False  # a non-finite loss in the window never counts as a plateau
                 break
         if ok:
             return {"S": s, "reason": f"validation loss improved < {tol:.0%} over the {window} steps after {s} "
@@ -76,13 +76,15 @@ def plateau_schedule(curves: Sequence[Sequence[tuple[int, float]]], unit: int = 
 # ---------------------------------------------------------------------------------------
 # claims (protocol §7 and the verdict amendment)
 # ---------------------------------------------------------------------------------------
-def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8, high: float = 1.25) -> str:
+def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8, high: float = 1.25,
+            min_seeds: int = 2) -> str:
     """``"reproduced" | "not reproduced" | "inconclusive" | "insufficient seeds"`` for a ratio
-    interval ``ci`` under ``rule``: "below1", "above1" or "within" ([low, high])."""
-    if n_a < 2 or n_b < 2:
+    interval ``ci`` under ``rule``: "below1", "above1" or "within" ([low, high]); fewer than
+    ``min_seeds`` seeds on either side: "insufficient seeds"."""
+    if n_a < min_seeds or n_b < min_seeds:
         return "insufficient seeds"
-    lo, hi = float(ci[0]), float(ci[1])
-    if not (np.isfinite(lo) and np.isfinite(hi)):
+    lo, hi = float(ci[0]), float(ci[1])  # an infinite bound is a real bound (a zero sd below)
+    if np.isnan(lo) or np.isnan(hi):
         return "inconclusive"
     if rule == "below1":
         return "reproduced" if hi < 1 else ("not reproduced" if lo >= 1 else "inconclusive")
@@ -125,21 +127,37 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     return out
 
 
-RULES = {  # claim key -> (rule, label)
-    "speed_mean_ratio_gfnn_over_mann8": ("below1", "a: GFNN cubic lower mean speed error than MANN 8"),
-    "path_mean_ratio_gfnn_over_mann8": ("within", "b: similar mean path error (ratio in [0.8, 1.25])"),
-    "speed_seed_sd_ratio_gfnn_over_mann8": ("below1", "c: GFNN less seed-sensitive (sd of mean speed error)"),
+RULES = {  # claim key -> (rule, label, minimum seeds per model)
+    "speed_mean_ratio_gfnn_over_mann8": ("below1", "a: GFNN cubic lower mean speed error than MANN 8", 2),
+    "path_mean_ratio_gfnn_over_mann8": ("within", "b: similar mean path error (ratio in [0.8, 1.25])", 2),
+    "speed_seed_sd_ratio_gfnn_over_mann8": ("below1", "c: GFNN less seed-sensitive (sd of mean speed error)", 3),
 }
+E_PARTS = [f"speed_mean_ratio_linear{n}_over_cubic" for n in (3, 5, 7, 9, 11)] + \
+    ["speed_mean_ratio_linear11_over_linear3"]
 
 
 def judge(claims: dict[str, dict]) -> dict[str, dict]:
-    """Add ``rule``, ``claim`` and ``verdict`` to every claim (and ``size_matched`` to (a))."""
+    """Add ``rule``, ``claim`` and ``verdict`` to every claim, ``size_matched`` to a
+    reproduced (a), and the combined verdict of claim (e) (protocol amendments)."""
     for k, c in claims.items():
-        rule, label = RULES.get(k, (c.get("rule"), c.get("claim")))
-        c["rule"], c["claim"] = rule, label
-        c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"])
-        if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] != "insufficient seeds":
+        rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), 2))
+        c["rule"], c["claim"], c["min_seeds"] = rule, label, n_min
+        c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"], min_seeds=n_min)
+        if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] == "reproduced":
             c["size_matched"] = bool(c["ci95"][0] <= 32.2 / 67.6 <= c["ci95"][1])
+    parts = [claims[k]["verdict"] if k in claims else "insufficient seeds" for k in E_PARTS]
+    if any(k in claims for k in E_PARTS):
+        if "not reproduced" in parts:
+            v = "not reproduced"
+        elif all(p == "reproduced" for p in parts):
+            v = "reproduced"
+        elif "insufficient seeds" in parts:
+            v = "insufficient seeds"
+        else:
+            v = "inconclusive"
+        claims["e_combined"] = {"claim": "e (combined): every linear bake worse than cubic, 11x11 better than 3x3",
+                                "parts": dict(zip(E_PARTS, parts)), "verdict": v, "ratio": None,
+                                "ci95": [None, None], "n_a": None, "n_b": None, "thesis": None}
     return claims
 
 
@@ -152,7 +170,7 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     import torch
 
     from gfnn.locomotion.train import bake_model_file
-    from gfnn.runtime.threads import set_blas_threads
+    from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
     files: dict[str, str] = {}
     cubic = root / dataset / "gfnn_cubic_3x3" / "seed0" / "model.json"
@@ -170,13 +188,15 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
                 files[e] = str(f)
         if not files:
             return {}
-        threads = torch.get_num_threads()
+        threads, blas = torch.get_num_threads(), get_blas_threads()
         torch.set_num_threads(1)
         set_blas_threads(1)
         try:
             rows = measure_table_4_1(files, repeats=repeats)
         finally:
             torch.set_num_threads(threads)
+            if blas:
+                set_blas_threads(blas)
     ref = rows.get("mann8", {}).get("ms_numpy")
     for k, r in rows.items():
         r["thesis"] = THESIS_TABLE_4_1.get(k.split(":")[0])
@@ -212,8 +232,11 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
         bf = CrowdRuntime.load(folder / "model.json", dtype="bfloat16")
         y32, y16 = fp.predict(x), bf.predict(x)
         sd = fp.output_stats.std.clip(1e-6)
-        row = {"nrmse_vs_float32": float(np.sqrt((((y16 - y32) / y32.std(0).clip(1e-6)) ** 2).mean())),
-               "nrmse_normalised_vs_float32": float(np.sqrt((((y16 - y32) / sd) ** 2).mean()))}
+        spread = y32.std(0)
+        keep = spread > 1e-3 * sd  # near-constant output columns would divide rounding by ~0
+        row = {"nrmse_vs_float32": float(np.sqrt((((y16 - y32)[:, keep] / spread[keep]) ** 2).mean())),
+               "nrmse_normalised_vs_float32": float(np.sqrt((((y16 - y32) / sd) ** 2).mean())),
+               "columns_in_nrmse": int(keep.sum()), "columns": int(keep.size)}
         old = torch.get_num_threads()
         torch.set_num_threads(threads)
         try:
@@ -320,6 +343,14 @@ def report_markdown(res: dict, page_dir: Path) -> str:
         L += [f"## Dataset `{ds}`", ""]
         if d.get("generator_config_hashes"):
             L += [f"Generator config hash: `{', '.join(d['generator_config_hashes'])}`.", ""]
+        fps_ = d.get("data_fingerprints") or {}
+        if fps_:
+            L += [f"Data fingerprints (sha256 of the runs' training and test arrays): "
+                  + "; ".join(f"`{k[:16]}` ({len(v)} runs)" for k, v in fps_.items())
+                  + (" — **more than one: the runs of this dataset did not all see the same data**"
+                     if len(fps_) > 1 else " — every run saw the same data") + ".", ""]
+        for x in d.get("excluded") or []:
+            L += [f"Excluded: `{x['run']}` ({x['reason']})."]
         sch = d.get("schedule") or {}
         if sch:
             L += [f"Schedule S (protocol §4): **{sch.get('S') or 'not determined'}** — {sch.get('reason', '')}.", ""]
@@ -352,6 +383,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 extra = ""
                 if "size_matched" in c:
                     extra = " (size matched)" if c["size_matched"] else " (size not matched)"
+                if c.get("ratio") is None:  # a combined verdict
+                    L.append(f"| {c['claim']} | | | | | {c['verdict']} |")
+                    continue
                 L.append(f"| {c.get('claim', k)} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
                          f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']}{extra} |")
         q = [(n, r) for n, m in d["models"].items() for r in m["runs"] if r.get("quality")]

@@ -13,11 +13,14 @@ so every strategy below is exact; they differ only in cost and memory:
   most experts are active (cubic 3x3: 9 of 9; MANN: all).
 * ``outputs_sparse`` rows grouped by active expert: for each expert used anywhere in the
   batch, one matmul over just the rows that use it (``index_add``). Work ``B A D_in D_out``
-  for ``A`` active experts per row: best for large baked grids (``A`` of ``E`` small).
+  for ``A`` active experts per row, but one kernel launch per distinct expert: in torch it
+  pays only for one frame of large layers (``choose_strategy`` never picks it for batches;
+  the numpy runtime's grouped path is where grouping pays).
 * ``weights``        blend the weight matrices per sample, then one forward per sample
   (what the PFNN and MANN reference implementations do): ``B A D_in D_out`` for the blend
-  plus ``B D_in D_out`` for the product, and ``B D_in D_out`` floats of temporary memory.
-  Kept as the exact reference and as the benchmark's naive baseline.
+  plus ``B D_in D_out`` for the product; with sparse indices the gather ``W[idx]`` holds
+  ``B A D_in D_out`` floats of temporary memory (bounded by ``GATHER_LIMIT``), dense weights
+  ``B D_in D_out``. Kept as the exact reference and as the benchmark's naive baseline.
 
 Weights are stored expert-major, ``W`` of shape (E, D_in, D_out) and ``b`` of shape
 (E, D_out), so one expert's matrix is one contiguous block (what a runtime reads).
@@ -61,7 +64,8 @@ class Mixture:
 GATHER_LIMIT = 1 << 23  # floats of gathered per-sample weights the "weights" strategy may copy
 SINGLE_FRAME_LOOP = 1 << 18  # above this many active weights, one frame loops over experts
 #: a multiply-add of the per-sample "weights" strategy (gather + GEMV per row, memory bound)
-#: costs about this many of the batched ``outputs_dense`` GEMM's (fitted: 33-40 measured)
+#: costs about this many of the batched ``outputs_dense`` GEMM's: 33-40 fitted at batch 32,
+#: ~60 at batch 256 (core_training.py "strategies"); 50 sits between them
 WEIGHTS_COST = 50
 
 

@@ -16,12 +16,16 @@ compute bound, and on CPUs with AMX or AVX512-BF16 (Sapphire Rapids and later; o
 the kernel) torch runs it in bfloat16 about 6x faster than float32 (measured here: 1 240 vs
 190 GFLOP/s at 1 000 x 512 x 4 608 on 2 cores; benchmarks/results/core.json, "crowd").
 
-Precision: weights and layer inputs are rounded to bfloat16 (8 significant bits), products
-are accumulated in float32 by the kernel, the expert blend, biases, normalisation, gamma and
-the MANN gating network run in float32. The one-step output error against the float32
-model is reported by the benchmark (NRMSE ~3e-3 on the quadruped-size models) - fine for
-drawing a crowd, not a replacement for the float32 runtime in a closed control loop unless
-measured there. ``dtype="float32"`` gives the same code path at full precision (equal to the
+Precision: weights, layer inputs and the blend weights are rounded to bfloat16 (8
+significant bits; the rounded blend weights need not sum to exactly 1). Each product
+accumulates in float32 inside the kernel but returns bfloat16, so every expert's output
+is rounded, and so is the blend's result, once per layer, before the float32 bias is added.
+Normalisation, gamma and the MANN gating network run in float32. The one-step output error
+against the float32 model is measured, not bounded: NRMSE ~3e-3 of the outputs' spread
+(~7e-4 of the output normalisation std) on the random-weight quadruped-size benchmark
+models, and on the trained locomotion models in docs/results/locomotion.md - fine for drawing
+a crowd, not a replacement for the float32 runtime in a closed control loop unless measured
+there. ``dtype="float32"`` gives the same code path at full precision (equal to the
 torch model within 1e-5, tested).
 
 Every expert is evaluated for every character (cubic grids with N_k <= 4, MANN, MLP: no
@@ -153,7 +157,7 @@ class CrowdRuntime:
             y = hl @ Wcat  # (N, E*O'): every expert in one product
             if E == 1:
                 h = y[:, :O].float() + b[0]
-            else:  # per-character (1, E) x (E, O') blend, accumulated in float32 by the kernel
+            else:  # per-character (1, E) x (E, O') blend (float32 accumulation, bfloat16 result)
                 h = torch.bmm(wl, y.view(y.shape[0], E, -1))[:, 0, :O].float() + w @ b
             if k < last:
                 h = self._act(h)

@@ -24,6 +24,7 @@ class RowGuard:
         self.on_invalid = on_invalid
         self._x: np.ndarray | None = None
         self._g: np.ndarray | None = None
+        self._has_g: np.ndarray | None = None  # rows whose remembered input came with a gamma
         self.last_replaced: np.ndarray = np.zeros(0, np.int64)
 
     def check(self, x: np.ndarray, gamma: np.ndarray | None):
@@ -38,7 +39,9 @@ class RowGuard:
             return x, gamma
         bad = np.flatnonzero(~ok)
         r = int(bad[0])
-        if self.on_invalid == "raise" or self._x is None or self._x.shape[0] <= bad.max():
+        no_gamma = gamma is not None and (self._has_g is None or self._has_g.shape[0] <= bad.max()
+                                          or not self._has_g[bad].all())
+        if self.on_invalid == "raise" or self._x is None or self._x.shape[0] <= bad.max() or no_gamma:
             cols = np.flatnonzero(~np.isfinite(x[r])).tolist()
             what = f"x columns {cols}" if cols else "gamma"
             raise ValueError(f"input row {r} is not finite ({what}); pass finite input or use on_invalid='hold'"
@@ -55,15 +58,20 @@ class RowGuard:
     def _remember(self, x, gamma, rows):
         B = x.shape[0]
         if self._x is None or self._x.shape[0] < B:
-            old_x, old_g = self._x, self._g
+            old_x, old_g, old_h = self._x, self._g, self._has_g
             self._x = np.zeros((B, x.shape[1]), np.float32)
-            self._g = None if gamma is None else np.zeros((B, gamma.shape[1]), np.float32)
+            self._has_g = np.zeros(B, bool)
+            self._g = None if old_g is None else np.zeros((B, old_g.shape[1]), np.float32)
             if old_x is not None:
                 self._x[: old_x.shape[0]] = old_x
-                if old_g is not None and self._g is not None:
+                self._has_g[: old_h.shape[0]] = old_h
+                if old_g is not None:
                     self._g[: old_g.shape[0]] = old_g
         self._x[rows] = x[rows]
-        if gamma is not None:
+        if gamma is None:
+            self._has_g[rows] = False
+        else:
             if self._g is None:
                 self._g = np.zeros((self._x.shape[0], gamma.shape[1]), np.float32)
             self._g[rows] = gamma[rows]
+            self._has_g[rows] = True
