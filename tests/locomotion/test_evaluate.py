@@ -124,3 +124,15 @@ def test_dataset_contact_reference_and_side_by_side_render(tmp_path, small_data)
                                start_seconds=4 / 24)
     with Image.open(late) as im:
         assert im.size[0] == im.size[1] and im.n_frames == 1   # frames 4 (and 5 skipped)
+
+
+def test_speed_lag_finds_a_known_delay():
+    from gfnn.locomotion.evaluate import speed_lag
+
+    t = np.arange(24 * 60) / 24.0
+    req = 150 + 100 * np.sin(2 * np.pi * t / 17.0) + 30 * np.sin(2 * np.pi * t / 5.3)
+    act = np.roll(req, 36)  # 1.5 s late
+    act[:36] = np.nan
+    r = speed_lag(req, act)
+    assert r["lag_s"] == pytest.approx(1.5) and r["correlation"] > 0.99
+    assert speed_lag(req, req)["lag_s"] == 0.0

@@ -33,7 +33,7 @@ from gfnn.fsutil import save_figure
 from gfnn.locomotion.controller import Controller, PathFollower, RandomStick
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
-__all__ = ["render_side_by_side", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
+__all__ = ["render_side_by_side", "speed_lag", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
            "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS",
            "plot_path", "plot_speed", "plot_gamma", "plot_density", "table_4_2_markdown"]
 
@@ -66,6 +66,27 @@ def error_stats(e: np.ndarray) -> dict:
     if e.size == 0:
         return {"median": float("nan"), "mean": float("nan"), "sd": float("nan"), "n": 0}
     return {"median": float(np.median(e)), "mean": float(e.mean()), "sd": float(e.std()), "n": int(e.size)}
+
+
+def speed_lag(requested: np.ndarray, actual: np.ndarray, fps: float = 24.0, max_lag_s: float = 5.0) -> dict:
+    """How late the actual speed follows the requested one (a descriptive metric beside
+    Table 4-2, for the thesis's remark that MANN responds with "a noticeable delay"): the
+    lag in [0, max_lag_s] maximising the correlation of the two de-meaned series, and that
+    correlation. Non-finite frames are dropped pairwise."""
+    r = np.asarray(requested, dtype=np.float64)
+    a = np.asarray(actual, dtype=np.float64)
+    best = (0, -np.inf)
+    for k in range(int(round(max_lag_s * fps)) + 1):
+        x, y = r[: len(r) - k], a[k:]
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.sum() < 2 * fps:
+            break
+        x, y = x[ok] - x[ok].mean(), y[ok] - y[ok].mean()
+        den = np.sqrt((x * x).sum() * (y * y).sum())
+        c = float((x * y).sum() / den) if den > 0 else 0.0
+        if c > best[1]:
+            best = (k, c)
+    return {"lag_s": best[0] / fps, "correlation": best[1] if np.isfinite(best[1]) else float("nan")}
 
 
 def track_progress(path: ClosedPath, roots: np.ndarray, start: float = 0.0, behind: float = 100.0,

@@ -398,6 +398,14 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 L.append(f"| {n} | {r['seed']} | {_f(qq.get('foot_sliding_mean_cm_s'))} | "
                          f"{_f(qq.get('bone_length_rel_error_mean'), 3)} / {_f(qq.get('bone_length_rel_error_max'), 3)}"
                          f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'} |")
+        lag = d.get("speed_lag") or {}
+        if lag:
+            L += ["", "### Speed response lag on the lap (descriptive, not a pre-registered claim)", "",
+                  "Delay in [0, 5] s that best aligns the actual with the requested speed (maximum correlation "
+                  "of the de-meaned series); the thesis remarks that MANN follows speed changes \"with a noticeable "
+                  "delay\".", "", "| model | lag (s) | correlation at that lag |", "|---|---|---|"]
+            for name, r in lag.items():
+                L.append(f"| {name} | {r['lag_s']:.2f} | {_f(r['correlation'], 3)} |")
         duty = d.get("duty") or {}
         if duty.get("models"):
             bands = list(duty["reference"])
@@ -496,6 +504,10 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                             else {"S": None, "reason": "headline runs not finished"}),
                          "curves": {e: c for e, c in curves.items()}}
         d["figures"] = figures(root, ds, images)
+        from gfnn.locomotion.evaluate import speed_lag
+
+        d["speed_lag"] = {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
+                          for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}
         have = sorted(d["models"])
         missing = [e for e in ENTRIES if e not in d["models"]]
         status.append(f"`{ds}`: evaluated {', '.join(have) if have else 'nothing yet'}"
