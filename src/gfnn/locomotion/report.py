@@ -268,6 +268,34 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
     return out
 
 
+def test_error_by_speed(folder: Path) -> dict | None:
+    """One-step test-split error of a trained run (eq. 4.6: squared error summed over the
+    normalised outputs, per example), by the speed band of the example's requested future
+    trajectory (gamma_2 x VMax of eq. 4.2, same bands as the contact analysis). Training /
+    validation data only: no evaluation-path information."""
+    from gfnn.locomotion.evaluate import SPEED_BANDS
+    from gfnn.locomotion.features import LocomotionSpec
+    from gfnn.locomotion.gamma import locomotion_gamma
+    from gfnn.runtime import load_runtime
+
+    if not (folder / "model.json").is_file() or not (folder / "data.npz").is_file():
+        return None
+    rt = load_runtime(folder / "model.json")
+    with np.load(folder / "data.npz", allow_pickle=False) as z:
+        x, y = z["x_test"].astype(np.float32), z["y_test"].astype(np.float32)
+    meta = rt.header["meta"]["locomotion"]
+    spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
+    v_max = float(meta.get("v_max", 300.0))
+    speed = locomotion_gamma(spec, v_max).numpy(x, None)[:, 1] * v_max
+    err = (((rt.predict(x) - y) / rt.output_stats.std) ** 2).sum(1)
+    out = {"all": {"n": int(len(err)), "mean": float(err.mean())}}
+    for lo, hi in SPEED_BANDS:
+        sel = (speed >= lo) & (speed < hi)
+        key = f"{lo:g}-{hi:g}" if hi < 1e8 else f"{lo:g}+"
+        out[key] = {"n": int(sel.sum()), "mean": float(err[sel].mean()) if sel.any() else float("nan")}
+    return out
+
+
 def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
     f = root / ds / entry / f"seed{seed}" / "eval" / "evaluation_lap.npz"
     if not f.is_file():
@@ -398,6 +426,17 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 L.append(f"| {n} | {r['seed']} | {_f(qq.get('foot_sliding_mean_cm_s'))} | "
                          f"{_f(qq.get('bone_length_rel_error_mean'), 3)} / {_f(qq.get('bone_length_rel_error_max'), 3)}"
                          f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'} |")
+        te = d.get("test_error_by_speed") or {}
+        if te:
+            keys = list(next(iter(te.values())))
+            L += ["", "### One-step test error by requested speed (seed 0; eq. 4.6 per example, normalised units)", "",
+                  "Mean squared error summed over the 351 normalised outputs on the test split, by the speed band of "
+                  "the example's future trajectory (gamma_2 x VMax); the validation loss of the training log is the "
+                  "`all` column. Number of examples in brackets.", "",
+                  "| model | " + " | ".join(f"{k} cm/s" if k != "all" else "all" for k in keys) + " |",
+                  "|---|" + "---|" * len(keys)]
+            for e, t in te.items():
+                L.append(f"| {e} | " + " | ".join(f"{_f(t[k]['mean'])} ({t[k]['n']})" for k in keys) + " |")
         lag = d.get("speed_lag") or {}
         if lag:
             L += ["", "### Speed response lag on the lap (descriptive, not a pre-registered claim)", "",
@@ -504,6 +543,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                             else {"S": None, "reason": "headline runs not finished"}),
                          "curves": {e: c for e, c in curves.items()}}
         d["figures"] = figures(root, ds, images)
+        d["test_error_by_speed"] = {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))}
         from gfnn.locomotion.evaluate import speed_lag
 
         d["speed_lag"] = {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
