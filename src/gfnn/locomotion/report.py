@@ -383,7 +383,10 @@ def report_markdown(res: dict, page_dir: Path) -> str:
         if sch:
             L += [f"Schedule S (protocol §4): **{sch.get('S') or 'not determined'}** — {sch.get('reason', '')}.", ""]
         if not d["models"]:
-            L += ["No evaluated run yet.", ""]
+            L += ["No evaluated run yet."]
+            if "val" in (d.get("figures") or {}):
+                L += _image(d["figures"]["val"], "Validation loss of the headline runs so far", page_dir)
+            L.append("")
             continue
         L += ["### Table 4-2: path (cm) and speed (cm/s) errors on the evaluation lap", "",
               "Ours: per run the median, mean and sd over the lap's frames, averaged over seeds; `+-` the sd across "
@@ -550,8 +553,15 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                           for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}
         have = sorted(d["models"])
         missing = [e for e in ENTRIES if e not in d["models"]]
+        training = []
+        for e in ENTRIES:
+            for sd in sorted((root / ds / e).glob("seed*")):
+                rows = read_log(sd / "train_log.csv")
+                if rows and not (sd / "model.json").is_file():
+                    training.append(f"{e}/{sd.name} at step {rows[-1]['step']:,}")
         status.append(f"`{ds}`: evaluated {', '.join(have) if have else 'nothing yet'}"
-                      + (f"; not yet run: {', '.join(missing)}." if missing else "."))
+                      + (f"; training (resumable): {', '.join(training)}" if training else "")
+                      + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
     res["status"] = status
     res["thesis"]["table_4_1"] = THESIS_TABLE_4_1
     res["thesis"]["seeds"] = THESIS_SEEDS
