@@ -271,3 +271,16 @@ def test_optional_acceleration_limit(tiny_runtime):
     np.testing.assert_allclose(sp, 10.0 * np.arange(1, 7))          # 240 cm/s^2 / 24 fps
     with pytest.raises(ValueError, match="acceleration"):
         Controller(rt, config=ControllerConfig(limit_accel=True))
+
+
+def test_standstill_start_test_reports_the_reached_speed_per_request(tiny_runtime):
+    from gfnn.locomotion.controller import Controller
+    from gfnn.locomotion.evaluate import start_test
+
+    rt, _ = tiny_runtime
+    c = Controller(rt)
+    r = start_test(c, speeds=(0, 150), seconds=1.0, tail_s=0.5)
+    assert set(r["reached_cm_s"]) == {"0", "150"} and r["seconds"] == 1.0
+    assert all(np.isfinite(v) and v >= 0 for v in r["reached_cm_s"].values())
+    # the test restarts from the start pose for every request: same request, same answer
+    assert start_test(c, speeds=(150,), seconds=1.0, tail_s=0.5)["reached_cm_s"]["150"] == r["reached_cm_s"]["150"]

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from gfnn.locomotion.experiment import ENTRIES, Job, aggregate, plan, run_job
+from gfnn.locomotion.experiment import ENTRIES, Job, aggregate, plan, rolling_start_input, run_job
 from gfnn.locomotion.report import plateau_schedule, verdict, write_report
 
 
@@ -34,6 +34,16 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
         assert np.isfinite(r["path"]["mean"]) and r["lap_time_s"] == pytest.approx(1.0)
     assert (tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json").is_file()
     assert (tmp_path / "synthetic/gfnn_linear_5/seed0/eval/evaluation_lap.bvh").is_file()
+    # every evaluation setting of the amended protocol, the headline one with the rolling start
+    run_dir = tmp_path / "synthetic/mann8/seed0"
+    ev = {k: json.loads((run_dir / f / "eval.json").read_text()) for k, f in
+          (("rolling", "eval"), ("idle", "eval_idle"), ("limited", "eval_limited"))}
+    assert {k: v["setting"] for k, v in ev.items()} == {k: k for k in ev}
+    assert ev["limited"]["limits"] and not ev["rolling"]["limits"]
+    x0 = rolling_start_input(run_dir / "data.npz")
+    assert np.allclose(ev["rolling"]["start_input"], x0, atol=1e-5) and ev["idle"]["start_input"] is None
+    assert "free_rollouts" not in ev["idle"] and len(ev["rolling"]["free_rollouts"]) == 1
+    assert set(ev["rolling"]["start_test"]["reached_cm_s"]) == {"40", "60", "100", "150", "200", "250", "300"}
     # a fabricated second seed of the headline pair, to exercise the across-seed claims
     for entry, speed in (("gfnn_cubic_3x3", 30.0), ("mann8", 60.0)):
         d = tmp_path / "synthetic" / entry / "seed1" / "eval"

@@ -13,3 +13,24 @@ def test_train_config_passes_every_shared_field_to_the_core_trainer():
     assert {"steps", "batch_size", "lr", "l2", "l2_reading", "loss", "seed", "num_threads"} <= shared
     assert all(getattr(t, n) == getattr(c, n) for n in shared)
     assert (t.steps, t.lr, t.l2, t.seed, t.val_every) == (123, 0.5, 0.25, 7, 11)
+
+
+def test_rolling_start_is_the_example_closest_to_straight_motion_at_the_speed(small_data):
+    import numpy as np
+
+    from gfnn.locomotion.features import pack_input, unpack_input
+    from gfnn.locomotion.train import rolling_start_example
+
+    d = small_data
+    s = d.spec
+    x = d.x_train[:50].copy()
+    n = s.past + s.future
+    i = np.arange(-s.past, s.future)
+    # plant an exactly straight 60 cm/s row and a straight 100 cm/s row among real examples
+    for j, v in ((17, 60.0), (31, 100.0)):
+        p = unpack_input(x[j], s)
+        tp = np.stack([v * i * s.step / s.fps, np.zeros(n)], -1)
+        td = np.tile([1.0, 0.0], (n, 1))
+        x[j] = pack_input(tp, td, p["joint_pos"], p["joint_vel"])
+    assert np.array_equal(rolling_start_example(x, s, 60.0), x[17])
+    assert np.array_equal(rolling_start_example(x, s, 100.0), x[31])

@@ -148,11 +148,21 @@ def evaluate(
     free_seeds: str = typer.Option("0,1,2", help="random-control seeds of the free rollouts"),
     bvh: bool = typer.Option(True, help="write the evaluation lap as BVH"),
     name: str = typer.Option("", help="model name in plots/JSON (default: the file stem's folder)"),
+    rolling_start: Optional[Path] = typer.Option(
+        None, help="a run's data.npz: start the lap from its rolling start (the training example closest to "
+                   "straight-line motion at 60 cm/s; protocol setting 'rolling') instead of the start pose"),
+    limits: bool = typer.Option(False, help="controller turn-rate and acceleration limits from the data (setting 'limited')"),
+    start_test: bool = typer.Option(False, help="also run the standstill start test"),
 ):
     """Evaluation lap (Table 4-2 statistics, fig. 4-7) + motion quality + free rollouts."""
-    from gfnn.locomotion.experiment import evaluate_job
+    from gfnn.locomotion.experiment import evaluate_job, rolling_start_input
 
-    res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh)
+    if rolling_start is not None and not rolling_start.is_file():
+        raise typer.BadParameter(f"{rolling_start}: no such data file (expected a run's data.npz)")
+    x0 = rolling_start_input(rolling_start) if rolling_start is not None else None
+    res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh,
+                       start_input=x0, limits=limits, start_test_too=start_test,
+                       setting=("limited" if limits else "rolling") if x0 is not None else ("limits" if limits else "idle"))
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
 
 

@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from gfnn.fsutil import save_figure
-from gfnn.locomotion.controller import Controller, PathFollower, RandomStick
+from gfnn.locomotion.controller import Controller, PathFollower, RandomStick, Stick
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
-__all__ = ["render_side_by_side", "speed_lag", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
+__all__ = ["render_side_by_side", "start_test", "speed_lag", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
            "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS",
            "plot_path", "plot_speed", "plot_gamma", "plot_density", "table_4_2_markdown"]
 
@@ -226,6 +226,22 @@ def free_rollout(controller: Controller, minutes: float = 10.0, seed: int = 0, m
     if controller.skeleton is not None:
         out["quality"] = motion_quality(P, controller.skeleton, controller.spec.feet, fps)
     return out
+
+
+def start_test(controller: Controller, speeds: Sequence[float] = (40, 60, 100, 150, 200, 250, 300),
+               seconds: float = 6.0, tail_s: float = 2.0) -> dict:
+    """Standstill start test (protocol amendment 2026-12-13 18:05): from the controller's
+    start pose, a stick straight ahead at each speed for ``seconds``; the mean root ground
+    speed over the last ``tail_s`` seconds per requested speed (cm/s)."""
+    fps = controller.spec.fps
+    n, tail = int(round(seconds * fps)), max(1, int(round(tail_s * fps)))
+    out = {}
+    for v in speeds:
+        controller.reset()
+        roots = np.stack([f.root for f in controller.rollout(Stick(controller.yaw, float(v)), n)])
+        sp = np.linalg.norm(np.diff(roots[:, [0, 2]], axis=0), axis=1) * fps
+        out[f"{float(v):g}"] = float(sp[-tail:].mean())
+    return {"seconds": seconds, "tail_s": tail_s, "reached_cm_s": out}
 
 
 def bootstrap_ratio(a: Sequence[float], b: Sequence[float], n: int = 10_000, seed: int = 0,

@@ -34,7 +34,8 @@ from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
-           "aggregate", "measure_table_4_1", "timing_input", "train_groups"]
+           "aggregate", "measure_table_4_1", "timing_input", "train_groups",
+           "EVAL_SETTINGS", "rolling_start_input", "ROLLING_START_SPEED"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -154,9 +155,44 @@ def _git_commit() -> str:
         return "unknown"
 
 
+#: evaluation settings (protocol amendment 2026-12-13 18:05): name -> (folder, lap start,
+#: controller limits on, free rollouts). ``rolling`` is the headline; its free rollouts and
+#: the standstill start test start from the model file's start pose.
+EVAL_SETTINGS: dict[str, tuple[str, str, bool, bool]] = {
+    "rolling": ("eval", "rolling", False, True),
+    "idle": ("eval_idle", "idle", False, False),
+    "limited": ("eval_limited", "rolling", True, True),
+}
+#: the rolling start's speed: the evaluation profile at progress 0 (cm/s)
+ROLLING_START_SPEED = 60.0
+
+
+def rolling_start_input(data_file: str | os.PathLike, speed: float = ROLLING_START_SPEED) -> np.ndarray:
+    """The rolling start of a dataset: :func:`gfnn.locomotion.train.rolling_start_example`
+    on the original training split cached in a run's ``data.npz``."""
+    from gfnn.locomotion.dataset import LocomotionData
+    from gfnn.locomotion.train import rolling_start_example
+
+    d = LocomotionData.load(data_file)
+    return rolling_start_example(d.x_train, d.spec, speed)
+
+
+def _data_file(root: Path, job: Job) -> Path:
+    """The cached original dataset of a job: its (or its bake source's) run folder, else the
+    entry folder (seeds trained together), else any run of the same dataset (all share one
+    data fingerprint, protocol §3)."""
+    src = (job.trained_from() or job).folder(root)
+    for f in (src / "data.npz", src.parent / "data.npz", *sorted((root / job.dataset).glob("*/seed*/data.npz")),
+              *sorted((root / job.dataset).glob("*/data.npz"))):
+        if f.is_file():
+            return f
+    raise FileNotFoundError(f"no data.npz for {job.dataset}/{job.entry}/seed{job.seed} under {root}")
+
+
 def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_seeds=(0, 1, 2),
-            evaluate: bool = True, max_seconds: float = 285.0, **overrides) -> dict:
-    """Train (resuming) or bake the job's model, then evaluate it (skipped when done)."""
+            evaluate: bool = True, max_seconds: float = 285.0, settings=tuple(EVAL_SETTINGS), **overrides) -> dict:
+    """Train (resuming) or bake the job's model, then evaluate it in each of ``settings``
+    (each skipped when its ``eval.json`` exists). Returns the headline evaluation."""
     from gfnn.locomotion.train import bake_model_file, train_locomotion
 
     root = Path(root)
@@ -173,9 +209,17 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
                                            "config": job.config(**overrides).to_dict(), "bake": job.bake})
     elif not _finished(out, job.steps):
         train_locomotion(job.config(**overrides), out, resume=True)
-    if evaluate and not (out / "eval" / "eval.json").is_file():
-        evaluate_job(model, out / "eval", free_minutes, free_seeds, max_seconds)
-    return json.loads((out / "eval" / "eval.json").read_text()) if evaluate else {}
+    if not evaluate:
+        return {}
+    data_file = _data_file(root, job)
+    for name in settings:
+        folder, start, limits, free = EVAL_SETTINGS[name]
+        if (out / folder / "eval.json").is_file():
+            continue
+        x0 = rolling_start_input(data_file) if start == "rolling" else None
+        evaluate_job(model, out / folder, free_minutes if free else 0.0, free_seeds, max_seconds,
+                     start_input=x0, limits=limits, setting=name, start_test_too=(name == "rolling"))
+    return json.loads((out / "eval" / "eval.json").read_text()) if "rolling" in settings else {}
 
 
 def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[tuple[str, str, list[int]]]:
@@ -210,15 +254,24 @@ def _finished(folder: Path, steps: int) -> bool:
 
 def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_minutes: float = 10.0,
                  free_seeds=(0, 1, 2), max_seconds: float = 285.0, name: str = "", plots: bool = True,
-                 bvh: bool = True) -> dict:
+                 bvh: bool = True, start_input=None, limits: bool = False, setting: str = "",
+                 start_test_too: bool = False) -> dict:
     """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``
-    (+ ``evaluation_lap.npz``/``.bvh``, ``path.png`` (fig. 4-6a) and ``speed.png`` (fig. 4-7))."""
-    from gfnn.locomotion.controller import load_controller, save_rollout_bvh
-    from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality, plot_path, plot_speed
+    (+ ``evaluation_lap.npz``/``.bvh``, ``path.png`` (fig. 4-6a) and ``speed.png`` (fig. 4-7)).
+
+    ``start_input``: the lap's start pose (default: the model file's start pose); the free
+    rollouts and the standstill start test (``start_test_too``) always start from the
+    model file's. ``limits``: the controller's data-envelope limits (turn rate and
+    acceleration) on, for the lap and the free rollouts."""
+    from gfnn.locomotion.controller import Controller, ControllerConfig, save_rollout_bvh
+    from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality, plot_path, plot_speed, start_test
+    from gfnn.runtime import load_runtime
 
     out = Path(out)
     name = name or Path(model_file).parent.name or Path(model_file).stem
-    c = load_controller(model_file)
+    cfg = ControllerConfig(limit_turn=True, limit_accel=True) if limits else ControllerConfig()
+    rt = load_runtime(model_file)
+    c = Controller(rt, initial_input=start_input, config=cfg)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -227,7 +280,10 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     P = np.stack([f.joint_positions for f in frames])
     res: dict[str, Any] = {"model_file": str(model_file), "name": name, "path": r["path"], "speed": r["speed"],
                            "speed_other_windows": r["speed_other_windows"], "completed": r["completed"],
-                           "lap_time_s": r["lap_time_s"], "report": r["report"], "lap_eval_s": time.perf_counter() - t0}
+                           "lap_time_s": r["lap_time_s"], "report": r["report"], "lap_eval_s": time.perf_counter() - t0,
+                           "setting": setting, "limits": bool(limits),
+                           "start": "model file start pose" if start_input is None else "given start input",
+                           "start_input": None if start_input is None else np.asarray(start_input).round(5).tolist()}
     out.mkdir(parents=True, exist_ok=True)
     if c.skeleton is not None:
         res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps)
@@ -239,10 +295,13 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
              requested_speed=r["requested_speed"], actual_speed=r["actual_speed"],
              roots=np.stack([f.root for f in frames]))
-    if free_minutes > 0:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            res["free_rollouts"] = [free_rollout(c, free_minutes, s) for s in free_seeds]
+    c_free = Controller(rt, config=cfg) if (free_minutes > 0 or start_test_too) else None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if free_minutes > 0:
+            res["free_rollouts"] = [free_rollout(c_free, free_minutes, s) for s in free_seeds]
+        if start_test_too:
+            res["start_test"] = start_test(Controller(rt))
     _write_json(out / "eval.json", res)
     return res
 
@@ -251,8 +310,10 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
 # aggregation
 # ---------------------------------------------------------------------------------------
 def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_seed: int = 0,
-              frozen_hash: str | None = FROZEN_GENERATOR_HASH) -> dict:
-    """Collect every finished job under ``root`` into the ``locomotion.json`` structure.
+              frozen_hash: str | None = FROZEN_GENERATOR_HASH, eval_dir: str = "eval") -> dict:
+    """Collect every finished job under ``root`` into the ``locomotion.json`` structure
+    (the evaluations in ``<run>/<eval_dir>/``: by default the headline setting, see
+    :data:`EVAL_SETTINGS`).
     Synthetic runs whose generator configuration hash is not ``frozen_hash`` are excluded
     (listed under ``excluded``); every run's data fingerprint is listed."""
     from gfnn.locomotion.evaluate import bootstrap_ratio
@@ -274,7 +335,7 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
         for entry in ENTRIES:
             runs = []
             for sd in sorted((root / ds / entry).glob("seed*")):
-                ev = sd / "eval" / "eval.json"
+                ev = sd / eval_dir / "eval.json"
                 if not ev.is_file():
                     continue
                 e = json.loads(ev.read_text())

@@ -19,7 +19,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
-from gfnn.locomotion.experiment import ENTRIES, THESIS_SEEDS, THESIS_TABLE_4_2, aggregate, measure_table_4_1
+from gfnn.locomotion.experiment import (ENTRIES, EVAL_SETTINGS, THESIS_SEEDS, THESIS_TABLE_4_2, aggregate,
+                                        measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
 __all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "write_report", "report_markdown"]
@@ -211,7 +212,7 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
     one-step NRMSE against the float32 numpy runtime on the test split (over the reference
     outputs' spread and over the output normalisation std), characters per 60 Hz frame at
     ``n`` characters on ``threads`` cores, and the evaluation lap driven by it (path/speed
-    means beside the float32 model's, protocol §5-7 settings)."""
+    means beside the float32 model's, headline setting ``rolling``)."""
     import time
     import warnings
 
@@ -252,7 +253,8 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
             torch.set_num_threads(1)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                lap = evaluate_path(Controller(CrowdRuntime.load(folder / "model.json", dtype="bfloat16")),
+                lap = evaluate_path(Controller(CrowdRuntime.load(folder / "model.json", dtype="bfloat16"),
+                                               initial_input=rolling_start_input(folder / "data.npz")),
                                     max_seconds=max_seconds)
         finally:
             torch.set_num_threads(old)
@@ -357,6 +359,31 @@ def _image(path, caption: str, page_dir: Path) -> list[str]:
     return ["", f"![{caption}]({os.path.relpath(path, page_dir)})", "", f"*{caption}.*"]
 
 
+def settings_summary(root: Path, datasets: Sequence[str]) -> dict:
+    """Every evaluation setting (protocol amendment 2026-12-13 18:05) side by side, per
+    dataset and entry: seeds, mean path/speed error, laps completed, free rollouts diverged,
+    and the standstill start test of the headline setting."""
+    out: dict = {}
+    for name, (folder, start, limits, _free) in EVAL_SETTINGS.items():
+        agg = aggregate(root, list(datasets), eval_dir=folder)
+        for ds, d in agg["datasets"].items():
+            for e, m in d["models"].items():
+                out.setdefault(ds, {}).setdefault(e, {})[name] = {
+                    "seeds": m["seeds"], "start": start, "limits": limits,
+                    "path_mean": m["path_mean"], "speed_mean": m["speed_mean"],
+                    "completed_laps": m["completed_laps"], "runs": len(m["runs"]),
+                    "free_rollouts_diverged": [sum(map(bool, r["free_rollouts_diverged"])) for r in m["runs"]],
+                    "free_rollouts": [len(r["free_rollouts_diverged"]) for r in m["runs"]]}
+    import json
+
+    for ds in datasets:
+        for e in ENTRIES:
+            ev = root / ds / e / "seed0" / "eval" / "eval.json"
+            if ev.is_file() and (st := json.loads(ev.read_text()).get("start_test")):
+                out.setdefault(ds, {}).setdefault(e, {})["start_test_seed0"] = st
+    return out
+
+
 def report_markdown(res: dict, page_dir: Path) -> str:
     L = ["# Locomotion results (thesis ch. 4)", "",
          f"Protocol: [`locomotion_protocol.md`](locomotion_protocol.md) (pre-registered; verdict rules and the "
@@ -405,6 +432,33 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                      f"{_f(m['speed_median'])} | {_f(m['speed_mean'])}{sds} | {_f(m['speed_sd'])} | "
                      + (" / ".join(map(str, th["path"])) + " | " + " / ".join(map(str, th["speed"])) if th else " | ")
                      + f" | {m['completed_laps']}/{len(m['runs'])} | {div}/{nfree} |")
+        sett = (res.get("settings") or {}).get(ds) or {}
+        if sett:
+            L += ["", "### Evaluation settings side by side", "",
+                  "`rolling` (headline, above): the lap starts from the rolling start; `idle`: from the model file's "
+                  "start pose (the first evaluation, protocol §5 as first written); `limited`: rolling start with the "
+                  "controller's data-envelope turn and acceleration limits (amendment of 2026-12-13 18:05). Mean over "
+                  "seeds; free rollouts start from the start pose in every setting (`idle` reuses `rolling`'s).", "",
+                  "| model | setting | seeds | path mean | speed mean | laps completed | free rollouts diverged |",
+                  "|---|---|---|---|---|---|---|"]
+            for e, by in sett.items():
+                for name in EVAL_SETTINGS:
+                    r = by.get(name)
+                    if r:
+                        fr = (f"{sum(r['free_rollouts_diverged'])}/{sum(r['free_rollouts'])}"
+                              if sum(r["free_rollouts"]) else "-")
+                        L.append(f"| {e} | {name} | {', '.join(map(str, r['seeds']))} | {_f(r['path_mean'])} | "
+                                 f"{_f(r['speed_mean'])} | {r['completed_laps']}/{r['runs']} | {fr} |")
+            st = {e: by["start_test_seed0"] for e, by in sett.items() if "start_test_seed0" in by}
+            if st:
+                speeds = list(next(iter(st.values()))["reached_cm_s"])
+                L += ["", "**Standstill start test** (seed 0; from the start pose, stick straight ahead for "
+                      f"{next(iter(st.values()))['seconds']:g} s; mean root speed over the last "
+                      f"{next(iter(st.values()))['tail_s']:g} s, cm/s):", "",
+                      "| model | " + " | ".join(f"{v} requested" for v in speeds) + " |",
+                      "|---|" + "---|" * len(speeds)]
+                for e, t in st.items():
+                    L.append(f"| {e} | " + " | ".join(f"{t['reached_cm_s'][v]:.0f}" for v in speeds) + " |")
         if d.get("claims"):
             L += ["", "### Claims", "",
                   "Ratios GFNN / MANN (or as named) with 95 % percentile bootstrap intervals over seeds; verdict by "
@@ -563,6 +617,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                       + (f"; training (resumable): {', '.join(training)}" if training else "")
                       + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
     res["status"] = status
+    res["settings"] = settings_summary(root, datasets)
     res["thesis"]["table_4_1"] = THESIS_TABLE_4_1
     res["thesis"]["seeds"] = THESIS_SEEDS
     if table41:

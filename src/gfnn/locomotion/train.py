@@ -51,7 +51,7 @@ from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
 
 __all__ = ["LocomotionTrainConfig", "MODEL_KINDS", "mann_gating_features", "build_model",
            "train_locomotion", "prepare_training_data", "THESIS_PARAMS", "bake_model_file", "train_seeds",
-           "turn_envelope", "acceleration_limit"]
+           "turn_envelope", "acceleration_limit", "rolling_start_example"]
 
 log = logging.getLogger("gfnn.locomotion")
 
@@ -220,6 +220,21 @@ def _idle_example(x: np.ndarray, spec: LocomotionSpec) -> np.ndarray:
     vel = np.abs(x[:, input_layout(spec).slice("joint_vel")]).mean(1)
     order = np.lexsort((vel, g[:, 1]))
     return x[order[0]].astype(np.float64)
+
+
+def rolling_start_example(x: np.ndarray, spec: LocomotionSpec, speed: float) -> np.ndarray:
+    """The input row whose trajectory is closest to straight-line motion at ``speed`` cm/s
+    (protocol amendment of 2026-12-13 18:05, setting ``rolling``): minimum of
+    ``sum_i |r_i - (speed * i * TS / fps, 0)|^2 + 100^2 sum_i |d_i - (1, 0)|^2`` over the
+    ``TP + TF`` trajectory samples (cm; a direction error of 0.1 weighs like 10 cm)."""
+    lay = input_layout(spec)
+    n = spec.past + spec.future
+    r = x[:, lay.slice("traj_pos")].reshape(-1, n, 2)
+    d = x[:, lay.slice("traj_dir")].reshape(-1, n, 2)
+    i = np.arange(-spec.past, spec.future, dtype=np.float64)
+    ideal = np.stack([speed * i * spec.step / spec.fps, np.zeros(n)], axis=-1)
+    cost = ((r - ideal) ** 2).sum((1, 2)) + 1e4 * ((d - np.array([1.0, 0.0])) ** 2).sum((1, 2))
+    return x[int(np.argmin(cost))].astype(np.float64)
 
 
 def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike | None = None,
