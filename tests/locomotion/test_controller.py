@@ -284,3 +284,43 @@ def test_standstill_start_test_reports_the_reached_speed_per_request(tiny_runtim
     assert all(np.isfinite(v) and v >= 0 for v in r["reached_cm_s"].values())
     # the test restarts from the start pose for every request: same request, same answer
     assert start_test(c, speeds=(150,), seconds=1.0, tail_s=0.5)["reached_cm_s"]["150"] == r["reached_cm_s"]["150"]
+
+
+def test_gamma_clamp_keeps_the_grid_coordinate_inside_the_data_support(tiny_runtime, small_data):
+    from gfnn.locomotion.controller import Controller, ControllerConfig, RandomStick
+    from gfnn.locomotion.gamma import gamma_support, locomotion_gamma
+
+    rt, _ = tiny_runtime
+    with pytest.raises(ValueError, match="gamma_support"):
+        Controller(rt, config=ControllerConfig(clamp_gamma=True))
+    sup = gamma_support(locomotion_gamma(small_data.spec).numpy(small_data.x_train, None))
+    sup = {**sup, "lo": [0.45] * 10, "hi": [0.55] * 10}          # a narrow support, to be binding
+    c = Controller(rt, config=ControllerConfig(clamp_gamma=True), gamma_support=sup)
+    free = Controller(rt)
+    stick = RandomStick(1, hold_s=(0.3, 0.6))
+    g_c, g_f = [], []
+    for _ in range(96):
+        g_c.append(c.step(stick).gamma)
+    stick = RandomStick(1, hold_s=(0.3, 0.6))
+    for _ in range(96):
+        g_f.append(free.step(stick).gamma)
+    g_c, g_f = np.array(g_c), np.array(g_f)
+    assert np.all((g_c[:, 0] >= 0.45 - 1e-6) & (g_c[:, 0] <= 0.55 + 1e-6))
+    assert ((g_f[:, 0] < 0.45) | (g_f[:, 0] > 0.55)).any()       # the unclamped controller leaves it
+
+
+def test_a_given_gamma_overrides_the_gamma_function_in_numpy_torch_and_crowd(tiny_runtime, small_data):
+    import torch
+
+    from gfnn.nn.crowd import CrowdRuntime
+
+    rt, pred = tiny_runtime
+    x = small_data.x_test[:5].astype(np.float32)
+    own = rt.gamma_fn.numpy(x, None)
+    other = np.tile(np.array([[0.05, 0.7]], np.float32), (5, 1))
+    y_own, y_other = rt.predict(x, own), rt.predict(x, other)
+    assert np.allclose(y_own, rt.predict(x), atol=1e-5) and not np.allclose(y_other, y_own, atol=1e-3)
+    yt = pred.predict(torch.from_numpy(x), torch.from_numpy(other)).numpy()
+    assert np.allclose(yt, y_other, atol=1e-4 * (1 + np.abs(y_other).max()))
+    cr = CrowdRuntime(pred, dtype="float32")
+    assert np.allclose(cr.predict(x, other), y_other, atol=1e-3 * (1 + np.abs(y_other).max()))

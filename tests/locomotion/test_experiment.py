@@ -44,6 +44,10 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert np.allclose(ev["rolling"]["start_input"], x0, atol=1e-5) and ev["idle"]["start_input"] is None
     assert "free_rollouts" not in ev["idle"] and len(ev["rolling"]["free_rollouts"]) == 1
     assert set(ev["rolling"]["start_test"]["reached_cm_s"]) == {"40", "60", "100", "150", "200", "250", "300"}
+    # the grid-coordinate clamp is a GFNN setting: evaluated for the baked GFNN, not for MANN
+    assert not (run_dir / "eval_clamped").exists()
+    cl = json.loads((tmp_path / "synthetic/gfnn_linear_5/seed0/eval_clamped/eval.json").read_text())
+    assert cl["setting"] == "clamped" and len(cl["gamma_support"]["lo"]) == 10
     # a fabricated second seed of the headline pair, to exercise the across-seed claims
     for entry, speed in (("gfnn_cubic_3x3", 30.0), ("mann8", 60.0)):
         d = tmp_path / "synthetic" / entry / "seed1" / "eval"

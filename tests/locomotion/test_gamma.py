@@ -126,3 +126,39 @@ def test_gamma_of_the_training_data_uses_the_future_columns(small_data):
     np.testing.assert_allclose(fut[:, 0], 0.0, atol=1e-6)     # r^t_0 is the current point
     V, A = velocity_direction(fut)
     np.testing.assert_allclose(g, grid_coordinates(V, A), atol=1e-5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=60),
+       st.lists(st.tuples(st.floats(-0.5, 1.5), st.floats(0, 1)), min_size=1, max_size=20))
+def test_support_clamp_keeps_supported_rows_and_bounds_the_rest(data, queries):
+    from gfnn.locomotion.gamma import clamp_to_support, gamma_support
+
+    g = np.asarray(data, np.float64)
+    sup = gamma_support(g)
+    assert sum(sup["examples_per_band"]) == len(g)
+    assert all(a <= b for a, b in zip(sup["lo"], sup["hi"]))
+    q = np.asarray(queries, np.float32)
+    c = clamp_to_support(q, sup)
+    assert np.array_equal(c[:, 1], q[:, 1])                     # speed coordinate untouched
+    lo = np.interp(q[:, 1], sup["speed_centres"], sup["lo"])
+    hi = np.interp(q[:, 1], sup["speed_centres"], sup["hi"])
+    assert np.all(c[:, 0] >= lo - 1e-6) and np.all(c[:, 0] <= hi + 1e-6)
+    inside = (q[:, 0] >= lo) & (q[:, 0] <= hi)
+    assert np.array_equal(c[inside, 0], q[inside, 0])           # supported rows unchanged
+    # the data's own rows at band centres are inside their band's range
+    band = np.clip((g[:, 1] * 10).astype(int), 0, 9)
+    assert np.all(g[:, 0] >= np.asarray(sup["lo"])[band]) and np.all(g[:, 0] <= np.asarray(sup["hi"])[band])
+
+
+def test_support_fills_empty_bands_from_the_nearest_and_rejects_bad_input():
+    from gfnn.locomotion.gamma import gamma_support
+
+    sup = gamma_support(np.array([[0.4, 0.05], [0.6, 0.05], [0.49, 0.95], [0.51, 0.95]]))
+    assert sup["examples_per_band"] == [2, 0, 0, 0, 0, 0, 0, 0, 0, 2]
+    assert sup["lo"][:5] == [0.4] * 5 and sup["hi"][:5] == [0.6] * 5
+    assert sup["lo"][5:] == [0.49] * 5 and sup["hi"][5:] == [0.51] * 5
+    with pytest.raises(ValueError, match="shape"):
+        gamma_support(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="finite"):
+        gamma_support(np.full((2, 2), np.nan))

@@ -54,6 +54,10 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     assert s2["steps"] == 8
     assert h["meta"]["locomotion"]["turn_envelope"]["max_turn_rad_s"]
     assert h["meta"]["locomotion"]["acceleration_limit_cm_s2"] > 0
+    sup = h["meta"]["locomotion"]["gamma_support"]
+    assert (sup is not None) == (model == "gfnn")
+    if sup:
+        assert len(sup["lo"]) == len(sup["hi"]) == 10 and all(a <= b for a, b in zip(sup["lo"], sup["hi"]))
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--bvh",
                             str(tmp_path / "r.bvh"), "--json", "--limit-turn", "--limit-accel"])
     assert r.exit_code == 0, r.output

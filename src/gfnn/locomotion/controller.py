@@ -42,6 +42,13 @@ at a gallop becomes a wide turn the network has seen instead of a request outsid
 data. Likewise ``limit_accel=True`` changes the requested speed at most at the data's
 acceleration (``meta.locomotion.acceleration_limit_cm_s2``, 95th percentile).
 
+Optional grid-coordinate clamp (``clamp_gamma=True``, GFNN only; off in the headline
+setting): the controller computes the GFNN's gamma itself and clips the direction
+coordinate into the training data's support at the current speed coordinate
+(``meta.locomotion.gamma_support``, :func:`gfnn.locomotion.gamma.gamma_support`), so a
+request far outside the data (a reversal at speed) uses the experts that saw data instead
+of the grid corner's extrapolation.
+
 Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
 :meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
 turn them into a :class:`gfnn.motion.Motion` / BVH file on the model's skeleton.
@@ -61,6 +68,7 @@ import numpy as np
 from gfnn.locomotion.features import (LocomotionSpec, char_to_world, input_layout, pack_input, planar,
                                       unpack_input, unpack_output, unplanar, world_to_char, wrap_angle,
                                       yaw_quat)
+from gfnn.locomotion.gamma import clamp_to_support
 from gfnn.motion import quat as Q
 
 __all__ = ["ControllerConfig", "Control", "Frame", "Controller", "Stick", "PathFollower", "RandomStick",
@@ -94,6 +102,7 @@ class ControllerConfig:
     turn_margin: float = 1.0              # x the model file's turn envelope (meta.locomotion.turn_envelope)
     limit_accel: bool = False             # change the requested speed at most at the data's rate
     accel_margin: float = 1.0             # x meta.locomotion.acceleration_limit_cm_s2
+    clamp_gamma: bool = False             # GFNN: clip gamma_1 into the data's support (meta.locomotion.gamma_support)
 
     def __post_init__(self):
         if self.on_divergence not in ("hold", "raise"):
@@ -232,7 +241,8 @@ class Controller:
     """
 
     def __init__(self, model, spec: LocomotionSpec | None = None, initial_input=None, skeleton: dict | None = None,
-                 config: ControllerConfig | None = None, root=(0.0, 0.0, 0.0), yaw: float = 0.0):
+                 config: ControllerConfig | None = None, root=(0.0, 0.0, 0.0), yaw: float = 0.0,
+                 gamma_support: dict | None = None):
         meta = ((getattr(model, "header", None) or {}).get("meta") or {}).get("locomotion", {})
         if spec is None:
             spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
@@ -268,6 +278,14 @@ class Controller:
         self._accel = meta.get("acceleration_limit_cm_s2")
         if self.config.limit_accel and not self._accel:
             raise ValueError("limit_accel needs meta.locomotion.acceleration_limit_cm_s2 in the model file")
+        self._support = gamma_support if gamma_support is not None else meta.get("gamma_support")
+        if self.config.clamp_gamma:
+            gfn = getattr(model, "gamma_fn", None)
+            if gfn is None or getattr(gfn, "external", False):
+                raise ValueError("clamp_gamma needs a GFNN whose gamma function is computed from the input")
+            if not self._support:
+                raise ValueError("clamp_gamma needs meta.locomotion.gamma_support in the model file "
+                                 "or a gamma_support argument (gfnn.locomotion.gamma.gamma_support)")
         self._wpos = _blend_weights(spec.future, self.config.blend_pos)
         self._wdir = _blend_weights(spec.future, self.config.blend_dir)
         self.reset(root, yaw)
@@ -415,11 +433,17 @@ class Controller:
         reason = None
         gamma = None
         try:
-            with np.errstate(all="ignore"):
-                y = np.asarray(self.model.predict(x.astype(np.float32)), dtype=np.float64)
             gfn = getattr(self.model, "gamma_fn", None)
             if gfn is not None and not getattr(gfn, "external", False):
-                gamma = np.asarray(gfn.numpy(x[None].astype(np.float32), None)[0], dtype=np.float64)
+                g = gfn.numpy(x[None].astype(np.float32), None)
+                if cfg.clamp_gamma:
+                    g = clamp_to_support(g, self._support)
+                gamma = np.asarray(g[0], dtype=np.float64)
+            with np.errstate(all="ignore"):
+                if cfg.clamp_gamma:
+                    y = np.asarray(self.model.predict(x.astype(np.float32), gamma.astype(np.float32)), dtype=np.float64)
+                else:
+                    y = np.asarray(self.model.predict(x.astype(np.float32)), dtype=np.float64)
         except (ValueError, FloatingPointError) as exc:  # non-finite input/gamma rejected by the runtime
             y = None
             reason = f"model_error: {exc}"

@@ -25,7 +25,7 @@ import time
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -35,7 +35,7 @@ from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups",
-           "EVAL_SETTINGS", "rolling_start_input", "ROLLING_START_SPEED"]
+           "EVAL_SETTINGS", "EvalSetting", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -155,13 +155,21 @@ def _git_commit() -> str:
         return "unknown"
 
 
-#: evaluation settings (protocol amendment 2026-12-13 18:05): name -> (folder, lap start,
-#: controller limits on, free rollouts). ``rolling`` is the headline; its free rollouts and
-#: the standstill start test start from the model file's start pose.
-EVAL_SETTINGS: dict[str, tuple[str, str, bool, bool]] = {
-    "rolling": ("eval", "rolling", False, True),
-    "idle": ("eval_idle", "idle", False, False),
-    "limited": ("eval_limited", "rolling", True, True),
+class EvalSetting(NamedTuple):
+    folder: str          # <run>/<folder>/eval.json
+    start: str           # lap start: "rolling" or "idle" (the model file's start pose)
+    limits: bool         # controller turn-rate and acceleration limits
+    free: bool           # free rollouts (from the start pose) and, for the headline, the start test
+    clamp: bool = False  # GFNN grid coordinate clamped to the data's support (GFNN entries only)
+
+
+#: evaluation settings (protocol amendments 2026-12-13 18:05 and 18:25). ``rolling`` is the
+#: headline; free rollouts and the standstill start test start from the model file's start pose.
+EVAL_SETTINGS: dict[str, EvalSetting] = {
+    "rolling": EvalSetting("eval", "rolling", False, True),
+    "idle": EvalSetting("eval_idle", "idle", False, False),
+    "limited": EvalSetting("eval_limited", "rolling", True, True),
+    "clamped": EvalSetting("eval_clamped", "rolling", False, True, clamp=True),
 }
 #: the rolling start's speed: the evaluation profile at progress 0 (cm/s)
 ROLLING_START_SPEED = 60.0
@@ -175,6 +183,22 @@ def rolling_start_input(data_file: str | os.PathLike, speed: float = ROLLING_STA
 
     d = LocomotionData.load(data_file)
     return rolling_start_example(d.x_train, d.spec, speed)
+
+
+def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLike) -> dict:
+    """The model file's ``meta.locomotion.gamma_support``, or (models trained before it was
+    written) the same computed from the original training split in ``data_file`` with the
+    model's VMax (:func:`gfnn.locomotion.gamma.gamma_support`)."""
+    from gfnn.io.modelfile import read_header
+    from gfnn.locomotion.dataset import LocomotionData
+    from gfnn.locomotion.gamma import gamma_support, locomotion_gamma
+
+    meta = (read_header(model_file)[0].get("meta") or {}).get("locomotion") or {}
+    if meta.get("gamma_support"):
+        return meta["gamma_support"]
+    d = LocomotionData.load(data_file)
+    g = locomotion_gamma(d.spec, float(meta.get("v_max", 300.0))).numpy(d.x_train.astype(np.float32), None)
+    return gamma_support(g)
 
 
 def _data_file(root: Path, job: Job) -> Path:
@@ -213,12 +237,14 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         return {}
     data_file = _data_file(root, job)
     for name in settings:
-        folder, start, limits, free = EVAL_SETTINGS[name]
-        if (out / folder / "eval.json").is_file():
+        st = EVAL_SETTINGS[name]
+        if (out / st.folder / "eval.json").is_file() or (st.clamp and job.kind != "gfnn"):
             continue
-        x0 = rolling_start_input(data_file) if start == "rolling" else None
-        evaluate_job(model, out / folder, free_minutes if free else 0.0, free_seeds, max_seconds,
-                     start_input=x0, limits=limits, setting=name, start_test_too=(name == "rolling"))
+        x0 = rolling_start_input(data_file) if st.start == "rolling" else None
+        support = data_gamma_support(data_file, model) if st.clamp else None
+        evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
+                     start_input=x0, limits=st.limits, setting=name, start_test_too=(name == "rolling"),
+                     gamma_support=support)
     return json.loads((out / "eval" / "eval.json").read_text()) if "rolling" in settings else {}
 
 
@@ -255,23 +281,24 @@ def _finished(folder: Path, steps: int) -> bool:
 def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_minutes: float = 10.0,
                  free_seeds=(0, 1, 2), max_seconds: float = 285.0, name: str = "", plots: bool = True,
                  bvh: bool = True, start_input=None, limits: bool = False, setting: str = "",
-                 start_test_too: bool = False) -> dict:
+                 start_test_too: bool = False, gamma_support: dict | None = None) -> dict:
     """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``
     (+ ``evaluation_lap.npz``/``.bvh``, ``path.png`` (fig. 4-6a) and ``speed.png`` (fig. 4-7)).
 
     ``start_input``: the lap's start pose (default: the model file's start pose); the free
     rollouts and the standstill start test (``start_test_too``) always start from the
     model file's. ``limits``: the controller's data-envelope limits (turn rate and
-    acceleration) on, for the lap and the free rollouts."""
+    acceleration) on, for the lap and the free rollouts. ``gamma_support``: clamp the GFNN's
+    grid coordinate into it (lap and free rollouts; setting ``clamped``)."""
     from gfnn.locomotion.controller import Controller, ControllerConfig, save_rollout_bvh
     from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality, plot_path, plot_speed, start_test
     from gfnn.runtime import load_runtime
 
     out = Path(out)
     name = name or Path(model_file).parent.name or Path(model_file).stem
-    cfg = ControllerConfig(limit_turn=True, limit_accel=True) if limits else ControllerConfig()
+    cfg = ControllerConfig(limit_turn=limits, limit_accel=limits, clamp_gamma=gamma_support is not None)
     rt = load_runtime(model_file)
-    c = Controller(rt, initial_input=start_input, config=cfg)
+    c = Controller(rt, initial_input=start_input, config=cfg, gamma_support=gamma_support)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -281,7 +308,7 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     res: dict[str, Any] = {"model_file": str(model_file), "name": name, "path": r["path"], "speed": r["speed"],
                            "speed_other_windows": r["speed_other_windows"], "completed": r["completed"],
                            "lap_time_s": r["lap_time_s"], "report": r["report"], "lap_eval_s": time.perf_counter() - t0,
-                           "setting": setting, "limits": bool(limits),
+                           "setting": setting, "limits": bool(limits), "gamma_support": gamma_support,
                            "start": "model file start pose" if start_input is None else "given start input",
                            "start_input": None if start_input is None else np.asarray(start_input).round(5).tolist()}
     out.mkdir(parents=True, exist_ok=True)
@@ -295,7 +322,7 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
              requested_speed=r["requested_speed"], actual_speed=r["actual_speed"],
              roots=np.stack([f.root for f in frames]))
-    c_free = Controller(rt, config=cfg) if (free_minutes > 0 or start_test_too) else None
+    c_free = Controller(rt, config=cfg, gamma_support=gamma_support) if free_minutes > 0 else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         if free_minutes > 0:

@@ -45,7 +45,7 @@ import numpy as np
 from gfnn.runtime.gamma import GammaFunction, register_gamma
 
 __all__ = ["VMAX_CM_S", "EPS_CM", "velocity_direction", "grid_coordinates", "LocomotionGamma",
-           "locomotion_gamma", "expert_angles", "velocity_direction_torch"]
+           "locomotion_gamma", "expert_angles", "velocity_direction_torch", "gamma_support", "clamp_to_support"]
 
 VMAX_CM_S = 300.0
 
@@ -144,3 +144,40 @@ def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S) -> LocomotionGamma:
 
     s = spec or LocomotionSpec()
     return LocomotionGamma(future_columns(s), s.step, s.fps, v_max)
+
+
+def gamma_support(gamma: np.ndarray, bands: int = 10) -> dict:
+    """The data's support of the direction coordinate per speed band (protocol amendment
+    2026-12-13 18:25, setting ``clamped``): ``gamma_1``'s minimum and maximum over the rows of
+    ``gamma`` (N, 2) in each of ``bands`` equal bands of ``gamma_2`` over [0, 1]; an empty
+    band takes the nearest non-empty band's range. JSON-ready (band centres, lo, hi)."""
+    g = np.asarray(gamma, dtype=np.float64)
+    if g.ndim != 2 or g.shape[1] != 2 or not len(g):
+        raise ValueError(f"gamma must have shape (N > 0, 2), got {g.shape}")
+    g = g[np.isfinite(g).all(1)]
+    if not len(g):
+        raise ValueError("gamma has no finite row")
+    band = np.clip((g[:, 1] * bands).astype(np.int64), 0, bands - 1)
+    have = np.unique(band)
+    lo = np.full(bands, np.nan)
+    hi = np.full(bands, np.nan)
+    for b in have:
+        lo[b], hi[b] = g[band == b, 0].min(), g[band == b, 0].max()
+    for b in range(bands):
+        if b not in have:
+            near = have[np.argmin(np.abs(have - b))]
+            lo[b], hi[b] = lo[near], hi[near]
+    centres = (np.arange(bands) + 0.5) / bands
+    return {"speed_centres": centres.tolist(), "lo": lo.tolist(), "hi": hi.tolist(),
+            "examples_per_band": np.bincount(band, minlength=bands).tolist()}
+
+
+def clamp_to_support(gamma: np.ndarray, support: dict) -> np.ndarray:
+    """``gamma`` (N, 2) with ``gamma_1`` clipped into ``[lo(gamma_2), hi(gamma_2)]`` of
+    :func:`gamma_support` (linear between band centres, constant beyond); ``gamma_2`` kept."""
+    g = np.array(gamma, dtype=np.float32, copy=True)
+    c = np.asarray(support["speed_centres"], dtype=np.float64)
+    lo = np.interp(g[:, 1], c, np.asarray(support["lo"], dtype=np.float64))
+    hi = np.interp(g[:, 1], c, np.asarray(support["hi"], dtype=np.float64))
+    g[:, 0] = np.clip(g[:, 0], lo, hi)
+    return g

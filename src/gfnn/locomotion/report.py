@@ -364,8 +364,9 @@ def settings_summary(root: Path, datasets: Sequence[str]) -> dict:
     dataset and entry: seeds, mean path/speed error, laps completed, free rollouts diverged,
     and the standstill start test of the headline setting."""
     out: dict = {}
-    for name, (folder, start, limits, _free) in EVAL_SETTINGS.items():
-        agg = aggregate(root, list(datasets), eval_dir=folder)
+    for name, st in EVAL_SETTINGS.items():
+        start, limits = st.start, st.limits
+        agg = aggregate(root, list(datasets), eval_dir=st.folder)
         for ds, d in agg["datasets"].items():
             for e, m in d["models"].items():
                 out.setdefault(ds, {}).setdefault(e, {})[name] = {

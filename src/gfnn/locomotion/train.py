@@ -237,6 +237,26 @@ def rolling_start_example(x: np.ndarray, spec: LocomotionSpec, speed: float) -> 
     return x[int(np.argmin(cost))].astype(np.float64)
 
 
+def _model_meta(cfg: LocomotionTrainConfig, train: dict, prep: dict) -> dict:
+    """``meta.locomotion`` of a trained model file: everything the controller reads (spec,
+    skeleton, start pose, data envelopes, the grid coordinates' support) and provenance."""
+    from gfnn.locomotion.gamma import gamma_support
+
+    spec, data_ = prep["spec"], prep["data"]
+    support = None
+    if cfg.model == "gfnn":
+        support = gamma_support(locomotion_gamma(spec, cfg.v_max).numpy(data_.x_train.astype(np.float32), None))
+    return {"locomotion": {
+        "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
+        "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
+        "turn_envelope": turn_envelope(data_.y_train, spec),
+        "acceleration_limit_cm_s2": acceleration_limit(data_),
+        "gamma_support": support,
+        "train": train, "data": data_.summary(), "restructure": prep["restructure"],
+        "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
+    }}
+
+
 def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike | None = None,
                           data: LocomotionData | None = None) -> dict[str, Any]:
     """Dataset (cached as ``<out>/data.npz``), gamma, restructuring, normalisation."""
@@ -318,14 +338,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
                    callbacks=callbacks)
     model = model.cpu()
     data_ = prep["data"]
-    meta = {"locomotion": {
-        "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
-        "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
-        "turn_envelope": turn_envelope(data_.y_train, spec),
-        "acceleration_limit_cm_s2": acceleration_limit(data_),
-        "train": cfg.to_dict(), "data": data_.summary(), "restructure": prep["restructure"],
-        "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
-    }}
+    meta = _model_meta(cfg, cfg.to_dict(), prep)
     pred = Predictor(model, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
                      input_layout(spec), output_layout(spec), meta=meta)
     model_path = save_model(out / "model", pred)
@@ -407,14 +420,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
     for i, s in enumerate(seeds):
         member = ens.member(i)
         c = replace(cfg, seed=s)
-        meta = {"locomotion": {
-            "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
-            "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
-            "turn_envelope": turn_envelope(data_.y_train, spec),
-            "acceleration_limit_cm_s2": acceleration_limit(data_),
-            "train": {**c.to_dict(), "ensemble": seeds}, "data": data_.summary(), "restructure": prep["restructure"],
-            "gating_features": mann_gating_features(spec) if cfg.model.startswith("mann") else None,
-        }}
+        meta = _model_meta(cfg, {**c.to_dict(), "ensemble": seeds}, prep)
         pred = Predictor(member, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
                          input_layout(spec), output_layout(spec), meta=meta)
         sd = out / f"seed{s}"

@@ -150,10 +150,11 @@ class Predictor(nn.Module):
 
     # -- evaluation -----------------------------------------------------------------
     def grid_coordinates(self, x_raw: torch.Tensor, x_norm: torch.Tensor | None = None, gamma=None):
-        """gamma (B, K) for a GFNN (passed through for "external"); None for MANN/MLP."""
+        """gamma (B, K) for a GFNN (a given gamma is passed through: required for "external",
+        an override of the gamma function otherwise); None for MANN/MLP."""
         if self.gamma_fn is None:
             return None
-        if self.gamma_fn.external:
+        if self.gamma_fn.external or gamma is not None:
             if gamma is None:
                 if math.prod(self.model.grid_sizes) == 1:
                     return x_raw.new_zeros((x_raw.shape[0], len(self.model.grid_sizes)))

@@ -123,7 +123,7 @@ class RuntimeModel:
                         gamma = np.zeros((x_raw.shape[0], len(self.grid_sizes)), np.float32)
                     else:
                         raise ValueError("this model's gamma function is 'external': pass gamma")
-            else:
+            elif gamma is None:  # a given gamma overrides the model's gamma function
                 gamma = self.gamma_fn.numpy(x_raw, x_norm)
             gamma = np.asarray(gamma, np.float32)
             if self.layout == "cells":  # (cell (B,), corner weights (B, 2^K))
@@ -173,7 +173,10 @@ class RuntimeModel:
         return mlp_forward(self.layers, x_norm, self.activation, idx, w)
 
     def predict(self, x, gamma=None) -> np.ndarray:
-        """Raw input x (D,) or (B, D) (and gamma (K,) / (B, K) for "external") -> raw y."""
+        """Raw input x (D,) or (B, D) (and gamma (K,) / (B, K) for "external") -> raw y.
+
+        A ``gamma`` given to a model whose gamma function is computed from ``x`` overrides
+        that function (e.g. a controller that clamps the grid coordinates)."""
         x = np.asarray(x, dtype=np.float32)
         single = x.ndim == 1
         if single:
