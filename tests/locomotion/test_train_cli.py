@@ -152,3 +152,18 @@ def test_locomotion_gamma_exports_to_onnx(tmp_path):
     s = ort.InferenceSession(str(p))
     y = s.run(None, {s.get_inputs()[0].name: x})[0]
     np.testing.assert_allclose(y, rt.predict(x), atol=1e-4, rtol=1e-4)
+
+
+def test_evaluate_cli_rolling_start_clamp_and_start_test(tmp_path):
+    out, _ = _train(tmp_path, "gfnn", 2)
+    ev = tmp_path / "ev"
+    r = runner.invoke(app, ["evaluate", str(out / "model.json"), "--out", str(ev), "--free-minutes", "0.01",
+                            "--free-seeds", "0", "--rolling-start", str(out / "data.npz"), "--clamp-gamma",
+                            "--start-test", "--no-bvh"])
+    assert r.exit_code == 0, r.output + repr(r.exception)
+    e = json.loads((ev / "eval.json").read_text())
+    assert e["setting"] == "rolling+clamped" and e["start_input"] is not None and e["gamma_support"]
+    assert "start_test" in e and len(e["free_rollouts"]) == 1
+    r = runner.invoke(app, ["evaluate", str(out / "model.json"), "--out", str(ev), "--rolling-start",
+                            str(tmp_path / "missing.npz")])
+    assert r.exit_code != 0 and "missing.npz" in r.output

@@ -153,16 +153,28 @@ def evaluate(
                    "straight-line motion at 60 cm/s; protocol setting 'rolling') instead of the start pose"),
     limits: bool = typer.Option(False, help="controller turn-rate and acceleration limits from the data (setting 'limited')"),
     start_test: bool = typer.Option(False, help="also run the standstill start test"),
+    clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
+                                                 "(setting 'clamped'; support from the model file, else from "
+                                                 "--rolling-start's data file)"),
 ):
     """Evaluation lap (Table 4-2 statistics, fig. 4-7) + motion quality + free rollouts."""
-    from gfnn.locomotion.experiment import evaluate_job, rolling_start_input
+    from gfnn.io.modelfile import read_header
+    from gfnn.locomotion.experiment import data_gamma_support, evaluate_job, rolling_start_input
 
     if rolling_start is not None and not rolling_start.is_file():
         raise typer.BadParameter(f"{rolling_start}: no such data file (expected a run's data.npz)")
     x0 = rolling_start_input(rolling_start) if rolling_start is not None else None
+    support = None
+    if clamp_gamma:
+        meta = (read_header(model_file)[0].get("meta") or {}).get("locomotion") or {}
+        if not meta.get("gamma_support") and rolling_start is None:
+            raise typer.BadParameter("--clamp-gamma: the model file has no gamma_support; pass --rolling-start DATA.npz")
+        support = data_gamma_support(rolling_start, model_file)
+    setting = "+".join(k for k, on in (("rolling" if x0 is not None else "idle", True), ("limits", limits),
+                                         ("clamped", clamp_gamma)) if on)
     res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh,
-                       start_input=x0, limits=limits, start_test_too=start_test,
-                       setting=("limited" if limits else "rolling") if x0 is not None else ("limits" if limits else "idle"))
+                       start_input=x0, limits=limits, start_test_too=start_test, setting=setting,
+                       gamma_support=support)
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
 
 

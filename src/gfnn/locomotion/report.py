@@ -137,6 +137,29 @@ E_PARTS = [f"speed_mean_ratio_linear{n}_over_cubic" for n in (3, 5, 7, 9, 11)] +
     ["speed_mean_ratio_linear11_over_linear3"]
 
 
+def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
+    """Claims (a)-(c)'s ratios with GFNN cubic evaluated in the ``clamped`` setting against
+    MANN 8 in the headline setting (amendment 2026-12-13 18:25; secondary, labelled)."""
+    from gfnn.locomotion.evaluate import bootstrap_ratio
+
+    g, m = clamped_models.get("gfnn_cubic_3x3"), models.get("mann8")
+    if not g or not m:
+        return {}
+    out = {}
+    for key, stat_key, stat in (("speed_mean_ratio_gfnn_over_mann8", "speed", "mean"),
+                                ("path_mean_ratio_gfnn_over_mann8", "path", "mean"),
+                                ("speed_seed_sd_ratio_gfnn_over_mann8", "speed", "sd")):
+        a, b = _means(clamped_models, "gfnn_cubic_3x3", stat_key), _means(models, "mann8", stat_key)
+        if stat == "sd" and (len(a) < 2 or len(b) < 2):
+            continue
+        th = {"speed": 32.2 / 67.6, "path": 8.8 / 8.4}[stat_key] if stat == "mean" else 1.4 / 13.9
+        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th}
+    out = judge(out)
+    for c in out.values():
+        c["claim"] = c["claim"].replace("GFNN cubic", "GFNN cubic (clamped)").replace("GFNN less", "GFNN (clamped) less")
+    return out
+
+
 def judge(claims: dict[str, dict]) -> dict[str, dict]:
     """Add ``rule``, ``claim`` and ``verdict`` to every claim, ``size_matched`` to a
     reproduced (a), and the combined verdict of claim (e) (protocol amendments)."""
@@ -242,7 +265,8 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
         torch.set_num_threads(threads)
         try:
             xs = x[np.arange(n) % len(x)]
-            bf.predict(xs)
+            for _ in range(3):  # oneDNN/AMX warm-up: the first calls of a shape run at half speed here
+                bf.predict(xs)
             ts = []
             for _ in range(rounds):
                 t0 = time.perf_counter()
@@ -439,7 +463,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "`rolling` (headline, above): the lap starts from the rolling start; `idle`: from the model file's "
                   "start pose (the first evaluation, protocol §5 as first written); `limited`: rolling start with the "
                   "controller's data-envelope turn and acceleration limits (amendment of 2026-12-13 18:05). Mean over "
-                  "seeds; free rollouts start from the start pose in every setting (`idle` reuses `rolling`'s).", "",
+                  "seeds; free rollouts start from the start pose in every setting (`idle`'s are the first evaluation's).", "",
                   "| model | setting | seeds | path mean | speed mean | laps completed | free rollouts diverged |",
                   "|---|---|---|---|---|---|---|"]
             for e, by in sett.items():
@@ -474,6 +498,13 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                     continue
                 L.append(f"| {c.get('claim', k)} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
                          f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']}{extra} |")
+        if d.get("claims_clamped"):
+            L += ["", "Secondary (amendment of 2026-12-13 18:25): GFNN cubic in the `clamped` setting against MANN 8 "
+                  "in the headline setting.", "",
+                  "| claim | ratio | 95 % CI | seeds (a, b) | thesis ratio | verdict |", "|---|---|---|---|---|---|"]
+            for k, c in d["claims_clamped"].items():
+                L.append(f"| {c['claim']} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
+                         f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']} |")
         q = [(n, r) for n, m in d["models"].items() for r in m["runs"] if r.get("quality")]
         if q:
             L += ["", "### Motion quality on the evaluation lap (stand-in for the §4.5.2 user study)", "",
@@ -619,6 +650,10 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                       + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
     res["status"] = status
     res["settings"] = settings_summary(root, datasets)
+    clamped = aggregate(root, list(datasets), eval_dir=EVAL_SETTINGS["clamped"].folder)
+    for ds in datasets:
+        res["datasets"][ds]["claims_clamped"] = clamped_claims(clamped["datasets"][ds]["models"],
+                                                               res["datasets"][ds]["models"])
     res["thesis"]["table_4_1"] = THESIS_TABLE_4_1
     res["thesis"]["seeds"] = THESIS_SEEDS
     if table41:
