@@ -162,3 +162,14 @@ def test_support_fills_empty_bands_from_the_nearest_and_rejects_bad_input():
         gamma_support(np.zeros((3, 3)))
     with pytest.raises(ValueError, match="finite"):
         gamma_support(np.full((2, 2), np.nan))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-400, 400, width=32), min_size=12, max_size=12))
+def test_single_row_fast_path_equals_the_batched_path(vals):
+    g = locomotion_gamma()
+    x = _row(np.asarray(vals).reshape(6, 2))
+    one = g.numpy(x, None)
+    batch = g.numpy(np.concatenate([x, x]), None)
+    assert one.shape == (1, 2) and one.dtype == np.float32
+    assert np.allclose(one[0], batch[0], atol=1e-6) and np.allclose(batch[0], batch[1])

@@ -124,9 +124,23 @@ class LocomotionGamma(GammaFunction):
         return {"columns": list(self.columns), "step": self.step, "fps": self.fps, "v_max": self.v_max}
 
     def numpy(self, x_raw, x_norm):
-        r = np.asarray(x_raw)[:, self.columns].astype(np.float64).reshape(len(x_raw), -1, 2)
+        x_raw = np.asarray(x_raw)
+        if x_raw.shape[0] == 1:  # one frame (the controller): plain float math, no array temporaries
+            return self._one_row(x_raw[0, self.columns].tolist())
+        r = x_raw[:, self.columns].astype(np.float64).reshape(len(x_raw), -1, 2)
         V, A = velocity_direction(r, self.step, self.fps)
         return grid_coordinates(V, A, self.v_max).astype(np.float32)
+
+    def _one_row(self, r: list) -> np.ndarray:
+        """Eq. 4.1-4.3 for one row of future positions (flat ``[f0, l0, f1, l1, ...]``); equal
+        to the batched path (tested)."""
+        n = len(r) // 2
+        seg = 0.0
+        for i in range(1, n):
+            seg += math.hypot(r[2 * i] - r[2 * i - 2], r[2 * i + 1] - r[2 * i - 1])
+        V = seg * self.fps / ((n - 1) * self.step)
+        A = math.atan2(r[-1], r[-2] + EPS_CM)
+        return np.array([[(A + math.pi) / (2.0 * math.pi), min(V / self.v_max, 1.0)]], np.float32)
 
     def torch(self, x_raw, x_norm):
         import torch
