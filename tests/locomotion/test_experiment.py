@@ -95,6 +95,11 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert 0 < crowd["nrmse_normalised_vs_float32"] < 0.05 and crowd["characters_per_frame"] > 0
     assert np.isfinite(crowd["lap_bf16"]["path_mean"]) and "## Crowd runtime on the trained models" in page
     assert "| synthetic | 100 | 300 | 60 | 0.60 | 9 |" in page
+    sett = out["settings"]["synthetic"]
+    assert set(sett["mann8"]) >= {"rolling", "idle", "limited"} and "clamped" not in sett["mann8"]
+    assert sett["gfnn_linear_5"]["clamped"]["runs"] == 1 and "start_test_seed0" in sett["gfnn_linear_5"]
+    assert "### Evaluation settings side by side" in page and "**Standstill start test**" in page
+    assert "| mann8 | limited | 0 |" in page
     te = d["test_error_by_speed"]["gfnn_cubic_3x3"]
     assert te["all"]["n"] == sum(v["n"] for k, v in te.items() if k != "all") and np.isfinite(te["all"]["mean"])
 
