@@ -18,7 +18,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 3 * 9)
+    assert len(jobs) == 2 * (6 + 6 + 3 * 10)
     with pytest.raises(ValueError):
         plan(entries=["pfnn"])
     j = Job("synthetic", "gfnn_linear_7", 1, 1000)

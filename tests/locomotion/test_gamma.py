@@ -173,3 +173,45 @@ def test_single_row_fast_path_equals_the_batched_path(vals):
     batch = g.numpy(np.concatenate([x, x]), None)
     assert one.shape == (1, 2) and one.dtype == np.float32
     assert np.allclose(one[0], batch[0], atol=1e-6) and np.allclose(batch[0], batch[1])
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-400, 400, width=32), min_size=10, max_size=10), st.floats(0.2, 3.0))
+def test_narrowed_direction_axis_numpy_torch_and_one_row_agree(vals, a_max):
+    x = _row(np.concatenate([[0.0, 0.0], vals]))
+    g = locomotion_gamma(a_max=a_max)
+    a = g.numpy(x, None)
+    b = g.torch(torch.from_numpy(x), None).numpy()
+    c = g.numpy(np.concatenate([x, x]), None)[:1]
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    np.testing.assert_allclose(a, c, atol=1e-6)
+    assert ((a >= 0) & (a <= 1)).all()
+    _, A = velocity_direction(np.asarray(np.concatenate([[0.0, 0.0], vals]), np.float32).reshape(6, 2))
+    expect = min(max(0.5 + A / (2 * a_max), 0.0), 1.0)
+    assert a[0, 0] == pytest.approx(expect, abs=1e-5)
+
+
+def test_direction_span_pi_is_eq_4_3_and_round_trips():
+    x = _row(np.stack([np.arange(6) * 10.0, np.arange(6) * 7.0], 1))
+    assert np.array_equal(locomotion_gamma(a_max=math.pi).numpy(x, None), locomotion_gamma().numpy(x, None))
+    assert "a_max" not in locomotion_gamma().params()           # eq. 4.3 files unchanged
+    g = locomotion_gamma(a_max=1.0)
+    h = gamma_from_spec(g.spec())
+    assert h.a_max == 1.0 and np.array_equal(h.numpy(x, None), g.numpy(x, None))
+    with pytest.raises(ValueError, match="a_max"):
+        locomotion_gamma(a_max=4.0)
+
+
+def test_fitted_axes_follow_the_data_quantiles_with_rounding():
+    from gfnn.locomotion.gamma import fitted_axes
+
+    rows = []
+    for speed, ang in [(50.0, 0.2), (120.0, -0.5), (333.0, 0.05), (80.0, 1.0)] * 25:
+        r = np.stack([np.arange(6) * 4 * speed / 24, np.zeros(6)], 1)
+        c, s = math.cos(ang), math.sin(ang)
+        rows.append(_row(r @ np.array([[c, s], [-s, c]]))[0])
+    ax = fitted_axes(np.stack(rows), quantile=1.0)
+    assert ax["v_max"] == 340.0                                  # 333 rounded up to 10 cm/s
+    assert ax["a_max"] == pytest.approx(math.radians(60.0))      # 57.3 deg rounded up to 5 deg
+    wide = np.stack([_row(np.stack([-np.arange(6) * 10.0, np.zeros(6) + 1e-3], 1))[0]])
+    assert fitted_axes(wide)["a_max"] == math.pi                 # turning round: the full axis

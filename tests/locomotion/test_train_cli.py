@@ -167,3 +167,29 @@ def test_evaluate_cli_rolling_start_clamp_and_start_test(tmp_path):
     r = runner.invoke(app, ["evaluate", str(out / "model.json"), "--out", str(ev), "--rolling-start",
                             str(tmp_path / "missing.npz")])
     assert r.exit_code != 0 and "missing.npz" in r.output
+
+
+def test_fit_axes_training_writes_the_fitted_gamma_and_exports(tmp_path):
+    from gfnn.locomotion.gamma import fitted_axes
+    from gfnn.runtime import load_runtime
+
+    out, _ = _train(tmp_path, "gfnn", 2, "--fit-axes")
+    rt = load_runtime(out / "model.json")
+    meta = rt.header["meta"]["locomotion"]
+    d = np.load(out / "data.npz", allow_pickle=False)
+    ax = fitted_axes(d["x_train"])
+    assert meta["axes_fitted"] and meta["v_max"] == ax["v_max"] and meta["a_max"] == pytest.approx(ax["a_max"])
+    assert rt.gamma_fn.v_max == ax["v_max"] and rt.gamma_fn.a_max == pytest.approx(ax["a_max"])
+    sup = meta["gamma_support"]
+    g = rt.gamma_fn.numpy(d["x_train"].astype(np.float32), None)
+    assert min(sup["lo"]) == pytest.approx(float(g[:, 0].min()), abs=1e-6)
+    if ax["a_max"] < np.pi:                    # the narrowed axis is used: the data reach its ends
+        assert g[:, 0].min() < 0.2 and g[:, 0].max() > 0.8
+    ort = pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+    from gfnn.io import export_onnx
+
+    p = export_onnx(out / "model.json", tmp_path / "fit.onnx")
+    x = d["x_test"][:16].astype(np.float32)
+    s = ort.InferenceSession(str(p))
+    np.testing.assert_allclose(s.run(None, {s.get_inputs()[0].name: x})[0], rt.predict(x), atol=1e-4, rtol=1e-4)

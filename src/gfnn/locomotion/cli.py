@@ -15,6 +15,7 @@ Defaults are the thesis's (Adam lr 1e-4, 300 000 steps, batch 32, dropout 0.3, L
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -57,6 +58,8 @@ def train(
     grid: str = typer.Option("3,3", help="GFNN grid (direction, velocity)"),
     periodic_direction: bool = typer.Option(False, help="periodic direction axis (default clamped)"),
     v_max: float = typer.Option(300.0, help="VMax of eq. 4.3 (cm/s)"),
+    a_max_deg: float = typer.Option(180.0, "--a-max", help="direction axis span +-A_max (degrees; 180 = eq. 4.3)"),
+    fit_axes: bool = typer.Option(False, help="VMax and A_max from the training data (99th percentiles)"),
     restructure: Optional[bool] = typer.Option(None, "--restructure/--no-restructure",
                                                help="KDE restructuring (default: GFNN yes, MANN/MLP no)"),
     kde_n: int = typer.Option(30_000, help="restructured dataset size"),
@@ -77,7 +80,8 @@ def train(
             model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
             test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, dropout=dropout,
             hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
-            v_max=v_max, restructure=restructure, kde_n=kde_n, pooling=pooling, mirror=mirror,
+            v_max=v_max, a_max=math.pi if a_max_deg == 180.0 else math.radians(a_max_deg), fit_axes=fit_axes,
+            restructure=restructure, kde_n=kde_n, pooling=pooling, mirror=mirror,
             val_every=val_every, checkpoint_every=checkpoint_every, log_every=log_every,
             num_threads=threads, progress=progress, device=device)
     except ValueError as exc:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import os
 import platform
 import subprocess
@@ -42,11 +43,15 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "gfnn_cubic_3x3": ("gfnn", True, None),
     "gfnn_cubic_3x3_norestruct": ("gfnn", False, None),
     **{f"gfnn_linear_{n}": ("gfnn", True, n) for n in (3, 5, 7, 9, 11)},
+    "gfnn_cubic_3x3_fit": ("gfnn", True, None),
     "mann8": ("mann8", False, None),
     "mann8_restruct": ("mann8", True, None),
     "mann9": ("mann9", False, None),
     "mann9_restruct": ("mann9", True, None),
 }
+
+#: training-config overrides of an entry (amendment 2026-12-13 18:40): ours, not the thesis's
+ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True}}
 
 #: Table 4-2 (path cm, speed cm/s): median, mean, sd
 THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
@@ -117,7 +122,7 @@ class Job:
 
     def config(self, **overrides) -> LocomotionTrainConfig:
         return LocomotionTrainConfig(model=self.kind, data=self.dataset, seed=self.seed, steps=self.steps,
-                                     restructure=self.restructure, **overrides)
+                                     restructure=self.restructure, **{**ENTRY_CONFIG.get(self.entry, {}), **overrides})
 
 
 def plan(datasets=("synthetic", "dog"), entries=None, seeds: dict | tuple | None = None,
@@ -197,7 +202,8 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
     if meta.get("gamma_support"):
         return meta["gamma_support"]
     d = LocomotionData.load(data_file)
-    g = locomotion_gamma(d.spec, float(meta.get("v_max", 300.0))).numpy(d.x_train.astype(np.float32), None)
+    g = locomotion_gamma(d.spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", math.pi))).numpy(
+        d.x_train.astype(np.float32), None)
     return gamma_support(g)
 
 

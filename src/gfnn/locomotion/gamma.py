@@ -45,7 +45,8 @@ import numpy as np
 from gfnn.runtime.gamma import GammaFunction, register_gamma
 
 __all__ = ["VMAX_CM_S", "EPS_CM", "velocity_direction", "grid_coordinates", "LocomotionGamma",
-           "locomotion_gamma", "expert_angles", "velocity_direction_torch", "gamma_support", "clamp_to_support"]
+           "locomotion_gamma", "expert_angles", "velocity_direction_torch", "gamma_support", "clamp_to_support",
+           "fitted_axes"]
 
 VMAX_CM_S = 300.0
 
@@ -66,13 +67,36 @@ def velocity_direction(future_pos: np.ndarray, step: int = 4, fps: float = 24.0,
     return V, A
 
 
-def grid_coordinates(V, A, v_max: float = VMAX_CM_S) -> np.ndarray:
-    """Eq. 4.3: ``gamma (..., 2) = ((A + pi) / 2 pi, min(V / VMax, 1))`` (V >= 0)."""
+def grid_coordinates(V, A, v_max: float = VMAX_CM_S, a_max: float = math.pi) -> np.ndarray:
+    """Eq. 4.3: ``gamma (..., 2) = ((A + pi) / 2 pi, min(V / VMax, 1))`` (V >= 0).
+
+    ``a_max`` < pi (ours, entry ``gfnn_cubic_3x3_fit``): the direction axis spans
+    ``[-a_max, a_max]`` instead, ``gamma_1 = clip(1/2 + A / (2 a_max), 0, 1)``; at
+    ``a_max = pi`` this is eq. 4.3 exactly."""
     V = np.asarray(V, dtype=np.float64)
     A = np.asarray(A, dtype=np.float64)
-    g1 = (A + np.pi) / (2.0 * np.pi)
+    if a_max == math.pi:
+        g1 = (A + np.pi) / (2.0 * np.pi)
+    else:
+        g1 = np.clip(0.5 + A / (2.0 * float(a_max)), 0.0, 1.0)
     g2 = np.minimum(V / float(v_max), 1.0)
     return np.stack([g1, g2], axis=-1)
+
+
+def fitted_axes(x: np.ndarray, spec=None, quantile: float = 0.99) -> dict:
+    """Grid axes fitted to a dataset (entry ``gfnn_cubic_3x3_fit``, protocol amendment of
+    2026-12-13 18:40): ``v_max`` = the ``quantile`` of eq. 4.1's V over the rows of ``x``,
+    rounded up to 10 cm/s; ``a_max`` = the ``quantile`` of |A| (eq. 4.2), rounded up to 5 deg,
+    at most 180 deg."""
+    from gfnn.locomotion.features import LocomotionSpec, future_columns
+
+    s = spec or LocomotionSpec()
+    r = np.asarray(x)[:, future_columns(s)].astype(np.float64).reshape(len(x), -1, 2)
+    V, A = velocity_direction(r, s.step, s.fps)
+    v = float(math.ceil(np.quantile(V, quantile) / 10.0) * 10.0)
+    a_deg = min(180.0, float(math.ceil(np.degrees(np.quantile(np.abs(A), quantile)) / 5.0) * 5.0))
+    return {"v_max": max(v, 10.0), "a_max": math.radians(max(a_deg, 5.0)) if a_deg < 180.0 else math.pi,
+            "quantile": quantile}
 
 
 def velocity_direction_torch(future_pos, step: int = 4, fps: float = 24.0, eps: float = EPS_CM):
@@ -106,7 +130,7 @@ class LocomotionGamma(GammaFunction):
     """
 
     def __init__(self, columns: Sequence[int], step: int = 4, fps: float = 24.0,
-                 v_max: float = VMAX_CM_S):
+                 v_max: float = VMAX_CM_S, a_max: float = math.pi):
         cols = [int(c) for c in columns]
         if len(cols) < 4 or len(cols) % 2:
             raise ValueError(f"locomotion gamma needs an even number (>= 4) of columns, got {len(cols)}")
@@ -116,12 +140,18 @@ class LocomotionGamma(GammaFunction):
             raise ValueError(f"v_max must be a positive number, got {v_max}")
         if int(step) < 1 or not float(fps) > 0:
             raise ValueError(f"step must be >= 1 and fps > 0, got step={step}, fps={fps}")
+        if not (math.isfinite(float(a_max)) and 0.0 < float(a_max) <= math.pi):
+            raise ValueError(f"a_max must be in (0, pi], got {a_max}")
         self.columns = cols
         self.step, self.fps, self.v_max = int(step), float(fps), float(v_max)
+        self.a_max = float(a_max)
         self.dims = 2
 
     def params(self):
-        return {"columns": list(self.columns), "step": self.step, "fps": self.fps, "v_max": self.v_max}
+        p = {"columns": list(self.columns), "step": self.step, "fps": self.fps, "v_max": self.v_max}
+        if self.a_max != math.pi:  # eq. 4.3's axis writes no a_max (older files stay identical)
+            p["a_max"] = self.a_max
+        return p
 
     def numpy(self, x_raw, x_norm):
         x_raw = np.asarray(x_raw)
@@ -129,7 +159,7 @@ class LocomotionGamma(GammaFunction):
             return self._one_row(x_raw[0, self.columns].tolist())
         r = x_raw[:, self.columns].astype(np.float64).reshape(len(x_raw), -1, 2)
         V, A = velocity_direction(r, self.step, self.fps)
-        return grid_coordinates(V, A, self.v_max).astype(np.float32)
+        return grid_coordinates(V, A, self.v_max, self.a_max).astype(np.float32)
 
     def _one_row(self, r: list) -> np.ndarray:
         """Eq. 4.1-4.3 for one row of future positions (flat ``[f0, l0, f1, l1, ...]``); equal
@@ -140,24 +170,31 @@ class LocomotionGamma(GammaFunction):
             seg += math.hypot(r[2 * i] - r[2 * i - 2], r[2 * i + 1] - r[2 * i - 1])
         V = seg * self.fps / ((n - 1) * self.step)
         A = math.atan2(r[-1], r[-2] + EPS_CM)
-        return np.array([[(A + math.pi) / (2.0 * math.pi), min(V / self.v_max, 1.0)]], np.float32)
+        if self.a_max == math.pi:
+            g1 = (A + math.pi) / (2.0 * math.pi)
+        else:
+            g1 = min(max(0.5 + A / (2.0 * self.a_max), 0.0), 1.0)
+        return np.array([[g1, min(V / self.v_max, 1.0)]], np.float32)
 
     def torch(self, x_raw, x_norm):
         import torch
 
         r = x_raw[:, self.columns].reshape(x_raw.shape[0], -1, 2)
         V, A = velocity_direction_torch(r, self.step, self.fps)
-        g1 = (A + math.pi) / (2.0 * math.pi)
+        if self.a_max == math.pi:
+            g1 = (A + math.pi) / (2.0 * math.pi)
+        else:
+            g1 = torch.clamp(0.5 + A / (2.0 * self.a_max), 0.0, 1.0)
         g2 = torch.clamp(V / self.v_max, max=1.0)
         return torch.stack([g1, g2], dim=-1)
 
 
-def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S) -> LocomotionGamma:
+def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S, a_max: float = math.pi) -> LocomotionGamma:
     """The gamma function of a :class:`~gfnn.locomotion.features.LocomotionSpec`."""
     from gfnn.locomotion.features import LocomotionSpec, future_columns
 
     s = spec or LocomotionSpec()
-    return LocomotionGamma(future_columns(s), s.step, s.fps, v_max)
+    return LocomotionGamma(future_columns(s), s.step, s.fps, v_max, a_max)
 
 
 def gamma_support(gamma: np.ndarray, bands: int = 10) -> dict:

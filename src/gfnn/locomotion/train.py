@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, replace
@@ -87,6 +88,8 @@ class LocomotionTrainConfig:
     dropout: float = 0.3
     gating_hidden: tuple[int, ...] = (32, 32)
     v_max: float = VMAX_CM_S
+    a_max: float = math.pi              # direction axis span (rad); pi = eq. 4.3
+    fit_axes: bool = False              # v_max, a_max from the training data (gamma.fitted_axes)
     restructure: bool | None = None     # None: GFNN yes, MANN/MLP no (thesis)
     kde_n: int = 30_000
     pooling: str = "block"             # normalisation groups (gfnn.locomotion.dataset)
@@ -113,6 +116,8 @@ class LocomotionTrainConfig:
         self.hidden = tuple(int(h) for h in self.hidden)
         self.grid = tuple(int(g) for g in self.grid)
         self.gating_hidden = tuple(int(h) for h in self.gating_hidden)
+        if not 0.0 < float(self.a_max) <= math.pi:
+            raise ValueError(f"a_max must be in (0, pi] radians, got {self.a_max}")
         if len(self.grid) != 2 or min(self.grid) < 1:
             raise ValueError(f"grid must be two positive sizes (direction, velocity), got {self.grid}")
 
@@ -245,9 +250,10 @@ def _model_meta(cfg: LocomotionTrainConfig, train: dict, prep: dict) -> dict:
     spec, data_ = prep["spec"], prep["data"]
     support = None
     if cfg.model == "gfnn":
-        support = gamma_support(locomotion_gamma(spec, cfg.v_max).numpy(data_.x_train.astype(np.float32), None))
+        support = gamma_support(prep["gamma_fn"].numpy(data_.x_train.astype(np.float32), None))
     return {"locomotion": {
-        "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": cfg.v_max,
+        "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": prep["axes"]["v_max"],
+        "a_max": prep["axes"]["a_max"], "axes_fitted": prep["axes"]["fitted"],
         "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
         "turn_envelope": turn_envelope(data_.y_train, spec),
         "acceleration_limit_cm_s2": acceleration_limit(data_),
@@ -279,7 +285,14 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
         if cache is not None:
             data.save(cache)
     spec = data.spec
-    gamma_fn = locomotion_gamma(spec, cfg.v_max)
+    axes = {"v_max": float(cfg.v_max), "a_max": float(cfg.a_max), "fitted": False}
+    if cfg.fit_axes:
+        from gfnn.locomotion.gamma import fitted_axes
+
+        axes = {**fitted_axes(data.x_train, spec), "fitted": True}
+        log.info("grid axes fitted to the training data: VMax %.0f cm/s, A_max %.0f deg",
+                 axes["v_max"], math.degrees(axes["a_max"]))
+    gamma_fn = locomotion_gamma(spec, axes["v_max"], axes["a_max"])
     g_train = gamma_fn.numpy(data.x_train, None)
     g_test = gamma_fn.numpy(data.x_test, None) if len(data.x_test) else np.zeros((0, 2), np.float32)
     restructure_info = None
@@ -294,7 +307,7 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
     return {"data": data, "spec": spec, "gamma_fn": gamma_fn, "indices": idx,
             "x": data.x_train[idx], "y": data.y_train[idx], "gamma": g_train[idx],
             "x_val": data.x_test, "y_val": data.y_test, "gamma_val": g_test,
-            "in_stats": in_stats, "out_stats": out_stats, "restructure": restructure_info,
+            "in_stats": in_stats, "out_stats": out_stats, "restructure": restructure_info, "axes": axes,
             "prepare_s": time.perf_counter() - t0}
 
 
