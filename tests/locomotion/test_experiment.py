@@ -151,6 +151,14 @@ def test_claims_d_e_and_the_combined_verdict():
     del models["gfnn_linear_5"]                        # a missing part, the rest reproduced
     models["gfnn_linear_11"] = runs(34, 35, 36)
     assert judge(extra_claims(models))["e_combined"]["verdict"] == "insufficient seeds"
+    # the fitted-axes entry (ours): compared with MANN 8 and with the thesis's axes
+    assert "speed_mean_ratio_fit_over_mann8" not in extra_claims(models)
+    models["gfnn_cubic_3x3_fit"] = runs(20, 21, 22)
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_fit_over_mann8"]["verdict"] == "reproduced"
+    assert c["speed_mean_ratio_fit_over_cubic"]["verdict"] == "reproduced" and c["speed_mean_ratio_fit_over_cubic"]["thesis"] is None
+    assert c["path_mean_ratio_fit_over_mann8"]["verdict"] == "reproduced"      # equal path errors
+    assert c["path_mean_ratio_fit_over_cubic"]["verdict"] == "not reproduced"  # ratio 1: not lower
 
 
 def test_verdict_rules():

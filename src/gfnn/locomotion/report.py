@@ -125,6 +125,16 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
     add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
+    # ours (amendment 2026-12-13 18:40): the fitted-axes GFNN, no thesis number
+    fit = "gfnn_cubic_3x3_fit"
+    add("speed_mean_ratio_fit_over_mann8", _means(models, fit), _means(models, "mann8"), "below1", None,
+        "ours: GFNN fitted axes lower mean speed error than MANN 8")
+    add("path_mean_ratio_fit_over_mann8", _means(models, fit, "path"), _means(models, "mann8", "path"), "within",
+        None, "ours: GFNN fitted axes similar mean path error to MANN 8 (ratio in [0.8, 1.25])")
+    add("speed_mean_ratio_fit_over_cubic", _means(models, fit), _means(models, "gfnn_cubic_3x3"), "below1", None,
+        "ours: fitted axes lower mean speed error than the thesis's axes")
+    add("path_mean_ratio_fit_over_cubic", _means(models, fit, "path"), _means(models, "gfnn_cubic_3x3", "path"),
+        "below1", None, "ours: fitted axes lower mean path error than the thesis's axes")
     return out
 
 
