@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from gfnn.locomotion.experiment import ENTRIES, Job, aggregate, plan, rolling_start_input, run_job
-from gfnn.locomotion.report import plateau_schedule, verdict, write_report
+from gfnn.locomotion.claims import plateau_schedule, verdict
+from gfnn.locomotion.report import write_report
 
 
 def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
@@ -131,7 +132,7 @@ def test_plateau_schedule_ignores_a_diverged_window():
 
 
 def test_claims_d_e_and_the_combined_verdict():
-    from gfnn.locomotion.report import extra_claims, judge
+    from gfnn.locomotion.claims import extra_claims, judge
 
     def runs(*means):
         return {"runs": [{"speed": {"mean": m}, "path": {"mean": 1.0}} for m in means]}

@@ -4,7 +4,7 @@
 Everything here reads finished jobs written by :mod:`gfnn.locomotion.experiment`; nothing
 selects a model, checkpoint or seed. The rules applied are those of
 ``docs/results/locomotion_protocol.md``: the schedule S of §4 (:func:`plateau_schedule`)
-and the claim verdicts of the 2026-12-13 amendment (:func:`verdict`).
+and the claim verdicts of the 2026-12-13 amendments (both in :mod:`gfnn.locomotion.claims`).
 
     gfnn locomotion report --root runs/locomotion
 """
@@ -14,16 +14,17 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
-from gfnn.locomotion.experiment import (ENTRIES, EVAL_SETTINGS, THESIS_SEEDS, THESIS_TABLE_4_2, aggregate,
+from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
+from gfnn.locomotion.experiment import (ENTRIES, EVAL_SETTINGS, THESIS_SEEDS, aggregate,
                                         measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
-__all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "write_report", "report_markdown"]
+__all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed"]
 
 HEADLINE = ("gfnn_cubic_3x3", "mann8")
 #: Table 4-1 of the thesis: ms per frame (i7-7700K, Unity) and memory MiB
@@ -34,165 +35,6 @@ THESIS_TABLE_4_1 = {
     "mann8": {"parameters": 4_407_904, "ms": 5.67, "mib": 16.8},
     "mann9": {"parameters": 4_958_688, "ms": 6.13, "mib": 18.9},
 }
-
-
-# ---------------------------------------------------------------------------------------
-# schedule S (protocol §4)
-# ---------------------------------------------------------------------------------------
-def val_curve(folder: str | os.PathLike) -> list[tuple[int, float]]:
-    """``(step, validation loss)`` pairs of a training folder's ``train_log.csv``."""
-    return [(int(r["step"]), float(r["val_loss"])) for r in read_log(Path(folder) / "train_log.csv")
-            if r.get("val_loss") is not None]
-
-
-def plateau_schedule(curves: Sequence[Sequence[tuple[int, float]]], unit: int = 25_000, window: int = 50_000,
-                     tol: float = 0.01, max_steps: int = 300_000) -> dict[str, Any]:
-    """Protocol §4: the smallest multiple ``s`` of ``unit`` after which the validation loss
-    of *every* curve improved by less than ``tol`` (relative) over the following ``window``
-    steps, i.e. ``min(v(t) for s < t <= s + window) > (1 - tol) v(s)``. Needs every curve to
-    reach ``s + window``; returns ``{"S": s or None, "reason": ...}`` (None: no plateau
-    within the curves, the full schedule applies)."""
-    if not curves or any(len(c) == 0 for c in curves):
-        return {"S": None, "reason": "missing validation curve"}
-    maps = [dict(c) for c in curves]
-    last = min(max(m) for m in maps)
-    s = unit
-    while s + window <= min(last, max_steps):
-        ok = True
-        for m in maps:
-            if s not in m:
-                ok = False
-                break
-            later = [v for t, v in m.items() if s < t <= s + window]
-            if not later or not np.isfinite([m[s], *later]).all() or min(later) <= (1.0 - tol) * m[s]:
-                ok = False  # a non-finite loss in the window never counts as a plateau
-                break
-        if ok:
-            return {"S": s, "reason": f"validation loss improved < {tol:.0%} over the {window} steps after {s} "
-                                      f"for every headline model"}
-        s += unit
-    return {"S": None, "reason": f"no plateau found up to step {last} (curves end there)"}
-
-
-# ---------------------------------------------------------------------------------------
-# claims (protocol §7 and the verdict amendment)
-# ---------------------------------------------------------------------------------------
-def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8, high: float = 1.25,
-            min_seeds: int = 2) -> str:
-    """``"reproduced" | "not reproduced" | "inconclusive" | "insufficient seeds"`` for a ratio
-    interval ``ci`` under ``rule``: "below1", "above1" or "within" ([low, high]); fewer than
-    ``min_seeds`` seeds on either side: "insufficient seeds"."""
-    if n_a < min_seeds or n_b < min_seeds:
-        return "insufficient seeds"
-    lo, hi = float(ci[0]), float(ci[1])  # an infinite bound is a real bound (a zero sd below)
-    if np.isnan(lo) or np.isnan(hi):
-        return "inconclusive"
-    if rule == "below1":
-        return "reproduced" if hi < 1 else ("not reproduced" if lo >= 1 else "inconclusive")
-    if rule == "above1":
-        return "reproduced" if lo > 1 else ("not reproduced" if hi <= 1 else "inconclusive")
-    if rule == "within":
-        if low <= lo and hi <= high:
-            return "reproduced"
-        return "not reproduced" if (hi < low or lo > high) else "inconclusive"
-    raise ValueError(f"unknown rule {rule!r}")
-
-
-def _means(models: dict, entry: str, key: str = "speed") -> list[float]:
-    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])]
-
-
-def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
-    """Claims (d) and (e): restructuring, and linear bakes against cubic."""
-    from gfnn.locomotion.evaluate import bootstrap_ratio
-
-    out: dict[str, dict] = {}
-
-    def add(name, a, b, rule, thesis, claim):
-        if a and b:
-            r = bootstrap_ratio(a, b, seed=bootstrap_seed)
-            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim}
-
-    T = THESIS_TABLE_4_2
-    add("speed_mean_ratio_gfnn_restruct_over_norestruct", _means(models, "gfnn_cubic_3x3"),
-        _means(models, "gfnn_cubic_3x3_norestruct"), "below1",
-        T["gfnn_cubic_3x3"]["speed"][1] / T["gfnn_cubic_3x3_norestruct"]["speed"][1], "d: restructuring helps GFNN")
-    add("speed_mean_ratio_mann8_restruct_over_mann8", _means(models, "mann8_restruct"), _means(models, "mann8"),
-        "above1", T["mann8_restruct"]["speed"][1] / T["mann8"]["speed"][1], "d: restructuring hurts MANN 8")
-    for n in (3, 5, 7, 9, 11):
-        add(f"speed_mean_ratio_linear{n}_over_cubic", _means(models, f"gfnn_linear_{n}"),
-            _means(models, "gfnn_cubic_3x3"), "above1",
-            T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
-    add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
-        "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
-    # ours (amendment 2026-12-13 18:40): the fitted-axes GFNN, no thesis number
-    fit = "gfnn_cubic_3x3_fit"
-    add("speed_mean_ratio_fit_over_mann8", _means(models, fit), _means(models, "mann8"), "below1", None,
-        "ours: GFNN fitted axes lower mean speed error than MANN 8")
-    add("path_mean_ratio_fit_over_mann8", _means(models, fit, "path"), _means(models, "mann8", "path"), "within",
-        None, "ours: GFNN fitted axes similar mean path error to MANN 8 (ratio in [0.8, 1.25])")
-    add("speed_mean_ratio_fit_over_cubic", _means(models, fit), _means(models, "gfnn_cubic_3x3"), "below1", None,
-        "ours: fitted axes lower mean speed error than the thesis's axes")
-    add("path_mean_ratio_fit_over_cubic", _means(models, fit, "path"), _means(models, "gfnn_cubic_3x3", "path"),
-        "below1", None, "ours: fitted axes lower mean path error than the thesis's axes")
-    return out
-
-
-RULES = {  # claim key -> (rule, label, minimum seeds per model)
-    "speed_mean_ratio_gfnn_over_mann8": ("below1", "a: GFNN cubic lower mean speed error than MANN 8", 2),
-    "path_mean_ratio_gfnn_over_mann8": ("within", "b: similar mean path error (ratio in [0.8, 1.25])", 2),
-    "speed_seed_sd_ratio_gfnn_over_mann8": ("below1", "c: GFNN less seed-sensitive (sd of mean speed error)", 3),
-}
-E_PARTS = [f"speed_mean_ratio_linear{n}_over_cubic" for n in (3, 5, 7, 9, 11)] + \
-    ["speed_mean_ratio_linear11_over_linear3"]
-
-
-def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
-    """Claims (a)-(c)'s ratios with GFNN cubic evaluated in the ``clamped`` setting against
-    MANN 8 in the headline setting (amendment 2026-12-13 18:25; secondary, labelled)."""
-    from gfnn.locomotion.evaluate import bootstrap_ratio
-
-    g, m = clamped_models.get("gfnn_cubic_3x3"), models.get("mann8")
-    if not g or not m:
-        return {}
-    out = {}
-    for key, stat_key, stat in (("speed_mean_ratio_gfnn_over_mann8", "speed", "mean"),
-                                ("path_mean_ratio_gfnn_over_mann8", "path", "mean"),
-                                ("speed_seed_sd_ratio_gfnn_over_mann8", "speed", "sd")):
-        a, b = _means(clamped_models, "gfnn_cubic_3x3", stat_key), _means(models, "mann8", stat_key)
-        if stat == "sd" and (len(a) < 2 or len(b) < 2):
-            continue
-        th = {"speed": 32.2 / 67.6, "path": 8.8 / 8.4}[stat_key] if stat == "mean" else 1.4 / 13.9
-        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th}
-    out = judge(out)
-    for c in out.values():
-        c["claim"] = c["claim"].replace("GFNN cubic", "GFNN cubic (clamped)").replace("GFNN less", "GFNN (clamped) less")
-    return out
-
-
-def judge(claims: dict[str, dict]) -> dict[str, dict]:
-    """Add ``rule``, ``claim`` and ``verdict`` to every claim, ``size_matched`` to a
-    reproduced (a), and the combined verdict of claim (e) (protocol amendments)."""
-    for k, c in claims.items():
-        rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), 2))
-        c["rule"], c["claim"], c["min_seeds"] = rule, label, n_min
-        c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"], min_seeds=n_min)
-        if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] == "reproduced":
-            c["size_matched"] = bool(c["ci95"][0] <= 32.2 / 67.6 <= c["ci95"][1])
-    parts = [claims[k]["verdict"] if k in claims else "insufficient seeds" for k in E_PARTS]
-    if any(k in claims for k in E_PARTS):
-        if "not reproduced" in parts:
-            v = "not reproduced"
-        elif all(p == "reproduced" for p in parts):
-            v = "reproduced"
-        elif "insufficient seeds" in parts:
-            v = "insufficient seeds"
-        else:
-            v = "inconclusive"
-        claims["e_combined"] = {"claim": "e (combined): every linear bake worse than cubic, 11x11 better than 3x3",
-                                "parts": dict(zip(E_PARTS, parts)), "verdict": v, "ratio": None,
-                                "ci95": [None, None], "n_a": None, "n_b": None, "thesis": None}
-    return claims
 
 
 # ---------------------------------------------------------------------------------------
