@@ -308,6 +308,38 @@ def test_gamma_clamp_keeps_the_grid_coordinate_inside_the_data_support(tiny_runt
     assert np.all((g_c[:, 0] >= 0.45 - 1e-6) & (g_c[:, 0] <= 0.55 + 1e-6))
     assert ((g_f[:, 0] < 0.45) | (g_f[:, 0] > 0.55)).any()       # the unclamped controller leaves it
 
+    class Spy:  # the model must be *run* on the clamped gamma, not just report it
+        def __init__(self, rt):
+            self.rt, self.header, self.gamma_fn, self.seen = rt, rt.header, rt.gamma_fn, []
+
+        def predict(self, x, gamma=None):
+            self.seen.append(None if gamma is None else np.array(gamma))
+            return self.rt.predict(x, gamma)
+
+    spy = Spy(rt)
+    c2 = Controller(spy, config=ControllerConfig(clamp_gamma=True), gamma_support=sup)
+    stick = RandomStick(1, hold_s=(0.3, 0.6))
+    frames = [c2.step(stick) for _ in range(48)]
+    assert all(g is not None for g in spy.seen)
+    assert all(np.allclose(g, f.gamma) for g, f in zip(spy.seen, frames) if not f.diverged)
+    raw = rt.gamma_fn.numpy(c2.last_input[None].astype(np.float32), None)[0]
+    assert np.all((np.array(spy.seen)[:, 0] >= 0.45 - 1e-6) & (np.array(spy.seen)[:, 0] <= 0.55 + 1e-6))
+    assert raw.shape == (2,)
+
+
+@pytest.mark.parametrize("bad, msg", [
+    ({"lo": [0.4], "hi": [0.6]}, "speed_centres"),
+    ({"speed_centres": [0.5, 0.6], "lo": [0.4], "hi": [0.6]}, "one length"),
+    ({"speed_centres": [0.5], "lo": [float("nan")], "hi": [0.6]}, "non-finite"),
+    ({"speed_centres": [0.5], "lo": [0.7], "hi": [0.6]}, "lo <= hi"),
+])
+def test_a_malformed_gamma_support_is_rejected_when_the_controller_is_built(tiny_runtime, bad, msg):
+    from gfnn.locomotion.controller import Controller, ControllerConfig
+
+    rt, _ = tiny_runtime
+    with pytest.raises(ValueError, match=msg):
+        Controller(rt, config=ControllerConfig(clamp_gamma=True), gamma_support=bad)
+
 
 def test_a_given_gamma_overrides_the_gamma_function_in_numpy_torch_and_crowd(tiny_runtime, small_data):
     import torch

@@ -160,6 +160,12 @@ def test_claims_d_e_and_the_combined_verdict():
     assert c["speed_mean_ratio_fit_over_cubic"]["verdict"] == "reproduced" and c["speed_mean_ratio_fit_over_cubic"]["thesis"] is None
     assert c["path_mean_ratio_fit_over_mann8"]["verdict"] == "reproduced"      # equal path errors
     assert c["path_mean_ratio_fit_over_cubic"]["verdict"] == "not reproduced"  # ratio 1: not lower
+    sd = c["speed_seed_sd_ratio_fit_over_mann8"]                                 # as claim (c): >= 3 seeds
+    assert sd["min_seeds"] == 3 and sd["ratio"] == pytest.approx(1 / 5)
+    six = {**models, "gfnn_cubic_3x3_fit": runs(20, 20.5, 21, 20.2, 20.7, 20.4), "mann8": runs(40, 80, 60, 90, 50, 70)}
+    assert judge(extra_claims(six))["speed_seed_sd_ratio_fit_over_mann8"]["verdict"] == "reproduced"
+    models["gfnn_cubic_3x3_fit"] = runs(20, 21)
+    assert judge(extra_claims(models))["speed_seed_sd_ratio_fit_over_mann8"]["verdict"] == "insufficient seeds"
 
 
 def test_verdict_rules():

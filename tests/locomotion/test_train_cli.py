@@ -162,11 +162,15 @@ def test_evaluate_cli_rolling_start_clamp_and_start_test(tmp_path):
                             "--start-test", "--no-bvh"])
     assert r.exit_code == 0, r.output + repr(r.exception)
     e = json.loads((ev / "eval.json").read_text())
-    assert e["setting"] == "rolling+clamped" and e["start_input"] is not None and e["gamma_support"]
+    assert e["setting"] == "clamped" and e["start_input"] is not None and e["gamma_support"]
     assert "start_test" in e and len(e["free_rollouts"]) == 1
     r = runner.invoke(app, ["evaluate", str(out / "model.json"), "--out", str(ev), "--rolling-start",
                             str(tmp_path / "missing.npz")])
     assert r.exit_code != 0 and "missing.npz" in r.output
+
+
+def run_axes(out):
+    return json.loads((out / "run.json").read_text())["axes"]
 
 
 def test_fit_axes_training_writes_the_fitted_gamma_and_exports(tmp_path):
@@ -183,8 +187,12 @@ def test_fit_axes_training_writes_the_fitted_gamma_and_exports(tmp_path):
     sup = meta["gamma_support"]
     g = rt.gamma_fn.numpy(d["x_train"].astype(np.float32), None)
     assert min(sup["lo"]) == pytest.approx(float(g[:, 0].min()), abs=1e-6)
-    if ax["a_max"] < np.pi:                    # the narrowed axis is used: the data reach its ends
-        assert g[:, 0].min() < 0.2 and g[:, 0].max() > 0.8
+    # the procedural dog never turns more than ~95 deg off its path: the axis is narrowed, and the
+    # data reach both of its ends (1 % beyond them is clipped)
+    assert ax["a_max"] < np.radians(120) and run_axes(out)["fitted"]
+    assert g[:, 0].min() < 0.2 and g[:, 0].max() > 0.8 and ((g[:, 0] == 0) | (g[:, 0] == 1)).mean() < 0.03
+    r = runner.invoke(app, ["train", "--model", "gfnn", "--fit-axes", "--a-max", "90", "--out", str(tmp_path / "x")])
+    assert r.exit_code != 0 and "exclude each other" in r.output
     ort = pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
     from gfnn.io import export_onnx

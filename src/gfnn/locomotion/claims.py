@@ -93,10 +93,10 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
 
     out: dict[str, dict] = {}
 
-    def add(name, a, b, rule, thesis, claim):
-        if a and b:
-            r = bootstrap_ratio(a, b, seed=bootstrap_seed)
-            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim}
+    def add(name, a, b, rule, thesis, claim, stat="mean", min_seeds=2):
+        if a and b and (stat == "mean" or (len(a) > 1 and len(b) > 1)):
+            r = bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat)
+            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim, "min_seeds": min_seeds}
 
     T = THESIS_TABLE_4_2
     add("speed_mean_ratio_gfnn_restruct_over_norestruct", _means(models, "gfnn_cubic_3x3"),
@@ -110,12 +110,14 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
     add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
-    # ours (amendment 2026-12-13 18:40): the fitted-axes GFNN, no thesis number
+    # ours (amendment 2026-12-13 18:38): the fitted-axes GFNN, no thesis number
     fit = "gfnn_cubic_3x3_fit"
     add("speed_mean_ratio_fit_over_mann8", _means(models, fit), _means(models, "mann8"), "below1", None,
         "ours: GFNN fitted axes lower mean speed error than MANN 8")
     add("path_mean_ratio_fit_over_mann8", _means(models, fit, "path"), _means(models, "mann8", "path"), "within",
         None, "ours: GFNN fitted axes similar mean path error to MANN 8 (ratio in [0.8, 1.25])")
+    add("speed_seed_sd_ratio_fit_over_mann8", _means(models, fit), _means(models, "mann8"), "below1", None,
+        "ours: GFNN fitted axes less seed-sensitive than MANN 8 (sd of mean speed error)", stat="sd", min_seeds=3)
     add("speed_mean_ratio_fit_over_cubic", _means(models, fit), _means(models, "gfnn_cubic_3x3"), "below1", None,
         "ours: fitted axes lower mean speed error than the thesis's axes")
     add("path_mean_ratio_fit_over_cubic", _means(models, fit, "path"), _means(models, "gfnn_cubic_3x3", "path"),
@@ -134,7 +136,7 @@ E_PARTS = [f"speed_mean_ratio_linear{n}_over_cubic" for n in (3, 5, 7, 9, 11)] +
 
 def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     """Claims (a)-(c)'s ratios with GFNN cubic evaluated in the ``clamped`` setting against
-    MANN 8 in the headline setting (amendment 2026-12-13 18:25; secondary, labelled)."""
+    MANN 8 in the headline setting (amendment 2026-12-13 18:12; secondary, labelled)."""
     from gfnn.locomotion.evaluate import bootstrap_ratio
 
     g, m = clamped_models.get("gfnn_cubic_3x3"), models.get("mann8")
@@ -151,7 +153,8 @@ def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) 
         out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th}
     out = judge(out)
     for c in out.values():
-        c["claim"] = c["claim"].replace("GFNN cubic", "GFNN cubic (clamped)").replace("GFNN less", "GFNN (clamped) less")
+        c["claim"] = ("clamped " + c["claim"]).replace("GFNN cubic", "GFNN cubic (clamped)").replace(
+            "GFNN less", "GFNN (clamped) less")
     return out
 
 
@@ -159,7 +162,7 @@ def judge(claims: dict[str, dict]) -> dict[str, dict]:
     """Add ``rule``, ``claim`` and ``verdict`` to every claim, ``size_matched`` to a
     reproduced (a), and the combined verdict of claim (e) (protocol amendments)."""
     for k, c in claims.items():
-        rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), 2))
+        rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), c.get("min_seeds", 2)))
         c["rule"], c["claim"], c["min_seeds"] = rule, label, n_min
         c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"], min_seeds=n_min)
         if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] == "reproduced":

@@ -75,6 +75,8 @@ def train(
     """Train a locomotion model and save OUT/model.json + .safetensors and OUT/run.json."""
     from gfnn.locomotion.train import LocomotionTrainConfig, train_locomotion
 
+    if fit_axes and a_max_deg != 180.0:
+        raise typer.BadParameter("--a-max and --fit-axes exclude each other (--fit-axes takes A_max from the data)")
     try:
         cfg = LocomotionTrainConfig(
             model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
@@ -174,8 +176,11 @@ def evaluate(
         if not meta.get("gamma_support") and rolling_start is None:
             raise typer.BadParameter("--clamp-gamma: the model file has no gamma_support; pass --rolling-start DATA.npz")
         support = data_gamma_support(rolling_start, model_file)
-    setting = "+".join(k for k, on in (("rolling" if x0 is not None else "idle", True), ("limits", limits),
-                                         ("clamped", clamp_gamma)) if on)
+    named = {("rolling", False, False): "rolling", ("idle", False, False): "idle",
+             ("rolling", True, False): "limited", ("rolling", False, True): "clamped"}  # EVAL_SETTINGS' names
+    start = "rolling" if x0 is not None else "idle"
+    setting = named.get((start, limits, clamp_gamma)) or "+".join(
+        k for k, on in ((start, True), ("limits", limits), ("clamped", clamp_gamma)) if on)
     res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh,
                        start_input=x0, limits=limits, start_test_too=start_test, setting=setting,
                        gamma_support=support)

@@ -50,7 +50,7 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "mann9_restruct": ("mann9", True, None),
 }
 
-#: training-config overrides of an entry (amendment 2026-12-13 18:40): ours, not the thesis's
+#: training-config overrides of an entry (amendment 2026-12-13 18:38): ours, not the thesis's
 ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True}}
 
 #: Table 4-2 (path cm, speed cm/s): median, mean, sd
@@ -168,7 +168,7 @@ class EvalSetting(NamedTuple):
     clamp: bool = False  # GFNN grid coordinate clamped to the data's support (GFNN entries only)
 
 
-#: evaluation settings (protocol amendments 2026-12-13 18:05 and 18:25). ``rolling`` is the
+#: evaluation settings (protocol amendments 2026-12-13 18:05 and 18:12). ``rolling`` is the
 #: headline; free rollouts and the standstill start test start from the model file's start pose.
 EVAL_SETTINGS: dict[str, EvalSetting] = {
     "rolling": EvalSetting("eval", "rolling", False, True),

@@ -85,7 +85,7 @@ def grid_coordinates(V, A, v_max: float = VMAX_CM_S, a_max: float = math.pi) -> 
 
 def fitted_axes(x: np.ndarray, spec=None, quantile: float = 0.99) -> dict:
     """Grid axes fitted to a dataset (entry ``gfnn_cubic_3x3_fit``, protocol amendment of
-    2026-12-13 18:40): ``v_max`` = the ``quantile`` of eq. 4.1's V over the rows of ``x``,
+    2026-12-13 18:38): ``v_max`` = the ``quantile`` of eq. 4.1's V over the rows of ``x``,
     rounded up to 10 cm/s; ``a_max`` = the ``quantile`` of |A| (eq. 4.2), rounded up to 5 deg,
     at most 180 deg."""
     from gfnn.locomotion.features import LocomotionSpec, future_columns
@@ -199,7 +199,7 @@ def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S, a_max: float = math.pi
 
 def gamma_support(gamma: np.ndarray, bands: int = 10) -> dict:
     """The data's support of the direction coordinate per speed band (protocol amendment
-    2026-12-13 18:25, setting ``clamped``): ``gamma_1``'s minimum and maximum over the rows of
+    2026-12-13 18:12, setting ``clamped``): ``gamma_1``'s minimum and maximum over the rows of
     ``gamma`` (N, 2) in each of ``bands`` equal bands of ``gamma_2`` over [0, 1]; an empty
     band takes the nearest non-empty band's range. JSON-ready (band centres, lo, hi)."""
     g = np.asarray(gamma, dtype=np.float64)

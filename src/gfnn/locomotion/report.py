@@ -314,8 +314,11 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             L += ["", "### Evaluation settings side by side", "",
                   "`rolling` (headline, above): the lap starts from the rolling start; `idle`: from the model file's "
                   "start pose (the first evaluation, protocol §5 as first written); `limited`: rolling start with the "
-                  "controller's data-envelope turn and acceleration limits (amendment of 2026-12-13 18:05). Mean over "
-                  "seeds; free rollouts start from the start pose in every setting (`idle`'s are the first evaluation's).", "",
+                  "controller's data-envelope turn and acceleration limits (amendment of 2026-12-13 18:05); `clamped` "
+                  "(GFNN only): rolling start with the grid coordinate clamped to the data's support (amendment of "
+                  "18:12). The rolling start takes the example's joints and future trajectory, its past starts "
+                  "standing (amendment of 18:50). Mean over seeds; free rollouts start from the start pose in every "
+                  "setting (`idle`'s are the first evaluation's).", "",
                   "| model | setting | seeds | path mean | speed mean | laps completed | free rollouts diverged |",
                   "|---|---|---|---|---|---|---|"]
             for e, by in sett.items():
@@ -351,7 +354,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 L.append(f"| {c.get('claim', k)} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
                          f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']}{extra} |")
         if d.get("claims_clamped"):
-            L += ["", "Secondary (amendment of 2026-12-13 18:25): GFNN cubic in the `clamped` setting against MANN 8 "
+            L += ["", "Secondary (amendment of 2026-12-13 18:12): GFNN cubic in the `clamped` setting against MANN 8 "
                   "in the headline setting.", "",
                   "| claim | ratio | 95 % CI | seeds (a, b) | thesis ratio | verdict |", "|---|---|---|---|---|---|"]
             for k, c in d["claims_clamped"].items():

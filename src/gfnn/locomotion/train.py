@@ -361,7 +361,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
         "thesis_parameters": THESIS_PARAMS.get(cfg.model), "steps": result.step,
         "start_step": result.start_step, "loss": result.loss, "val_loss": result.val_loss,
         "wall_time_s": result.wall_time, "prepare_s": prep["prepare_s"],
-        "data": data_.summary(), "restructure": prep["restructure"],
+        "data": data_.summary(), "restructure": prep["restructure"], "axes": prep["axes"],
         "train_examples_used": int(len(prep["x"])), "torch_threads": torch.get_num_threads(),
     }
     _atomic_json(out / "run.json", run)
@@ -447,7 +447,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
                "parameters": int(sum(p.numel() for p in member.parameters())),
                "thesis_parameters": THESIS_PARAMS.get(cfg.model), "steps": result.step,
                "start_step": result.start_step, "val_loss": val_i, "ensemble_loss": result.loss,
-               "wall_time_s": result.wall_time, "data": data_.summary(), "restructure": prep["restructure"],
+               "wall_time_s": result.wall_time, "data": data_.summary(), "restructure": prep["restructure"], "axes": prep["axes"],
                "train_examples_used": int(len(prep["x"])), "torch_threads": torch.get_num_threads()}
         _atomic_json(sd / "run.json", run)
         runs.append(run)
