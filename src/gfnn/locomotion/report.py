@@ -317,7 +317,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "controller's data-envelope turn and acceleration limits (amendment of 2026-12-13 18:05); `clamped` "
                   "(GFNN only): rolling start with the grid coordinate clamped to the data's support (amendment of "
                   "18:12). The rolling start takes the example's joints and future trajectory, its past starts "
-                  "standing (amendment of 18:50). Mean over seeds; free rollouts start from the start pose in every "
+                  "standing (amendment of 18:48). Mean over seeds; free rollouts start from the start pose in every "
                   "setting (`idle`'s are the first evaluation's).", "",
                   "| model | setting | seeds | path mean | speed mean | laps completed | free rollouts diverged |",
                   "|---|---|---|---|---|---|---|"]
