@@ -241,11 +241,11 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         train_locomotion(job.config(**overrides), out, resume=True)
     if not evaluate:
         return {}
-    data_file = _data_file(root, job)
     for name in settings:
         st = EVAL_SETTINGS[name]
         if (out / st.folder / "eval.json").is_file() or (st.clamp and job.kind != "gfnn"):
             continue
+        data_file = _data_file(root, job) if (st.start == "rolling" or st.clamp) else None
         x0 = rolling_start_input(data_file) if st.start == "rolling" else None
         support = data_gamma_support(data_file, model) if st.clamp else None
         evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
