@@ -63,6 +63,11 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     assert r.exit_code == 0, r.output
     rep = json.loads(r.output)
     assert rep["frames"] == 24 and (tmp_path / "r.bvh").is_file()
+    r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json", "--clamp-gamma"])
+    if model == "gfnn":   # the support is in the model file
+        assert r.exit_code == 0, r.output
+    else:                 # MANN has no grid coordinate: a clear CLI error
+        assert r.exit_code != 0 and "clamp_gamma needs a GFNN" in r.output
 
 
 def test_bake_cli_gives_a_linear_model(tmp_path):

@@ -126,14 +126,16 @@ def rollout(
     json_out: bool = typer.Option(False, "--json", help="print the report as JSON"),
     limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
     limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
+    clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
+                                                 "(model file's gamma_support; recommended for live use)"),
 ):
     """Run the controller with a constant stick (or random control) and report."""
     import numpy as np
 
-    from gfnn.locomotion.controller import ControllerConfig, RandomStick, Stick, load_controller, save_rollout_bvh
+    from gfnn.locomotion.controller import ControllerConfig, RandomStick, Stick, save_rollout_bvh
     from gfnn.locomotion.evaluate import actual_speed
 
-    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel))
+    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma))
     ctrl = RandomStick(random_seed, fps=c.spec.fps) if random_seed is not None else Stick(direction, speed)
     frames = c.rollout(ctrl, int(round(seconds * c.spec.fps)))
     roots = np.stack([f.root for f in frames])
@@ -185,6 +187,16 @@ def evaluate(
                        start_input=x0, limits=limits, start_test_too=start_test, setting=setting,
                        gamma_support=support)
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
+
+
+def _controller(model_file: Path, config):
+    """A controller on the model file, with the config's requirements reported as CLI errors."""
+    from gfnn.locomotion.controller import load_controller
+
+    try:
+        return load_controller(model_file, config=config)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
 
 
 def _ints_or_zero(text: str) -> list[int]:
@@ -350,6 +362,8 @@ def stream(
     precision: int = typer.Option(2, help="decimals of the positions (cm)"),
     limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
     limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
+    clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
+                                                 "(model file's gamma_support; recommended for live use)"),
 ):
     """Pose stream as JSON lines: control ``{"direction": rad, "speed": cm/s}`` lines on stdin,
     one frame per line on stdout (index, root, yaw, joint positions and rotations, diverged).
@@ -367,9 +381,9 @@ def stream(
 
     import numpy as np
 
-    from gfnn.locomotion.controller import Control, ControllerConfig, load_controller
+    from gfnn.locomotion.controller import Control, ControllerConfig
 
-    c = load_controller(model_file, config=ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel))
+    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma))
 
     def parse(line: str):
         line = line.strip()
