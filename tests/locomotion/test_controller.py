@@ -356,3 +356,29 @@ def test_a_given_gamma_overrides_the_gamma_function_in_numpy_torch_and_crowd(tin
     assert np.allclose(yt, y_other, atol=1e-4 * (1 + np.abs(y_other).max()))
     cr = CrowdRuntime(pred, dtype="float32")
     assert np.allclose(cr.predict(x, other), y_other, atol=1e-3 * (1 + np.abs(y_other).max()))
+
+
+def test_example_history_reproduces_the_start_inputs_past_trajectory(tiny_runtime, small_data):
+    from gfnn.locomotion.controller import Control, Controller
+    from gfnn.locomotion.features import unpack_input
+
+    rt, _ = tiny_runtime
+    s = small_data.spec
+    tp = small_data.x_train[:, :2 * (s.past + s.future)].reshape(len(small_data.x_train), -1, 2)
+    j = int(np.argmax(np.linalg.norm(tp[:, 0], axis=1)))             # the fastest past of the take
+    x0 = small_data.x_train[j].astype(np.float64)
+    c = Controller(rt, initial_input=x0, root=(30.0, 0.0, -20.0), yaw=0.7)
+    c.reset(root=(30.0, 0.0, -20.0), yaw=0.7, history="example")
+    c.step(Control(c.yaw, 0.0))
+    first = unpack_input(c.last_input, s)
+    want = unpack_input(x0, s)
+    assert np.abs(want["traj_pos"][: s.past]).max() > 10.0              # a real, moving past
+    np.testing.assert_allclose(first["traj_pos"][: s.past], want["traj_pos"][: s.past], atol=1e-6)
+    np.testing.assert_allclose(first["traj_dir"][: s.past], want["traj_dir"][: s.past], atol=1e-6)
+    np.testing.assert_allclose(first["joint_pos"], want["joint_pos"], atol=1e-6)
+    assert np.linalg.norm(c.v_target) > 0                            # the request starts at the example's velocity
+    c.reset(history="standing")                                      # the protocol's start: a standing past
+    c.step(Control(c.yaw, 0.0))
+    assert np.abs(unpack_input(c.last_input, s)["traj_pos"][: s.past]).max() == 0.0
+    with pytest.raises(ValueError, match="history"):
+        c.reset(history="moving")

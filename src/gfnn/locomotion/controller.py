@@ -311,7 +311,14 @@ class Controller:
         self.reset(root, yaw)
 
     # -- state ---------------------------------------------------------------------
-    def reset(self, root=(0.0, 0.0, 0.0), yaw: float = 0.0) -> None:
+    def reset(self, root=(0.0, 0.0, 0.0), yaw: float = 0.0, history: str = "standing") -> None:
+        """Start again at ``root``/``yaw`` from the start input. ``history="standing"`` (the
+        evaluation protocol's): the past trajectory is a standing history and the smoothed
+        request starts at 0. ``"example"``: the past trajectory is the start input's own (its
+        samples, linear in between) and the smoothed request starts at its velocity, so a
+        character can be spawned mid-stride and its first input equals the start input."""
+        if history not in ("standing", "example"):
+            raise ValueError(f"history must be 'standing' or 'example', got {history!r}")
         s = self.spec
         self.root = np.array(root, dtype=np.float64)
         self.root[1] = 0.0
@@ -330,6 +337,21 @@ class Controller:
         self.last_input: np.ndarray | None = None
         self.report = RolloutReport()
         self._warned: set[str] = set()
+        if history == "example":
+            parts = unpack_input(self._x0, s)
+            frames = np.append(np.arange(-s.past, 0) * s.step, 0).astype(np.float64)   # sample frames, then t
+            pts = np.vstack([parts["traj_pos"][: s.past], [[0.0, 0.0]]])
+            d = parts["traj_dir"][: s.past]
+            ang = np.append(np.unwrap(np.arctan2(d[:, 1], d[:, 0])), 0.0)
+            t = np.arange(-s.past_frames, 1, dtype=np.float64)
+            planar_hist = np.stack([np.interp(t, frames, pts[:, 0]), np.interp(t, frames, pts[:, 1])], -1)
+            self._hist_root = self.root + char_to_world(unplanar(planar_hist), self.yaw)
+            self._hist_yaw = self.yaw + np.interp(t, frames, ang)
+            f1 = parts["traj_pos"][s.past + 1] if s.future > 1 else np.zeros(2)
+            self.v_target = char_to_world(unplanar(f1), self.yaw) / (s.step * s.dt)
+            self.desired_speed = float(np.linalg.norm(self.v_target))
+            if self.desired_speed > 0:
+                self.desired_direction = float(math.atan2(self.v_target[0], self.v_target[2]))
 
     def _init_pose(self) -> None:
         """Pose, velocities and predicted future from the start input, at the current root."""
