@@ -204,3 +204,13 @@ def test_train_groups_trains_seeds_together_then_jobs_only_evaluate(tmp_path):
     assert train_groups(jobs, tmp_path, **over) == []          # nothing left to train
     r = run_job(jobs[0], tmp_path, free_minutes=0.0, max_seconds=0.5, **over)
     assert np.isfinite(r["path"]["mean"])
+
+
+def test_setting_name_looks_up_the_protocol_settings():
+    from gfnn.locomotion.experiment import EVAL_SETTINGS, setting_name
+
+    for name, st in EVAL_SETTINGS.items():
+        assert setting_name(st.start, st.limits, st.clamp) == name
+    # a combination the protocol lacks gets a descriptive label, never a protocol name
+    assert setting_name("idle", True, True) == "idle+limits+clamped"
+    assert setting_name("rolling", True, True) not in EVAL_SETTINGS

@@ -215,3 +215,69 @@ def test_fitted_axes_follow_the_data_quantiles_with_rounding():
     assert ax["a_max"] == pytest.approx(math.radians(60.0))      # 57.3 deg rounded up to 5 deg
     wide = np.stack([_row(np.stack([-np.arange(6) * 10.0, np.zeros(6) + 1e-3], 1))[0]])
     assert fitted_axes(wide)["a_max"] == math.pi                 # turning round: the full axis
+
+
+_ENV = {"v": [15.0, 45.0, 75.0, 105.0, 285.0], "a": [math.pi, 2.0, 0.6, 0.4, 0.25]}
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-400, 400, width=32), min_size=10, max_size=10))
+def test_direction_envelope_numpy_torch_and_one_row_agree_with_the_formula(vals):
+    from gfnn.locomotion.gamma import envelope_at
+
+    x = _row(np.concatenate([[0.0, 0.0], vals]))
+    g = locomotion_gamma(a_envelope=_ENV)
+    a = g.numpy(x, None)
+    b = g.torch(torch.from_numpy(x), None).numpy()
+    c = g.numpy(np.concatenate([x, x]), None)[:1]
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    np.testing.assert_allclose(a, c, atol=1e-6)
+    assert ((a >= 0) & (a <= 1)).all()
+    V, A = velocity_direction(np.asarray(np.concatenate([[0.0, 0.0], vals]), np.float32).reshape(6, 2))
+    span = float(envelope_at(V, _ENV))
+    assert min(_ENV["a"]) <= span <= max(_ENV["a"])
+    assert a[0, 0] == pytest.approx(min(max(0.5 + A / (2 * span), 0.0), 1.0), abs=1e-5)
+    assert a[0, 1] == pytest.approx(min(V / 300.0, 1.0), abs=1e-5)
+
+
+def test_direction_envelope_is_linear_between_knots_constant_beyond_and_round_trips():
+    from gfnn.locomotion.gamma import envelope_at
+
+    assert envelope_at([0.0, 15.0, 30.0, 285.0, 999.0], _ENV).tolist() == pytest.approx(
+        [math.pi, math.pi, (math.pi + 2.0) / 2, 0.25, 0.25])
+    # a flat envelope at pi is eq. 4.3
+    x = _row(np.stack([np.arange(6) * 10.0, np.arange(6) * 7.0], 1))
+    flat = locomotion_gamma(a_envelope={"v": [0.0, 300.0], "a": [math.pi, math.pi]})
+    np.testing.assert_allclose(flat.numpy(x, None), locomotion_gamma().numpy(x, None), atol=1e-7)
+    g = locomotion_gamma(a_envelope=_ENV)
+    h = gamma_from_spec(g.spec())
+    assert h.a_envelope["a"] == _ENV["a"] and np.array_equal(h.numpy(x, None), g.numpy(x, None))
+    assert "a_envelope" not in locomotion_gamma().params()      # eq. 4.3 files unchanged
+    for bad, msg in (({"v": [1.0, 1.0], "a": [1.0, 1.0]}, "increase"), ({"v": [1.0], "a": [0.0]}, "spans"),
+                     ({"v": [1.0, 2.0], "a": [1.0]}, "one length"), ({"a": [1.0]}, "'v'"),
+                     ({"v": [float("nan")], "a": [1.0]}, "non-finite")):
+        with pytest.raises(ValueError, match=msg):
+            locomotion_gamma(a_envelope=bad)
+
+
+def test_fitted_envelope_takes_the_quantile_per_speed_band_with_rounding_and_fills_empty_bands():
+    from gfnn.locomotion.gamma import fitted_envelope
+
+    rows = []
+    for speed, ang in [(20.0, 1.5), (20.0, -0.3), (140.0, 0.2), (140.0, -0.1), (290.0, 0.01)] * 10:
+        r = np.stack([np.arange(6) * 4 * speed / 24, np.zeros(6)], 1)
+        c, s = math.cos(ang), math.sin(ang)
+        rows.append(_row(r @ np.array([[c, s], [-s, c]]))[0])
+    env = fitted_envelope(np.stack(rows), quantile=1.0)
+    deg = [round(math.degrees(a), 6) for a in env["a"]]
+    assert env["v"] == pytest.approx([15.0 + 30.0 * b for b in range(10)])
+    assert deg[0] == 90.0                       # 85.9 deg rounded up to 5 deg
+    assert deg[4] == 15.0                       # 11.5 deg at 140 cm/s
+    assert deg[9] == 5.0                        # 0.6 deg floored at 5 deg
+    assert deg[1] == 90.0 and deg[2] == 90.0    # empty bands: the nearest band (lower on a tie)
+    assert deg[3] == 15.0 and deg[5] == 15.0 and deg[7] == 5.0
+    assert env["rows_per_band"][0] == 20 and sum(env["rows_per_band"]) == 50
+    g = locomotion_gamma(a_envelope=env).numpy(np.stack(rows), None)
+    assert g[:, 0].min() >= 0.0 and g[:, 0].max() <= 1.0
+    # the widest turn of the slow band sits near (not past) the outer column: 0.5 + 1.5 / pi
+    assert g[:, 0].max() == pytest.approx(0.5 + 1.5 / math.pi, abs=1e-4)

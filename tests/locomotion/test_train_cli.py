@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import numpy as np
@@ -206,3 +207,29 @@ def test_fit_axes_training_writes_the_fitted_gamma_and_exports(tmp_path):
     x = d["x_test"][:16].astype(np.float32)
     s = ort.InferenceSession(str(p))
     np.testing.assert_allclose(s.run(None, {s.get_inputs()[0].name: x})[0], rt.predict(x), atol=1e-4, rtol=1e-4)
+
+
+def test_direction_envelope_trains_writes_its_envelope_and_exports_to_onnx(tmp_path):
+    from gfnn.runtime import load_runtime
+
+    out, _ = _train(tmp_path, "gfnn", 2, "--fit-envelope")
+    rt = load_runtime(out / "model.json")
+    meta = rt.header["meta"]["locomotion"]
+    env = rt.gamma_fn.a_envelope
+    assert env is not None and meta["a_envelope"]["a"] == env["a"] and len(env["v"]) == 10
+    d = np.load(out / "data.npz", allow_pickle=False)
+    x = d["x_test"][:16].astype(np.float32)
+    g = rt.gamma_fn.numpy(x, None)
+    assert ((g >= 0) & (g <= 1)).all()
+    r = runner.invoke(app, ["train", "--model", "gfnn", "--out", str(tmp_path / "bad"), "--fit-envelope",
+                            "--fit-axes", "--steps", "1"])
+    assert r.exit_code != 0 and "excludes" in r.output
+    if importlib.util.find_spec("onnxruntime") and importlib.util.find_spec("onnx"):
+        import onnxruntime as ort
+
+        from gfnn.io import export_onnx
+
+        p = export_onnx(out / "model.json", tmp_path / "m.onnx")
+        s = ort.InferenceSession(str(p))
+        y = s.run(None, {s.get_inputs()[0].name: x})[0]
+        np.testing.assert_allclose(y, rt.predict(x), atol=1e-4, rtol=1e-4)

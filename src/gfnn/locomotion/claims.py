@@ -110,18 +110,21 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
     add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
-    # ours (amendment 2026-12-13 18:38): the fitted-axes GFNN, no thesis number
-    fit = "gfnn_cubic_3x3_fit"
-    add("speed_mean_ratio_fit_over_mann8", _means(models, fit), _means(models, "mann8"), "below1", None,
-        "ours: GFNN fitted axes lower mean speed error than MANN 8")
-    add("path_mean_ratio_fit_over_mann8", _means(models, fit, "path"), _means(models, "mann8", "path"), "within",
-        None, "ours: GFNN fitted axes similar mean path error to MANN 8 (ratio in [0.8, 1.25])")
-    add("speed_seed_sd_ratio_fit_over_mann8", _means(models, fit), _means(models, "mann8"), "below1", None,
-        "ours: GFNN fitted axes less seed-sensitive than MANN 8 (sd of mean speed error)", stat="sd", min_seeds=3)
-    add("speed_mean_ratio_fit_over_cubic", _means(models, fit), _means(models, "gfnn_cubic_3x3"), "below1", None,
-        "ours: fitted axes lower mean speed error than the thesis's axes")
-    add("path_mean_ratio_fit_over_cubic", _means(models, fit, "path"), _means(models, "gfnn_cubic_3x3", "path"),
-        "below1", None, "ours: fitted axes lower mean path error than the thesis's axes")
+    # ours, no thesis number: the fitted-axes GFNN (amendment 2026-12-13 18:38) and the
+    # speed-dependent direction envelope (amendment 21:40), by the same rules
+    for tag, entry, label in (("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes"),
+                              ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope")):
+        add(f"speed_mean_ratio_{tag}_over_mann8", _means(models, entry), _means(models, "mann8"), "below1", None,
+            f"ours: {label} lower mean speed error than MANN 8")
+        add(f"path_mean_ratio_{tag}_over_mann8", _means(models, entry, "path"), _means(models, "mann8", "path"),
+            "within", None, f"ours: {label} similar mean path error to MANN 8 (ratio in [0.8, 1.25])")
+        add(f"speed_seed_sd_ratio_{tag}_over_mann8", _means(models, entry), _means(models, "mann8"), "below1", None,
+            f"ours: {label} less seed-sensitive than MANN 8 (sd of mean speed error)", stat="sd", min_seeds=3)
+        add(f"speed_mean_ratio_{tag}_over_cubic", _means(models, entry), _means(models, "gfnn_cubic_3x3"), "below1",
+            None, f"ours: {label} lower mean speed error than the thesis's axes")
+        add(f"path_mean_ratio_{tag}_over_cubic", _means(models, entry, "path"),
+            _means(models, "gfnn_cubic_3x3", "path"), "below1", None,
+            f"ours: {label} lower mean path error than the thesis's axes")
     return out
 
 

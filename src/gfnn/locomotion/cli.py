@@ -60,6 +60,8 @@ def train(
     v_max: float = typer.Option(300.0, help="VMax of eq. 4.3 (cm/s)"),
     a_max_deg: float = typer.Option(180.0, "--a-max", help="direction axis span +-A_max (degrees; 180 = eq. 4.3)"),
     fit_axes: bool = typer.Option(False, help="VMax and A_max from the training data (99th percentiles)"),
+    fit_envelope: bool = typer.Option(False, help="direction span per speed band from the training data "
+                                                  "(99th percentile of |A| per tenth of VMax; replaces A_max)"),
     restructure: Optional[bool] = typer.Option(None, "--restructure/--no-restructure",
                                                help="KDE restructuring (default: GFNN yes, MANN/MLP no)"),
     kde_n: int = typer.Option(30_000, help="restructured dataset size"),
@@ -77,12 +79,14 @@ def train(
 
     if fit_axes and a_max_deg != 180.0:
         raise typer.BadParameter("--a-max and --fit-axes exclude each other (--fit-axes takes A_max from the data)")
+    if fit_envelope and (fit_axes or a_max_deg != 180.0):
+        raise typer.BadParameter("--fit-envelope replaces the direction span: it excludes --fit-axes and --a-max")
     try:
         cfg = LocomotionTrainConfig(
             model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
             test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, dropout=dropout,
             hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
-            v_max=v_max, a_max=math.pi if a_max_deg == 180.0 else math.radians(a_max_deg), fit_axes=fit_axes,
+            v_max=v_max, a_max=math.pi if a_max_deg == 180.0 else math.radians(a_max_deg), fit_axes=fit_axes, fit_envelope=fit_envelope,
             restructure=restructure, kde_n=kde_n, pooling=pooling, mirror=mirror,
             val_every=val_every, checkpoint_every=checkpoint_every, log_every=log_every,
             num_threads=threads, progress=progress, device=device)
@@ -167,7 +171,7 @@ def evaluate(
 ):
     """Evaluation lap (Table 4-2 statistics, fig. 4-7) + motion quality + free rollouts."""
     from gfnn.io.modelfile import read_header
-    from gfnn.locomotion.experiment import data_gamma_support, evaluate_job, rolling_start_input
+    from gfnn.locomotion.experiment import data_gamma_support, evaluate_job, rolling_start_input, setting_name
 
     if rolling_start is not None and not rolling_start.is_file():
         raise typer.BadParameter(f"{rolling_start}: no such data file (expected a run's data.npz)")
@@ -178,11 +182,7 @@ def evaluate(
         if not meta.get("gamma_support") and rolling_start is None:
             raise typer.BadParameter("--clamp-gamma: the model file has no gamma_support; pass --rolling-start DATA.npz")
         support = data_gamma_support(rolling_start, model_file)
-    named = {("rolling", False, False): "rolling", ("idle", False, False): "idle",
-             ("rolling", True, False): "limited", ("rolling", False, True): "clamped"}  # EVAL_SETTINGS' names
-    start = "rolling" if x0 is not None else "idle"
-    setting = named.get((start, limits, clamp_gamma)) or "+".join(
-        k for k, on in ((start, True), ("limits", limits), ("clamped", clamp_gamma)) if on)
+    setting = setting_name("rolling" if x0 is not None else "idle", limits, clamp_gamma)
     res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh,
                        start_input=x0, limits=limits, start_test_too=start_test, setting=setting,
                        gamma_support=support)

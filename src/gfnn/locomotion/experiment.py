@@ -36,7 +36,7 @@ from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups",
-           "EVAL_SETTINGS", "EvalSetting", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support"]
+           "EVAL_SETTINGS", "EvalSetting", "setting_name", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -44,14 +44,16 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "gfnn_cubic_3x3_norestruct": ("gfnn", False, None),
     **{f"gfnn_linear_{n}": ("gfnn", True, n) for n in (3, 5, 7, 9, 11)},
     "gfnn_cubic_3x3_fit": ("gfnn", True, None),
+    "gfnn_cubic_3x3_env": ("gfnn", True, None),
     "mann8": ("mann8", False, None),
     "mann8_restruct": ("mann8", True, None),
     "mann9": ("mann9", False, None),
     "mann9_restruct": ("mann9", True, None),
 }
 
-#: training-config overrides of an entry (amendment 2026-12-13 18:38): ours, not the thesis's
-ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True}}
+#: training-config overrides of an entry (amendments 2026-12-13 18:38 and 21:40): ours, not the thesis's
+ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True},
+                                           "gfnn_cubic_3x3_env": {"fit_envelope": True}}
 
 #: Table 4-2 (path cm, speed cm/s): median, mean, sd
 THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
@@ -176,6 +178,15 @@ EVAL_SETTINGS: dict[str, EvalSetting] = {
     "limited": EvalSetting("eval_limited", "rolling", True, True),
     "clamped": EvalSetting("eval_clamped", "rolling", False, True, clamp=True),
 }
+def setting_name(start: str, limits: bool, clamp: bool) -> str:
+    """The :data:`EVAL_SETTINGS` name of an evaluation's (start, limits, clamp) combination,
+    else a descriptive ``start+limits+clamped`` label for combinations the protocol lacks."""
+    for name, st in EVAL_SETTINGS.items():
+        if (st.start, st.limits, st.clamp) == (start, limits, clamp):
+            return name
+    return "+".join(k for k, on in ((start, True), ("limits", limits), ("clamped", clamp)) if on)
+
+
 #: the rolling start's speed: the evaluation profile at progress 0 (cm/s)
 ROLLING_START_SPEED = 60.0
 
@@ -202,7 +213,8 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
     if meta.get("gamma_support"):
         return meta["gamma_support"]
     d = LocomotionData.load(data_file)
-    g = locomotion_gamma(d.spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", math.pi))).numpy(
+    g = locomotion_gamma(d.spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", math.pi)),
+                         meta.get("a_envelope")).numpy(
         d.x_train.astype(np.float32), None)
     return gamma_support(g)
 
@@ -241,13 +253,20 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         train_locomotion(job.config(**overrides), out, resume=True)
     if not evaluate:
         return {}
+    cache: dict[str, object] = {}  # the dataset is loaded at most once per job
+
+    def cached(key, make):
+        if key not in cache:
+            cache[key] = make()
+        return cache[key]
+
     for name in settings:
         st = EVAL_SETTINGS[name]
         if (out / st.folder / "eval.json").is_file() or (st.clamp and job.kind != "gfnn"):
             continue
-        data_file = _data_file(root, job) if (st.start == "rolling" or st.clamp) else None
-        x0 = rolling_start_input(data_file) if st.start == "rolling" else None
-        support = data_gamma_support(data_file, model) if st.clamp else None
+        data_file = cached("file", lambda: _data_file(root, job)) if (st.start == "rolling" or st.clamp) else None
+        x0 = cached("x0", lambda: rolling_start_input(data_file)) if st.start == "rolling" else None
+        support = cached("support", lambda: data_gamma_support(data_file, model)) if st.clamp else None
         evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
                      start_input=x0, limits=st.limits, setting=name, start_test_too=(name == "rolling"),
                      gamma_support=support)

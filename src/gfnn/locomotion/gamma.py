@@ -46,7 +46,7 @@ from gfnn.runtime.gamma import GammaFunction, register_gamma
 
 __all__ = ["VMAX_CM_S", "EPS_CM", "velocity_direction", "grid_coordinates", "LocomotionGamma",
            "locomotion_gamma", "expert_angles", "velocity_direction_torch", "gamma_support", "clamp_to_support",
-           "fitted_axes"]
+           "fitted_axes", "fitted_envelope", "envelope_at", "check_envelope"]
 
 VMAX_CM_S = 300.0
 
@@ -67,20 +67,81 @@ def velocity_direction(future_pos: np.ndarray, step: int = 4, fps: float = 24.0,
     return V, A
 
 
-def grid_coordinates(V, A, v_max: float = VMAX_CM_S, a_max: float = math.pi) -> np.ndarray:
+def grid_coordinates(V, A, v_max: float = VMAX_CM_S, a_max: float = math.pi,
+                     a_envelope: dict | None = None) -> np.ndarray:
     """Eq. 4.3: ``gamma (..., 2) = ((A + pi) / 2 pi, min(V / VMax, 1))`` (V >= 0).
 
     ``a_max`` < pi (ours, entry ``gfnn_cubic_3x3_fit``): the direction axis spans
     ``[-a_max, a_max]`` instead, ``gamma_1 = clip(1/2 + A / (2 a_max), 0, 1)``; at
-    ``a_max = pi`` this is eq. 4.3 exactly."""
+    ``a_max = pi`` this is eq. 4.3 exactly.
+
+    ``a_envelope`` ``{"v": [...], "a": [...]}`` (ours, entry ``gfnn_cubic_3x3_env``): the
+    span depends on the speed, ``gamma_1 = clip(1/2 + A / (2 a_env(V)), 0, 1)`` with
+    ``a_env`` piecewise linear over the knots ``v`` (constant beyond them,
+    :func:`envelope_at`); it replaces ``a_max``."""
     V = np.asarray(V, dtype=np.float64)
     A = np.asarray(A, dtype=np.float64)
-    if a_max == math.pi:
+    if a_envelope is not None:
+        g1 = np.clip(0.5 + A / (2.0 * envelope_at(V, a_envelope)), 0.0, 1.0)
+    elif a_max == math.pi:
         g1 = (A + np.pi) / (2.0 * np.pi)
     else:
         g1 = np.clip(0.5 + A / (2.0 * float(a_max)), 0.0, 1.0)
     g2 = np.minimum(V / float(v_max), 1.0)
     return np.stack([g1, g2], axis=-1)
+
+
+def check_envelope(env) -> dict:
+    """A direction envelope ``{"v": knots (cm/s, increasing), "a": spans (rad, in (0, pi])}``
+    checked once; returns it with plain-float lists (JSON-ready)."""
+    try:
+        v = np.asarray(env["v"], dtype=np.float64)
+        a = np.asarray(env["a"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"a_envelope needs numeric 'v' and 'a' lists ({exc})") from None
+    if v.ndim != 1 or a.shape != v.shape or len(v) < 1:
+        raise ValueError(f"a_envelope: 'v' and 'a' must be 1-D of one length >= 1, got {v.shape}, {a.shape}")
+    if not (np.isfinite(v).all() and np.isfinite(a).all()):
+        raise ValueError("a_envelope has non-finite values")
+    if (np.diff(v) <= 0).any():
+        raise ValueError(f"a_envelope: speed knots 'v' must increase, got {v.tolist()}")
+    if (a <= 0).any() or (a > math.pi + 1e-12).any():
+        raise ValueError(f"a_envelope: spans 'a' must be in (0, pi] radians, got {a.tolist()}")
+    return {**{k: val for k, val in env.items() if k not in ("v", "a")}, "v": v.tolist(), "a": a.tolist()}
+
+
+def envelope_at(V, env: dict) -> np.ndarray:
+    """The envelope's direction span (rad) at speeds ``V``: linear between knots, constant
+    beyond the first and last."""
+    return np.interp(np.asarray(V, dtype=np.float64), env["v"], env["a"])
+
+
+def fitted_envelope(x: np.ndarray, spec=None, v_max: float = VMAX_CM_S, bands: int = 10,
+                    quantile: float = 0.99, floor_deg: float = 5.0) -> dict:
+    """The data's direction envelope (entry ``gfnn_cubic_3x3_env``, protocol amendment of
+    2026-12-13 21:40): eq. 4.1's V over the rows of ``x`` in ``bands`` equal bands of
+    ``[0, v_max]`` (faster rows in the last band); per band the ``quantile`` of |A| (eq. 4.2)
+    rounded up to 5 deg, at least ``floor_deg``, at most 180 deg; knots at the band centres;
+    an empty band takes the nearest non-empty band's span (the lower one on a tie)."""
+    from gfnn.locomotion.features import LocomotionSpec, future_columns
+
+    s = spec or LocomotionSpec()
+    r = np.asarray(x)[:, future_columns(s)].astype(np.float64).reshape(len(x), -1, 2)
+    if not len(r):
+        raise ValueError("fitted_envelope needs at least one row")
+    V, A = velocity_direction(r, s.step, s.fps)
+    band = np.clip((V / float(v_max) * bands).astype(np.int64), 0, bands - 1)
+    have = np.unique(band)
+    deg = np.full(bands, np.nan)
+    for b in have:
+        q = np.degrees(np.quantile(np.abs(A[band == b]), quantile))
+        deg[b] = min(180.0, max(float(floor_deg), math.ceil(q / 5.0) * 5.0))
+    for b in range(bands):
+        if b not in have:
+            deg[b] = deg[have[np.argmin(np.abs(have - b))]]
+    return {"v": ((np.arange(bands) + 0.5) * float(v_max) / bands).tolist(),
+            "a": [math.pi if d >= 180.0 else math.radians(d) for d in deg],
+            "quantile": quantile, "rows_per_band": np.bincount(band, minlength=bands).tolist()}
 
 
 def fitted_axes(x: np.ndarray, spec=None, quantile: float = 0.99) -> dict:
@@ -130,7 +191,7 @@ class LocomotionGamma(GammaFunction):
     """
 
     def __init__(self, columns: Sequence[int], step: int = 4, fps: float = 24.0,
-                 v_max: float = VMAX_CM_S, a_max: float = math.pi):
+                 v_max: float = VMAX_CM_S, a_max: float = math.pi, a_envelope: dict | None = None):
         cols = [int(c) for c in columns]
         if len(cols) < 4 or len(cols) % 2:
             raise ValueError(f"locomotion gamma needs an even number (>= 4) of columns, got {len(cols)}")
@@ -145,12 +206,19 @@ class LocomotionGamma(GammaFunction):
         self.columns = cols
         self.step, self.fps, self.v_max = int(step), float(fps), float(v_max)
         self.a_max = float(a_max)
+        self.a_envelope = check_envelope(a_envelope) if a_envelope is not None else None
+        if self.a_envelope is not None:
+            v, a = self.a_envelope["v"], self.a_envelope["a"]
+            # piecewise-linear span as a + sum_i slope_i (clamp(V, v_i, v_i+1) - v_i): no interp op (ONNX)
+            self._env = (a[0], [(v[i], v[i + 1], (a[i + 1] - a[i]) / (v[i + 1] - v[i])) for i in range(len(v) - 1)])
         self.dims = 2
 
     def params(self):
         p = {"columns": list(self.columns), "step": self.step, "fps": self.fps, "v_max": self.v_max}
         if self.a_max != math.pi:  # eq. 4.3's axis writes no a_max (older files stay identical)
             p["a_max"] = self.a_max
+        if self.a_envelope is not None:
+            p["a_envelope"] = {"v": list(self.a_envelope["v"]), "a": list(self.a_envelope["a"])}
         return p
 
     def numpy(self, x_raw, x_norm):
@@ -159,7 +227,7 @@ class LocomotionGamma(GammaFunction):
             return self._one_row(x_raw[0, self.columns].tolist())
         r = x_raw[:, self.columns].astype(np.float64).reshape(len(x_raw), -1, 2)
         V, A = velocity_direction(r, self.step, self.fps)
-        return grid_coordinates(V, A, self.v_max, self.a_max).astype(np.float32)
+        return grid_coordinates(V, A, self.v_max, self.a_max, self.a_envelope).astype(np.float32)
 
     def _one_row(self, r: list) -> np.ndarray:
         """Eq. 4.1-4.3 for one row of future positions (flat ``[f0, l0, f1, l1, ...]``); equal
@@ -170,7 +238,11 @@ class LocomotionGamma(GammaFunction):
             seg += math.hypot(r[2 * i] - r[2 * i - 2], r[2 * i + 1] - r[2 * i - 1])
         V = seg * self.fps / ((n - 1) * self.step)
         A = math.atan2(r[-1], r[-2] + EPS_CM)
-        if self.a_max == math.pi:
+        if self.a_envelope is not None:
+            a0, pieces = self._env
+            span = a0 + sum(k * (min(max(V, lo), hi) - lo) for lo, hi, k in pieces)
+            g1 = min(max(0.5 + A / (2.0 * span), 0.0), 1.0)
+        elif self.a_max == math.pi:
             g1 = (A + math.pi) / (2.0 * math.pi)
         else:
             g1 = min(max(0.5 + A / (2.0 * self.a_max), 0.0), 1.0)
@@ -181,7 +253,13 @@ class LocomotionGamma(GammaFunction):
 
         r = x_raw[:, self.columns].reshape(x_raw.shape[0], -1, 2)
         V, A = velocity_direction_torch(r, self.step, self.fps)
-        if self.a_max == math.pi:
+        if self.a_envelope is not None:
+            a0, pieces = self._env
+            span = torch.full_like(V, a0)
+            for lo, hi, k in pieces:
+                span = span + k * (torch.clamp(V, lo, hi) - lo)
+            g1 = torch.clamp(0.5 + A / (2.0 * span), 0.0, 1.0)
+        elif self.a_max == math.pi:
             g1 = (A + math.pi) / (2.0 * math.pi)
         else:
             g1 = torch.clamp(0.5 + A / (2.0 * self.a_max), 0.0, 1.0)
@@ -189,12 +267,13 @@ class LocomotionGamma(GammaFunction):
         return torch.stack([g1, g2], dim=-1)
 
 
-def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S, a_max: float = math.pi) -> LocomotionGamma:
+def locomotion_gamma(spec=None, v_max: float = VMAX_CM_S, a_max: float = math.pi,
+                     a_envelope: dict | None = None) -> LocomotionGamma:
     """The gamma function of a :class:`~gfnn.locomotion.features.LocomotionSpec`."""
     from gfnn.locomotion.features import LocomotionSpec, future_columns
 
     s = spec or LocomotionSpec()
-    return LocomotionGamma(future_columns(s), s.step, s.fps, v_max, a_max)
+    return LocomotionGamma(future_columns(s), s.step, s.fps, v_max, a_max, a_envelope)
 
 
 def gamma_support(gamma: np.ndarray, bands: int = 10) -> dict:

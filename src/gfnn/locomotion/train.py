@@ -90,6 +90,7 @@ class LocomotionTrainConfig:
     v_max: float = VMAX_CM_S
     a_max: float = math.pi              # direction axis span (rad); pi = eq. 4.3
     fit_axes: bool = False              # v_max, a_max from the training data (gamma.fitted_axes)
+    fit_envelope: bool = False          # direction span per speed from the data (gamma.fitted_envelope)
     restructure: bool | None = None     # None: GFNN yes, MANN/MLP no (thesis)
     kde_n: int = 30_000
     pooling: str = "block"             # normalisation groups (gfnn.locomotion.dataset)
@@ -118,6 +119,8 @@ class LocomotionTrainConfig:
         self.gating_hidden = tuple(int(h) for h in self.gating_hidden)
         if not 0.0 < float(self.a_max) <= math.pi:
             raise ValueError(f"a_max must be in (0, pi] radians, got {self.a_max}")
+        if self.fit_envelope and (self.fit_axes or float(self.a_max) != math.pi):
+            raise ValueError("fit_envelope replaces the direction span: it excludes fit_axes and a_max")
         if len(self.grid) != 2 or min(self.grid) < 1:
             raise ValueError(f"grid must be two positive sizes (direction, velocity), got {self.grid}")
 
@@ -254,6 +257,7 @@ def _model_meta(cfg: LocomotionTrainConfig, train: dict, prep: dict) -> dict:
     return {"locomotion": {
         "spec": spec.to_dict(), "skeleton": data_.skeleton, "v_max": prep["axes"]["v_max"],
         "a_max": prep["axes"]["a_max"], "axes_fitted": prep["axes"]["fitted"],
+        "a_envelope": prep["axes"].get("a_envelope"),
         "initial_input": _idle_example(data_.x_train, spec).round(5).tolist(),
         "turn_envelope": turn_envelope(data_.y_train, spec),
         "acceleration_limit_cm_s2": acceleration_limit(data_),
@@ -292,7 +296,13 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
         axes = {**fitted_axes(data.x_train, spec), "fitted": True}
         log.info("grid axes fitted to the training data: VMax %.0f cm/s, A_max %.0f deg",
                  axes["v_max"], math.degrees(axes["a_max"]))
-    gamma_fn = locomotion_gamma(spec, axes["v_max"], axes["a_max"])
+    if cfg.fit_envelope:
+        from gfnn.locomotion.gamma import fitted_envelope
+
+        axes["a_envelope"] = fitted_envelope(data.x_train, spec, axes["v_max"])
+        log.info("direction envelope fitted to the training data: %s deg",
+                 [round(math.degrees(a)) for a in axes["a_envelope"]["a"]])
+    gamma_fn = locomotion_gamma(spec, axes["v_max"], axes["a_max"], axes.get("a_envelope"))
     g_train = gamma_fn.numpy(data.x_train, None)
     g_test = gamma_fn.numpy(data.x_test, None) if len(data.x_test) else np.zeros((0, 2), np.float32)
     restructure_info = None
