@@ -111,7 +111,7 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
     # ours, no thesis number: the fitted-axes GFNN (amendment 2026-12-13 18:38) and the
-    # speed-dependent direction envelope (amendment 21:40), by the same rules
+    # speed-dependent direction envelope (amendment 21:11), by the same rules
     for tag, entry, label in (("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes"),
                               ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope")):
         add(f"speed_mean_ratio_{tag}_over_mann8", _means(models, entry), _means(models, "mann8"), "below1", None,

@@ -51,7 +51,7 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "mann9_restruct": ("mann9", True, None),
 }
 
-#: training-config overrides of an entry (amendments 2026-12-13 18:38 and 21:40): ours, not the thesis's
+#: training-config overrides of an entry (amendments 2026-12-13 18:38 and 21:11): ours, not the thesis's
 ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True},
                                            "gfnn_cubic_3x3_env": {"fit_envelope": True}}
 

@@ -119,7 +119,7 @@ def envelope_at(V, env: dict) -> np.ndarray:
 def fitted_envelope(x: np.ndarray, spec=None, v_max: float = VMAX_CM_S, bands: int = 10,
                     quantile: float = 0.99, floor_deg: float = 5.0) -> dict:
     """The data's direction envelope (entry ``gfnn_cubic_3x3_env``, protocol amendment of
-    2026-12-13 21:40): eq. 4.1's V over the rows of ``x`` in ``bands`` equal bands of
+    2026-12-13 21:11): eq. 4.1's V over the rows of ``x`` in ``bands`` equal bands of
     ``[0, v_max]`` (faster rows in the last band); per band the ``quantile`` of |A| (eq. 4.2)
     rounded up to 5 deg, at least ``floor_deg``, at most 180 deg; knots at the band centres;
     an empty band takes the nearest non-empty band's span (the lower one on a tie)."""
