@@ -30,6 +30,10 @@ say. We use a **clamped (non-periodic)** direction axis by default. Reasons:
    there is rare (turns on the spot).
 
 ``gfnn.locomotion.gamma.expert_angles`` gives the knot angles of either choice (tested).
+
+Ours, beyond eq. 4.3 (protocol amendments): a narrower fixed span ``a_max``
+(:func:`fitted_axes`) and a span that depends on the speed, ``a_envelope``
+(:func:`fitted_envelope`, :func:`envelope_at`): the data's sharpest turn at each speed.
 The function is registered as gamma ``"locomotion"`` in :mod:`gfnn.runtime.gamma`, so a
 model file carries it and the numpy runtime, the torch Predictor and ONNX exports compute
 it from the raw input row.
