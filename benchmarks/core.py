@@ -74,15 +74,39 @@ def bandwidth(nbytes: int, reps: int = 20) -> float:
     return a.nbytes / best
 
 
+def blas_gemv_ratio(rounds: int, frames: int, seed: int = 0) -> dict:
+    """The BLAS's own cost of 9 experts against 8: the three quadruped-size layers as plain
+    GEMVs over concatenated expert weights (210 -> E*512, 512 -> E*512, 512 -> E*351), no
+    model code around them. The cubic 3x3 / MANN 8 latency ratio cannot beat this (both use
+    that one-GEMV-per-layer kernel at batch 1); 9/8 = 1.125 is the bytes-only floor."""
+    rng = np.random.default_rng(seed)
+    shapes = [(210, 512), (512, 512), (512, 351)]
+    mats = {E: [rng.standard_normal((i, E * o), dtype=np.float32) * 0.01 for i, o in shapes] for E in (8, 9)}
+    hs = [rng.standard_normal(i, dtype=np.float32) for i, _ in shapes]
+
+    def run(E):
+        for _ in range(frames):
+            for h, W in zip(hs, mats[E]):
+                h @ W
+
+    t = interleaved({"9": lambda: run(9), "8": lambda: run(8)}, rounds=rounds, inner=1)
+    return {**ratio_ci(t["9"], t["8"]), "ms_per_frame_9": float(np.median(t["9"]) / frames * 1e3),
+            "ms_per_frame_8": float(np.median(t["8"]) / frames * 1e3), "bytes_floor": 9 / 8}
+
+
 def latency(preds, rounds: int, frames: int) -> dict:
-    res = {}
-    rts = {k: RuntimeModel.from_predictor(p) for k, p in preds.items()}
-    # baked linear grids also in the opt-in "cells" layout (one GEMV per layer, duplicated weights)
-    cells = {f"{k}:cells": RuntimeModel.from_predictor(p, layout="cells") for k, p in preds.items() if "_linear_" in k}
+    res = {"blas_gemv_9_over_8": blas_gemv_ratio(rounds, frames)}
+    g = res["blas_gemv_9_over_8"]
+    print(f"[blas] 9 vs 8 expert GEMVs: x{g['ratio']:.3f} [{g['ci95'][0]:.3f}, {g['ci95'][1]:.3f}] (bytes floor 1.125)")
+    rts = {k: RuntimeModel.from_predictor(p) for k, p in preds.items()}  # layout "auto": what users get
+    # baked linear grids also in the layout "auto" did not pick ("cells": one GEMV per layer over
+    # duplicated weights, auto's choice within CELLS_AUTO_MAX_BYTES; "sparse": one GEMV per expert)
+    variants = {f"{k}:{other}": RuntimeModel.from_predictor(p, layout=other) for k, p in preds.items()
+                if "_linear_" in k for other in [("sparse" if rts[k].layout == "cells" else "cells")]}
     for pattern in ("smooth", "random"):
         xs = {k: inputs(p, frames, pattern) for k, p in preds.items()}
         fns = {}
-        for ck, rt in cells.items():
+        for ck, rt in variants.items():
             x = xs[ck.split(":")[0]]
             fns[f"numpy:{ck}"] = (lambda rt=rt, x=x: [rt.predict(x[t : t + 1]) for t in range(len(x))])
         for k in preds:
@@ -116,8 +140,10 @@ def latency(preds, rounds: int, frames: int) -> dict:
             rows[k]["bytes_touched"] = c.bytes_touched
             rows[k]["floor_ms"] = c.bytes_touched / BW * 1e3
             rows[k]["params"], rows[k]["flops"], rows[k]["memory_mib"] = c.params, c.flops, c.memory_mib
-            if k in cells:  # resident weights of the duplicated layout
-                rows[k]["memory_mib"] = cells[k].weight_bytes / 2 ** 20
+            rt_k = variants.get(k) or rts[k]  # resident weights of the layout timed
+            rows[k]["layout"] = rt_k.layout
+            if rt_k.layout == "cells":
+                rows[k]["memory_mib"] = rt_k.weight_bytes / 2 ** 20
         res[pattern] = rows
         for k, r in rows.items():
             tr = f"  torch {r['torch']['ms_per_frame']:7.3f} ms (x{r['torch']['vs_mann8']['ratio']:.2f})" if "torch" in r else ""

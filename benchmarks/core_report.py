@@ -111,14 +111,24 @@ def main():
           f"Floor = bytes of weights a frame must read / read bandwidth measured on a buffer of the same size "
           f"({bw['weights_sized']:.1f} GB/s; {bw['dram_1gib']:.1f} GB/s on 1 GiB). "
           "Thesis targets of the issue: cubic <= 1.15x MANN 8 and <= 1.05x MANN 9; baked linear <= 0.6x MANN 8 (smooth). "
-          "Thesis Table 4-1: cubic 1.40x MANN 8, linear 0.69x. Rows `:cells`: the same baked linear models in the "
-          "opt-in `layout=\"cells\"` of the numpy runtime (each cell's four corner experts stored side by side: one "
-          "GEMV per layer per frame, memory column = the duplicated resident weights).", ""]
+          "Thesis Table 4-1: cubic 1.40x MANN 8, linear 0.69x. Rows without a suffix run the numpy runtime's default `layout=\"auto\"` "
+          "(column `layout`: dense for cubic 3x3 and MANN, `cells` for a baked linear grid whose duplicated weights fit "
+          "`CELLS_AUTO_MAX_BYTES` = 64 MiB, i.e. the 3x3 bake, sparse otherwise); rows `:cells` / `:sparse`: the same baked "
+          "linear model in the other layout (`cells`: each cell's four corner experts stored side by side, one GEMV "
+          "per layer per frame, memory column = the duplicated resident weights; `sparse`: one GEMV per active "
+          "expert).", ""]
+    gv = core["latency"].get("blas_gemv_9_over_8")
+    if gv:
+        la = (core.get("meta_latency") or core["meta"]).get("machine", {}).get("load_avg_at_start")
+        L += [f"BLAS reference, same run: the three layers as bare GEMVs over 9 against 8 concatenated experts "
+              f"cost x{ci(gv)} (bytes alone: 1.125); cubic 3x3 / MANN 8 runs through that kernel, so this is "
+              f"its floor on this machine. Load average when the run started: "
+              f"{', '.join(f'{v:.2f}' for v in la) if la else 'not recorded'} (1, 5, 15 min).", ""]
     for pattern in ("smooth", "random"):
         rows = core["latency"][pattern]
         L += [f"### gamma: {pattern} {'(a slow trajectory, real use)' if pattern == 'smooth' else '(jumps every frame, worst case)'}", "",
-              "| model | params | memory MiB (thesis) | numpy ms | numpy / MANN 8 | numpy / MANN 9 | numpy / floor | torch ms | torch / MANN 8 | thesis ms (/ MANN 8) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| model | layout | params | memory MiB (thesis) | numpy ms | numpy / MANN 8 | numpy / MANN 9 | numpy / floor | torch ms | torch / MANN 8 | thesis ms (/ MANN 8) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
         base = [k for k in rows if ":" not in k]
         order = [v for k in base for v in (k, *(c for c in rows if c.startswith(k + ":")))]
         for k in order:
@@ -127,7 +137,7 @@ def main():
             th = f"{t:.2f} ({t / THESIS_MS['mann8']:.2f})" if t else ""
             mem = f"{r['memory_mib']:.1f}" + (f" ({THESIS_MEM[k]})" if k in THESIS_MEM else "")
             tcols = (f"{r['torch']['ms_per_frame']:.3f} | {ci(r['torch']['vs_mann8'])}" if "torch" in r else " | ")
-            L.append(f"| {k} | {r['params']:,} | {mem} | {r['numpy']['ms_per_frame']:.3f} | {ci(r['numpy']['vs_mann8'])} | "
+            L.append(f"| {k} | {r.get('layout', '')} | {r['params']:,} | {mem} | {r['numpy']['ms_per_frame']:.3f} | {ci(r['numpy']['vs_mann8'])} | "
                      f"{ci(r['numpy']['vs_mann9'])} | {r['numpy']['vs_floor']:.2f} | {tcols} | {th} |")
         L.append("")
     # plot

@@ -207,7 +207,7 @@ def test_linear_cells_equal_the_sparse_linear_weights(g, periodic, sizes):
 @pytest.mark.parametrize("periodic", [(False, False), (True, False)])
 def test_cells_layout_equals_sparse_layout_batched_and_single(periodic):
     pred = example_predictor("linear", grid=(3, 4), baked=(5, 7), periodic=periodic)
-    sparse = RuntimeModel.from_predictor(pred)
+    sparse = RuntimeModel.from_predictor(pred, layout="sparse")
     cells = RuntimeModel.from_predictor(pred, layout="cells")
     rng = np.random.default_rng(3)
     x = (pred.input_norm.mean.numpy() + pred.input_norm.std.numpy() * rng.standard_normal((40, 6))).astype(np.float32)
@@ -265,3 +265,23 @@ def test_row_guard_hold_with_gamma_after_calls_without_it():
     gd.check(x, np.full((2, 1), 0.5, np.float32))
     xx, gg = gd.check(bad, np.full((2, 1), np.nan, np.float32))
     assert np.isfinite(xx).all() and gg.tolist() == [[0.5], [0.5]] and gd.last_replaced.tolist() == [0, 1]
+
+
+def test_auto_layout_takes_cells_for_linear_grids_within_the_memory_bound(monkeypatch):
+    import gfnn.runtime.model as rm
+
+    pred = example_predictor("linear", grid=(3, 4), baked=(5, 7))
+    x = pred.example_inputs
+    auto = RuntimeModel.from_predictor(pred)
+    assert auto.layout == "cells"                                   # a few KiB: within the bound
+    assert _rel(auto.predict(x), _torch(pred, x)) <= 1e-5
+    assert auto.weight_bytes <= rm.CELLS_AUTO_MAX_BYTES
+    monkeypatch.setattr(rm, "CELLS_AUTO_MAX_BYTES", auto.weight_bytes - 1)
+    assert RuntimeModel.from_predictor(pred).layout == "sparse"     # one byte over: sparse memory
+    monkeypatch.setattr(rm, "CELLS_AUTO_MAX_BYTES", auto.weight_bytes)
+    assert RuntimeModel.from_predictor(pred).layout == "cells"
+    # never for cubic/constant grids, MANN or float16 storage
+    assert RuntimeModel.from_predictor(example_predictor("cubic", grid=(5, 6))).layout == "sparse"
+    assert RuntimeModel.from_predictor(example_predictor("constant", baked=(9, 9))).layout == "sparse"
+    assert RuntimeModel.from_predictor(pred, weights_dtype="float16").layout == "sparse"
+    assert RuntimeModel.from_predictor(example_predictor("mann")).layout == "dense"

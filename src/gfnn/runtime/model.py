@@ -41,6 +41,10 @@ def _softmax(z: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=1, keepdims=True)
 
 
+#: the most memory ``layout="auto"`` spends on the cells layout's duplicated weights
+CELLS_AUTO_MAX_BYTES = 64 * 2 ** 20
+
+
 class RuntimeModel:
     """A loaded model, numpy only. Build with :func:`load_runtime` or :meth:`from_arrays`."""
 
@@ -77,6 +81,8 @@ class RuntimeModel:
             all_active = True
         if layout == "auto":
             layout = "dense" if all_active else "sparse"
+            if self._cells_fit(arrays, cfg):
+                layout = "cells"
         corners = None
         if layout == "cells":
             if self.kind != "gfnn" or self.mode != "linear":
@@ -90,6 +96,20 @@ class RuntimeModel:
         self.layers = [ExpertLayer(arrays[f"model.layers.{i}.weight"], arrays[f"model.layers.{i}.bias"],
                                    layout, self.weights_dtype, corners) for i in range(n)]
         self._guard = RowGuard(on_invalid)
+
+    def _cells_fit(self, arrays: dict, cfg: dict) -> bool:
+        """``layout="auto"``: a baked linear float32 grid takes the cells layout when its
+        duplicated weights stay within :data:`CELLS_AUTO_MAX_BYTES` (a 3x3 quadruped grid:
+        34 MiB; 5x5 and larger keep the sparse layout's memory)."""
+        if self.kind != "gfnn" or self.mode != "linear" or self.weights_dtype != "float32" or self.num_experts < 2:
+            return False
+        if min(self.grid_sizes) < 2:
+            return False
+        corners = cell_corners(self.grid_sizes, self.periodic)
+        n_cells, n_corners = corners.shape
+        per_expert = sum(arrays[f"model.layers.{i}.weight"][0].size + arrays[f"model.layers.{i}.bias"][0].size
+                         for i in range(len(cfg["hidden"]) + 1))
+        return n_cells * n_corners * per_expert * 4 <= CELLS_AUTO_MAX_BYTES
 
     @classmethod
     def from_predictor(cls, predictor, **kw) -> RuntimeModel:
@@ -210,7 +230,8 @@ def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_i
     ``weights_dtype``: storage of the expert weights in memory, ``"float32"`` (default, also
     for files saved with float16 weights: fastest in numpy) or ``"float16"`` (half the
     memory; numpy has no float16 GEMM, so each expert block is converted on use - slower). ``layout``: "auto" (dense when every expert is always
-    active, else sparse), "dense", "sparse" or, for baked linear grids, "cells" (each
+    active; cells for a baked linear grid whose cells layout needs at most
+    ``CELLS_AUTO_MAX_BYTES``; else sparse), "dense", "sparse" or, for baked linear grids, "cells" (each
     cell's corner experts stored side by side: one GEMV per layer per frame, duplicated
     memory; see :mod:`gfnn.runtime.kernel`).
     ``blas_threads``: if given, set numpy's OpenBLAS thread count (process-wide; 1 is
@@ -226,4 +247,4 @@ def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_i
     return RuntimeModel(header, arrays, weights_dtype, on_invalid, layout)
 
 
-__all__ = ["RuntimeModel", "load_runtime", "activate"]
+__all__ = ["RuntimeModel", "load_runtime", "activate", "CELLS_AUTO_MAX_BYTES"]
