@@ -280,6 +280,8 @@ def main(argv=None):
     if a.only:
         out = json.loads((RESULTS / "core.json").read_text())
         out[f"meta_{a.only}"] = metadata(seeds=[0])
+        out.setdefault("protocol", {})[f"{a.only}_rounds"] = a.rounds
+        out["protocol"][f"{a.only}_frames"] = a.frames
         if a.only == "latency":
             BW = out["bandwidth_gb_s"]["weights_sized"] * 1e9
             out["latency"] = latency(preds, a.rounds, a.frames)

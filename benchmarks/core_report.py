@@ -107,7 +107,8 @@ def main():
     bw = core["bandwidth_gb_s"]
     L += ["## Per-frame latency (batch 1)", "",
           f"numpy runtime (`gfnn.runtime`, 1 BLAS thread) and torch (1 thread, no_grad), quadruped size "
-          f"(210 -> 512 -> 512 -> 351, random weights), {core['protocol']['frames']} frames x {core['protocol']['rounds']} rounds. "
+          f"(210 -> 512 -> 512 -> 351, random weights), {core['protocol'].get('latency_frames', core['protocol']['frames'])} frames x "
+          f"{core['protocol'].get('latency_rounds', core['protocol']['rounds'])} rounds. "
           f"Floor = bytes of weights a frame must read / read bandwidth measured on a buffer of the same size "
           f"({bw['weights_sized']:.1f} GB/s; {bw['dram_1gib']:.1f} GB/s on 1 GiB). "
           "Thesis targets of the issue: cubic <= 1.15x MANN 8 and <= 1.05x MANN 9; baked linear <= 0.6x MANN 8 (smooth). "

@@ -8,11 +8,12 @@ the benchmarks time, :mod:`gfnn.runtime.gamma` for gamma functions and
 
 from gfnn.runtime.gamma import GammaFunction, gamma_from_spec, register_gamma, registered_gammas
 from gfnn.runtime.kernel import ExpertLayer, mlp_forward
-from gfnn.runtime.model import RuntimeModel, load_runtime
+from gfnn.runtime.model import CELLS_AUTO_MAX_BYTES, RuntimeModel, load_runtime
 from gfnn.runtime.normalize import NormStats, compute_stats
 from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
 __all__ = [
+    "CELLS_AUTO_MAX_BYTES",
     "ExpertLayer",
     "GammaFunction",
     "NormStats",
