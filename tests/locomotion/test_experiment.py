@@ -19,7 +19,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 3 * 10)
+    assert len(jobs) == 2 * (6 + 6 + 3 * 11)  # 11 three-seed entries, _fit and _env included
     with pytest.raises(ValueError):
         plan(entries=["pfnn"])
     j = Job("synthetic", "gfnn_linear_7", 1, 1000)
@@ -166,6 +166,14 @@ def test_claims_d_e_and_the_combined_verdict():
     assert judge(extra_claims(six))["speed_seed_sd_ratio_fit_over_mann8"]["verdict"] == "reproduced"
     models["gfnn_cubic_3x3_fit"] = runs(20, 21)
     assert judge(extra_claims(models))["speed_seed_sd_ratio_fit_over_mann8"]["verdict"] == "insufficient seeds"
+    # the direction-envelope entry (ours) by the same rules, under its own keys
+    assert not [k for k in extra_claims(models) if "_env_" in k]
+    models["gfnn_cubic_3x3_env"] = runs(40, 41, 42)
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_env_over_cubic"]["verdict"] == "not reproduced"  # worse than the thesis's axes
+    assert c["speed_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"
+    assert c["speed_mean_ratio_env_over_cubic"]["ratio"] == pytest.approx(41 / 31)
+    assert c["speed_mean_ratio_fit_over_cubic"]["ratio"] == pytest.approx(20.5 / 31)  # _fit unchanged beside it
 
 
 def test_verdict_rules():
