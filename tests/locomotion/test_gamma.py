@@ -175,20 +175,26 @@ def test_single_row_fast_path_equals_the_batched_path(vals):
     assert np.allclose(one[0], batch[0], atol=1e-6) and np.allclose(batch[0], batch[1])
 
 
-@settings(max_examples=50, deadline=None)
-@given(st.lists(st.floats(-400, 400, width=32), min_size=10, max_size=10), st.floats(0.2, 3.0))
-def test_narrowed_direction_axis_numpy_torch_and_one_row_agree(vals, a_max):
+def _twins_on_one_row(g, vals):
+    """numpy one-row, numpy batched and torch values of gamma ``g`` for the future
+    trajectory ``[0, 0, *vals]`` (checked equal and inside the unit square), with eq. 4.1's V
+    and eq. 4.2's A of that row."""
     x = _row(np.concatenate([[0.0, 0.0], vals]))
-    g = locomotion_gamma(a_max=a_max)
     a = g.numpy(x, None)
     b = g.torch(torch.from_numpy(x), None).numpy()
     c = g.numpy(np.concatenate([x, x]), None)[:1]
     np.testing.assert_allclose(a, b, atol=1e-5)
     np.testing.assert_allclose(a, c, atol=1e-6)
     assert ((a >= 0) & (a <= 1)).all()
-    _, A = velocity_direction(np.asarray(np.concatenate([[0.0, 0.0], vals]), np.float32).reshape(6, 2))
-    expect = min(max(0.5 + A / (2 * a_max), 0.0), 1.0)
-    assert a[0, 0] == pytest.approx(expect, abs=1e-5)
+    V, A = velocity_direction(np.asarray(np.concatenate([[0.0, 0.0], vals]), np.float32).reshape(6, 2))
+    return a, float(V), float(A)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-400, 400, width=32), min_size=10, max_size=10), st.floats(0.2, 3.0))
+def test_narrowed_direction_axis_numpy_torch_and_one_row_agree(vals, a_max):
+    a, _, A = _twins_on_one_row(locomotion_gamma(a_max=a_max), vals)
+    assert a[0, 0] == pytest.approx(min(max(0.5 + A / (2 * a_max), 0.0), 1.0), abs=1e-5)
 
 
 def test_direction_span_pi_is_eq_4_3_and_round_trips():
@@ -225,15 +231,7 @@ _ENV = {"v": [15.0, 45.0, 75.0, 105.0, 285.0], "a": [math.pi, 2.0, 0.6, 0.4, 0.2
 def test_direction_envelope_numpy_torch_and_one_row_agree_with_the_formula(vals):
     from gfnn.locomotion.gamma import envelope_at
 
-    x = _row(np.concatenate([[0.0, 0.0], vals]))
-    g = locomotion_gamma(a_envelope=_ENV)
-    a = g.numpy(x, None)
-    b = g.torch(torch.from_numpy(x), None).numpy()
-    c = g.numpy(np.concatenate([x, x]), None)[:1]
-    np.testing.assert_allclose(a, b, atol=1e-5)
-    np.testing.assert_allclose(a, c, atol=1e-6)
-    assert ((a >= 0) & (a <= 1)).all()
-    V, A = velocity_direction(np.asarray(np.concatenate([[0.0, 0.0], vals]), np.float32).reshape(6, 2))
+    a, V, A = _twins_on_one_row(locomotion_gamma(a_envelope=_ENV), vals)
     span = float(envelope_at(V, _ENV))
     assert min(_ENV["a"]) <= span <= max(_ENV["a"])
     assert a[0, 0] == pytest.approx(min(max(0.5 + A / (2 * span), 0.0), 1.0), abs=1e-5)
