@@ -19,7 +19,9 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 3 * 11)  # 11 three-seed entries, _fit and _env included
+    assert len(jobs) == 2 * (6 + 6 + 3 * 11) + 2 * 3  # 11 three-seed entries on both, 2 on `dog` only
+    assert {j.dataset for j in jobs if j.entry in ("gfnn_cubic_3x3_env_mirror", "mann8_mirror")} == {"dog"}
+    assert Job("dog", "mann8_mirror", 0, 10).config().mirror and not Job("dog", "mann8", 0, 10).config().mirror
     with pytest.raises(ValueError):
         plan(entries=["pfnn"])
     j = Job("synthetic", "gfnn_linear_7", 1, 1000)
@@ -174,6 +176,12 @@ def test_claims_d_e_and_the_combined_verdict():
     assert c["speed_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"
     assert c["speed_mean_ratio_env_over_cubic"]["ratio"] == pytest.approx(41 / 31)
     assert c["speed_mean_ratio_fit_over_cubic"]["ratio"] == pytest.approx(20.5 / 31)  # _fit unchanged beside it
+    # the mirrored pair: the envelope on mirrored takes against MANN 8 on mirrored takes and the envelope
+    models["gfnn_cubic_3x3_env_mirror"], models["mann8_mirror"] = runs(20, 21, 22), runs(60, 70, 65)
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_envmirror_over_mann8mirror"]["verdict"] == "reproduced"
+    assert c["speed_mean_ratio_envmirror_over_env"]["ratio"] == pytest.approx(21 / 41)
+    assert "mirrored" in c["speed_mean_ratio_envmirror_over_mann8mirror"]["claim"]
 
 
 def test_verdict_rules():

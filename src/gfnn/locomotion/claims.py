@@ -110,21 +110,28 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
     add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
-    # ours, no thesis number: the fitted-axes GFNN (amendment 2026-12-13 18:38) and the
-    # speed-dependent direction envelope (amendment 21:11), by the same rules
-    for tag, entry, label in (("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes"),
-                              ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope")):
-        add(f"speed_mean_ratio_{tag}_over_mann8", _means(models, entry), _means(models, "mann8"), "below1", None,
-            f"ours: {label} lower mean speed error than MANN 8")
-        add(f"path_mean_ratio_{tag}_over_mann8", _means(models, entry, "path"), _means(models, "mann8", "path"),
-            "within", None, f"ours: {label} similar mean path error to MANN 8 (ratio in [0.8, 1.25])")
-        add(f"speed_seed_sd_ratio_{tag}_over_mann8", _means(models, entry), _means(models, "mann8"), "below1", None,
-            f"ours: {label} less seed-sensitive than MANN 8 (sd of mean speed error)", stat="sd", min_seeds=3)
-        add(f"speed_mean_ratio_{tag}_over_cubic", _means(models, entry), _means(models, "gfnn_cubic_3x3"), "below1",
-            None, f"ours: {label} lower mean speed error than the thesis's axes")
-        add(f"path_mean_ratio_{tag}_over_cubic", _means(models, entry, "path"),
-            _means(models, "gfnn_cubic_3x3", "path"), "below1", None,
-            f"ours: {label} lower mean path error than the thesis's axes")
+    # ours, no thesis number, by the same rules: the fitted-axes GFNN (amendment 2026-12-13
+    # 18:38), the speed-dependent direction envelope (21:11) and the envelope on mirrored `dog`
+    # takes against MANN 8 on the same mirrored takes (22:0x)
+    for tag, entry, label, mann, gfnn in (
+            ("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes", "mann8", "gfnn_cubic_3x3"),
+            ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope", "mann8", "gfnn_cubic_3x3"),
+            ("envmirror", "gfnn_cubic_3x3_env_mirror", "GFNN direction envelope, mirrored data", "mann8_mirror",
+             "gfnn_cubic_3x3_env")):
+        m_label = "MANN 8" + (" (mirrored data)" if mann != "mann8" else "")
+        g_label = "the thesis's axes" if gfnn == "gfnn_cubic_3x3" else "the envelope on unmirrored data"
+        m_tag = mann.replace("_", "")
+        g_tag = "cubic" if gfnn == "gfnn_cubic_3x3" else "env"
+        add(f"speed_mean_ratio_{tag}_over_{m_tag}", _means(models, entry), _means(models, mann), "below1", None,
+            f"ours: {label} lower mean speed error than {m_label}")
+        add(f"path_mean_ratio_{tag}_over_{m_tag}", _means(models, entry, "path"), _means(models, mann, "path"),
+            "within", None, f"ours: {label} similar mean path error to {m_label} (ratio in [0.8, 1.25])")
+        add(f"speed_seed_sd_ratio_{tag}_over_{m_tag}", _means(models, entry), _means(models, mann), "below1", None,
+            f"ours: {label} less seed-sensitive than {m_label} (sd of mean speed error)", stat="sd", min_seeds=3)
+        add(f"speed_mean_ratio_{tag}_over_{g_tag}", _means(models, entry), _means(models, gfnn), "below1",
+            None, f"ours: {label} lower mean speed error than {g_label}")
+        add(f"path_mean_ratio_{tag}_over_{g_tag}", _means(models, entry, "path"), _means(models, gfnn, "path"),
+            "below1", None, f"ours: {label} lower mean path error than {g_label}")
     return out
 
 

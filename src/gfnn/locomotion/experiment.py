@@ -45,7 +45,9 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     **{f"gfnn_linear_{n}": ("gfnn", True, n) for n in (3, 5, 7, 9, 11)},
     "gfnn_cubic_3x3_fit": ("gfnn", True, None),
     "gfnn_cubic_3x3_env": ("gfnn", True, None),
+    "gfnn_cubic_3x3_env_mirror": ("gfnn", True, None),
     "mann8": ("mann8", False, None),
+    "mann8_mirror": ("mann8", False, None),
     "mann8_restruct": ("mann8", True, None),
     "mann9": ("mann9", False, None),
     "mann9_restruct": ("mann9", True, None),
@@ -53,7 +55,11 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
 
 #: training-config overrides of an entry (amendments 2026-12-13 18:38 and 21:11): ours, not the thesis's
 ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True},
-                                           "gfnn_cubic_3x3_env": {"fit_envelope": True}}
+                                           "gfnn_cubic_3x3_env": {"fit_envelope": True},
+                                           "gfnn_cubic_3x3_env_mirror": {"fit_envelope": True, "mirror": True},
+                                           "mann8_mirror": {"mirror": True}}
+#: entries run on some datasets only (amendment 2026-12-13 22:0x): the mirrored pair is for `dog`
+ENTRY_DATASETS: dict[str, tuple[str, ...]] = {"gfnn_cubic_3x3_env_mirror": ("dog",), "mann8_mirror": ("dog",)}
 
 #: Table 4-2 (path cm, speed cm/s): median, mean, sd
 THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
@@ -148,7 +154,8 @@ def plan(datasets=("synthetic", "dog"), entries=None, seeds: dict | tuple | None
         return int(steps.get(e, 300_000)) if isinstance(steps, dict) else int(steps)
 
     datasets = list(datasets)
-    jobs = [Job(d, e, s, steps_of(e)) for d in datasets for e in entries for s in seeds_of(e)]
+    jobs = [Job(d, e, s, steps_of(e)) for d in datasets for e in entries for s in seeds_of(e)
+            if d in ENTRY_DATASETS.get(e, (d,))]
     head = {"gfnn_cubic_3x3", "mann8"}
     return sorted(jobs, key=lambda j: (j.seed != 0 or j.entry not in head, j.seed, list(ENTRIES).index(j.entry),
                                        datasets.index(j.dataset)))

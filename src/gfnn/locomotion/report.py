@@ -20,7 +20,7 @@ import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
-from gfnn.locomotion.experiment import (ENTRIES, EVAL_SETTINGS, THESIS_SEEDS, aggregate,
+from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, THESIS_SEEDS, aggregate,
                                         measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
@@ -493,7 +493,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         d["speed_lag"] = {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
                           for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}
         have = sorted(d["models"])
-        missing = [e for e in ENTRIES if e not in d["models"]]
+        missing = [e for e in ENTRIES if e not in d["models"] and ds in ENTRY_DATASETS.get(e, (ds,))]
         training = []
         for e in ENTRIES:
             for sd in sorted((root / ds / e).glob("seed*")):
