@@ -112,7 +112,7 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
     # ours, no thesis number, by the same rules: the fitted-axes GFNN (amendment 2026-12-13
     # 18:38), the speed-dependent direction envelope (21:11) and the envelope on mirrored `dog`
-    # takes against MANN 8 on the same mirrored takes (22:0x)
+    # takes against MANN 8 on the same mirrored takes (21:57)
     for tag, entry, label, mann, gfnn in (
             ("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes", "mann8", "gfnn_cubic_3x3"),
             ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope", "mann8", "gfnn_cubic_3x3"),

@@ -58,7 +58,7 @@ ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": Tr
                                            "gfnn_cubic_3x3_env": {"fit_envelope": True},
                                            "gfnn_cubic_3x3_env_mirror": {"fit_envelope": True, "mirror": True},
                                            "mann8_mirror": {"mirror": True}}
-#: entries run on some datasets only (amendment 2026-12-13 22:0x): the mirrored pair is for `dog`
+#: entries run on some datasets only (amendment 2026-12-13 21:57): the mirrored pair is for `dog`
 ENTRY_DATASETS: dict[str, tuple[str, ...]] = {"gfnn_cubic_3x3_env_mirror": ("dog",), "mann8_mirror": ("dog",)}
 
 #: Table 4-2 (path cm, speed cm/s): median, mean, sd
