@@ -136,3 +136,24 @@ def test_speed_lag_finds_a_known_delay():
     r = speed_lag(req, act)
     assert r["lag_s"] == pytest.approx(1.5) and r["correlation"] > 0.99
     assert speed_lag(req, req)["lag_s"] == 0.0
+
+
+def test_glide_fraction_flags_a_frozen_pose_sliding_along_and_not_a_gait():
+    from gfnn.locomotion.evaluate import glide_fraction
+
+    T, fps, v = 120, 24.0, 150.0
+    t = np.arange(T) / fps
+    root = np.stack([np.zeros(T), np.full(T, 40.0), v * t], 1)
+    offs = np.array([[-10, -38, 20], [10, -38, 20], [-10, -38, -20], [10, -38, -20]], float)
+    frozen = np.concatenate([root[:, None], root[:, None] + offs[None]], 1)        # (T, 5, 3)
+    swing = 15.0 * np.sin(2 * np.pi * 2.0 * t)[:, None] * np.array([1, -1, -1, 1])  # trot-like leg swing
+    gait = frozen.copy()
+    gait[:, 1:, 2] += swing
+    feet = [1, 2, 3, 4]
+    assert glide_fraction(frozen, feet, fps)["glide_fraction"] == pytest.approx(1.0)
+    assert glide_fraction(gait, feet, fps)["glide_fraction"] == 0.0
+    still = np.repeat(frozen[:1], T, axis=0)                                        # standing: no moving frame
+    assert glide_fraction(still, feet, fps) == {"glide_fraction": 0.0, "moving_frames": 0}
+    half = np.concatenate([gait[:60], frozen[60:] - frozen[60] + gait[59]])          # walks, then freezes
+    assert 0.3 < glide_fraction(half, feet, fps)["glide_fraction"] < 0.7
+    assert glide_fraction(frozen[:10], feet, fps)["glide_fraction"] == pytest.approx(1.0)  # shorter than 1 s

@@ -188,6 +188,38 @@ def contact_profile(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: flo
             "contact_fraction": c.mean(axis=0).tolist(), "duty_by_speed": duty}
 
 
+#: gliding (:func:`glide_fraction`): moving frames (root speed over 1 s >= GLIDE_MIN_SPEED cm/s) whose
+#: feet move relative to the root at less than GLIDE_RATIO x the root speed (1 s windows)
+GLIDE_MIN_SPEED = 50.0
+GLIDE_RATIO = 0.1
+
+
+def glide_fraction(P: np.ndarray, feet_index: Sequence[int], fps: float = 24.0, root_index: int = 0,
+                   min_speed: float = GLIDE_MIN_SPEED, ratio: float = GLIDE_RATIO) -> dict:
+    """How much of the motion *glides*: the root travels while the legs stand still (an
+    autoregressive model collapsed to a frozen pose, a failure the speed and path errors
+    cannot see). ``P`` (T, J, 3) world joint positions. Per frame, the feet's mean speed
+    relative to the root and the root's speed, each averaged over a 1 s window; a frame glides
+    when the root moves at ``>= min_speed`` cm/s and the feet at ``< ratio`` x that. In any
+    gait the feet swing relative to the root at about the root's speed or more (stance feet
+    move backwards at it), so real locomotion scores ~0."""
+    P = np.asarray(P, dtype=np.float64)
+    T = len(P)
+    if T < 3:
+        return {"glide_fraction": 0.0, "moving_frames": 0}
+    rel = P[:, list(feet_index)] - P[:, root_index][:, None]
+    fv = np.zeros(T)
+    fv[1:] = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(axis=1) * fps
+    from scipy.ndimage import uniform_filter1d
+
+    fv = uniform_filter1d(fv, size=max(min(int(round(fps)), T), 1), mode="nearest")
+    rs = actual_speed(P[:, root_index], fps, 1.0)
+    moving = rs >= min_speed
+    glide = moving & (fv < ratio * rs)
+    return {"glide_fraction": float(glide.sum() / moving.sum()) if moving.any() else 0.0,
+            "moving_frames": int(moving.sum())}
+
+
 def motion_quality(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: float = 24.0) -> dict:
     """Foot sliding, bone-length drift and jerk of world joint positions ``P`` (T, J, 3)."""
     P = np.asarray(P, dtype=np.float64)
@@ -199,7 +231,9 @@ def motion_quality(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: floa
     rel = np.abs(L / rest - 1.0)
     jerk = np.linalg.norm(np.diff(P, n=3, axis=0), axis=-1) * fps ** 3 if len(P) > 3 else np.zeros((0,))
     cp = contact_profile(P, skeleton, feet, fps)
+    gl = glide_fraction(P, [list(skeleton["names"]).index(f) for f in feet], fps)
     return {
+        "glide_fraction": gl["glide_fraction"],
         "bone_length_rel_error_mean": float(rel.mean()), "bone_length_rel_error_max": float(rel.max()),
         "bone_length_rel_error_p99": float(np.percentile(rel, 99)),
         "jerk_mean_cm_s3": float(jerk.mean()) if jerk.size else 0.0,

@@ -226,6 +226,28 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
     return gamma_support(g)
 
 
+def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
+    """:func:`gfnn.locomotion.evaluate.glide_fraction` of an evaluation lap's BVH (for runs
+    evaluated before the lap's ``quality`` carried it); None without the BVH or the model's
+    feet."""
+    from gfnn.io.modelfile import read_header
+    from gfnn.locomotion.evaluate import glide_fraction
+    from gfnn.locomotion.features import LocomotionSpec
+    from gfnn.motion import load_bvh
+
+    bvh = Path(bvh)
+    if not bvh.is_file():
+        return None
+    try:
+        meta = (read_header(model_file)[0].get("meta") or {}).get("locomotion") or {} if model_file else {}
+        spec = LocomotionSpec.from_dict(meta["spec"]) if meta.get("spec") else LocomotionSpec()
+        m = load_bvh(bvh)
+        names = list(m.skeleton.names)
+        return glide_fraction(m.global_positions(), [names.index(f) for f in spec.feet], m.fps)["glide_fraction"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
 def _data_file(root: Path, job: Job) -> Path:
     """The cached original dataset of a job: its (or its bake source's) run folder, else the
     entry folder (seeds trained together), else any run of the same dataset (all share one
@@ -413,11 +435,16 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                 if fp:
                     prints.setdefault(fp, []).append(f"{entry}/{sd.name}")
                 free = e.get("free_rollouts") or []
+                quality = {k: v for k, v in (e.get("quality") or {}).items() if k != "duty_by_speed"}
+                if quality:  # one source for every run, also those evaluated before the metric existed
+                    g = lap_glide_fraction(ev.parent / "evaluation_lap.bvh", e.get("model_file"))
+                    if g is not None:
+                        quality["glide_fraction"] = g
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
                              "diverged": e["report"]["diverged"],
                              "free_rollouts_diverged": [f["diverged"] for f in free],
-                             "quality": {k: v for k, v in (e.get("quality") or {}).items() if k != "duty_by_speed"},
+                             "quality": quality,
                              "val_loss": run.get("val_loss")})
             if not runs:
                 continue

@@ -363,11 +363,16 @@ def report_markdown(res: dict, page_dir: Path) -> str:
         q = [(n, r) for n, m in d["models"].items() for r in m["runs"] if r.get("quality")]
         if q:
             L += ["", "### Motion quality on the evaluation lap (stand-in for the §4.5.2 user study)", "",
-                  "| model | seed | foot sliding in contact (cm/s) | bone length error mean / max | jerk mean (m/s^3) "
-                  "| diverged frames |", "|---|---|---|---|---|---|"]
+                  "Gliding: share of the moving frames (root >= 50 cm/s over 1 s) in which the feet move "
+                  "relative to the root at under a tenth of the root's speed, i.e. a frozen pose sliding along "
+                  "(`gfnn.locomotion.evaluate.glide_fraction` on the lap's BVH; real gaits score 0).", "",
+                  "| model | seed | foot sliding in contact (cm/s) | gliding | bone length error mean / max | jerk mean (m/s^3) "
+                  "| diverged frames |", "|---|---|---|---|---|---|---|"]
             for n, r in q:
                 qq = r["quality"]
+                gl = qq.get("glide_fraction")
                 L.append(f"| {n} | {r['seed']} | {_f(qq.get('foot_sliding_mean_cm_s'))} | "
+                         f"{'-' if gl is None else f'{100 * gl:.1f} %'} | "
                          f"{_f(qq.get('bone_length_rel_error_mean'), 3)} / {_f(qq.get('bone_length_rel_error_max'), 3)}"
                          f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'} |")
         te = d.get("test_error_by_speed") or {}
