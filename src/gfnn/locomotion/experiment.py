@@ -61,6 +61,11 @@ ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": Tr
 #: entries run on some datasets only (amendment 2026-12-13 21:57): the mirrored pair is for `dog`
 ENTRY_DATASETS: dict[str, tuple[str, ...]] = {"gfnn_cubic_3x3_env_mirror": ("dog",), "mann8_mirror": ("dog",)}
 
+#: datasets whose §4 schedule rule was withdrawn (every run trains the full 300 000 steps)
+SCHEDULE_WITHDRAWN: dict[str, str] = {
+    "dog": "amendment of 2026-12-13 22:31: at 50 000 steps the GFNNs freeze into a gliding pose at "
+           "200-300 cm/s; the validation loss the rule reads is one unseen take and plateaus long before"}
+
 #: Table 4-2 (path cm, speed cm/s): median, mean, sd
 THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
     "gfnn_cubic_3x3": {"path": (5.7, 8.8, 8.7), "speed": (22.5, 32.2, 29.9)},

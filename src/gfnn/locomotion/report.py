@@ -20,8 +20,8 @@ import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
-from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, THESIS_SEEDS, aggregate,
-                                        measure_table_4_1, rolling_start_input)
+from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
+                                        aggregate, measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
 __all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed"]
@@ -285,7 +285,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             L += [f"Excluded: `{x['run']}` ({x['reason']})."]
         sch = d.get("schedule") or {}
         if sch:
-            L += [f"Schedule S (protocol §4): **{sch.get('S') or 'not determined'}** — {sch.get('reason', '')}.", ""]
+            L += [f"Schedule S (protocol §4): **{sch.get('S') or 'not determined'}** — {sch.get('reason', '')}."
+                  + (f" **Withdrawn for this dataset: every run trains {sch['used']:,} steps** ({sch['withdrawn']})."
+                     if sch.get("withdrawn") else ""), ""]
         if not d["models"]:
             L += ["No evaluated run yet."]
             if "val" in (d.get("figures") or {}):
@@ -491,6 +493,8 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         d["schedule"] = {**(plateau_schedule(list(curves.values())) if all(done.values())
                             else {"S": None, "reason": "headline runs not finished"}),
                          "curves": {e: c for e, c in curves.items()}}
+        if ds in SCHEDULE_WITHDRAWN:  # the rule's S is reported, and that it no longer applies
+            d["schedule"]["used"], d["schedule"]["withdrawn"] = 300_000, SCHEDULE_WITHDRAWN[ds]
         d["figures"] = figures(root, ds, images)
         d["test_error_by_speed"] = {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))}
         from gfnn.locomotion.evaluate import speed_lag
