@@ -279,3 +279,14 @@ def test_fitted_envelope_takes_the_quantile_per_speed_band_with_rounding_and_fil
     assert g[:, 0].min() >= 0.0 and g[:, 0].max() <= 1.0
     # the widest turn of the slow band sits near (not past) the outer column: 0.5 + 1.5 / pi
     assert g[:, 0].max() == pytest.approx(0.5 + 1.5 / math.pi, abs=1e-4)
+
+
+def test_check_support_validates_the_support_format():
+    from gfnn.locomotion.gamma import check_support, gamma_support
+
+    sup = gamma_support(np.array([[0.4, 0.05], [0.6, 0.5], [0.5, 0.95]]), bands=4)
+    assert check_support(sup)["lo"] == sup["lo"]
+    for bad, msg in (({"lo": [0.1]}, "numeric"), ({**sup, "hi": sup["hi"][:2]}, "one length"),
+                     ({**sup, "lo": [float("nan")] * 4}, "non-finite"), ({**sup, "lo": [0.9] * 4}, "lo <= hi")):
+        with pytest.raises(ValueError, match=msg):
+            check_support(bad)

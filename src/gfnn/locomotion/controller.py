@@ -68,7 +68,7 @@ import numpy as np
 from gfnn.locomotion.features import (LocomotionSpec, char_to_world, input_layout, pack_input, planar,
                                       unpack_input, unpack_output, unplanar, world_to_char, wrap_angle,
                                       yaw_quat)
-from gfnn.locomotion.gamma import clamp_to_support
+from gfnn.locomotion.gamma import check_support, clamp_to_support
 from gfnn.motion import quat as Q
 
 __all__ = ["ControllerConfig", "Control", "Frame", "Controller", "Stick", "PathFollower", "RandomStick",
@@ -231,23 +231,6 @@ def _blend_weights(n: int, exponent: float) -> np.ndarray:
     return 1.0 - (1.0 - i) ** float(exponent)
 
 
-def _check_support(sup) -> dict:
-    """A grid-coordinate support (:func:`gfnn.locomotion.gamma.gamma_support`) checked once:
-    keys, equal lengths, finite values, ``lo <= hi``."""
-    try:
-        c, lo, hi = (np.asarray(sup[k], dtype=np.float64) for k in ("speed_centres", "lo", "hi"))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"gamma_support needs numeric 'speed_centres', 'lo' and 'hi' lists ({exc})") from None
-    if not (c.ndim == lo.ndim == hi.ndim == 1 and len(c) == len(lo) == len(hi) >= 1):
-        raise ValueError(f"gamma_support: speed_centres, lo and hi must be 1-D of one length, got "
-                         f"{c.shape}, {lo.shape}, {hi.shape}")
-    if not (np.isfinite(c).all() and np.isfinite(lo).all() and np.isfinite(hi).all()):
-        raise ValueError("gamma_support has non-finite values")
-    if (lo > hi).any() or (np.diff(c) <= 0).any():
-        raise ValueError("gamma_support needs lo <= hi and increasing speed_centres")
-    return {**sup, "speed_centres": c.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
-
-
 class Controller:
     """Autoregressive controller (module docstring).
 
@@ -305,7 +288,7 @@ class Controller:
             if not self._support:
                 raise ValueError("clamp_gamma needs meta.locomotion.gamma_support in the model file "
                                  "or a gamma_support argument (gfnn.locomotion.gamma.gamma_support)")
-            self._support = _check_support(self._support)
+            self._support = check_support(self._support)
         self._wpos = _blend_weights(spec.future, self.config.blend_pos)
         self._wdir = _blend_weights(spec.future, self.config.blend_dir)
         self.reset(root, yaw)

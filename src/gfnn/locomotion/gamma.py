@@ -50,7 +50,7 @@ from gfnn.runtime.gamma import GammaFunction, register_gamma
 
 __all__ = ["VMAX_CM_S", "EPS_CM", "velocity_direction", "grid_coordinates", "LocomotionGamma",
            "locomotion_gamma", "expert_angles", "velocity_direction_torch", "gamma_support", "clamp_to_support",
-           "fitted_axes", "fitted_envelope", "envelope_at", "check_envelope"]
+           "fitted_axes", "fitted_envelope", "envelope_at", "check_envelope", "check_support"]
 
 VMAX_CM_S = 300.0
 
@@ -304,6 +304,23 @@ def gamma_support(gamma: np.ndarray, bands: int = 10) -> dict:
     centres = (np.arange(bands) + 0.5) / bands
     return {"speed_centres": centres.tolist(), "lo": lo.tolist(), "hi": hi.tolist(),
             "examples_per_band": np.bincount(band, minlength=bands).tolist()}
+
+
+def check_support(sup) -> dict:
+    """A grid-coordinate support (:func:`gamma_support`, the ``clamped`` setting) checked once:
+    keys, equal lengths, finite values, ``lo <= hi``."""
+    try:
+        c, lo, hi = (np.asarray(sup[k], dtype=np.float64) for k in ("speed_centres", "lo", "hi"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"gamma_support needs numeric 'speed_centres', 'lo' and 'hi' lists ({exc})") from None
+    if not (c.ndim == lo.ndim == hi.ndim == 1 and len(c) == len(lo) == len(hi) >= 1):
+        raise ValueError(f"gamma_support: speed_centres, lo and hi must be 1-D of one length, got "
+                         f"{c.shape}, {lo.shape}, {hi.shape}")
+    if not (np.isfinite(c).all() and np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ValueError("gamma_support has non-finite values")
+    if (lo > hi).any() or (np.diff(c) <= 0).any():
+        raise ValueError("gamma_support needs lo <= hi and increasing speed_centres")
+    return {**sup, "speed_centres": c.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
 
 
 def clamp_to_support(gamma: np.ndarray, support: dict) -> np.ndarray:
