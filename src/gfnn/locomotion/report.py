@@ -11,6 +11,7 @@ and the claim verdicts of the 2026-12-13 amendments (both in :mod:`gfnn.locomoti
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -251,8 +252,6 @@ def settings_summary(root: Path, datasets: Sequence[str]) -> dict:
                     "completed_laps": m["completed_laps"], "runs": len(m["runs"]),
                     "free_rollouts_diverged": [sum(map(bool, r["free_rollouts_diverged"])) for r in m["runs"]],
                     "free_rollouts": [len(r["free_rollouts_diverged"]) for r in m["runs"]]}
-    import json
-
     for ds in datasets:
         for e in ENTRIES:
             ev = root / ds / e / "seed0" / "eval" / "eval.json"
@@ -507,8 +506,9 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         for e in ENTRIES:
             for sd in sorted((root / ds / e).glob("seed*")):
                 rows = read_log(sd / "train_log.csv")
-                if rows and not (sd / "model.json").is_file():
-                    training.append(f"{e}/{sd.name} at step {rows[-1]['step']:,}")
+                saved = json.loads((sd / "run.json").read_text()).get("steps", 0) if (sd / "run.json").is_file() else 0
+                if rows and (not (sd / "model.json").is_file() or int(saved or 0) < int(rows[-1]["step"])):
+                    training.append(f"{e}/{sd.name} at step {rows[-1]['step']:,}")  # (an extended run too)
         status.append(f"`{ds}`: evaluated {', '.join(have) if have else 'nothing yet'}"
                       + (f"; training (resumable): {', '.join(training)}" if training else "")
                       + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
@@ -531,8 +531,6 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                 break
     data_json = Path(json_out).parent / "locomotion_data.json"
     if data_json.is_file():
-        import json
-
         res["data"] = {k: v for k, v in json.loads(data_json.read_text()).items() if isinstance(v, dict)}
         for ds in datasets:
             ref = (res["data"].get(ds) or {}).get("contact_reference")
