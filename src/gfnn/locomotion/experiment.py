@@ -190,6 +190,8 @@ EVAL_SETTINGS: dict[str, EvalSetting] = {
     "limited": EvalSetting("eval_limited", "rolling", True, True),
     "clamped": EvalSetting("eval_clamped", "rolling", False, True, clamp=True),
 }
+
+
 def setting_name(start: str, limits: bool, clamp: bool) -> str:
     """The :data:`EVAL_SETTINGS` name of an evaluation's (start, limits, clamp) combination,
     else a descriptive ``start+limits+clamped`` label for combinations the protocol lacks."""
@@ -232,9 +234,9 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
 
 
 def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
-    """:func:`gfnn.locomotion.evaluate.glide_fraction` of an evaluation lap's BVH (for runs
-    evaluated before the lap's ``quality`` carried it); None without the BVH or the model's
-    feet."""
+    """:func:`gfnn.locomotion.evaluate.glide_fraction` of an evaluation lap's BVH: the one
+    source the results use for every run (runs evaluated before the metric existed have no
+    value in their ``quality``); None without the BVH or the model's feet."""
     from gfnn.io.modelfile import read_header
     from gfnn.locomotion.evaluate import glide_fraction
     from gfnn.locomotion.features import LocomotionSpec
