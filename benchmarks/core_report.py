@@ -79,10 +79,11 @@ def main():
           f"Commit `{m['git_commit'][:10]}`, {m['date']}. Commands: `cd benchmarks && ../.venv/bin/python core.py` "
           "(latency, crowds, float16) and `../.venv/bin/python core_training.py` (training throughput, strategies); "
           "this page: `../.venv/bin/python core_report.py`."
-          + "".join(f" The {sec} section was re-measured alone (`core.py --only {sec}`) at commit "
+          + "".join(f" The {sec} section was re-measured alone "
+                    f"(`{core[f'meta_{sec}'].get('command', f'python core.py --only {sec}')}`) at commit "
                     f"`{core[f'meta_{sec}']['git_commit'][:10]}`, {core[f'meta_{sec}']['date']}."
                     for sec in ("latency", "crowds") if f"meta_{sec}" in core)
-          + " Every run of this page's benchmarks in this session was made with the issue-5 training runs "
+          + " Every run of this page's benchmarks was made with the issue-5 training runs "
           "paused (SIGSTOP), so the load average at the start reflects them only as a lagging average.", "",
           "Every timing is a ratio against a baseline measured in the same round (rounds alternate between variants); "
           "the figure is the median over rounds with a bootstrap 95 % CI. Absolute milliseconds are given for scale only: "
