@@ -83,8 +83,9 @@ def main():
                     f"(`{core[f'meta_{sec}'].get('command', f'python core.py --only {sec}')}`) at commit "
                     f"`{core[f'meta_{sec}']['git_commit'][:10]}`, {core[f'meta_{sec}']['date']}."
                     for sec in ("latency", "crowds") if f"meta_{sec}" in core)
-          + " Every run of this page's benchmarks was made with the issue-5 training runs "
-          "paused (SIGSTOP), so the load average at the start reflects them only as a lagging average.", "",
+          + " The runs of this page's benchmarks were made with the issue-5 training runs paused (SIGSTOP; "
+          "the latency section of session 4 for certain), so the load average at the start reflects them only "
+          "as a lagging average.", "",
           "Every timing is a ratio against a baseline measured in the same round (rounds alternate between variants); "
           "the figure is the median over rounds with a bootstrap 95 % CI. Absolute milliseconds are given for scale only: "
           "this 2-core virtual machine was running other jobs, and the thesis's i7-7700K numbers are not comparable in "
