@@ -157,3 +157,23 @@ def test_glide_fraction_flags_a_frozen_pose_sliding_along_and_not_a_gait():
     half = np.concatenate([gait[:60], frozen[60:] - frozen[60] + gait[59]])          # walks, then freezes
     assert 0.3 < glide_fraction(half, feet, fps)["glide_fraction"] < 0.7
     assert glide_fraction(frozen[:10], feet, fps)["glide_fraction"] == pytest.approx(1.0)  # shorter than 1 s
+
+
+def test_lap_glide_fraction_reads_the_bvh_and_sees_it_rewritten(tmp_path):
+    """The report's gliding metric comes from the lap BVH, read once per file version: a
+    rewritten BVH (new size/mtime) is read again, not answered from the cache."""
+    from gfnn.locomotion.experiment import lap_glide_fraction
+    from gfnn.motion import Motion, save_bvh
+    from gfnn.motion.procedural.generator import generate
+
+    m = generate(minutes=0.25, seed=3).motion
+    f = tmp_path / "evaluation_lap.bvh"
+    save_bvh(m, f)
+    walking = lap_glide_fraction(f, None)
+    assert walking is not None and walking < 0.2
+    rot = np.repeat(m.rotations[:1], len(m.rotations), axis=0)            # one pose, carried along
+    pos = np.repeat(m.positions[:1], len(m.positions), axis=0)
+    pos[:, 0] = m.positions[0, 0] + np.linspace(0, 1, len(pos))[:, None] * (m.positions[-1, 0] - m.positions[0, 0])
+    save_bvh(Motion(m.skeleton, m.fps, rot, pos), f)
+    assert lap_glide_fraction(f, None) > 0.8
+    assert lap_glide_fraction(tmp_path / "missing.bvh", None) is None

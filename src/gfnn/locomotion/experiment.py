@@ -17,6 +17,7 @@ results.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import math
 import os
@@ -236,15 +237,22 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
 def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
     """:func:`gfnn.locomotion.evaluate.glide_fraction` of an evaluation lap's BVH: the one
     source the results use for every run (runs evaluated before the metric existed have no
-    value in their ``quality``); None without the BVH or the model's feet."""
+    value in their ``quality``); None without the BVH or the model's feet. Each file version
+    (path, size, mtime) is read once per process: the report aggregates every setting."""
+    bvh = Path(bvh)
+    if not bvh.is_file():
+        return None
+    st = bvh.stat()
+    return _glide_cached(str(bvh.resolve()), st.st_size, st.st_mtime_ns, str(model_file) if model_file else None)
+
+
+@functools.lru_cache(maxsize=1024)
+def _glide_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None) -> float | None:
     from gfnn.io.modelfile import read_header
     from gfnn.locomotion.evaluate import glide_fraction
     from gfnn.locomotion.features import LocomotionSpec
     from gfnn.motion import load_bvh
 
-    bvh = Path(bvh)
-    if not bvh.is_file():
-        return None
     try:
         meta = (read_header(model_file)[0].get("meta") or {}).get("locomotion") or {} if model_file else {}
         spec = LocomotionSpec.from_dict(meta["spec"]) if meta.get("spec") else LocomotionSpec()

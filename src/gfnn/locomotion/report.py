@@ -236,14 +236,18 @@ def _image(path, caption: str, page_dir: Path) -> list[str]:
     return ["", f"![{caption}]({os.path.relpath(path, page_dir)})", "", f"*{caption}.*"]
 
 
-def settings_summary(root: Path, datasets: Sequence[str]) -> dict:
+def settings_summary(root: Path, datasets: Sequence[str], aggregates: dict | None = None) -> dict:
     """Every evaluation setting (protocol amendment 2026-12-13 18:05) side by side, per
     dataset and entry: seeds, mean path/speed error, laps completed, free rollouts diverged,
-    and the standstill start test of the headline setting."""
+    and the standstill start test of the headline setting. ``aggregates`` (setting name ->
+    :func:`aggregate` of that setting) reuses aggregations already made; missing ones are made."""
     out: dict = {}
+    aggregates = {} if aggregates is None else aggregates
     for name, st in EVAL_SETTINGS.items():
         start, limits = st.start, st.limits
-        agg = aggregate(root, list(datasets), eval_dir=st.folder)
+        if name not in aggregates:
+            aggregates[name] = aggregate(root, list(datasets), eval_dir=st.folder)
+        agg = aggregates[name]
         for ds, d in agg["datasets"].items():
             for e, m in d["models"].items():
                 out.setdefault(ds, {}).setdefault(e, {})[name] = {
@@ -513,8 +517,9 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                       + (f"; training (resumable): {', '.join(training)}" if training else "")
                       + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
     res["status"] = status
-    res["settings"] = settings_summary(root, datasets)
-    clamped = aggregate(root, list(datasets), eval_dir=EVAL_SETTINGS["clamped"].folder)
+    aggregates = {n: res for n, st in EVAL_SETTINGS.items() if st.folder == "eval"}  # the headline one
+    res["settings"] = settings_summary(root, datasets, aggregates)
+    clamped = aggregates["clamped"]
     for ds in datasets:
         res["datasets"][ds]["claims_clamped"] = clamped_claims(clamped["datasets"][ds]["models"],
                                                                res["datasets"][ds]["models"])
