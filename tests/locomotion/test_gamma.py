@@ -251,7 +251,7 @@ def test_direction_envelope_is_linear_between_knots_constant_beyond_and_round_tr
     h = gamma_from_spec(g.spec())
     assert h.a_envelope["a"] == _ENV["a"] and np.array_equal(h.numpy(x, None), g.numpy(x, None))
     assert "a_envelope" not in locomotion_gamma().params()      # eq. 4.3 files unchanged
-    for bad, msg in (({"v": [1.0, 1.0], "a": [1.0, 1.0]}, "increase"), ({"v": [1.0], "a": [0.0]}, "spans"),
+    for bad, msg in (({"v": [1.0, 1.0], "a": [1.0, 1.0]}, "must increase"), ({"v": [1.0], "a": [0.0]}, "spans"),
                      ({"v": [1.0, 2.0], "a": [1.0]}, "one length"), ({"a": [1.0]}, "'v'"),
                      ({"v": [float("nan")], "a": [1.0]}, "non-finite")):
         with pytest.raises(ValueError, match=msg):
@@ -287,6 +287,7 @@ def test_check_support_validates_the_support_format():
     sup = gamma_support(np.array([[0.4, 0.05], [0.6, 0.5], [0.5, 0.95]]), bands=4)
     assert check_support(sup)["lo"] == sup["lo"]
     for bad, msg in (({"lo": [0.1]}, "numeric"), ({**sup, "hi": sup["hi"][:2]}, "one length"),
-                     ({**sup, "lo": [float("nan")] * 4}, "non-finite"), ({**sup, "lo": [0.9] * 4}, "lo <= hi")):
+                     ({**sup, "lo": [float("nan")] * 4}, "non-finite"), ({**sup, "lo": [0.9] * 4}, "lo <= hi"),
+                     ({**sup, "speed_centres": sup["speed_centres"][::-1]}, "'speed_centres' must increase")):
         with pytest.raises(ValueError, match=msg):
             check_support(bad)

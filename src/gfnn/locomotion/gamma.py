@@ -95,20 +95,30 @@ def grid_coordinates(V, A, v_max: float = VMAX_CM_S, a_max: float = math.pi,
     return np.stack([g1, g2], axis=-1)
 
 
+def _knot_table(table, name: str, knots: str, *values: str) -> list[np.ndarray]:
+    """The arrays ``table[knots], table[values...]`` of a piecewise-linear table stored in a
+    model file, checked once: numeric, 1-D of one length >= 1, finite, knots increasing.
+    Errors name the table (``name``) and its keys."""
+    keys = (knots, *values)
+    quoted = ", ".join(f"'{k}'" for k in keys)
+    try:
+        arrs = [np.asarray(table[k], dtype=np.float64) for k in keys]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{name} needs numeric {quoted} lists ({exc})") from None
+    if not (all(a.ndim == 1 for a in arrs) and len({a.shape for a in arrs}) == 1 and len(arrs[0]) >= 1):
+        raise ValueError(f"{name}: {quoted} must be 1-D of one length >= 1, got "
+                         f"{', '.join(str(a.shape) for a in arrs)}")
+    if not all(np.isfinite(a).all() for a in arrs):
+        raise ValueError(f"{name} has non-finite values")
+    if (np.diff(arrs[0]) <= 0).any():
+        raise ValueError(f"{name}: knots '{knots}' must increase, got {arrs[0].tolist()}")
+    return arrs
+
+
 def check_envelope(env) -> dict:
     """A direction envelope ``{"v": knots (cm/s, increasing), "a": spans (rad, in (0, pi])}``
     checked once; returns it with plain-float lists (JSON-ready)."""
-    try:
-        v = np.asarray(env["v"], dtype=np.float64)
-        a = np.asarray(env["a"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"a_envelope needs numeric 'v' and 'a' lists ({exc})") from None
-    if v.ndim != 1 or a.shape != v.shape or len(v) < 1:
-        raise ValueError(f"a_envelope: 'v' and 'a' must be 1-D of one length >= 1, got {v.shape}, {a.shape}")
-    if not (np.isfinite(v).all() and np.isfinite(a).all()):
-        raise ValueError("a_envelope has non-finite values")
-    if (np.diff(v) <= 0).any():
-        raise ValueError(f"a_envelope: speed knots 'v' must increase, got {v.tolist()}")
+    v, a = _knot_table(env, "a_envelope", "v", "a")
     if (a <= 0).any() or (a > math.pi + 1e-12).any():
         raise ValueError(f"a_envelope: spans 'a' must be in (0, pi] radians, got {a.tolist()}")
     return {**{k: val for k, val in env.items() if k not in ("v", "a")}, "v": v.tolist(), "a": a.tolist()}
@@ -308,18 +318,10 @@ def gamma_support(gamma: np.ndarray, bands: int = 10) -> dict:
 
 def check_support(sup) -> dict:
     """A grid-coordinate support (:func:`gamma_support`, the ``clamped`` setting) checked once:
-    keys, equal lengths, finite values, ``lo <= hi``."""
-    try:
-        c, lo, hi = (np.asarray(sup[k], dtype=np.float64) for k in ("speed_centres", "lo", "hi"))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"gamma_support needs numeric 'speed_centres', 'lo' and 'hi' lists ({exc})") from None
-    if not (c.ndim == lo.ndim == hi.ndim == 1 and len(c) == len(lo) == len(hi) >= 1):
-        raise ValueError(f"gamma_support: speed_centres, lo and hi must be 1-D of one length, got "
-                         f"{c.shape}, {lo.shape}, {hi.shape}")
-    if not (np.isfinite(c).all() and np.isfinite(lo).all() and np.isfinite(hi).all()):
-        raise ValueError("gamma_support has non-finite values")
-    if (lo > hi).any() or (np.diff(c) <= 0).any():
-        raise ValueError("gamma_support needs lo <= hi and increasing speed_centres")
+    keys, equal lengths, finite values, increasing ``speed_centres``, ``lo <= hi``."""
+    c, lo, hi = _knot_table(sup, "gamma_support", "speed_centres", "lo", "hi")
+    if (lo > hi).any():
+        raise ValueError("gamma_support needs lo <= hi")
     return {**sup, "speed_centres": c.tolist(), "lo": lo.tolist(), "hi": hi.tolist()}
 
 
