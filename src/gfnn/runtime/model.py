@@ -79,37 +79,40 @@ class RuntimeModel:
         else:
             self.num_experts = 1
             all_active = True
+        corners = None
         if layout == "auto":
             layout = "dense" if all_active else "sparse"
-            if self._cells_fit(arrays, cfg):
+            corners = self._cells_fit(arrays, cfg)
+            if corners is not None:
                 layout = "cells"
-        corners = None
         if layout == "cells":
             if self.kind != "gfnn" or self.mode != "linear":
                 raise ValueError("layout 'cells' is for baked linear GFNN grids "
                                  f"(this is a {self.kind}{' ' + self.mode if self.kind == 'gfnn' else ''} model)")
             if self.weights_dtype != "float32":
                 raise ValueError("layout 'cells' stores float32 weights only")
-            corners = cell_corners(self.grid_sizes, self.periodic)
+            if corners is None:
+                corners = cell_corners(self.grid_sizes, self.periodic)
         self.layout = layout
         n = len(cfg["hidden"]) + 1
         self.layers = [ExpertLayer(arrays[f"model.layers.{i}.weight"], arrays[f"model.layers.{i}.bias"],
                                    layout, self.weights_dtype, corners) for i in range(n)]
         self._guard = RowGuard(on_invalid)
 
-    def _cells_fit(self, arrays: dict, cfg: dict) -> bool:
+    def _cells_fit(self, arrays: dict, cfg: dict) -> np.ndarray | None:
         """``layout="auto"``: a baked linear float32 grid takes the cells layout when its
         duplicated weights stay within :data:`CELLS_AUTO_MAX_BYTES` (a 3x3 quadruped grid:
-        34 MiB; 5x5 and larger keep the sparse layout's memory)."""
+        34 MiB; 5x5 and larger keep the sparse layout's memory). Returns the grid's
+        :func:`cell_corners` when it does (the layers use them), else None."""
         if self.kind != "gfnn" or self.mode != "linear" or self.weights_dtype != "float32" or self.num_experts < 2:
-            return False
+            return None
         if min(self.grid_sizes) < 2:
-            return False
+            return None
         corners = cell_corners(self.grid_sizes, self.periodic)
         n_cells, n_corners = corners.shape
         per_expert = sum(arrays[f"model.layers.{i}.weight"][0].size + arrays[f"model.layers.{i}.bias"][0].size
                          for i in range(len(cfg["hidden"]) + 1))
-        return n_cells * n_corners * per_expert * 4 <= CELLS_AUTO_MAX_BYTES
+        return corners if n_cells * n_corners * per_expert * 4 <= CELLS_AUTO_MAX_BYTES else None
 
     @classmethod
     def from_predictor(cls, predictor, **kw) -> RuntimeModel:
