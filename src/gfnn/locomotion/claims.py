@@ -87,6 +87,21 @@ def _means(models: dict, entry: str, key: str = "speed") -> list[float]:
     return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])]
 
 
+#: our entries (no thesis number), judged by the same rules against a MANN baseline and a GFNN
+#: one: (claim tag, entry, label, (MANN entry, tag, label), (GFNN entry, tag, label)). The
+#: fitted-axes GFNN (amendment 2026-12-13 18:38), the speed-dependent direction envelope
+#: (21:11) and the envelope on mirrored `dog` takes against MANN 8 on the same takes (21:57).
+OUR_ENTRIES = (
+    ("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes",
+     ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "the thesis's axes")),
+    ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope",
+     ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "the thesis's axes")),
+    ("envmirror", "gfnn_cubic_3x3_env_mirror", "GFNN direction envelope, mirrored data",
+     ("mann8_mirror", "mann8mirror", "MANN 8 (mirrored data)"),
+     ("gfnn_cubic_3x3_env", "env", "the envelope on unmirrored data")),
+)
+
+
 def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     """Claims (d) and (e): restructuring, and linear bakes against cubic."""
     from gfnn.locomotion.evaluate import bootstrap_ratio
@@ -110,18 +125,7 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
     add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
-    # ours, no thesis number, by the same rules: the fitted-axes GFNN (amendment 2026-12-13
-    # 18:38), the speed-dependent direction envelope (21:11) and the envelope on mirrored `dog`
-    # takes against MANN 8 on the same mirrored takes (21:57)
-    for tag, entry, label, mann, gfnn in (
-            ("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes", "mann8", "gfnn_cubic_3x3"),
-            ("env", "gfnn_cubic_3x3_env", "GFNN direction envelope", "mann8", "gfnn_cubic_3x3"),
-            ("envmirror", "gfnn_cubic_3x3_env_mirror", "GFNN direction envelope, mirrored data", "mann8_mirror",
-             "gfnn_cubic_3x3_env")):
-        m_label = "MANN 8" + (" (mirrored data)" if mann != "mann8" else "")
-        g_label = "the thesis's axes" if gfnn == "gfnn_cubic_3x3" else "the envelope on unmirrored data"
-        m_tag = mann.replace("_", "")
-        g_tag = "cubic" if gfnn == "gfnn_cubic_3x3" else "env"
+    for tag, entry, label, (mann, m_tag, m_label), (gfnn, g_tag, g_label) in OUR_ENTRIES:
         add(f"speed_mean_ratio_{tag}_over_{m_tag}", _means(models, entry), _means(models, mann), "below1", None,
             f"ours: {label} lower mean speed error than {m_label}")
         add(f"path_mean_ratio_{tag}_over_{m_tag}", _means(models, entry, "path"), _means(models, mann, "path"),
