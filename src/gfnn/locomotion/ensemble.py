@@ -1,9 +1,13 @@
 """Several training seeds of one model in one process, in lock-step (issue 5's compute plan).
 
 The thesis's seed study (§4.5.1: six "random initialisations" of GFNN cubic and MANN 8)
-needs S independent trainings of the same architecture on the same data. On a CPU, S
-small batched matrix products cost much less than S separate runs (measured on 2 shared
-cores, GFNN 3x3 512x2, batch 32: 3 seeds in one ensemble step ~90 ms vs 3 x ~70 ms). A
+needs S independent trainings of the same architecture on the same data. An ensemble
+runs them in one process; it is *not* cheaper per seed on this CPU: re-measured
+interleaved (2026-12-14, one torch thread, GFNN 3x3 512x2, batch 32, the other core
+training): one single-model step 23 ms (median of 6 rounds), an ensemble step 26 ms with 1
+member and 82 ms with 3 (> 3 x 23). The first measurement (3 members ~90 ms against 3 x ~70
+ms single) was a single model timed cold. Use it for fewer processes (one per core holding
+several seeds), on an accelerator (where batching seeds pays), or for lock-step seeds. A
 :class:`SeedEnsemble` holds the S models' parameters stacked on a leading seed axis and
 evaluates all of them at once with the dense expert blend (the strategy the core models use
 for cubic 3x3 and MANN):
