@@ -282,6 +282,8 @@ def test_standstill_start_test_reports_the_reached_speed_per_request(tiny_runtim
     r = start_test(c, speeds=(0, 150), seconds=1.0, tail_s=0.5)
     assert set(r["reached_cm_s"]) == {"0", "150"} and r["seconds"] == 1.0
     assert all(np.isfinite(v) and v >= 0 for v in r["reached_cm_s"].values())
+    assert c.skeleton is not None and set(r["glide_fraction"]) == {"0", "150"}   # gliding per request
+    assert all(0.0 <= v <= 1.0 for v in r["glide_fraction"].values())
     # the test restarts from the start pose for every request: same request, same answer
     assert start_test(c, speeds=(150,), seconds=1.0, tail_s=0.5)["reached_cm_s"]["150"] == r["reached_cm_s"]["150"]
 

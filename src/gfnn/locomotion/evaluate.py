@@ -266,16 +266,29 @@ def start_test(controller: Controller, speeds: Sequence[float] = (40, 60, 100, 1
                seconds: float = 6.0, tail_s: float = 2.0) -> dict:
     """Standstill start test (protocol amendment 2026-12-13 18:05): from the controller's
     start pose, a stick straight ahead at each speed for ``seconds``; the mean root ground
-    speed over the last ``tail_s`` seconds per requested speed (cm/s)."""
+    speed over the last ``tail_s`` seconds per requested speed (cm/s), and (with the model's
+    skeleton) the :func:`glide_fraction` of the second half of each run: a model that
+    reaches the speed by sliding a frozen pose along scores ~1 there."""
     fps = controller.spec.fps
     n, tail = int(round(seconds * fps)), max(1, int(round(tail_s * fps)))
-    out = {}
+    feet = None
+    if controller.skeleton is not None:
+        names = list(controller.skeleton["names"])
+        feet = [names.index(f) for f in controller.spec.feet]
+    out, glide = {}, {}
     for v in speeds:
         controller.reset()
-        roots = np.stack([f.root for f in controller.rollout(Stick(controller.yaw, float(v)), n)])
+        frames = controller.rollout(Stick(controller.yaw, float(v)), n)
+        roots = np.stack([f.root for f in frames])
         sp = np.linalg.norm(np.diff(roots[:, [0, 2]], axis=0), axis=1) * fps
         out[f"{float(v):g}"] = float(sp[-tail:].mean())
-    return {"seconds": seconds, "tail_s": tail_s, "reached_cm_s": out}
+        if feet is not None:
+            P = np.stack([f.joint_positions for f in frames[n // 2:]])
+            glide[f"{float(v):g}"] = glide_fraction(P, feet, fps)["glide_fraction"]
+    res = {"seconds": seconds, "tail_s": tail_s, "reached_cm_s": out}
+    if glide:
+        res["glide_fraction"] = glide
+    return res
 
 
 def bootstrap_ratio(a: Sequence[float], b: Sequence[float], n: int = 10_000, seed: int = 0,

@@ -343,7 +343,10 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                       "| model | " + " | ".join(f"{v} requested" for v in speeds) + " |",
                       "|---|" + "---|" * len(speeds)]
                 for e, t in st.items():
-                    L.append(f"| {e} | " + " | ".join(f"{t['reached_cm_s'][v]:.0f}" for v in speeds) + " |")
+                    gl = t.get("glide_fraction") or {}   # evaluations since 2026-12-14: gliding share in brackets
+                    L.append(f"| {e} | " + " | ".join(
+                        f"{t['reached_cm_s'][v]:.0f}" + (f" ({100 * gl[v]:.0f} % gliding)" if gl.get(v) else "")
+                        for v in speeds) + " |")
         if d.get("claims"):
             L += ["", "### Claims", "",
                   "Ratios GFNN / MANN (or as named) with 95 % percentile bootstrap intervals over seeds; verdict by "
