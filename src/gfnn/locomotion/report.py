@@ -339,7 +339,8 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 speeds = list(next(iter(st.values()))["reached_cm_s"])
                 L += ["", "**Standstill start test** (seed 0; from the start pose, stick straight ahead for "
                       f"{next(iter(st.values()))['seconds']:g} s; mean root speed over the last "
-                      f"{next(iter(st.values()))['tail_s']:g} s, cm/s):", "",
+                      f"{next(iter(st.values()))['tail_s']:g} s, cm/s; in brackets, where measured and non-zero, the share "
+                      "of the run's second half that glides, `evaluate.glide_fraction`):", "",
                       "| model | " + " | ".join(f"{v} requested" for v in speeds) + " |",
                       "|---|" + "---|" * len(speeds)]
                 for e, t in st.items():
