@@ -153,6 +153,52 @@ def test_l2_gradient_matches_objective(reading):
     assert l2_coefficient(cfg, T) == pytest.approx(0.7 / T if reading == "mean" else 0.7)
 
 
+@pytest.mark.parametrize("fused", [True, False])
+def test_l2_inside_adam_is_bit_identical_to_adding_its_gradient(fused):
+    """Without clipping the L2 gradient is Adam's weight_decay on the regularised group; a
+    clip that never bites (max norm 1e30: every gradient times exactly 1) keeps the explicit
+    ``grad += 2 c theta`` path: the two trajectories agree bit for bit."""
+    data = make_data(256)
+    cfg = TrainConfig(steps=120, l2=0.5, lr=3e-3, batch_size=32, fused=fused, **FAST)
+    inside, explicit = make_model(4, dropout=0.2), make_model(4, dropout=0.2)
+    train(inside, data, cfg)
+    train(explicit, data, cfg.replace(grad_clip=1e30))
+    assert_identical(params_of(inside), params_of(explicit))
+    assert not torch.equal(params_of(inside)["l1.weight"], params_of(make_model(4))["l1.weight"])
+
+
+def test_resume_regroups_an_optimizer_state_saved_as_one_group(tmp_path):
+    """Checkpoints written before the L2 moved inside Adam hold one param group in model
+    order; resuming one regroups each parameter's moments by name and continues exactly."""
+    from gfnn.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+
+    data = make_data(200)
+    cfg = TrainConfig(steps=100, l2=0.5, lr=3e-3, batch_size=32, **FAST)
+    ref = make_model(5, dropout=0.2)
+    train(ref, data, cfg, out_dir=tmp_path / "ref")
+    run = make_model(5, dropout=0.2)
+    train(run, data, cfg.replace(steps=50), out_dir=tmp_path / "run")
+    # rewrite the step-50 checkpoint in the old layout: one group, state indexed in model order
+    ck = load_checkpoint(latest_checkpoint(tmp_path / "run"))
+    meta = {k: v for k, v in ck.meta.items() if k not in ("format", "step", "tensors_file", "tensors_sha256",
+                                                         "tensors_bytes")}
+    opt, names = meta["optimizer"], meta["param_names"]
+    assert opt["l2_in_adam"] and opt["group_names"] == [["l1.weight", "l2.weight"], ["l1.bias", "l2.bias"]]
+    flat = [n for g in opt["group_names"] for n in g]
+    old = {k: v for k, v in ck.tensors.items() if not k.startswith("optim/")}
+    for k, v in ck.tensors.items():
+        if k.startswith("optim/"):
+            i, key = k[len("optim/"):].split("/", 1)
+            old[f"optim/{names.index(flat[int(i)])}/{key}"] = v
+    g0 = {**opt["param_groups"][0], "weight_decay": 0.0, "params": list(range(len(names)))}
+    meta["optimizer"] = {"name": opt["name"], "param_groups": [g0],
+                         "scalar_state": {str(names.index(flat[int(i)])): s for i, s in opt["scalar_state"].items()}}
+    save_checkpoint(tmp_path / "run", 50, old, meta)
+    r = train(make_model(9, dropout=0.2), data, cfg, out_dir=tmp_path / "run", resume=True)
+    assert r.start_step == 50
+    assert_identical(params_of(ref), params_of(r.model))
+
+
 def test_literal_sum_reading_collapses_weights_mean_does_not():
     """lambda = 1 (ch. 4) under the literal reading drives the weights to ~0; the mean
     reading leaves the fit intact — the motivation for the default."""

@@ -38,6 +38,7 @@ __all__ = [
     "save_checkpoint",
     "load_checkpoint",
     "latest_checkpoint",
+    "regroup_optimizer",
     "clear_checkpoints",
     "pack_optimizer",
     "unpack_optimizer",
@@ -184,6 +185,33 @@ def pack_optimizer(optimizer: torch.optim.Optimizer, prefix: str = "optim/"
     for g in sd["param_groups"]:
         groups.append({k: (list(v) if isinstance(v, tuple) else v) for k, v in g.items()})
     return tensors, {"param_groups": groups, "scalar_state": scalars}
+
+
+def regroup_optimizer(tensors: Mapping[str, torch.Tensor], meta: Mapping[str, Any],
+                      saved_groups: list[list[str]], groups: list[list[str]],
+                      param_groups_now: list[Mapping[str, Any]], prefix: str = "optim/"
+                      ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """A packed optimizer state (:func:`pack_optimizer`) whose parameters were grouped as
+    ``saved_groups`` (parameter names per param group, in order), re-indexed for an optimizer
+    grouped as ``groups`` whose hyper-parameters are ``param_groups_now`` (its
+    ``state_dict()["param_groups"]``). Each parameter keeps its own state (moments, step);
+    the hyper-parameters are the current optimizer's. Raises :class:`CheckpointError` when
+    the two groupings do not hold the same parameters."""
+    old = [n for g in saved_groups for n in g]
+    new = [n for g in groups for n in g]
+    if sorted(old) != sorted(new) or len(set(old)) != len(old):
+        raise CheckpointError("optimizer parameters differ from the checkpoint's (cannot regroup)")
+    where = {n: j for j, n in enumerate(new)}
+    out: dict[str, torch.Tensor] = {}
+    for key, value in tensors.items():
+        if key.startswith(prefix):
+            idx, name = key[len(prefix):].split("/", 1)
+            out[f"{prefix}{where[old[int(idx)]]}/{name}"] = value
+        else:
+            out[key] = value
+    scalars = {str(where[old[int(i)]]): st for i, st in meta.get("scalar_state", {}).items()}
+    pg = [{k: (list(v) if isinstance(v, tuple) else v) for k, v in g.items()} for g in param_groups_now]
+    return out, {**meta, "param_groups": pg, "scalar_state": scalars}
 
 
 def unpack_optimizer(optimizer: torch.optim.Optimizer, tensors: Mapping[str, torch.Tensor],
