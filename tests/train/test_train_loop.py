@@ -167,13 +167,37 @@ def test_l2_inside_adam_is_bit_identical_to_adding_its_gradient(fused):
     assert not torch.equal(params_of(inside)["l1.weight"], params_of(make_model(4))["l1.weight"])
 
 
-def test_resume_regroups_an_optimizer_state_saved_as_one_group(tmp_path):
+def test_l2_still_acts_on_a_regularised_parameter_without_gradient():
+    """A regularised parameter the forward never uses has no gradient; Adam would skip it,
+    but the L2 term (2 c theta) still moves it, as on the explicit path."""
+    class Unused(TinyNet):
+        def __init__(self):
+            super().__init__(dropout=0.0)
+            self.extra = torch.nn.Linear(3, 3)
+
+    data = make_data(128)
+    cfg = TrainConfig(steps=30, l2=0.5, lr=3e-3, batch_size=32, **FAST)
+    torch.manual_seed(6)
+    inside = Unused()
+    torch.manual_seed(6)
+    explicit = Unused()
+    w0 = inside.extra.weight.detach().clone()
+    train(inside, data, cfg)
+    train(explicit, data, cfg.replace(grad_clip=1e30))
+    assert not torch.equal(inside.extra.weight, w0)
+    assert_identical(params_of(inside), params_of(explicit))
+
+
+@pytest.mark.parametrize("l2_biases", [False, True])
+def test_resume_regroups_an_optimizer_state_saved_as_one_group(tmp_path, l2_biases):
     """Checkpoints written before the L2 moved inside Adam hold one param group in model
-    order; resuming one regroups each parameter's moments by name and continues exactly."""
+    order with weight_decay 0; resuming one regroups each parameter's moments by name, takes
+    the current weight_decay (also when every parameter is regularised, so the grouping
+    itself is unchanged) and continues exactly."""
     from gfnn.train.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 
     data = make_data(200)
-    cfg = TrainConfig(steps=100, l2=0.5, lr=3e-3, batch_size=32, **FAST)
+    cfg = TrainConfig(steps=100, l2=0.5, lr=3e-3, batch_size=32, l2_biases=l2_biases, **FAST)
     ref = make_model(5, dropout=0.2)
     train(ref, data, cfg, out_dir=tmp_path / "ref")
     run = make_model(5, dropout=0.2)
@@ -183,7 +207,9 @@ def test_resume_regroups_an_optimizer_state_saved_as_one_group(tmp_path):
     meta = {k: v for k, v in ck.meta.items() if k not in ("format", "step", "tensors_file", "tensors_sha256",
                                                          "tensors_bytes")}
     opt, names = meta["optimizer"], meta["param_names"]
-    assert opt["l2_in_adam"] and opt["group_names"] == [["l1.weight", "l2.weight"], ["l1.bias", "l2.bias"]]
+    assert opt["l2_in_adam"] and opt["group_names"] == (
+        [["l1.weight", "l1.bias", "l2.weight", "l2.bias"]] if l2_biases
+        else [["l1.weight", "l2.weight"], ["l1.bias", "l2.bias"]])
     flat = [n for g in opt["group_names"] for n in g]
     old = {k: v for k, v in ck.tensors.items() if not k.startswith("optim/")}
     for k, v in ck.tensors.items():

@@ -272,7 +272,7 @@ def start_test(controller: Controller, speeds: Sequence[float] = (40, 60, 100, 1
     fps = controller.spec.fps
     n, tail = int(round(seconds * fps)), max(1, int(round(tail_s * fps)))
     feet = None
-    if controller.skeleton is not None:
+    if controller.skeleton is not None and all(f in controller.skeleton["names"] for f in controller.spec.feet):
         names = list(controller.skeleton["names"])
         feet = [names.index(f) for f in controller.spec.feet]
     out, glide = {}, {}

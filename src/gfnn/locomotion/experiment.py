@@ -237,17 +237,20 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
 def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
     """:func:`gfnn.locomotion.evaluate.glide_fraction` of an evaluation lap's BVH: the one
     source the results use for every run (runs evaluated before the metric existed have no
-    value in their ``quality``); None without the BVH or the model's feet. Each file version
-    (path, size, mtime) is read once per process: the report aggregates every setting."""
+    value in their ``quality``); None without the BVH or the model's feet. Each version of the
+    two files (path, size, mtime) is read once per process: the report aggregates every setting."""
     bvh = Path(bvh)
     if not bvh.is_file():
         return None
     st = bvh.stat()
-    return _glide_cached(str(bvh.resolve()), st.st_size, st.st_mtime_ns, str(model_file) if model_file else None)
+    mf = Path(model_file) if model_file else None
+    ms = mf.stat() if mf is not None and mf.is_file() else None
+    return _glide_cached(str(bvh.resolve()), st.st_size, st.st_mtime_ns, str(mf) if mf else None,
+                         (ms.st_size, ms.st_mtime_ns) if ms else None)
 
 
 @functools.lru_cache(maxsize=1024)
-def _glide_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None) -> float | None:
+def _glide_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None, model_version) -> float | None:
     from gfnn.io.modelfile import read_header
     from gfnn.locomotion.evaluate import glide_fraction
     from gfnn.locomotion.features import LocomotionSpec

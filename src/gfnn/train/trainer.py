@@ -348,7 +348,9 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
         _restore_model(model, ck.tensors)
         opt_tensors, opt_meta = ck.tensors, ck.meta["optimizer"]
         saved_groups = opt_meta.get("group_names") or [list(ck.meta["param_names"])]  # older: one group
-        if saved_groups != group_names:
+        # older checkpoints also carry weight_decay 0 (the L2 was added outside Adam): regroup
+        # them always, which takes the current groups' hyper-parameters
+        if saved_groups != group_names or "group_names" not in opt_meta:
             opt_tensors, opt_meta = regroup_optimizer(opt_tensors, opt_meta, saved_groups, group_names,
                                                       optimizer.state_dict()["param_groups"])
             log.info("optimizer state regrouped from %d to %d param groups (L2 %s)", len(saved_groups),
@@ -444,7 +446,11 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
             optimizer.zero_grad(set_to_none=True)
             data_loss = loss_fn(forward(net, batch), batch)
             data_loss.backward()
-            if coef and not l2_in_adam:
+            if l2_in_adam:
+                for p in reg_params:  # Adam skips a parameter without a gradient; the L2 term still acts
+                    if p.grad is None:
+                        p.grad = torch.zeros_like(p)
+            elif coef:
                 with torch.no_grad():
                     for p in reg_params:
                         if p.grad is None:
