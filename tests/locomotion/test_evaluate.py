@@ -177,3 +177,23 @@ def test_lap_glide_fraction_reads_the_bvh_and_sees_it_rewritten(tmp_path):
     save_bvh(Motion(m.skeleton, m.fps, rot, pos), f)
     assert lap_glide_fraction(f, None) > 0.8
     assert lap_glide_fraction(tmp_path / "missing.bvh", None) is None
+
+
+def test_contacts_measured_from_a_given_ground_survive_a_foot_dipping_below_it():
+    """A foot that stands on the floor (y = 0) for half the time and swings otherwise, with a
+    few frames pushed 6 cm below the floor: the percentile ground follows the dips and loses
+    the stance; the controller's ground plane keeps it."""
+    from gfnn.locomotion.evaluate import CONTROLLER_GROUND, contact_profile
+
+    T, fps = 240, 24.0
+    t = np.arange(T) / fps
+    skel = {"names": ["Root", "Foot"], "parents": [-1, 0], "offsets": [[0, 0, 0], [0, -40, 0]]}
+    P = np.zeros((T, 2, 3))
+    P[:, 0] = [0.0, 40.0, 0.0]
+    swing = (np.sin(2 * np.pi * t) > 0)                     # 1 Hz: half stance, half swing
+    P[:, 1, 1] = np.where(swing, 8.0 * np.sin(2 * np.pi * t), 0.0)
+    P[:, 1, 2] = np.where(swing, 10.0 * np.cos(2 * np.pi * t), 0.0)
+    P[::40, 1, 1] = -6.0                                     # six frames below the floor
+    auto = contact_profile(P, skel, ["Foot"], fps)["contact_fraction"][0]
+    floor = contact_profile(P, skel, ["Foot"], fps, ground=CONTROLLER_GROUND)["contact_fraction"][0]
+    assert floor > 0.25 and auto < 0.1, (floor, auto)

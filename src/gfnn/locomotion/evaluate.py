@@ -34,7 +34,7 @@ from gfnn.locomotion.controller import Controller, PathFollower, RandomStick, St
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
 __all__ = ["render_side_by_side", "start_test", "speed_lag", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
-           "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS",
+           "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS", "CONTROLLER_GROUND",
            "plot_path", "plot_speed", "plot_gamma", "plot_density", "table_4_2_markdown"]
 
 SPEED_BANDS: tuple[tuple[float, float], ...] = ((0, 50), (50, 120), (120, 200), (200, 1e9))
@@ -158,18 +158,22 @@ def _positions_motion(P: np.ndarray, skeleton: dict, fps: float):
 
 
 def contact_profile(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: float = 24.0,
-                    root_index: int = 0) -> dict:
+                    root_index: int = 0, ground: float | None = None) -> dict:
     """Contacts of ``feet`` (gfnn.motion.foot_contacts), foot sliding, duty per speed band.
 
     ``P`` (T, J, 3) world joint positions. Sliding = mean horizontal speed (cm/s) of a foot
     over its contact frames; duty factor = contact fraction per foot among frames whose
-    root speed (1 s window) lies in each of :data:`SPEED_BANDS`.
+    root speed (1 s window) lies in each of :data:`SPEED_BANDS`. ``ground``: the floor
+    height the contacts are measured from; None takes each foot's 1st-percentile height
+    (right for captured data; a model whose foot dips below the floor in a few frames moves
+    that estimate down and loses its contacts, so rollouts pass the controller's ground
+    plane, :data:`CONTROLLER_GROUND`).
     """
     from gfnn.motion.render import foot_contacts
 
     P = np.asarray(P, dtype=np.float64)
     m = _positions_motion(P, skeleton, fps)
-    c = foot_contacts(m, list(feet))
+    c = foot_contacts(m, list(feet), ground=ground)
     idx = [list(skeleton["names"]).index(f) for f in feet]
     fp = P[:, idx][..., [0, 2]]
     hv = np.zeros(fp.shape[:2])
@@ -220,8 +224,14 @@ def glide_fraction(P: np.ndarray, feet_index: Sequence[int], fps: float = 24.0, 
             "moving_frames": int(moving.sum())}
 
 
-def motion_quality(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: float = 24.0) -> dict:
-    """Foot sliding, bone-length drift and jerk of world joint positions ``P`` (T, J, 3)."""
+#: the floor of every controller rollout: roots are emitted on the plane y = 0 (cm)
+CONTROLLER_GROUND = 0.0
+
+
+def motion_quality(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: float = 24.0,
+                   ground: float | None = None) -> dict:
+    """Foot sliding, bone-length drift and jerk of world joint positions ``P`` (T, J, 3);
+    contacts measured from ``ground`` (:func:`contact_profile`)."""
     P = np.asarray(P, dtype=np.float64)
     par = np.asarray(skeleton["parents"], dtype=np.int64)
     off = np.asarray(skeleton["offsets"], dtype=np.float64)
@@ -230,7 +240,7 @@ def motion_quality(P: np.ndarray, skeleton: dict, feet: Sequence[str], fps: floa
     L = np.linalg.norm(P[:, bones] - P[:, par[bones]], axis=-1)
     rel = np.abs(L / rest - 1.0)
     jerk = np.linalg.norm(np.diff(P, n=3, axis=0), axis=-1) * fps ** 3 if len(P) > 3 else np.zeros((0,))
-    cp = contact_profile(P, skeleton, feet, fps)
+    cp = contact_profile(P, skeleton, feet, fps, ground=ground)
     gl = glide_fraction(P, [list(skeleton["names"]).index(f) for f in feet], fps)
     return {
         "glide_fraction": gl["glide_fraction"],
@@ -258,7 +268,7 @@ def free_rollout(controller: Controller, minutes: float = 10.0, seed: int = 0, m
            "speed_p50": float(np.median(sp)), "speed_p99": float(np.percentile(sp, 99)),
            "max_joint_radius_cm": float(np.linalg.norm(P - roots[:, None], axis=-1).max())}
     if controller.skeleton is not None:
-        out["quality"] = motion_quality(P, controller.skeleton, controller.spec.feet, fps)
+        out["quality"] = motion_quality(P, controller.skeleton, controller.spec.feet, fps, ground=CONTROLLER_GROUND)
     return out
 
 

@@ -234,25 +234,39 @@ def data_gamma_support(data_file: str | os.PathLike, model_file: str | os.PathLi
     return gamma_support(g)
 
 
-def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
-    """:func:`gfnn.locomotion.evaluate.glide_fraction` of an evaluation lap's BVH: the one
-    source the results use for every run (runs evaluated before the metric existed have no
-    value in their ``quality``); None without the BVH or the model's feet. Each version of the
-    two files (path, size, mtime) is read once per process: the report aggregates every setting."""
+#: the quality fields :func:`lap_quality` recomputes from the lap BVH for every run
+LAP_QUALITY_KEYS = ("glide_fraction", "contact_fraction", "foot_sliding_cm_s", "foot_sliding_mean_cm_s",
+                    "duty_by_speed")
+
+
+def lap_quality(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> dict | None:
+    """The lap's gliding (:func:`gfnn.locomotion.evaluate.glide_fraction`) and foot contacts
+    (contact fraction, sliding, duty per speed band; measured from the controller's ground
+    plane, :data:`gfnn.locomotion.evaluate.CONTROLLER_GROUND`, protocol amendment of
+    2026-12-14) from an evaluation lap's BVH: the one source the results use for every run,
+    whenever it was evaluated. None without the BVH or the model's feet. Each version of the
+    two files (path, size, mtime) is read once per process: the report aggregates every
+    setting."""
     bvh = Path(bvh)
     if not bvh.is_file():
         return None
     st = bvh.stat()
     mf = Path(model_file) if model_file else None
     ms = mf.stat() if mf is not None and mf.is_file() else None
-    return _glide_cached(str(bvh.resolve()), st.st_size, st.st_mtime_ns, str(mf) if mf else None,
-                         (ms.st_size, ms.st_mtime_ns) if ms else None)
+    return _lap_quality_cached(str(bvh.resolve()), st.st_size, st.st_mtime_ns, str(mf) if mf else None,
+                               (ms.st_size, ms.st_mtime_ns) if ms else None)
+
+
+def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
+    """:func:`lap_quality`'s gliding share alone."""
+    q = lap_quality(bvh, model_file)
+    return None if q is None else q["glide_fraction"]
 
 
 @functools.lru_cache(maxsize=1024)
-def _glide_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None, model_version) -> float | None:
+def _lap_quality_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None, model_version) -> dict | None:
     from gfnn.io.modelfile import read_header
-    from gfnn.locomotion.evaluate import glide_fraction
+    from gfnn.locomotion.evaluate import CONTROLLER_GROUND, contact_profile, glide_fraction
     from gfnn.locomotion.features import LocomotionSpec
     from gfnn.motion import load_bvh
 
@@ -261,9 +275,15 @@ def _glide_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None, mo
         spec = LocomotionSpec.from_dict(meta["spec"]) if meta.get("spec") else LocomotionSpec()
         m = load_bvh(bvh)
         names = list(m.skeleton.names)
-        return glide_fraction(m.global_positions(), [names.index(f) for f in spec.feet], m.fps)["glide_fraction"]
+        feet = [names.index(f) for f in spec.feet]
     except (OSError, ValueError, KeyError):
         return None
+    P = m.global_positions()
+    skel = {"names": names, "parents": m.skeleton.parents, "offsets": m.skeleton.offsets}
+    cp = contact_profile(P, skel, spec.feet, m.fps, ground=CONTROLLER_GROUND)
+    return {"glide_fraction": glide_fraction(P, feet, m.fps)["glide_fraction"],
+            "contact_fraction": cp["contact_fraction"], "foot_sliding_cm_s": cp["sliding_cm_s"],
+            "foot_sliding_mean_cm_s": cp["sliding_mean_cm_s"], "duty_by_speed": cp["duty_by_speed"]}
 
 
 def _data_file(root: Path, job: Job) -> Path:
@@ -363,7 +383,8 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     acceleration) on, for the lap and the free rollouts. ``gamma_support``: clamp the GFNN's
     grid coordinate into it (lap and free rollouts; setting ``clamped``)."""
     from gfnn.locomotion.controller import Controller, ControllerConfig, save_rollout_bvh
-    from gfnn.locomotion.evaluate import evaluate_path, free_rollout, motion_quality, plot_path, plot_speed, start_test
+    from gfnn.locomotion.evaluate import (CONTROLLER_GROUND, evaluate_path, free_rollout, motion_quality, plot_path,
+                                          plot_speed, start_test)
     from gfnn.runtime import load_runtime
 
     out = Path(out)
@@ -385,7 +406,7 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
                            "start_input": None if start_input is None else np.asarray(start_input).round(5).tolist()}
     out.mkdir(parents=True, exist_ok=True)
     if c.skeleton is not None:
-        res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps)
+        res["quality"] = motion_quality(P, c.skeleton, c.spec.feet, c.spec.fps, ground=CONTROLLER_GROUND)
         if bvh:
             res["bvh"] = str(save_rollout_bvh(frames, c.skeleton, out / "evaluation_lap.bvh", c.spec.fps))
     if plots:
@@ -454,10 +475,10 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     prints.setdefault(fp, []).append(f"{entry}/{sd.name}")
                 free = e.get("free_rollouts") or []
                 quality = {k: v for k, v in (e.get("quality") or {}).items() if k != "duty_by_speed"}
-                if quality:  # one source for every run, also those evaluated before the metric existed
-                    g = lap_glide_fraction(ev.parent / "evaluation_lap.bvh", e.get("model_file"))
-                    if g is not None:
-                        quality["glide_fraction"] = g
+                if quality:  # one source for every run, also those evaluated before these metrics
+                    lq = lap_quality(ev.parent / "evaluation_lap.bvh", e.get("model_file"))
+                    if lq is not None:
+                        quality.update({k: v for k, v in lq.items() if k != "duty_by_speed"})
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
                              "diverged": e["report"]["diverged"],

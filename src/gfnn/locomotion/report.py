@@ -22,7 +22,7 @@ import numpy as np
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
 from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
-                                        aggregate, measure_table_4_1, rolling_start_input)
+                                        aggregate, lap_quality, measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
 __all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed"]
@@ -408,7 +408,10 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             bands = list(duty["reference"])
             L += ["", "### Foot-contact pattern: duty factor per speed band (mean over the 4 feet)", "",
                   "Fraction of frames each foot is in detected contact, by the root speed (1 s window) of the frame; "
-                  "the data's reference is the training take (`gfnn locomotion data`). Frames per band in brackets.", "",
+                  "the data's reference is the training takes (`gfnn locomotion data`; each foot's ground at its "
+                  "1st-percentile height), the laps' contacts are measured from the controller's ground plane "
+                  "(amendment of 2026-12-14: a foot dipping below the floor moved the percentile ground down and "
+                  "hid its contacts). Frames per band in brackets.", "",
                   "| source | " + " | ".join(f"{b} cm/s" for b in bands) + " |", "|---|" + "---|" * len(bands)]
 
             def cells(db):
@@ -545,11 +548,11 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
             ref = (res["data"].get(ds) or {}).get("contact_reference")
             if ref:
                 models = {}
-                for e in HEADLINE:
+                for e in HEADLINE:  # from the lap BVH, contacts on the controller's ground (lap_quality)
                     ev = root / ds / e / "seed0" / "eval" / "eval.json"
                     if ev.is_file():
-                        q = json.loads(ev.read_text()).get("quality") or {}
-                        if q.get("duty_by_speed"):
+                        q = lap_quality(ev.parent / "evaluation_lap.bvh", json.loads(ev.read_text()).get("model_file"))
+                        if q and q.get("duty_by_speed"):
                             models[f"{e} seed 0"] = q["duty_by_speed"]
                 res["datasets"][ds]["duty"] = {"reference": ref, "models": models}
     write_json(json_out, res)
