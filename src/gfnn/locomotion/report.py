@@ -410,7 +410,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "Fraction of frames each foot is in detected contact, by the root speed (1 s window) of the frame; "
                   "the data's reference is the training takes (`gfnn locomotion data`; each foot's ground at its "
                   "1st-percentile height), the laps' contacts are measured from the controller's ground plane "
-                  "(amendment of 2026-12-14: a foot dipping below the floor moved the percentile ground down and "
+                  "(amendment of 2026-12-14 00:35: a foot dipping below the floor moved the percentile ground down and "
                   "hid its contacts). Frames per band in brackets.", "",
                   "| source | " + " | ".join(f"{b} cm/s" for b in bands) + " |", "|---|" + "---|" * len(bands)]
 
