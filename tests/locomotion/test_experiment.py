@@ -230,3 +230,22 @@ def test_setting_name_looks_up_the_protocol_settings():
     # a combination the protocol lacks gets a descriptive label, never a protocol name
     assert setting_name("idle", True, True) == "idle+limits+clamped"
     assert setting_name("rolling", True, True) not in EVAL_SETTINGS
+
+
+def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
+    from gfnn.locomotion.claims import NOT_INTERPRETABLE, extra_claims, judge
+
+    def runs(*means, lost=0.0):
+        return {"runs": [{"speed": {"mean": m}, "path": {"mean": 1.0}, "path_lost_fraction": lost} for m in means]}
+
+    models = {"gfnn_cubic_3x3": runs(30, 31, 32), "mann8": runs(60, 70, 65),
+              "gfnn_cubic_3x3_env": runs(20, 21, 22)}
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"
+    models["gfnn_cubic_3x3_env"] = runs(20, 21, 22, lost=0.75)   # three quarters of the lap > 3 m off
+    c = judge(extra_claims(models))
+    assert c["speed_mean_ratio_env_over_mann8"]["verdict"] == NOT_INTERPRETABLE
+    assert c["speed_mean_ratio_env_over_mann8"]["lost_runs"] == 3
+    assert c["path_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"    # path claims keep their rule
+    models["gfnn_cubic_3x3_env"] = runs(20, 21, 22, lost=0.05)   # brief excursions do not count
+    assert judge(extra_claims(models))["speed_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"

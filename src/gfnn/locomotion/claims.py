@@ -18,7 +18,7 @@ from gfnn.locomotion.experiment import THESIS_TABLE_4_2
 from gfnn.train.logs import read_log
 
 __all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
-           "E_PARTS"]
+           "E_PARTS", "lost_runs", "LOST_CM", "LOST_FRACTION", "NOT_INTERPRETABLE"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -87,6 +87,19 @@ def _means(models: dict, entry: str, key: str = "speed") -> list[float]:
     return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])]
 
 
+#: a run has *lost the path* when more than LOST_FRACTION of its lap's frames lie more than
+#: LOST_CM from the path (amendment 2026-12-14 02:06): its speed error then measures a dog
+#: running at a request frozen by the lap's stalled progress, not speed control
+LOST_CM, LOST_FRACTION = 300.0, 0.10
+NOT_INTERPRETABLE = "not interpretable (path lost)"
+
+
+def lost_runs(models: dict, entry: str) -> int:
+    """How many of ``entry``'s runs lost the path (``path_lost_fraction`` > LOST_FRACTION)."""
+    return sum(1 for r in models.get(entry, {}).get("runs", [])
+               if (r.get("path_lost_fraction") or 0.0) > LOST_FRACTION)
+
+
 #: our entries (no thesis number), judged by the same rules against a MANN baseline and a GFNN
 #: one: (claim tag, entry, label, (MANN entry, tag, label), (GFNN entry, tag, label)). The
 #: fitted-axes GFNN (amendment 2026-12-13 18:38), the speed-dependent direction envelope
@@ -108,34 +121,34 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
 
     out: dict[str, dict] = {}
 
-    def add(name, a, b, rule, thesis, claim, stat="mean", min_seeds=2):
+    def add(name, ea, eb, rule, thesis, claim, key="speed", stat="mean", min_seeds=2):
+        a, b = _means(models, ea, key), _means(models, eb, key)
         if a and b and (stat == "mean" or (len(a) > 1 and len(b) > 1)):
             r = bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat)
-            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim, "min_seeds": min_seeds}
+            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim, "min_seeds": min_seeds,
+                         "entries": [ea, eb], "lost_runs": lost_runs(models, ea) + lost_runs(models, eb)}
 
     T = THESIS_TABLE_4_2
-    add("speed_mean_ratio_gfnn_restruct_over_norestruct", _means(models, "gfnn_cubic_3x3"),
-        _means(models, "gfnn_cubic_3x3_norestruct"), "below1",
+    add("speed_mean_ratio_gfnn_restruct_over_norestruct", "gfnn_cubic_3x3", "gfnn_cubic_3x3_norestruct", "below1",
         T["gfnn_cubic_3x3"]["speed"][1] / T["gfnn_cubic_3x3_norestruct"]["speed"][1], "d: restructuring helps GFNN")
-    add("speed_mean_ratio_mann8_restruct_over_mann8", _means(models, "mann8_restruct"), _means(models, "mann8"),
+    add("speed_mean_ratio_mann8_restruct_over_mann8", "mann8_restruct", "mann8",
         "above1", T["mann8_restruct"]["speed"][1] / T["mann8"]["speed"][1], "d: restructuring hurts MANN 8")
     for n in (3, 5, 7, 9, 11):
-        add(f"speed_mean_ratio_linear{n}_over_cubic", _means(models, f"gfnn_linear_{n}"),
-            _means(models, "gfnn_cubic_3x3"), "above1",
+        add(f"speed_mean_ratio_linear{n}_over_cubic", f"gfnn_linear_{n}", "gfnn_cubic_3x3", "above1",
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
-    add("speed_mean_ratio_linear11_over_linear3", _means(models, "gfnn_linear_11"), _means(models, "gfnn_linear_3"),
+    add("speed_mean_ratio_linear11_over_linear3", "gfnn_linear_11", "gfnn_linear_3",
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
     for tag, entry, label, (mann, m_tag, m_label), (gfnn, g_tag, g_label) in OUR_ENTRIES:
-        add(f"speed_mean_ratio_{tag}_over_{m_tag}", _means(models, entry), _means(models, mann), "below1", None,
+        add(f"speed_mean_ratio_{tag}_over_{m_tag}", entry, mann, "below1", None,
             f"ours: {label} lower mean speed error than {m_label}")
-        add(f"path_mean_ratio_{tag}_over_{m_tag}", _means(models, entry, "path"), _means(models, mann, "path"),
-            "within", None, f"ours: {label} similar mean path error to {m_label} (ratio in [0.8, 1.25])")
-        add(f"speed_seed_sd_ratio_{tag}_over_{m_tag}", _means(models, entry), _means(models, mann), "below1", None,
+        add(f"path_mean_ratio_{tag}_over_{m_tag}", entry, mann, "within", None,
+            f"ours: {label} similar mean path error to {m_label} (ratio in [0.8, 1.25])", key="path")
+        add(f"speed_seed_sd_ratio_{tag}_over_{m_tag}", entry, mann, "below1", None,
             f"ours: {label} less seed-sensitive than {m_label} (sd of mean speed error)", stat="sd", min_seeds=3)
-        add(f"speed_mean_ratio_{tag}_over_{g_tag}", _means(models, entry), _means(models, gfnn), "below1",
+        add(f"speed_mean_ratio_{tag}_over_{g_tag}", entry, gfnn, "below1",
             None, f"ours: {label} lower mean speed error than {g_label}")
-        add(f"path_mean_ratio_{tag}_over_{g_tag}", _means(models, entry, "path"), _means(models, gfnn, "path"),
-            "below1", None, f"ours: {label} lower mean path error than {g_label}")
+        add(f"path_mean_ratio_{tag}_over_{g_tag}", entry, gfnn, "below1", None,
+            f"ours: {label} lower mean path error than {g_label}", key="path")
     return out
 
 
@@ -164,7 +177,8 @@ def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) 
         if stat == "sd" and (len(a) < 2 or len(b) < 2):
             continue
         th = {"speed": 32.2 / 67.6, "path": 8.8 / 8.4}[stat_key] if stat == "mean" else 1.4 / 13.9
-        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th}
+        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th,
+                    "lost_runs": lost_runs(clamped_models, "gfnn_cubic_3x3") + lost_runs(models, "mann8")}
     out = judge(out)
     for c in out.values():
         c["claim"] = ("clamped " + c["claim"]).replace("GFNN cubic", "GFNN cubic (clamped)").replace(
@@ -179,6 +193,8 @@ def judge(claims: dict[str, dict]) -> dict[str, dict]:
         rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), c.get("min_seeds", 2)))
         c["rule"], c["claim"], c["min_seeds"] = rule, label, n_min
         c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"], min_seeds=n_min)
+        if k.startswith("speed") and c.get("lost_runs"):
+            c["verdict"] = NOT_INTERPRETABLE  # a speed error of a dog that lost the path, at any seed count
         if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] == "reproduced":
             c["size_matched"] = bool(c["ci95"][0] <= 32.2 / 67.6 <= c["ci95"][1])
     parts = [claims[k]["verdict"] if k in claims else "insufficient seeds" for k in E_PARTS]

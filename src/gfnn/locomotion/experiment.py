@@ -436,6 +436,7 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
     :data:`EVAL_SETTINGS`).
     Synthetic runs whose generator configuration hash is not ``frozen_hash`` are excluded
     (listed under ``excluded``); every run's data fingerprint is listed."""
+    from gfnn.locomotion.claims import LOST_CM, lost_runs
     from gfnn.locomotion.evaluate import bootstrap_ratio
 
     root = Path(root)
@@ -479,7 +480,14 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     lq = lap_quality(ev.parent / "evaluation_lap.bvh", e.get("model_file"))
                     if lq is not None:
                         quality.update({k: v for k, v in lq.items() if k != "duty_by_speed"})
+                lap_npz = ev.parent / "evaluation_lap.npz"
+                lost = None
+                if lap_npz.is_file():
+                    with np.load(lap_npz) as z:
+                        pe = np.asarray(z["path_error"], dtype=np.float64)
+                    lost = float(np.mean(pe > LOST_CM)) if pe.size else None
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
+                             "path_lost_fraction": lost,
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
                              "diverged": e["report"]["diverged"],
                              "free_rollouts_diverged": [f["diverged"] for f in free],
@@ -507,13 +515,14 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
             m = [r["speed"]["mean"] for r in models["mann8"]["runs"]]
             gp = [r["path"]["mean"] for r in models["gfnn_cubic_3x3"]["runs"]]
             mp = [r["path"]["mean"] for r in models["mann8"]["runs"]]
+            lost = lost_runs(models, "gfnn_cubic_3x3") + lost_runs(models, "mann8")
             claims["speed_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(g, m, seed=bootstrap_seed),
-                                                          "thesis": 32.2 / 67.6}
+                                                          "thesis": 32.2 / 67.6, "lost_runs": lost}
             claims["path_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(gp, mp, seed=bootstrap_seed),
                                                          "thesis": 8.8 / 8.4}
             if len(g) > 1 and len(m) > 1:  # its verdict needs >= 3 seeds each (report.judge)
                 claims["speed_seed_sd_ratio_gfnn_over_mann8"] = {
-                    **bootstrap_ratio(g, m, seed=bootstrap_seed, stat="sd"), "thesis": 1.4 / 13.9}
+                    **bootstrap_ratio(g, m, seed=bootstrap_seed, stat="sd"), "thesis": 1.4 / 13.9, "lost_runs": lost}
         out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes),
                                "data_fingerprints": prints, "excluded": excluded}
     return out

@@ -351,7 +351,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
         if d.get("claims"):
             L += ["", "### Claims", "",
                   "Ratios GFNN / MANN (or as named) with 95 % percentile bootstrap intervals over seeds; verdict by "
-                  "the pre-registered rules.", "",
+                  "the pre-registered rules. A speed claim with a run that lost the path (more than 10 % of its lap "
+                  "over 3 m off it, amendment of 2026-12-14 02:06) is *not interpretable*: its request froze with "
+                  "the lap's progress.", "",
                   "| claim | ratio | 95 % CI | seeds (a, b) | thesis ratio | verdict |", "|---|---|---|---|---|---|"]
             for k, c in d["claims"].items():
                 extra = ""
