@@ -70,6 +70,19 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert m["mann8"]["speed_mean_sd_across_seeds"] == pytest.approx(np.std([80, 60], ddof=1))
     c = res["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]
     assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
+    # the lost-path share of each run comes from its lap npz: a fabricated lap half over 3 m off
+    lap = tmp_path / "synthetic/mann8/seed0/eval/evaluation_lap.npz"
+    assert lap.is_file()
+    z = dict(np.load(lap))
+    pe = z["path_error"].astype(np.float64)
+    pe[: len(pe) // 2] = 500.0
+    pe[-1] = np.nan                                            # a NaN root counts as lost
+    np.savez(lap, **{**z, "path_error": pe})
+    res2 = aggregate(tmp_path, datasets=("synthetic",))
+    r0 = res2["datasets"]["synthetic"]["models"]["mann8"]["runs"][0]
+    assert r0["path_lost_fraction"] == pytest.approx((len(pe) // 2 + 1) / len(pe))
+    assert res2["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]["lost_runs"] == 1
+    np.savez(lap, **z)
     assert res["datasets"]["synthetic"]["generator_config_hashes"]
     (tmp_path / "res").mkdir()
     kde = {"n_original": 100, "n_restructured": 300, "n_distinct": 60, "distinct_fraction": 0.6,
@@ -247,5 +260,16 @@ def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
     assert c["speed_mean_ratio_env_over_mann8"]["verdict"] == NOT_INTERPRETABLE
     assert c["speed_mean_ratio_env_over_mann8"]["lost_runs"] == 3
     assert c["path_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"    # path claims keep their rule
+    assert "lost_runs" not in c["path_mean_ratio_env_over_mann8"]
     models["gfnn_cubic_3x3_env"] = runs(20, 21, 22, lost=0.05)   # brief excursions do not count
     assert judge(extra_claims(models))["speed_mean_ratio_env_over_mann8"]["verdict"] == "reproduced"
+    # claim (e) combined: one lost bake makes the whole claim not interpretable
+    models.update({f"gfnn_linear_{n}": runs(45 - n, 46 - n, 47 - n) for n in (3, 5, 7, 9, 11)})
+    assert judge(extra_claims(models))["e_combined"]["verdict"] == "reproduced"
+    models["gfnn_linear_7"] = runs(38, 39, 40, lost=0.5)
+    assert judge(extra_claims(models))["e_combined"]["verdict"] == NOT_INTERPRETABLE
+    # the clamped secondary: a lost clamped lap makes its speed claims, not its path claim, uninterpretable
+    from gfnn.locomotion.claims import clamped_claims
+    cc = clamped_claims({"gfnn_cubic_3x3": runs(10, 11, 12, lost=0.24)}, models)
+    assert cc["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == NOT_INTERPRETABLE
+    assert cc["path_mean_ratio_gfnn_over_mann8"]["verdict"] != NOT_INTERPRETABLE

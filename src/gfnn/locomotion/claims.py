@@ -126,7 +126,9 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
         if a and b and (stat == "mean" or (len(a) > 1 and len(b) > 1)):
             r = bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat)
             out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim, "min_seeds": min_seeds,
-                         "entries": [ea, eb], "lost_runs": lost_runs(models, ea) + lost_runs(models, eb)}
+                         "entries": [ea, eb]}
+            if key == "speed":  # only speed claims are judged by the lost-path rule
+                out[name]["lost_runs"] = lost_runs(models, ea) + lost_runs(models, eb)
 
     T = THESIS_TABLE_4_2
     add("speed_mean_ratio_gfnn_restruct_over_norestruct", "gfnn_cubic_3x3", "gfnn_cubic_3x3_norestruct", "below1",
@@ -177,8 +179,9 @@ def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) 
         if stat == "sd" and (len(a) < 2 or len(b) < 2):
             continue
         th = {"speed": 32.2 / 67.6, "path": 8.8 / 8.4}[stat_key] if stat == "mean" else 1.4 / 13.9
-        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th,
-                    "lost_runs": lost_runs(clamped_models, "gfnn_cubic_3x3") + lost_runs(models, "mann8")}
+        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th}
+        if stat_key == "speed":
+            out[key]["lost_runs"] = lost_runs(clamped_models, "gfnn_cubic_3x3") + lost_runs(models, "mann8")
     out = judge(out)
     for c in out.values():
         c["claim"] = ("clamped " + c["claim"]).replace("GFNN cubic", "GFNN cubic (clamped)").replace(
@@ -193,14 +196,16 @@ def judge(claims: dict[str, dict]) -> dict[str, dict]:
         rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), c.get("min_seeds", 2)))
         c["rule"], c["claim"], c["min_seeds"] = rule, label, n_min
         c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"], min_seeds=n_min)
-        if k.startswith("speed") and c.get("lost_runs"):
-            c["verdict"] = NOT_INTERPRETABLE  # a speed error of a dog that lost the path, at any seed count
+        if c.get("lost_runs"):  # set on speed claims only: a dog that lost the path, at any seed count
+            c["verdict"] = NOT_INTERPRETABLE
         if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] == "reproduced":
             c["size_matched"] = bool(c["ci95"][0] <= 32.2 / 67.6 <= c["ci95"][1])
     parts = [claims[k]["verdict"] if k in claims else "insufficient seeds" for k in E_PARTS]
     if any(k in claims for k in E_PARTS):
         if "not reproduced" in parts:
             v = "not reproduced"
+        elif NOT_INTERPRETABLE in parts:
+            v = NOT_INTERPRETABLE
         elif all(p == "reproduced" for p in parts):
             v = "reproduced"
         elif "insufficient seeds" in parts:

@@ -477,7 +477,8 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                 free = e.get("free_rollouts") or []
                 quality = {k: v for k, v in (e.get("quality") or {}).items() if k != "duty_by_speed"}
                 if quality:  # one source for every run, also those evaluated before these metrics
-                    lq = lap_quality(ev.parent / "evaluation_lap.bvh", e.get("model_file"))
+                    mf = sd / "model.json" if (sd / "model.json").is_file() else e.get("model_file")
+                    lq = lap_quality(ev.parent / "evaluation_lap.bvh", mf)
                     if lq is not None:
                         quality.update({k: v for k, v in lq.items() if k != "duty_by_speed"})
                 lap_npz = ev.parent / "evaluation_lap.npz"
@@ -485,7 +486,7 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                 if lap_npz.is_file():
                     with np.load(lap_npz) as z:
                         pe = np.asarray(z["path_error"], dtype=np.float64)
-                    lost = float(np.mean(pe > LOST_CM)) if pe.size else None
+                    lost = float(np.mean(~(pe <= LOST_CM))) if pe.size else None  # a NaN root is lost
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
                              "path_lost_fraction": lost,
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],

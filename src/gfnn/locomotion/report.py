@@ -362,6 +362,8 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                 if c.get("ratio") is None:  # a combined verdict
                     L.append(f"| {c['claim']} | | | | | {c['verdict']} |")
                     continue
+                if c.get("lost_runs"):
+                    extra += f" ({c['lost_runs']} of {c['n_a'] + c['n_b']} runs lost the path)"
                 L.append(f"| {c.get('claim', k)} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
                          f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']}{extra} |")
         if d.get("claims_clamped"):
@@ -369,8 +371,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "in the headline setting.", "",
                   "| claim | ratio | 95 % CI | seeds (a, b) | thesis ratio | verdict |", "|---|---|---|---|---|---|"]
             for k, c in d["claims_clamped"].items():
+                lost = f" ({c['lost_runs']} of {c['n_a'] + c['n_b']} runs lost the path)" if c.get("lost_runs") else ""
                 L.append(f"| {c['claim']} | {_f(c['ratio'], 3)} | [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}]"
-                         f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']} |")
+                         f" | {c['n_a']}, {c['n_b']} | {_f(c.get('thesis'), 3)} | {c['verdict']}{lost} |")
         q = [(n, r) for n, m in d["models"].items() for r in m["runs"] if r.get("quality")]
         if q:
             L += ["", "### Motion quality on the evaluation lap (stand-in for the §4.5.2 user study)", "",
