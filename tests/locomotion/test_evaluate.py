@@ -159,10 +159,14 @@ def test_glide_fraction_flags_a_frozen_pose_sliding_along_and_not_a_gait():
     assert glide_fraction(frozen[:10], feet, fps)["glide_fraction"] == pytest.approx(1.0)  # shorter than 1 s
 
 
-def test_lap_glide_fraction_reads_the_bvh_and_sees_it_rewritten(tmp_path):
+def test_lap_quality_reads_the_bvh_and_sees_it_rewritten(tmp_path):
     """The report's gliding metric comes from the lap BVH, read once per file version: a
     rewritten BVH (new size/mtime) is read again, not answered from the cache."""
-    from gfnn.locomotion.experiment import lap_glide_fraction
+    from gfnn.locomotion.experiment import lap_quality
+
+    def lap_glide_fraction(f, model_file):
+        q = lap_quality(f, model_file)
+        return None if q is None else q["glide_fraction"]
     from gfnn.motion import Motion, save_bvh
     from gfnn.motion.procedural.generator import generate
 
@@ -177,6 +181,26 @@ def test_lap_glide_fraction_reads_the_bvh_and_sees_it_rewritten(tmp_path):
     save_bvh(Motion(m.skeleton, m.fps, rot, pos), f)
     assert lap_glide_fraction(f, None) > 0.8
     assert lap_glide_fraction(tmp_path / "missing.bvh", None) is None
+
+
+def test_path_lost_fraction_counts_far_and_nan_frames_and_sees_the_file_rewritten(tmp_path):
+    """The lost-path share (amendment 2026-12-14 02:06) counts frames over LOST_CM and NaN
+    roots; a rewritten lap file is read again, not answered from the cache."""
+    import os
+
+    from gfnn.locomotion.claims import LOST_CM
+    from gfnn.locomotion.experiment import path_lost_fraction
+
+    f = tmp_path / "evaluation_lap.npz"
+    np.savez(f, path_error=np.array([1.0, LOST_CM, LOST_CM + 1, np.nan]))
+    assert path_lost_fraction(f) == pytest.approx(0.5)          # LOST_CM itself is on the path
+    st = f.stat()
+    np.savez(f, path_error=np.array([1.0, 2.0, 3.0, 4.0, 5.0]))
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))    # a new version even within one mtime tick
+    assert path_lost_fraction(f) == 0.0
+    np.savez(f, path_error=np.zeros(0))
+    assert path_lost_fraction(f) is None
+    assert path_lost_fraction(tmp_path / "missing.npz") is None
 
 
 def test_contacts_measured_from_a_given_ground_survive_a_foot_dipping_below_it():

@@ -18,7 +18,7 @@ from gfnn.locomotion.experiment import THESIS_TABLE_4_2
 from gfnn.train.logs import read_log
 
 __all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
-           "E_PARTS", "lost_runs", "LOST_CM", "LOST_FRACTION", "NOT_INTERPRETABLE"]
+           "E_PARTS", "lost_runs", "ratio_claim", "headline_claims", "HEADLINE_CLAIMS", "LOST_CM", "LOST_FRACTION", "NOT_INTERPRETABLE"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -100,6 +100,42 @@ def lost_runs(models: dict, entry: str) -> int:
                if (r.get("path_lost_fraction") or 0.0) > LOST_FRACTION)
 
 
+def ratio_claim(models_a: dict, entry_a: str, models_b: dict, entry_b: str, key: str = "speed",
+                stat: str = "mean", bootstrap_seed: int = 0, **fields) -> dict | None:
+    """One claim's ratio: ``entry_a``'s per-run mean ``key`` error ("speed" or "path") over
+    ``entry_b``'s, their mean (``stat="mean"``) or sd across seeds (``"sd"``, which needs two
+    runs each) with its 95 % bootstrap interval, plus ``fields``. Speed claims carry
+    ``lost_runs`` (both sides' runs that lost the path), which :func:`judge` turns into
+    :data:`NOT_INTERPRETABLE` (amendment 2026-12-14 02:06). None when either side has too few runs."""
+    from gfnn.locomotion.evaluate import bootstrap_ratio
+
+    a, b = _means(models_a, entry_a, key), _means(models_b, entry_b, key)
+    if not a or not b or (stat == "sd" and (len(a) < 2 or len(b) < 2)):
+        return None
+    c = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), **fields}
+    if key == "speed":
+        c["lost_runs"] = lost_runs(models_a, entry_a) + lost_runs(models_b, entry_b)
+    return c
+
+
+#: claims (a)-(c): key -> (error, statistic, thesis ratio)
+HEADLINE_CLAIMS = {"speed_mean_ratio_gfnn_over_mann8": ("speed", "mean", 32.2 / 67.6),
+                   "path_mean_ratio_gfnn_over_mann8": ("path", "mean", 8.8 / 8.4),
+                   "speed_seed_sd_ratio_gfnn_over_mann8": ("speed", "sd", 1.4 / 13.9)}
+
+
+def headline_claims(gfnn_models: dict, mann_models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
+    """Claims (a)-(c)'s ratios, GFNN cubic 3x3 (from ``gfnn_models``) over MANN 8 (from
+    ``mann_models``; the same dict for the headline, another setting's for the secondary), unjudged."""
+    out = {}
+    for k, (key, stat, thesis) in HEADLINE_CLAIMS.items():
+        c = ratio_claim(gfnn_models, "gfnn_cubic_3x3", mann_models, "mann8", key, stat, bootstrap_seed,
+                        thesis=thesis)
+        if c is not None:
+            out[k] = c
+    return out
+
+
 #: our entries (no thesis number), judged by the same rules against a MANN baseline and a GFNN
 #: one: (claim tag, entry, label, (MANN entry, tag, label), (GFNN entry, tag, label)). The
 #: fitted-axes GFNN (amendment 2026-12-13 18:38), the speed-dependent direction envelope
@@ -117,18 +153,13 @@ OUR_ENTRIES = (
 
 def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     """Claims (d) and (e): restructuring, and linear bakes against cubic."""
-    from gfnn.locomotion.evaluate import bootstrap_ratio
-
     out: dict[str, dict] = {}
 
     def add(name, ea, eb, rule, thesis, claim, key="speed", stat="mean", min_seeds=2):
-        a, b = _means(models, ea, key), _means(models, eb, key)
-        if a and b and (stat == "mean" or (len(a) > 1 and len(b) > 1)):
-            r = bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat)
-            out[name] = {**r, "thesis": thesis, "rule": rule, "claim": claim, "min_seeds": min_seeds,
-                         "entries": [ea, eb]}
-            if key == "speed":  # only speed claims are judged by the lost-path rule
-                out[name]["lost_runs"] = lost_runs(models, ea) + lost_runs(models, eb)
+        c = ratio_claim(models, ea, models, eb, key, stat, bootstrap_seed, thesis=thesis, rule=rule, claim=claim,
+                        min_seeds=min_seeds, entries=[ea, eb])
+        if c is not None:
+            out[name] = c
 
     T = THESIS_TABLE_4_2
     add("speed_mean_ratio_gfnn_restruct_over_norestruct", "gfnn_cubic_3x3", "gfnn_cubic_3x3_norestruct", "below1",
@@ -166,23 +197,7 @@ E_PARTS = [f"speed_mean_ratio_linear{n}_over_cubic" for n in (3, 5, 7, 9, 11)] +
 def clamped_claims(clamped_models: dict, models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     """Claims (a)-(c)'s ratios with GFNN cubic evaluated in the ``clamped`` setting against
     MANN 8 in the headline setting (amendment 2026-12-13 18:12; secondary, labelled)."""
-    from gfnn.locomotion.evaluate import bootstrap_ratio
-
-    g, m = clamped_models.get("gfnn_cubic_3x3"), models.get("mann8")
-    if not g or not m:
-        return {}
-    out = {}
-    for key, stat_key, stat in (("speed_mean_ratio_gfnn_over_mann8", "speed", "mean"),
-                                ("path_mean_ratio_gfnn_over_mann8", "path", "mean"),
-                                ("speed_seed_sd_ratio_gfnn_over_mann8", "speed", "sd")):
-        a, b = _means(clamped_models, "gfnn_cubic_3x3", stat_key), _means(models, "mann8", stat_key)
-        if stat == "sd" and (len(a) < 2 or len(b) < 2):
-            continue
-        th = {"speed": 32.2 / 67.6, "path": 8.8 / 8.4}[stat_key] if stat == "mean" else 1.4 / 13.9
-        out[key] = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), "thesis": th}
-        if stat_key == "speed":
-            out[key]["lost_runs"] = lost_runs(clamped_models, "gfnn_cubic_3x3") + lost_runs(models, "mann8")
-    out = judge(out)
+    out = judge(headline_claims(clamped_models, models, bootstrap_seed))
     for c in out.values():
         c["claim"] = ("clamped " + c["claim"]).replace("GFNN cubic", "GFNN cubic (clamped)").replace(
             "GFNN less", "GFNN (clamped) less")

@@ -257,10 +257,25 @@ def lap_quality(bvh: str | os.PathLike, model_file: str | os.PathLike | None) ->
                                (ms.st_size, ms.st_mtime_ns) if ms else None)
 
 
-def lap_glide_fraction(bvh: str | os.PathLike, model_file: str | os.PathLike | None) -> float | None:
-    """:func:`lap_quality`'s gliding share alone."""
-    q = lap_quality(bvh, model_file)
-    return None if q is None else q["glide_fraction"]
+def path_lost_fraction(lap_npz: str | os.PathLike) -> float | None:
+    """The share of an evaluation lap's frames more than :data:`gfnn.locomotion.claims.LOST_CM`
+    from the path (a NaN root counts as lost; the lost-path rule of the amendment of 2026-12-14
+    02:06), from the lap's ``evaluation_lap.npz``; None without it or with no frames. Each file
+    version is read once per process, like :func:`lap_quality`."""
+    f = Path(lap_npz)
+    if not f.is_file():
+        return None
+    st = f.stat()
+    return _path_lost_cached(str(f.resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=1024)
+def _path_lost_cached(f: str, size: int, mtime_ns: int) -> float | None:
+    from gfnn.locomotion.claims import LOST_CM
+
+    with np.load(f, allow_pickle=False) as z:
+        pe = np.asarray(z["path_error"], dtype=np.float64)
+    return float(np.mean(~(pe <= LOST_CM))) if pe.size else None
 
 
 @functools.lru_cache(maxsize=1024)
@@ -436,8 +451,7 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
     :data:`EVAL_SETTINGS`).
     Synthetic runs whose generator configuration hash is not ``frozen_hash`` are excluded
     (listed under ``excluded``); every run's data fingerprint is listed."""
-    from gfnn.locomotion.claims import LOST_CM, lost_runs
-    from gfnn.locomotion.evaluate import bootstrap_ratio
+    from gfnn.locomotion.claims import headline_claims
 
     root = Path(root)
     out: dict[str, Any] = {
@@ -481,12 +495,7 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     lq = lap_quality(ev.parent / "evaluation_lap.bvh", mf)
                     if lq is not None:
                         quality.update({k: v for k, v in lq.items() if k != "duty_by_speed"})
-                lap_npz = ev.parent / "evaluation_lap.npz"
-                lost = None
-                if lap_npz.is_file():
-                    with np.load(lap_npz) as z:
-                        pe = np.asarray(z["path_error"], dtype=np.float64)
-                    lost = float(np.mean(~(pe <= LOST_CM))) if pe.size else None  # a NaN root is lost
+                lost = path_lost_fraction(ev.parent / "evaluation_lap.npz")
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
                              "path_lost_fraction": lost,
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
@@ -510,20 +519,7 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                 "thesis": THESIS_TABLE_4_2.get(entry),
             })
             models[entry] = stat
-        claims = {}
-        if "gfnn_cubic_3x3" in models and "mann8" in models:
-            g = [r["speed"]["mean"] for r in models["gfnn_cubic_3x3"]["runs"]]
-            m = [r["speed"]["mean"] for r in models["mann8"]["runs"]]
-            gp = [r["path"]["mean"] for r in models["gfnn_cubic_3x3"]["runs"]]
-            mp = [r["path"]["mean"] for r in models["mann8"]["runs"]]
-            lost = lost_runs(models, "gfnn_cubic_3x3") + lost_runs(models, "mann8")
-            claims["speed_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(g, m, seed=bootstrap_seed),
-                                                          "thesis": 32.2 / 67.6, "lost_runs": lost}
-            claims["path_mean_ratio_gfnn_over_mann8"] = {**bootstrap_ratio(gp, mp, seed=bootstrap_seed),
-                                                         "thesis": 8.8 / 8.4}
-            if len(g) > 1 and len(m) > 1:  # its verdict needs >= 3 seeds each (report.judge)
-                claims["speed_seed_sd_ratio_gfnn_over_mann8"] = {
-                    **bootstrap_ratio(g, m, seed=bootstrap_seed, stat="sd"), "thesis": 1.4 / 13.9, "lost_runs": lost}
+        claims = headline_claims(models, models, bootstrap_seed)
         out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes),
                                "data_fingerprints": prints, "excluded": excluded}
     return out
