@@ -118,6 +118,20 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert "| mann8 | limited | 0 |" in page
     te = d["test_error_by_speed"]["gfnn_cubic_3x3"]
     assert te["all"]["n"] == sum(v["n"] for k, v in te.items() if k != "all") and np.isfinite(te["all"]["mean"])
+    # expert usage: the GFNN grids only (not MANN, not the bakes), over the restructured draw it trained on
+    assert set(d["expert_usage"]) == {"gfnn_cubic_3x3 seed 0"}
+    u = d["expert_usage"]["gfnn_cubic_3x3 seed 0"]
+    assert u["examples"] == 300 and len(u["mean_weight"]) == 9
+    assert sum(u["mean_weight"]) >= 1.0 - 1e-6                  # partition of unity, negative lobes add
+    assert sum(u["dominant_share"]) == pytest.approx(1.0)
+    from gfnn.io.modelfile import read_model_file
+
+    _, arrs = read_model_file(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json")
+    W = arrs["model.layers.2.weight"]
+    assert u["layers"]["model.layers.2.weight"]["norms"] == pytest.approx(np.linalg.norm(W.reshape(9, -1), axis=1))
+    assert u["layers"]["model.layers.2.weight"]["init_norm"] == pytest.approx(np.sqrt(2 * 8 * W.shape[2] / (8 + W.shape[2])))
+    assert all(-1.0 <= v["spearman"] <= 1.0 for v in u["layers"].values())
+    assert "### Expert usage and weight growth" in page and "| gfnn_cubic_3x3 seed 0 |" in page
 
 
 def test_plateau_schedule_follows_the_protocol_rule():

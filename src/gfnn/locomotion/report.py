@@ -25,7 +25,8 @@ from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, 
                                         aggregate, lap_quality, measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
-__all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed"]
+__all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed",
+           "expert_usage"]
 
 HEADLINE = ("gfnn_cubic_3x3", "mann8")
 #: Table 4-1 of the thesis: ms per frame (i7-7700K, Unity) and memory MiB
@@ -173,6 +174,55 @@ def test_error_by_speed(folder: Path) -> dict | None:
         key = f"{lo:g}-{hi:g}" if hi < 1e8 else f"{lo:g}+"
         out[key] = {"n": int(sel.sum()), "mean": float(err[sel].mean()) if sel.any() else float("nan")}
     return out
+
+
+def expert_usage(folder: Path) -> dict | None:
+    """How much of the training data each expert of a GFNN grid sees, against how large its
+    weights grew (descriptive, for the discussion of the grid's empty corners): per expert,
+    the mean |Catmull-Rom weight| it gets over the examples the run trained on (the
+    restructured draw, recomputed with the run's ``data_seed`` and ``kde_n``), the share of
+    examples in which it has the largest weight, and the Frobenius norm of its weights per
+    layer beside the Glorot-uniform initial norm (``sqrt(2 I O / (I + O))`` in expectation);
+    ``spearman`` per layer ranks norm against mean weight over the experts. Training data only.
+    None for a run without its model file, data, or a grid."""
+    from scipy.stats import spearmanr
+
+    from gfnn.grid import grid_weights
+    from gfnn.io.modelfile import read_model_file
+    from gfnn.locomotion.features import LocomotionSpec
+    from gfnn.locomotion.gamma import locomotion_gamma
+    from gfnn.locomotion.kde import restructure
+
+    run_json = folder / "run.json"
+    if not all((folder / f).is_file() for f in ("model.json", "data.npz", "run.json")):
+        return None
+    header, arrays = read_model_file(folder / "model.json")
+    grid = header.get("grid") or {}
+    sizes = tuple(grid.get("sizes") or ())
+    if header.get("model", {}).get("type") != "gfnn" or len(sizes) != 2:
+        return None
+    cfg = json.loads(run_json.read_text()).get("config") or {}
+    meta = header["meta"]["locomotion"]
+    spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
+    with np.load(folder / "data.npz", allow_pickle=False) as z:
+        x = z["x_train"]
+    g = locomotion_gamma(spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", np.pi)),
+                         meta.get("a_envelope")).numpy(x, None)
+    if cfg.get("restructure", True):
+        g = g[restructure(g, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0))).indices]
+    w = np.asarray(grid_weights(g, sizes, tuple(grid.get("periodic") or (False,) * len(sizes)),
+                                grid.get("mode", "cubic")))
+    mass = np.abs(w).mean(0)
+    dominant = np.bincount(np.abs(w).argmax(1), minlength=w.shape[1]) / len(w)
+    layers = {}
+    for k in sorted(k for k in arrays if k.endswith(".weight") and arrays[k].ndim == 3):
+        W = arrays[k]
+        norms = np.linalg.norm(W.reshape(W.shape[0], -1).astype(np.float64), axis=1)
+        layers[k] = {"norms": norms.tolist(), "init_norm": float(np.sqrt(2.0 * W.shape[1] * W.shape[2]
+                                                                          / (W.shape[1] + W.shape[2]))),
+                     "spearman": float(spearmanr(mass, norms)[0])}
+    return {"grid_sizes": list(sizes), "examples": int(len(w)), "mean_weight": mass.tolist(),
+            "dominant_share": dominant.tolist(), "layers": layers}
 
 
 def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
@@ -400,6 +450,24 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "|---|" + "---|" * len(keys)]
             for e, t in te.items():
                 L.append(f"| {e} | " + " | ".join(f"{_f(t[k]['mean'])} ({t[k]['n']})" for k in keys) + " |")
+        use = d.get("expert_usage") or {}
+        if use:
+            L += ["", "### Expert usage and weight growth (seed 0; training data only, descriptive)", "",
+                  "Per expert of the 3x3 grid (direction column: right = gamma_1 0 (A < 0; -180 deg on the "
+                  "thesis's axes), centre, left = gamma_1 1; speed row: slow = gamma_2 0, mid, fast = gamma_2 1): the mean |Catmull-Rom weight| it gets over the examples the run "
+                  "trained on, then the Frobenius norm of its output-layer weights (Glorot initial norm in the "
+                  "header). `rho` is the Spearman rank correlation of norm against mean weight over the 9 experts, "
+                  "per layer (input, hidden, output). `gfnn.locomotion.report.expert_usage`.", ""]
+            any_u = next(iter(use.values()))
+            last = list(any_u["layers"])[-1]
+            init = any_u["layers"][last]["init_norm"]
+            heads = [f"{c}/{r}" for c in ("right", "centre", "left") for r in ("slow", "mid", "fast")]
+            L += [f"| model | rho (layers) | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads),
+                  f"| *(initial norm {init:.1f})* | | " + " | ".join("" for _ in heads) + " |"]
+            for name, u in use.items():
+                rho = ", ".join(f"{v['spearman']:.2f}" for v in u["layers"].values())
+                cells = [f"{m:.3f} / {n:.0f}" for m, n in zip(u["mean_weight"], u["layers"][last]["norms"])]
+                L.append(f"| {name} | {rho} | " + " | ".join(cells) + " |")
         lag = d.get("speed_lag") or {}
         if lag:
             L += ["", "### Speed response lag on the lap (descriptive, not a pre-registered claim)", "",
@@ -512,6 +580,8 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
             d["schedule"]["used"], d["schedule"]["withdrawn"] = 300_000, SCHEDULE_WITHDRAWN[ds]
         d["figures"] = figures(root, ds, images)
         d["test_error_by_speed"] = {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))}
+        d["expert_usage"] = {f"{e} seed 0": u for e in ENTRIES if ENTRIES[e][0] == "gfnn" and ENTRIES[e][2] is None
+                             and (u := expert_usage(root / ds / e / "seed0"))}
         from gfnn.locomotion.evaluate import speed_lag
 
         d["speed_lag"] = {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
