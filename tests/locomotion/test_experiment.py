@@ -131,6 +131,17 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert u["layers"]["model.layers.2.weight"]["norms"] == pytest.approx(np.linalg.norm(W.reshape(9, -1), axis=1))
     assert u["layers"]["model.layers.2.weight"]["init_norm"] == pytest.approx(np.sqrt(2 * 8 * W.shape[2] / (8 + W.shape[2])))
     assert all(-1.0 <= v["spearman"] <= 1.0 for v in u["layers"].values())
+    assert u["gradient_batches"] == 200 and u["l2_coefficient"] > 0
+    assert all(np.isfinite(r) and r > 0 for v in u["layers"].values() for r in v["data_over_l2_gradient"])
+    from gfnn.locomotion.report import expert_usage
+
+    rj = tmp_path / "synthetic/gfnn_cubic_3x3/seed0/run.json"
+    run = json.loads(rj.read_text())
+    rj.write_text(json.dumps({**run, "config": {**run["config"], "l2": 2 * run["config"]["l2"]}}))
+    u2 = expert_usage(rj.parent)                                 # the same seeded batches, twice the L2 pull
+    assert u2["layers"]["model.layers.2.weight"]["data_over_l2_gradient"] == pytest.approx(
+        np.array(u["layers"]["model.layers.2.weight"]["data_over_l2_gradient"]) / 2, rel=1e-5)
+    rj.write_text(json.dumps(run))
     assert "### Expert usage and weight growth" in page and "| gfnn_cubic_3x3 seed 0 |" in page
 
 

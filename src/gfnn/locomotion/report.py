@@ -176,14 +176,17 @@ def test_error_by_speed(folder: Path) -> dict | None:
     return out
 
 
-def expert_usage(folder: Path) -> dict | None:
+def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
     """How much of the training data each expert of a GFNN grid sees, against how large its
     weights grew (descriptive, for the discussion of the grid's empty corners): per expert,
     the mean |Catmull-Rom weight| it gets over the examples the run trained on (the
     restructured draw, recomputed with the run's ``data_seed`` and ``kde_n``), the share of
     examples in which it has the largest weight, and the Frobenius norm of its weights per
     layer beside the Glorot-uniform initial norm (``sqrt(2 I O / (I + O))`` in expectation);
-    ``spearman`` per layer ranks norm against mean weight over the experts. Training data only.
+    ``spearman`` per layer ranks norm against mean weight over the experts, and
+    ``data_over_l2_gradient`` compares, per expert, the norm of the mean training-loss gradient
+    over ``gradient_batches`` batches (:func:`_mean_data_gradients`) with the norm of the run's
+    L2 gradient ``2 c W`` (how much the L2 term can hold it). Training data only.
     None for a run without its model file, data, or a grid."""
     from scipy.stats import spearmanr
 
@@ -192,6 +195,8 @@ def expert_usage(folder: Path) -> dict | None:
     from gfnn.locomotion.features import LocomotionSpec
     from gfnn.locomotion.gamma import locomotion_gamma
     from gfnn.locomotion.kde import restructure
+    from gfnn.train.config import TrainConfig
+    from gfnn.train.trainer import l2_coefficient
 
     run_json = folder / "run.json"
     if not all((folder / f).is_file() for f in ("model.json", "data.npz", "run.json")):
@@ -208,21 +213,61 @@ def expert_usage(folder: Path) -> dict | None:
         x = z["x_train"]
     g = locomotion_gamma(spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", np.pi)),
                          meta.get("a_envelope")).numpy(x, None)
+    idx_draw = np.arange(len(g))
     if cfg.get("restructure", True):
-        g = g[restructure(g, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0))).indices]
+        idx_draw = restructure(g, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0))).indices
+        g = g[idx_draw]
     w = np.asarray(grid_weights(g, sizes, tuple(grid.get("periodic") or (False,) * len(sizes)),
                                 grid.get("mode", "cubic")))
     mass = np.abs(w).mean(0)
     dominant = np.bincount(np.abs(w).argmax(1), minlength=w.shape[1]) / len(w)
+    grads = _mean_data_gradients(folder / "model.json", x, _train_targets(folder), idx_draw, cfg,
+                                 gradient_batches) if gradient_batches else {}
     layers = {}
+    n_reg = sum(arrays[k].size for k in arrays if k.endswith(".weight") and arrays[k].ndim == 3)
+    c = l2_coefficient(TrainConfig(l2=float(cfg.get("l2", 1.0)), l2_reading=cfg.get("l2_reading", "mean")), n_reg)
     for k in sorted(k for k in arrays if k.endswith(".weight") and arrays[k].ndim == 3):
         W = arrays[k]
         norms = np.linalg.norm(W.reshape(W.shape[0], -1).astype(np.float64), axis=1)
         layers[k] = {"norms": norms.tolist(), "init_norm": float(np.sqrt(2.0 * W.shape[1] * W.shape[2]
                                                                           / (W.shape[1] + W.shape[2]))),
                      "spearman": float(spearmanr(mass, norms)[0])}
+        if k in grads:  # |mean data-loss gradient| over |L2 gradient 2 c W| per expert
+            layers[k]["data_over_l2_gradient"] = (grads[k] / (2.0 * c * norms)).tolist()
     return {"grid_sizes": list(sizes), "examples": int(len(w)), "mean_weight": mass.tolist(),
-            "dominant_share": dominant.tolist(), "layers": layers}
+            "dominant_share": dominant.tolist(), "layers": layers, "l2_coefficient": c,
+            "gradient_batches": int(gradient_batches) if grads else 0}
+
+
+def _train_targets(folder: Path) -> np.ndarray:
+    with np.load(folder / "data.npz", allow_pickle=False) as z:
+        return z["y_train"]
+
+
+def _mean_data_gradients(model_file: Path, x: np.ndarray, y: np.ndarray, idx: np.ndarray, cfg: dict,
+                         batches: int, batch_size: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
+    """Per expert, the norm of the mean gradient of the training loss (eq. 4.6, summed squared
+    error in normalised units, batch mean; dropout on as in training) over ``batches`` seeded
+    batches of the trained-on draw, per blended layer's weights."""
+    import torch
+
+    from gfnn.io.modelfile import load_model
+
+    p = load_model(model_file)
+    model = p.model
+    model.train(True)
+    gen = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    sums = {f"model.layers.{i}.weight": torch.zeros_like(l.weight) for i, l in enumerate(model.layers)}
+    for _ in range(int(batches)):
+        i = idx[gen.integers(0, len(idx), batch_size)]
+        xn, g = p.inputs(torch.as_tensor(x[i], dtype=torch.float32), None)
+        yn = p.output_norm(torch.as_tensor(y[i], dtype=torch.float32))
+        model.zero_grad()
+        ((p.forward_normalized(xn, g) - yn) ** 2).sum(1).mean().backward()
+        for (k, acc), layer in zip(sums.items(), model.layers):
+            acc += layer.weight.grad
+    return {k: (acc / batches).reshape(acc.shape[0], -1).norm(dim=1).double().numpy() for k, acc in sums.items()}
 
 
 def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
@@ -457,17 +502,23 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "thesis's axes), centre, left = gamma_1 1; speed row: slow = gamma_2 0, mid, fast = gamma_2 1): the mean |Catmull-Rom weight| it gets over the examples the run "
                   "trained on, then the Frobenius norm of its output-layer weights (Glorot initial norm in the "
                   "header). `rho` is the Spearman rank correlation of norm against mean weight over the 9 experts, "
-                  "per layer (input, hidden, output). `gfnn.locomotion.report.expert_usage`.", ""]
+                  "per layer (input, hidden, output); `data/L2` is, per expert of the output layer, the norm of the "
+                  "mean training-loss gradient (200 batches of 32 from the trained-on draw, dropout on) over the "
+                  "norm of the run's L2 gradient 2cW, smallest and largest over the 9 experts: how far the L2 "
+                  "term is from holding an expert. `gfnn.locomotion.report.expert_usage`.", ""]
             any_u = next(iter(use.values()))
             last = list(any_u["layers"])[-1]
             init = any_u["layers"][last]["init_norm"]
             heads = [f"{c}/{r}" for c in ("right", "centre", "left") for r in ("slow", "mid", "fast")]
-            L += [f"| model | rho (layers) | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads),
-                  f"| *(initial norm {init:.1f})* | | " + " | ".join("" for _ in heads) + " |"]
+            L += [f"| model | rho (layers) | data/L2 | " + " | ".join(heads) + " |",
+                  "|---|---|---|" + "---|" * len(heads),
+                  f"| *(initial norm {init:.1f})* | | | " + " | ".join("" for _ in heads) + " |"]
             for name, u in use.items():
                 rho = ", ".join(f"{v['spearman']:.2f}" for v in u["layers"].values())
+                ratio = u["layers"][last].get("data_over_l2_gradient")
+                ratio = f"{min(ratio):,.0f}-{max(ratio):,.0f}" if ratio else "-"
                 cells = [f"{m:.3f} / {n:.0f}" for m, n in zip(u["mean_weight"], u["layers"][last]["norms"])]
-                L.append(f"| {name} | {rho} | " + " | ".join(cells) + " |")
+                L.append(f"| {name} | {rho} | {ratio} | " + " | ".join(cells) + " |")
         lag = d.get("speed_lag") or {}
         if lag:
             L += ["", "### Speed response lag on the lap (descriptive, not a pre-registered claim)", "",
