@@ -19,7 +19,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 3 * 11) + 2 * 3  # 11 three-seed entries on both, 2 on `dog` only
+    assert len(jobs) == 2 * (6 + 6 + 3 * 13) + 2 * 3  # 13 three-seed entries on both, 2 on `dog` only
     assert {j.dataset for j in jobs if j.entry in ("gfnn_cubic_3x3_env_mirror", "mann8_mirror")} == {"dog"}
     assert Job("dog", "mann8_mirror", 0, 10).config().mirror and not Job("dog", "mann8", 0, 10).config().mirror
     with pytest.raises(ValueError):
@@ -68,6 +68,9 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert set(m) == {"gfnn_cubic_3x3", "gfnn_linear_5", "mann8"}
     assert m["gfnn_cubic_3x3"]["speed_mean"] == pytest.approx(32.0) and m["mann8"]["seeds"] == [0, 1]
     assert m["mann8"]["speed_mean_sd_across_seeds"] == pytest.approx(np.std([80, 60], ddof=1))
+    r0 = m["gfnn_linear_5"]["runs"][0]                            # its one free rollout's rejected frames
+    assert r0["free_rejected"]["n"] == 1 and r0["free_rejected"]["mean"] >= 0
+    assert m["mann8"]["runs"][1]["free_rejected"] is None         # a fabricated evaluation has none
     c = res["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]
     assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
     # the lost-path share of each run comes from its lap npz: a fabricated lap half over 3 m off
@@ -298,3 +301,33 @@ def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
     cc = clamped_claims({"gfnn_cubic_3x3": runs(10, 11, 12, lost=0.24)}, models)
     assert cc["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == NOT_INTERPRETABLE
     assert cc["path_mean_ratio_gfnn_over_mann8"]["verdict"] != NOT_INTERPRETABLE
+
+
+def test_the_l2_entry_is_judged_on_free_control_against_the_thesis_l2_and_on_the_lap_against_mann8_l2():
+    """Amendment 2026-12-14 03:40: GFNN L2 100 against GFNN L2 1 on the rejected frames of the
+    free rollouts (runs without free rollouts are left out), and on the lap against MANN 8
+    with the same L2."""
+    from gfnn.locomotion.claims import extra_claims, judge
+    from gfnn.locomotion.experiment import ENTRY_CONFIG, Job
+
+    assert Job("dog", "gfnn_cubic_3x3_l2x100", 0, 10).config().l2 == 100.0
+    assert Job("dog", "mann8_l2x100", 0, 10).config().l2 == 100.0 and Job("dog", "mann8", 0, 10).config().l2 == 1.0
+    assert set(ENTRY_CONFIG["gfnn_cubic_3x3_l2x100"]) == {"l2"}
+
+    def runs(speeds, rejected):
+        return {"runs": [{"speed": {"mean": v}, "path": {"mean": 1.0},
+                          "free_rejected": None if r is None else {"mean": r, "n": 3}}
+                         for v, r in zip(speeds, rejected)]}
+
+    models = {"gfnn_cubic_3x3": runs((30, 31), (1700, 1800)), "mann8": runs((60, 70), (0, 0)),
+              "gfnn_cubic_3x3_l2x100": runs((32, 33, 34), (10, 0, None))}
+    c = judge(extra_claims(models))
+    fr = c["free_rejected_ratio_l2x100_over_cubic"]
+    assert fr["verdict"] == "reproduced" and fr["n_a"] == 2 and fr["ratio"] == pytest.approx(5 / 1750)
+    assert "lost_runs" not in fr                                  # the lost-path rule is for speed claims
+    assert "speed_mean_ratio_l2x100_over_mann8l2x100" not in c   # its MANN control not trained yet
+    assert c["speed_mean_ratio_l2x100_over_cubic"]["verdict"] == "not reproduced"
+    models["mann8_l2x100"] = runs((50, 52), (0, 0))
+    assert judge(extra_claims(models))["speed_mean_ratio_l2x100_over_mann8l2x100"]["verdict"] == "reproduced"
+    models["gfnn_cubic_3x3_l2x100"] = runs((32, 33), (3000, 3100))
+    assert judge(extra_claims(models))["free_rejected_ratio_l2x100_over_cubic"]["verdict"] == "not reproduced"

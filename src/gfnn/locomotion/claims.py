@@ -18,7 +18,7 @@ from gfnn.locomotion.experiment import THESIS_TABLE_4_2
 from gfnn.train.logs import read_log
 
 __all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
-           "E_PARTS", "lost_runs", "ratio_claim", "headline_claims", "HEADLINE_CLAIMS", "LOST_CM", "LOST_FRACTION", "NOT_INTERPRETABLE"]
+           "E_PARTS", "FREE_CONTROL_CLAIMS", "lost_runs", "ratio_claim", "headline_claims", "HEADLINE_CLAIMS", "LOST_CM", "LOST_FRACTION", "NOT_INTERPRETABLE"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -84,7 +84,9 @@ def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8
 
 
 def _means(models: dict, entry: str, key: str = "speed") -> list[float]:
-    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])]
+    """Per run of ``entry``, its ``key`` error's mean ("speed", "path", or "free_rejected": rejected
+    frames per free rollout); runs without that field are left out."""
+    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", []) if r.get(key)]
 
 
 #: a run has *lost the path* when more than LOST_FRACTION of its lap's frames lie more than
@@ -102,7 +104,7 @@ def lost_runs(models: dict, entry: str) -> int:
 
 def ratio_claim(models_a: dict, entry_a: str, models_b: dict, entry_b: str, key: str = "speed",
                 stat: str = "mean", bootstrap_seed: int = 0, **fields) -> dict | None:
-    """One claim's ratio: ``entry_a``'s per-run mean ``key`` error ("speed" or "path") over
+    """One claim's ratio: ``entry_a``'s per-run mean ``key`` ("speed", "path" or "free_rejected") over
     ``entry_b``'s, their mean (``stat="mean"``) or sd across seeds (``"sd"``, which needs two
     runs each) with its 95 % bootstrap interval, plus ``fields``. Speed claims carry
     ``lost_runs`` (both sides' runs that lost the path), which :func:`judge` turns into
@@ -148,6 +150,14 @@ OUR_ENTRIES = (
     ("envmirror", "gfnn_cubic_3x3_env_mirror", "GFNN direction envelope, mirrored data",
      ("mann8_mirror", "mann8mirror", "MANN 8 (mirrored data)"),
      ("gfnn_cubic_3x3_env", "env", "the envelope on unmirrored data")),
+    ("l2x100", "gfnn_cubic_3x3_l2x100", "GFNN L2 100",
+     ("mann8_l2x100", "mann8l2x100", "MANN 8 (L2 100)"), ("gfnn_cubic_3x3", "cubic", "L2 1 (the thesis's)")),
+)
+#: our entries whose pre-registered prediction is about free control (amendment 2026-12-14
+#: 03:40): (claim tag, entry, label, (GFNN reference entry, tag, label)); judged on the mean
+#: rejected frames per 10-minute free rollout, ratio below 1
+FREE_CONTROL_CLAIMS = (
+    ("l2x100", "gfnn_cubic_3x3_l2x100", "GFNN L2 100", ("gfnn_cubic_3x3", "cubic", "L2 1 (the thesis's)")),
 )
 
 
@@ -182,6 +192,9 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             None, f"ours: {label} lower mean speed error than {g_label}")
         add(f"path_mean_ratio_{tag}_over_{g_tag}", entry, gfnn, "below1", None,
             f"ours: {label} lower mean path error than {g_label}", key="path")
+    for tag, entry, label, (gfnn, g_tag, g_label) in FREE_CONTROL_CLAIMS:
+        add(f"free_rejected_ratio_{tag}_over_{g_tag}", entry, gfnn, "below1", None,
+            f"ours: {label} fewer rejected frames in free rollouts than {g_label}", key="free_rejected")
     return out
 
 

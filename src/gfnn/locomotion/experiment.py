@@ -47,18 +47,23 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "gfnn_cubic_3x3_fit": ("gfnn", True, None),
     "gfnn_cubic_3x3_env": ("gfnn", True, None),
     "gfnn_cubic_3x3_env_mirror": ("gfnn", True, None),
+    "gfnn_cubic_3x3_l2x100": ("gfnn", True, None),
     "mann8": ("mann8", False, None),
     "mann8_mirror": ("mann8", False, None),
     "mann8_restruct": ("mann8", True, None),
     "mann9": ("mann9", False, None),
     "mann9_restruct": ("mann9", True, None),
+    "mann8_l2x100": ("mann8", False, None),
 }
 
-#: training-config overrides of an entry (amendments 2026-12-13 18:38 and 21:11): ours, not the thesis's
+#: training-config overrides of an entry (amendments 2026-12-13 18:38, 21:11, 21:57, 2026-12-14
+#: 03:40): ours, not the thesis's
 ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True},
                                            "gfnn_cubic_3x3_env": {"fit_envelope": True},
                                            "gfnn_cubic_3x3_env_mirror": {"fit_envelope": True, "mirror": True},
-                                           "mann8_mirror": {"mirror": True}}
+                                           "mann8_mirror": {"mirror": True},
+                                           "gfnn_cubic_3x3_l2x100": {"l2": 100.0},
+                                           "mann8_l2x100": {"l2": 100.0}}
 #: entries run on some datasets only (amendment 2026-12-13 21:57): the mirrored pair is for `dog`
 ENTRY_DATASETS: dict[str, tuple[str, ...]] = {"gfnn_cubic_3x3_env_mirror": ("dog",), "mann8_mirror": ("dog",)}
 
@@ -496,8 +501,10 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     if lq is not None:
                         quality.update({k: v for k, v in lq.items() if k != "duty_by_speed"})
                 lost = path_lost_fraction(ev.parent / "evaluation_lap.npz")
+                rej = [f["report"]["rejected"] for f in free if "report" in f]
                 runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
                              "path_lost_fraction": lost,
+                             "free_rejected": {"mean": float(np.mean(rej)), "n": len(rej)} if rej else None,
                              "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
                              "diverged": e["report"]["diverged"],
                              "free_rollouts_diverged": [f["diverged"] for f in free],
