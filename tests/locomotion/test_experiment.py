@@ -121,8 +121,12 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert "| mann8 | limited | 0 |" in page
     te = d["test_error_by_speed"]["gfnn_cubic_3x3"]
     assert te["all"]["n"] == sum(v["n"] for k, v in te.items() if k != "all") and np.isfinite(te["all"]["mean"])
-    # expert usage: the GFNN grids only (not MANN, not the bakes), over the restructured draw it trained on
-    assert set(d["expert_usage"]) == {"gfnn_cubic_3x3 seed 0"}
+    # expert usage: the trained grids and MANN (not the bakes), over the draw each trained on
+    assert set(d["expert_usage"]) == {"gfnn_cubic_3x3 seed 0", "mann8 seed 0"}
+    um = d["expert_usage"]["mann8 seed 0"]
+    assert um["kind"] == "mann" and um["experts"] == 8 and sum(um["mean_weight"]) == pytest.approx(1.0)
+    assert um["examples"] == len(np.load(tmp_path / "synthetic/mann8/seed0/data.npz")["x_train"])  # not restructured
+    assert "*MANN for comparison" in page
     u = d["expert_usage"]["gfnn_cubic_3x3 seed 0"]
     assert u["examples"] == 300 and len(u["mean_weight"]) == 9
     assert sum(u["mean_weight"]) >= 1.0 - 1e-6                  # partition of unity, negative lobes add

@@ -177,56 +177,63 @@ def test_error_by_speed(folder: Path) -> dict | None:
 
 
 def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
-    """How much of the training data each expert of a GFNN grid sees, against how large its
-    weights grew (descriptive, for the discussion of the grid's empty corners): per expert,
-    the mean |Catmull-Rom weight| it gets over the examples the run trained on (the
-    restructured draw, recomputed with the run's ``data_seed`` and ``kde_n``), the share of
+    """How much of the training data each expert sees, against how large its weights grew
+    (descriptive, for the discussion of the GFNN grid's empty corners; MANN for comparison):
+    per expert, the mean |blend weight| it gets over the examples the run trained on (GFNN:
+    Catmull-Rom weights of its gamma; MANN: the gating softmax; over the restructured draw
+    where the run restructured, recomputed with its ``data_seed`` and ``kde_n``), the share of
     examples in which it has the largest weight, and the Frobenius norm of its weights per
     layer beside the Glorot-uniform initial norm (``sqrt(2 I O / (I + O))`` in expectation);
     ``spearman`` per layer ranks norm against mean weight over the experts, and
     ``data_over_l2_gradient`` compares, per expert, the norm of the mean training-loss gradient
     over ``gradient_batches`` batches (:func:`_mean_data_gradients`) with the norm of the run's
     L2 gradient ``2 c W`` (how much the L2 term can hold it). Training data only.
-    None for a run without its model file, data, or a grid."""
+    None for a run without its model file, data or run record, or with a single expert set."""
+    import torch
     from scipy.stats import spearmanr
 
     from gfnn.grid import grid_weights
-    from gfnn.io.modelfile import read_model_file
+    from gfnn.io.modelfile import load_model, read_model_file
     from gfnn.locomotion.features import LocomotionSpec
     from gfnn.locomotion.gamma import locomotion_gamma
     from gfnn.locomotion.kde import restructure
     from gfnn.train.config import TrainConfig
     from gfnn.train.trainer import l2_coefficient
 
-    run_json = folder / "run.json"
     if not all((folder / f).is_file() for f in ("model.json", "data.npz", "run.json")):
         return None
     header, arrays = read_model_file(folder / "model.json")
+    kind = header.get("model", {}).get("type")
     grid = header.get("grid") or {}
     sizes = tuple(grid.get("sizes") or ())
-    if header.get("model", {}).get("type") != "gfnn" or len(sizes) != 2:
+    if not ((kind == "gfnn" and len(sizes) == 2) or kind == "mann"):
         return None
-    cfg = json.loads(run_json.read_text()).get("config") or {}
+    cfg = json.loads((folder / "run.json").read_text()).get("config") or {}
     meta = header["meta"]["locomotion"]
     spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
     with np.load(folder / "data.npz", allow_pickle=False) as z:
         x = z["x_train"]
     g = locomotion_gamma(spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", np.pi)),
                          meta.get("a_envelope")).numpy(x, None)
-    idx_draw = np.arange(len(g))
-    if cfg.get("restructure", True):
+    idx_draw = np.arange(len(x))
+    if cfg.get("restructure", kind == "gfnn"):   # the thesis's default: GFNN restructured, MANN not
         idx_draw = restructure(g, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0))).indices
-        g = g[idx_draw]
-    w = np.asarray(grid_weights(g, sizes, tuple(grid.get("periodic") or (False,) * len(sizes)),
-                                grid.get("mode", "cubic")))
+    if kind == "gfnn":
+        w = np.asarray(grid_weights(g[idx_draw], sizes, tuple(grid.get("periodic") or (False,) * len(sizes)),
+                                    grid.get("mode", "cubic")))
+    else:
+        p = load_model(folder / "model.json")
+        with torch.no_grad():
+            xn, _ = p.inputs(torch.as_tensor(x, dtype=torch.float32), None)
+            w = p.model.mixture(xn).dense().double().numpy()[idx_draw]
     mass = np.abs(w).mean(0)
     dominant = np.bincount(np.abs(w).argmax(1), minlength=w.shape[1]) / len(w)
-    grads = _mean_data_gradients(folder / "model.json", x, _train_targets(folder), idx_draw, cfg,
+    grads = _mean_data_gradients(folder / "model.json", x, _train_targets(folder), idx_draw,
                                  gradient_batches) if gradient_batches else {}
-    layers = {}
-    n_reg = sum(arrays[k].size for k in arrays if k.endswith(".weight") and arrays[k].ndim == 3)
+    n_reg = sum(v.size for k, v in arrays.items() if k.startswith("model.") and k.endswith(".weight"))
     c = l2_coefficient(TrainConfig(l2=float(cfg.get("l2", 1.0)), l2_reading=cfg.get("l2_reading", "mean")), n_reg)
-    for k in sorted(k for k in arrays if k.endswith(".weight") and arrays[k].ndim == 3):
+    layers = {}
+    for k in sorted(k for k in arrays if k.startswith("model.layers.") and k.endswith(".weight")):
         W = arrays[k]
         norms = np.linalg.norm(W.reshape(W.shape[0], -1).astype(np.float64), axis=1)
         layers[k] = {"norms": norms.tolist(), "init_norm": float(np.sqrt(2.0 * W.shape[1] * W.shape[2]
@@ -234,9 +241,9 @@ def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
                      "spearman": float(spearmanr(mass, norms)[0])}
         if k in grads:  # |mean data-loss gradient| over |L2 gradient 2 c W| per expert
             layers[k]["data_over_l2_gradient"] = (grads[k] / (2.0 * c * norms)).tolist()
-    return {"grid_sizes": list(sizes), "examples": int(len(w)), "mean_weight": mass.tolist(),
-            "dominant_share": dominant.tolist(), "layers": layers, "l2_coefficient": c,
-            "gradient_batches": int(gradient_batches) if grads else 0}
+    return {"kind": kind, "grid_sizes": list(sizes) if kind == "gfnn" else None, "experts": int(w.shape[1]),
+            "examples": int(len(w)), "mean_weight": mass.tolist(), "dominant_share": dominant.tolist(),
+            "layers": layers, "l2_coefficient": c, "gradient_batches": int(gradient_batches) if grads else 0}
 
 
 def _train_targets(folder: Path) -> np.ndarray:
@@ -244,7 +251,7 @@ def _train_targets(folder: Path) -> np.ndarray:
         return z["y_train"]
 
 
-def _mean_data_gradients(model_file: Path, x: np.ndarray, y: np.ndarray, idx: np.ndarray, cfg: dict,
+def _mean_data_gradients(model_file: Path, x: np.ndarray, y: np.ndarray, idx: np.ndarray,
                          batches: int, batch_size: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
     """Per expert, the norm of the mean gradient of the training loss (eq. 4.6, summed squared
     error in normalised units, batch mean; dropout on as in training) over ``batches`` seeded
@@ -506,19 +513,27 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "mean training-loss gradient (200 batches of 32 from the trained-on draw, dropout on) over the "
                   "norm of the run's L2 gradient 2cW, smallest and largest over the 9 experts: how far the L2 "
                   "term is from holding an expert. `gfnn.locomotion.report.expert_usage`.", ""]
-            any_u = next(iter(use.values()))
+            any_u = next((u for u in use.values() if u.get("kind", "gfnn") == "gfnn"), next(iter(use.values())))
             last = list(any_u["layers"])[-1]
             init = any_u["layers"][last]["init_norm"]
-            heads = [f"{c}/{r}" for c in ("right", "centre", "left") for r in ("slow", "mid", "fast")]
-            L += [f"| model | rho (layers) | data/L2 | " + " | ".join(heads) + " |",
-                  "|---|---|---|" + "---|" * len(heads),
-                  f"| *(initial norm {init:.1f})* | | | " + " | ".join("" for _ in heads) + " |"]
-            for name, u in use.items():
+
+            def row(name, u):
                 rho = ", ".join(f"{v['spearman']:.2f}" for v in u["layers"].values())
                 ratio = u["layers"][last].get("data_over_l2_gradient")
                 ratio = f"{min(ratio):,.0f}-{max(ratio):,.0f}" if ratio else "-"
                 cells = [f"{m:.3f} / {n:.0f}" for m, n in zip(u["mean_weight"], u["layers"][last]["norms"])]
-                L.append(f"| {name} | {rho} | {ratio} | " + " | ".join(cells) + " |")
+                return f"| {name} | {rho} | {ratio} | " + " | ".join(cells) + " |"
+
+            grids = {n: u for n, u in use.items() if u.get("kind", "gfnn") == "gfnn"}
+            mann = {n: u for n, u in use.items() if u.get("kind") == "mann"}
+            for title, group, heads in (
+                    ("GFNN grids", grids, [f"{c}/{r}" for c in ("right", "centre", "left") for r in ("slow", "mid", "fast")]),
+                    ("MANN for comparison (mean weight: the gating softmax's)", mann,
+                     [f"expert {i + 1}" for i in range(max((u["experts"] for u in mann.values()), default=0))])):
+                if group:
+                    L += [f"*{title}* (initial output-layer norm {init:.1f}):", "",
+                          "| model | rho (layers) | data/L2 | " + " | ".join(heads) + " |",
+                          "|---|---|---|" + "---|" * len(heads), *[row(n, u) for n, u in group.items()], ""]
         lag = d.get("speed_lag") or {}
         if lag:
             L += ["", "### Speed response lag on the lap (descriptive, not a pre-registered claim)", "",
@@ -631,7 +646,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
             d["schedule"]["used"], d["schedule"]["withdrawn"] = 300_000, SCHEDULE_WITHDRAWN[ds]
         d["figures"] = figures(root, ds, images)
         d["test_error_by_speed"] = {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))}
-        d["expert_usage"] = {f"{e} seed 0": u for e in ENTRIES if ENTRIES[e][0] == "gfnn" and ENTRIES[e][2] is None
+        d["expert_usage"] = {f"{e} seed 0": u for e in ENTRIES if ENTRIES[e][2] is None  # not the bakes
                              and (u := expert_usage(root / ds / e / "seed0"))}
         from gfnn.locomotion.evaluate import speed_lag
 
