@@ -19,7 +19,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 3 * 13) + 2 * 3  # 13 three-seed entries on both, 2 on `dog` only
+    assert len(jobs) == 2 * (6 + 6 + 5 + 3 * 13) + 2 * 3  # 13 three-seed entries on both, 2 on `dog` only
     assert {j.dataset for j in jobs if j.entry in ("gfnn_cubic_3x3_env_mirror", "mann8_mirror")} == {"dog"}
     assert Job("dog", "mann8_mirror", 0, 10).config().mirror and not Job("dog", "mann8", 0, 10).config().mirror
     with pytest.raises(ValueError):
@@ -36,6 +36,23 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
                     max_seconds=1.0, **over)
         assert np.isfinite(r["path"]["mean"]) and r["lap_time_s"] == pytest.approx(1.0)
     assert (tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json").is_file()
+    # the pruned entry is derived from the cubic run of the same seed, without training
+    rp = run_job(Job("synthetic", "gfnn_cubic_3x3_pruned", 0, 3), tmp_path, free_minutes=0.02, free_seeds=(0,),
+                 max_seconds=1.0, settings=("rolling",), **over)
+    assert np.isfinite(rp["path"]["mean"])
+    pr = json.loads((tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/run.json").read_text())
+    from gfnn.io.modelfile import read_model_file as _rmf
+    from gfnn.locomotion.experts import SUPPORT_THRESHOLD, blend_weights, trained_draw
+
+    mass = np.abs(blend_weights(trained_draw(tmp_path / "synthetic/gfnn_cubic_3x3/seed0"))).mean(0)
+    replaced = {int(e): v for e, v in pr["prune"]["replaced"].items()}
+    assert set(replaced) == set(np.flatnonzero(mass < SUPPORT_THRESHOLD)) and all(v // 3 == 1 for v in replaced.values())
+    (_, a_src), (h_pr, a_pr) = (_rmf(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json"),
+                                _rmf(tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/model.json"))
+    for e, v in replaced.items():
+        assert np.array_equal(a_pr["model.layers.2.weight"][e], a_src["model.layers.2.weight"][v])
+    assert h_pr["meta"]["pruned_from"]["replaced"] == pr["prune"]["replaced"]
+    assert not (tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/data.npz").exists()
     assert (tmp_path / "synthetic/gfnn_linear_5/seed0/eval/evaluation_lap.bvh").is_file()
     # every evaluation setting of the amended protocol, the headline one with the rolling start
     run_dir = tmp_path / "synthetic/mann8/seed0"
@@ -65,7 +82,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
         {**ev, "speed": {"median": 1, "mean": 80.0, "sd": 3}}))
     res = aggregate(tmp_path, datasets=("synthetic",))
     m = res["datasets"]["synthetic"]["models"]
-    assert set(m) == {"gfnn_cubic_3x3", "gfnn_linear_5", "mann8"}
+    assert set(m) == {"gfnn_cubic_3x3", "gfnn_cubic_3x3_pruned", "gfnn_linear_5", "mann8"}
     assert m["gfnn_cubic_3x3"]["speed_mean"] == pytest.approx(32.0) and m["mann8"]["seeds"] == [0, 1]
     assert m["mann8"]["speed_mean_sd_across_seeds"] == pytest.approx(np.std([80, 60], ddof=1))
     r0 = m["gfnn_linear_5"]["runs"][0]                            # its one free rollout's rejected frames
@@ -105,7 +122,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
     assert d["excluded"] == [] and len(d["data_fingerprints"]) == 1   # one dataset, one data
     # the trained seed-0 runs and the bake (via its cubic source); the fabricated seed-1 runs have no data
     assert sorted(v for vs in d["data_fingerprints"].values() for v in vs) == [
-        "gfnn_cubic_3x3/seed0", "gfnn_linear_5/seed0", "mann8/seed0"]
+        "gfnn_cubic_3x3/seed0", "gfnn_cubic_3x3_pruned/seed0", "gfnn_linear_5/seed0", "mann8/seed0"]
     assert d["schedule"]["S"] is None and d["figures"]["speed"].endswith("locomotion_synthetic_speed.png")
     assert (tmp_path / "docs" / "images" / "locomotion_synthetic_speed.png").is_file()
     assert set(out["table_4_1"]["rows"]) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8"}
@@ -335,3 +352,35 @@ def test_the_l2_entry_is_judged_on_free_control_against_the_thesis_l2_and_on_the
     assert judge(extra_claims(models))["speed_mean_ratio_l2x100_over_mann8l2x100"]["verdict"] == "reproduced"
     models["gfnn_cubic_3x3_l2x100"] = runs((32, 33), (3000, 3100))
     assert judge(extra_claims(models))["free_rejected_ratio_l2x100_over_cubic"]["verdict"] == "not reproduced"
+
+
+def test_the_pruned_entry_is_compared_with_the_cubic_grid_seed_by_seed():
+    """Amendment 2026-12-14 03:45: the pruned grids of seeds 1-5 against the unpruned grids of
+    the same seeds (the seed its rule was found on, 0, left out), against MANN 8 on all its seeds."""
+    from gfnn.locomotion.claims import extra_claims, judge
+    from gfnn.locomotion.experiment import DEFAULT_SEEDS, Job
+
+    assert DEFAULT_SEEDS["gfnn_cubic_3x3_pruned"] == (1, 2, 3, 4, 5)
+    j = Job("dog", "gfnn_cubic_3x3_pruned", 2, 300_000)
+    assert j.derived == "prune" and j.trained_from() == Job("dog", "gfnn_cubic_3x3", 2, 300_000) and not j.bake
+
+    def runs(seeds, speeds, rejected):
+        return {"runs": [{"seed": k, "speed": {"mean": v}, "path": {"mean": 1.0},
+                          "free_rejected": {"mean": r, "n": 3}} for k, v, r in zip(seeds, speeds, rejected)]}
+
+    models = {"gfnn_cubic_3x3": runs((0, 1, 2), (10, 50, 52), (1700, 1800, 1900)),
+              "gfnn_cubic_3x3_pruned": runs((1, 2), (30, 31), (100, 150)),
+              "mann8": runs((0, 1, 2), (60, 70, 65), (0, 0, 0))}
+    c = judge(extra_claims(models))
+    sp = c["speed_mean_ratio_pruned_over_cubic"]
+    assert sp["seeds"] == [1, 2] and sp["ratio"] == pytest.approx(30.5 / 51.0)   # seed 0 of the cubic left out
+    assert sp["verdict"] == "reproduced"
+    fr = c["free_rejected_ratio_pruned_over_cubic"]
+    assert fr["ratio"] == pytest.approx(125 / 1850) and fr["verdict"] == "reproduced"
+    assert "seeds" not in c["speed_mean_ratio_pruned_over_mann8"]                  # MANN 8: all its seeds
+    assert c["speed_mean_ratio_pruned_over_mann8"]["ratio"] == pytest.approx(30.5 / 65.0)
+    models["gfnn_cubic_3x3"]["runs"][1]["path_lost_fraction"] = 0.5              # seed 1 of the cubic lost
+    assert judge(extra_claims(models))["speed_mean_ratio_pruned_over_cubic"]["verdict"] == "not interpretable (path lost)"
+    models["gfnn_cubic_3x3"]["runs"][1]["path_lost_fraction"] = 0.0
+    models["gfnn_cubic_3x3"]["runs"][0]["path_lost_fraction"] = 0.5              # seed 0 is not in the pairs
+    assert judge(extra_claims(models))["speed_mean_ratio_pruned_over_cubic"]["verdict"] == "reproduced"

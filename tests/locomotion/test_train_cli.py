@@ -83,6 +83,30 @@ def test_bake_cli_gives_a_linear_model(tmp_path):
     assert np.isfinite(lin.predict(x)).all()
 
 
+def test_prune_cli_replaces_the_unsupported_experts_and_refuses_bad_input(tmp_path):
+    out, _ = _train(tmp_path, "gfnn", 2)
+    r = runner.invoke(app, ["prune", str(out), "--threshold", "0.05", "--out", str(tmp_path / "pruned")])
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    from gfnn.io.modelfile import read_model_file
+    from gfnn.runtime import load_runtime
+
+    (_, a), (h, b) = read_model_file(out / "model.json"), read_model_file(tmp_path / "pruned.json")
+    replaced = {int(e): v for e, v in rep["replaced"].items()}
+    assert replaced and all(v // 3 == 1 for v in replaced.values())     # from the centre direction column
+    mass = np.array(h["meta"]["pruned_from"]["mean_weight"])
+    assert set(replaced) == set(np.flatnonzero(mass < 0.05))
+    for k in ("model.layers.0.weight", "model.layers.2.bias"):
+        for e in range(9):
+            assert np.array_equal(b[k][e], a[k][replaced.get(e, e)])
+    x = np.asarray(h["meta"]["locomotion"]["initial_input"], np.float32)
+    assert np.isfinite(load_runtime(tmp_path / "pruned.json").predict(x)).all()
+    r = runner.invoke(app, ["prune", str(out), "--threshold", "2", "--out", str(tmp_path / "p2")])
+    assert r.exit_code != 0 and "threshold" in r.output
+    r = runner.invoke(app, ["prune", str(tmp_path), "--out", str(tmp_path / "p3")])
+    assert r.exit_code != 0 and "run folder" in r.output
+
+
 def test_bad_options_are_reported(tmp_path):
     r = runner.invoke(app, ["train", "--model", "pfnn", "--out", str(tmp_path / "x")])
     assert r.exit_code != 0 and "model must be one of" in r.output

@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from gfnn.locomotion.experiment import THESIS_TABLE_4_2
+from gfnn.locomotion.experiment import ENTRY_DERIVED, THESIS_TABLE_4_2
 from gfnn.train.logs import read_log
 
 __all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
@@ -83,10 +83,16 @@ def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8
     raise ValueError(f"unknown rule {rule!r}")
 
 
-def _means(models: dict, entry: str, key: str = "speed") -> list[float]:
-    """Per run of ``entry``, its ``key`` error's mean ("speed", "path", or "free_rejected": rejected
-    frames per free rollout); runs without that field are left out."""
-    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", []) if r.get(key)]
+def _means(models: dict, entry: str, key: str = "speed", seeds=None) -> list[float]:
+    """Per run of ``entry`` (of ``seeds`` only, if given), its ``key`` error's mean ("speed",
+    "path", or "free_rejected": rejected frames per free rollout); runs without that field are
+    left out."""
+    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])
+            if r.get(key) and (seeds is None or r.get("seed") in seeds)]
+
+
+def _seeds(models: dict, entry: str) -> set:
+    return {r.get("seed") for r in models.get(entry, {}).get("runs", [])}
 
 
 #: a run has *lost the path* when more than LOST_FRACTION of its lap's frames lie more than
@@ -96,27 +102,33 @@ LOST_CM, LOST_FRACTION = 300.0, 0.10
 NOT_INTERPRETABLE = "not interpretable (path lost)"
 
 
-def lost_runs(models: dict, entry: str) -> int:
-    """How many of ``entry``'s runs lost the path (``path_lost_fraction`` > LOST_FRACTION)."""
+def lost_runs(models: dict, entry: str, seeds=None) -> int:
+    """How many of ``entry``'s runs (of ``seeds`` only, if given) lost the path
+    (``path_lost_fraction`` > LOST_FRACTION)."""
     return sum(1 for r in models.get(entry, {}).get("runs", [])
-               if (r.get("path_lost_fraction") or 0.0) > LOST_FRACTION)
+               if (r.get("path_lost_fraction") or 0.0) > LOST_FRACTION and (seeds is None or r.get("seed") in seeds))
 
 
 def ratio_claim(models_a: dict, entry_a: str, models_b: dict, entry_b: str, key: str = "speed",
-                stat: str = "mean", bootstrap_seed: int = 0, **fields) -> dict | None:
+                stat: str = "mean", bootstrap_seed: int = 0, paired: bool = False, **fields) -> dict | None:
     """One claim's ratio: ``entry_a``'s per-run mean ``key`` ("speed", "path" or "free_rejected") over
     ``entry_b``'s, their mean (``stat="mean"``) or sd across seeds (``"sd"``, which needs two
     runs each) with its 95 % bootstrap interval, plus ``fields``. Speed claims carry
     ``lost_runs`` (both sides' runs that lost the path), which :func:`judge` turns into
-    :data:`NOT_INTERPRETABLE` (amendment 2026-12-14 02:06). None when either side has too few runs."""
+    :data:`NOT_INTERPRETABLE` (amendment 2026-12-14 02:06). ``paired``: both sides restricted to
+    the seeds they share (an entry derived from the other's runs, amendment 2026-12-14 03:45).
+    None when either side has too few runs."""
     from gfnn.locomotion.evaluate import bootstrap_ratio
 
-    a, b = _means(models_a, entry_a, key), _means(models_b, entry_b, key)
+    seeds = (_seeds(models_a, entry_a) & _seeds(models_b, entry_b)) if paired else None
+    a, b = _means(models_a, entry_a, key, seeds), _means(models_b, entry_b, key, seeds)
     if not a or not b or (stat == "sd" and (len(a) < 2 or len(b) < 2)):
         return None
     c = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), **fields}
     if key == "speed":
-        c["lost_runs"] = lost_runs(models_a, entry_a) + lost_runs(models_b, entry_b)
+        c["lost_runs"] = lost_runs(models_a, entry_a, seeds) + lost_runs(models_b, entry_b, seeds)
+    if paired:
+        c["seeds"] = sorted(seeds)
     return c
 
 
@@ -152,12 +164,15 @@ OUR_ENTRIES = (
      ("gfnn_cubic_3x3_env", "env", "the envelope on unmirrored data")),
     ("l2x100", "gfnn_cubic_3x3_l2x100", "GFNN L2 100",
      ("mann8_l2x100", "mann8l2x100", "MANN 8 (L2 100)"), ("gfnn_cubic_3x3", "cubic", "L2 1 (the thesis's)")),
+    ("pruned", "gfnn_cubic_3x3_pruned", "GFNN pruned",
+     ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "unpruned (same seeds)")),
 )
 #: our entries whose pre-registered prediction is about free control (amendment 2026-12-14
 #: 03:40): (claim tag, entry, label, (GFNN reference entry, tag, label)); judged on the mean
 #: rejected frames per 10-minute free rollout, ratio below 1
 FREE_CONTROL_CLAIMS = (
     ("l2x100", "gfnn_cubic_3x3_l2x100", "GFNN L2 100", ("gfnn_cubic_3x3", "cubic", "L2 1 (the thesis's)")),
+    ("pruned", "gfnn_cubic_3x3_pruned", "GFNN pruned", ("gfnn_cubic_3x3", "cubic", "unpruned (same seeds)")),
 )
 
 
@@ -166,8 +181,10 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     out: dict[str, dict] = {}
 
     def add(name, ea, eb, rule, thesis, claim, key="speed", stat="mean", min_seeds=2):
-        c = ratio_claim(models, ea, models, eb, key, stat, bootstrap_seed, thesis=thesis, rule=rule, claim=claim,
-                        min_seeds=min_seeds, entries=[ea, eb])
+        # an entry derived from the other's runs (the pruned grids) is compared seed by seed
+        paired = ea in ENTRY_DERIVED and eb == "gfnn_cubic_3x3"
+        c = ratio_claim(models, ea, models, eb, key, stat, bootstrap_seed, paired, thesis=thesis, rule=rule,
+                        claim=claim, min_seeds=min_seeds, entries=[ea, eb])
         if c is not None:
             out[name] = c
 

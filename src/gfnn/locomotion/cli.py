@@ -120,6 +120,26 @@ def bake(
 
 
 @app.command()
+def prune(
+    run_dir: Path = typer.Argument(..., help="a trained GFNN run folder (model.json, data.npz, run.json)"),
+    out: Path = typer.Option(..., help="output model path (without suffix)"),
+    threshold: float = typer.Option(0.01, help="an expert whose mean |blend weight| over the trained-on "
+                                               "draw is below this is replaced"),
+):
+    """Replace a GFNN's unsupported experts by the nearest supported one along the direction
+    axis (entry gfnn_cubic_3x3_pruned; gfnn.locomotion.experts.prune_model_file)."""
+    from gfnn.locomotion.experts import prune_model_file
+
+    if not 0.0 <= threshold <= 1.0:
+        raise typer.BadParameter(f"--threshold is a blend weight in [0, 1], got {threshold}")
+    try:
+        p, mapping = prune_model_file(run_dir, out, threshold)
+    except (ValueError, FileNotFoundError) as exc:
+        raise typer.BadParameter(str(exc)) from None
+    typer.echo(json.dumps({"model_file": str(p), "replaced": {str(e): v for e, v in mapping.items()}}))
+
+
+@app.command()
 def rollout(
     model_file: Path = typer.Argument(...),
     seconds: float = typer.Option(20.0),

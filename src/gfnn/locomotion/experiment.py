@@ -35,7 +35,7 @@ from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
 
-__all__ = ["ENTRIES", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
+__all__ = ["ENTRIES", "ENTRY_DERIVED", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups",
            "EVAL_SETTINGS", "EvalSetting", "setting_name", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support"]
 
@@ -48,6 +48,7 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "gfnn_cubic_3x3_env": ("gfnn", True, None),
     "gfnn_cubic_3x3_env_mirror": ("gfnn", True, None),
     "gfnn_cubic_3x3_l2x100": ("gfnn", True, None),
+    "gfnn_cubic_3x3_pruned": ("gfnn", True, None),
     "mann8": ("mann8", False, None),
     "mann8_mirror": ("mann8", False, None),
     "mann8_restruct": ("mann8", True, None),
@@ -64,6 +65,10 @@ ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": Tr
                                            "mann8_mirror": {"mirror": True},
                                            "gfnn_cubic_3x3_l2x100": {"l2": 100.0},
                                            "mann8_l2x100": {"l2": 100.0}}
+#: entries derived from the cubic GFNN of the same dataset, seed and schedule without training,
+#: besides the linear bakes: entry -> how (amendment 2026-12-14 03:45:
+#: :func:`gfnn.locomotion.experts.prune_model_file`)
+ENTRY_DERIVED: dict[str, str] = {"gfnn_cubic_3x3_pruned": "prune"}
 #: entries run on some datasets only (amendment 2026-12-13 21:57): the mirrored pair is for `dog`
 ENTRY_DATASETS: dict[str, tuple[str, ...]] = {"gfnn_cubic_3x3_env_mirror": ("dog",), "mann8_mirror": ("dog",)}
 
@@ -90,7 +95,9 @@ THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
 THESIS_SEEDS = {"mann8": {"path": (8.5, 1.3), "speed": (64.9, 13.9)},
                 "gfnn_cubic_3x3": {"path": (9.5, 0.9), "speed": (32.0, 1.4)}}
 
-DEFAULT_SEEDS = {"gfnn_cubic_3x3": (0, 1, 2, 3, 4, 5), "mann8": (0, 1, 2, 3, 4, 5)}
+DEFAULT_SEEDS = {"gfnn_cubic_3x3": (0, 1, 2, 3, 4, 5), "mann8": (0, 1, 2, 3, 4, 5),
+                 # its rule was found on seed 0 (amendment 2026-12-14 03:45): judged on the others
+                 "gfnn_cubic_3x3_pruned": (1, 2, 3, 4, 5)}
 
 #: protocol §3 as amended 2026-12-13 16:05: the default GeneratorConfig of the reported runs
 FROZEN_GENERATOR_HASH = "e729c9a4950880ee2e525bfce731bfc20a295dbc0e898481968e4555e8af267c"
@@ -135,9 +142,14 @@ class Job:
     def folder(self, root: Path) -> Path:
         return Path(root) / self.dataset / self.entry / f"seed{self.seed}"
 
+    @property
+    def derived(self) -> str | None:
+        """How a derived entry (:data:`ENTRY_DERIVED`, not the bakes) is made from its source."""
+        return ENTRY_DERIVED.get(self.entry)
+
     def trained_from(self) -> Job | None:
-        """A baked entry comes from the cubic GFNN of the same dataset, seed and schedule."""
-        return replace(self, entry="gfnn_cubic_3x3") if self.bake else None
+        """A baked or derived entry comes from the cubic GFNN of the same dataset, seed and schedule."""
+        return replace(self, entry="gfnn_cubic_3x3") if (self.bake or self.derived) else None
 
     def config(self, **overrides) -> LocomotionTrainConfig:
         return LocomotionTrainConfig(model=self.kind, data=self.dataset, seed=self.seed, steps=self.steps,
@@ -327,15 +339,23 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
     root = Path(root)
     out = job.folder(root)
     model = out / "model.json"
-    if job.bake:
+    if job.trained_from() is not None:
         src = job.trained_from()
         src_model = src.folder(root) / "model.json"
         if not src_model.is_file() or not _finished(src.folder(root), src.steps):
             run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, **overrides)
-        if not model.is_file():
+        if not model.is_file() and job.bake:
             bake_model_file(src_model, job.bake, "linear", out / "model")
             _write_json(out / "run.json", {"baked_from": str(src_model), "steps": src.steps,
                                            "config": job.config(**overrides).to_dict(), "bake": job.bake})
+        elif not model.is_file() and job.derived == "prune":
+            from gfnn.locomotion.experts import SUPPORT_THRESHOLD, prune_model_file
+
+            _, mapping = prune_model_file(src.folder(root), out / "model")
+            _write_json(out / "run.json", {"pruned_from": str(src_model), "steps": src.steps,
+                                           "config": job.config(**overrides).to_dict(),
+                                           "prune": {"threshold": SUPPORT_THRESHOLD,
+                                                     "replaced": {str(e): v for e, v in mapping.items()}}})
     elif not _finished(out, job.steps):
         train_locomotion(job.config(**overrides), out, resume=True)
     if not evaluate:
@@ -488,8 +508,8 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     excluded.append({"run": f"{entry}/{sd.name}", "reason": f"generator config hash {gh[:12]}... "
                                                                            f"is not the frozen {frozen_hash[:12]}..."})
                     continue
-                # baked entries have no data.npz of their own: their cubic source's data
-                src_dir = root / ds / "gfnn_cubic_3x3" / sd.name if ENTRIES[entry][2] else sd
+                # baked and derived entries have no data.npz of their own: their cubic source's data
+                src_dir = root / ds / "gfnn_cubic_3x3" / sd.name if (ENTRIES[entry][2] or entry in ENTRY_DERIVED) else sd
                 fp = data_fingerprint(src_dir)
                 if fp:
                     prints.setdefault(fp, []).append(f"{entry}/{sd.name}")

@@ -21,6 +21,7 @@ import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
+from gfnn.locomotion.experts import expert_usage
 from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
                                         aggregate, lap_quality, measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
@@ -174,107 +175,6 @@ def test_error_by_speed(folder: Path) -> dict | None:
         key = f"{lo:g}-{hi:g}" if hi < 1e8 else f"{lo:g}+"
         out[key] = {"n": int(sel.sum()), "mean": float(err[sel].mean()) if sel.any() else float("nan")}
     return out
-
-
-def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
-    """How much of the training data each expert sees, against how large its weights grew
-    (descriptive, for the discussion of the GFNN grid's empty corners; MANN for comparison):
-    per expert, the mean |blend weight| it gets over the examples the run trained on (GFNN:
-    Catmull-Rom weights of its gamma; MANN: the gating softmax; over the restructured draw
-    where the run restructured, recomputed with its ``data_seed`` and ``kde_n``), the share of
-    examples in which it has the largest weight, and the Frobenius norm of its weights per
-    layer beside the Glorot-uniform initial norm (``sqrt(2 I O / (I + O))`` in expectation);
-    ``spearman`` per layer ranks norm against mean weight over the experts, and
-    ``data_over_l2_gradient`` compares, per expert, the norm of the mean training-loss gradient
-    over ``gradient_batches`` batches (:func:`_mean_data_gradients`) with the norm of the run's
-    L2 gradient ``2 c W`` (how much the L2 term can hold it). Training data only.
-    None for a run without its model file, data or run record, or with a single expert set."""
-    import torch
-    from scipy.stats import spearmanr
-
-    from gfnn.grid import grid_weights
-    from gfnn.io.modelfile import load_model, read_model_file
-    from gfnn.locomotion.features import LocomotionSpec
-    from gfnn.locomotion.gamma import locomotion_gamma
-    from gfnn.locomotion.kde import restructure
-    from gfnn.train.config import TrainConfig
-    from gfnn.train.trainer import l2_coefficient
-
-    if not all((folder / f).is_file() for f in ("model.json", "data.npz", "run.json")):
-        return None
-    header, arrays = read_model_file(folder / "model.json")
-    kind = header.get("model", {}).get("type")
-    grid = header.get("grid") or {}
-    sizes = tuple(grid.get("sizes") or ())
-    if not ((kind == "gfnn" and len(sizes) == 2) or kind == "mann"):
-        return None
-    cfg = json.loads((folder / "run.json").read_text()).get("config") or {}
-    meta = header["meta"]["locomotion"]
-    spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
-    with np.load(folder / "data.npz", allow_pickle=False) as z:
-        x = z["x_train"]
-    g = locomotion_gamma(spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", np.pi)),
-                         meta.get("a_envelope")).numpy(x, None)
-    idx_draw = np.arange(len(x))
-    if cfg.get("restructure", kind == "gfnn"):   # the thesis's default: GFNN restructured, MANN not
-        idx_draw = restructure(g, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0))).indices
-    if kind == "gfnn":
-        w = np.asarray(grid_weights(g[idx_draw], sizes, tuple(grid.get("periodic") or (False,) * len(sizes)),
-                                    grid.get("mode", "cubic")))
-    else:
-        p = load_model(folder / "model.json")
-        with torch.no_grad():
-            xn, _ = p.inputs(torch.as_tensor(x, dtype=torch.float32), None)
-            w = p.model.mixture(xn).dense().double().numpy()[idx_draw]
-    mass = np.abs(w).mean(0)
-    dominant = np.bincount(np.abs(w).argmax(1), minlength=w.shape[1]) / len(w)
-    grads = _mean_data_gradients(folder / "model.json", x, _train_targets(folder), idx_draw,
-                                 gradient_batches) if gradient_batches else {}
-    n_reg = sum(v.size for k, v in arrays.items() if k.startswith("model.") and k.endswith(".weight"))
-    c = l2_coefficient(TrainConfig(l2=float(cfg.get("l2", 1.0)), l2_reading=cfg.get("l2_reading", "mean")), n_reg)
-    layers = {}
-    for k in sorted(k for k in arrays if k.startswith("model.layers.") and k.endswith(".weight")):
-        W = arrays[k]
-        norms = np.linalg.norm(W.reshape(W.shape[0], -1).astype(np.float64), axis=1)
-        layers[k] = {"norms": norms.tolist(), "init_norm": float(np.sqrt(2.0 * W.shape[1] * W.shape[2]
-                                                                          / (W.shape[1] + W.shape[2]))),
-                     "spearman": float(spearmanr(mass, norms)[0])}
-        if k in grads:  # |mean data-loss gradient| over |L2 gradient 2 c W| per expert
-            layers[k]["data_over_l2_gradient"] = (grads[k] / (2.0 * c * norms)).tolist()
-    return {"kind": kind, "grid_sizes": list(sizes) if kind == "gfnn" else None, "experts": int(w.shape[1]),
-            "examples": int(len(w)), "mean_weight": mass.tolist(), "dominant_share": dominant.tolist(),
-            "layers": layers, "l2_coefficient": c, "gradient_batches": int(gradient_batches) if grads else 0}
-
-
-def _train_targets(folder: Path) -> np.ndarray:
-    with np.load(folder / "data.npz", allow_pickle=False) as z:
-        return z["y_train"]
-
-
-def _mean_data_gradients(model_file: Path, x: np.ndarray, y: np.ndarray, idx: np.ndarray,
-                         batches: int, batch_size: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
-    """Per expert, the norm of the mean gradient of the training loss (eq. 4.6, summed squared
-    error in normalised units, batch mean; dropout on as in training) over ``batches`` seeded
-    batches of the trained-on draw, per blended layer's weights."""
-    import torch
-
-    from gfnn.io.modelfile import load_model
-
-    p = load_model(model_file)
-    model = p.model
-    model.train(True)
-    gen = np.random.default_rng(seed)
-    torch.manual_seed(seed)
-    sums = {f"model.layers.{i}.weight": torch.zeros_like(l.weight) for i, l in enumerate(model.layers)}
-    for _ in range(int(batches)):
-        i = idx[gen.integers(0, len(idx), batch_size)]
-        xn, g = p.inputs(torch.as_tensor(x[i], dtype=torch.float32), None)
-        yn = p.output_norm(torch.as_tensor(y[i], dtype=torch.float32))
-        model.zero_grad()
-        ((p.forward_normalized(xn, g) - yn) ** 2).sum(1).mean().backward()
-        for (k, acc), layer in zip(sums.items(), model.layers):
-            acc += layer.weight.grad
-    return {k: (acc / batches).reshape(acc.shape[0], -1).norm(dim=1).double().numpy() for k, acc in sums.items()}
 
 
 def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
@@ -512,7 +412,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "per layer (input, hidden, output); `data/L2` is, per expert of the output layer, the norm of the "
                   "mean training-loss gradient (200 batches of 32 from the trained-on draw, dropout on) over the "
                   "norm of the run's L2 gradient 2cW, smallest and largest over the 9 experts: how far the L2 "
-                  "term is from holding an expert. `gfnn.locomotion.report.expert_usage`.", ""]
+                  "term is from holding an expert. `gfnn.locomotion.experts.expert_usage`.", ""]
             any_u = next((u for u in use.values() if u.get("kind", "gfnn") == "gfnn"), next(iter(use.values())))
             last = list(any_u["layers"])[-1]
             init = any_u["layers"][last]["init_norm"]
