@@ -59,6 +59,15 @@ def test_error_stats_and_bootstrap():
     assert 0 < zero["resamples_undefined"] < 1000   # 0/0 (both sds 0): about 1/27 of 10 000, dropped
     sd = bootstrap_ratio([1, 2, 3], [10, 20, 30], stat="sd")
     assert sd["ratio"] == pytest.approx(0.1)
+    # paired: each seed's two models resampled together; a per-seed halving is exactly 0.5 in every
+    # resample, where independent resampling mixes seeds and spreads the interval
+    b = [10.0, 40.0, 20.0, 80.0]
+    pr = bootstrap_ratio([v / 2 for v in b], b, paired=True)
+    assert pr["paired"] and pr["ci95"] == pytest.approx([0.5, 0.5])
+    un = bootstrap_ratio([v / 2 for v in b], b)
+    assert un["ratio"] == pytest.approx(0.5) and un["ci95"][0] < 0.3 and un["ci95"][1] > 0.9 and not un["paired"]
+    with pytest.raises(ValueError, match="paired"):
+        bootstrap_ratio([1.0, 2.0], [1.0], paired=True)
 
 
 def test_evaluation_path_is_fixed_and_closed():

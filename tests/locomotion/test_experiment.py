@@ -53,6 +53,16 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
         assert np.array_equal(a_pr["model.layers.2.weight"][e], a_src["model.layers.2.weight"][v])
     assert h_pr["meta"]["pruned_from"]["replaced"] == pr["prune"]["replaced"]
     assert not (tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/data.npz").exists()
+    # a derived model whose source schedule changed is made again, its evaluations kept aside
+    prj = tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/run.json"
+    prj.write_text(json.dumps({**pr, "steps": 2}))
+    run_job(Job("synthetic", "gfnn_cubic_3x3_pruned", 0, 3), tmp_path, free_minutes=0.0, free_seeds=(0,),
+            max_seconds=1.0, settings=("rolling",), **over)
+    assert (prj.parent / "eval.stale-2" / "eval.json").is_file() and (prj.parent / "eval" / "eval.json").is_file()
+    assert json.loads(prj.read_text())["steps"] == 3
+    import shutil
+
+    shutil.rmtree(prj.parent / "eval.stale-2")
     assert (tmp_path / "synthetic/gfnn_linear_5/seed0/eval/evaluation_lap.bvh").is_file()
     # every evaluation setting of the amended protocol, the headline one with the rolling start
     run_dir = tmp_path / "synthetic/mann8/seed0"
@@ -325,7 +335,7 @@ def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
 
 
 def test_the_l2_entry_is_judged_on_free_control_against_the_thesis_l2_and_on_the_lap_against_mann8_l2():
-    """Amendment 2026-12-14 03:40: GFNN L2 100 against GFNN L2 1 on the rejected frames of the
+    """Amendment 2026-12-14 03:20: GFNN L2 100 against GFNN L2 1 on the rejected frames of the
     free rollouts (runs without free rollouts are left out), and on the lap against MANN 8
     with the same L2."""
     from gfnn.locomotion.claims import extra_claims, judge
@@ -373,14 +383,43 @@ def test_the_pruned_entry_is_compared_with_the_cubic_grid_seed_by_seed():
               "mann8": runs((0, 1, 2), (60, 70, 65), (0, 0, 0))}
     c = judge(extra_claims(models))
     sp = c["speed_mean_ratio_pruned_over_cubic"]
-    assert sp["seeds"] == [1, 2] and sp["ratio"] == pytest.approx(30.5 / 51.0)   # seed 0 of the cubic left out
-    assert sp["verdict"] == "reproduced"
+    assert sp["seeds"] == [[1, 2], [1, 2]] and sp["ratio"] == pytest.approx(30.5 / 51.0)  # cubic seed 0 left out
+    assert sp["verdict"] == "reproduced" and sp["paired"]
     fr = c["free_rejected_ratio_pruned_over_cubic"]
     assert fr["ratio"] == pytest.approx(125 / 1850) and fr["verdict"] == "reproduced"
-    assert "seeds" not in c["speed_mean_ratio_pruned_over_mann8"]                  # MANN 8: all its seeds
-    assert c["speed_mean_ratio_pruned_over_mann8"]["ratio"] == pytest.approx(30.5 / 65.0)
+    mp = c["speed_mean_ratio_pruned_over_mann8"]                                   # MANN 8: all its seeds
+    assert mp["seeds"] == [[1, 2], [0, 1, 2]] and not mp["paired"] and mp["ratio"] == pytest.approx(30.5 / 65.0)
+    # a seed-0 pruned run (the seed the rule was found on) is never judged
+    models["gfnn_cubic_3x3_pruned"]["runs"].insert(0, {"seed": 0, "speed": {"mean": 1.0}, "path": {"mean": 1.0},
+                                                       "free_rejected": {"mean": 0.0, "n": 3}})
+    c0 = judge(extra_claims(models))
+    assert c0["speed_mean_ratio_pruned_over_cubic"]["ratio"] == pytest.approx(30.5 / 51.0)
+    assert c0["speed_mean_ratio_pruned_over_mann8"]["ratio"] == pytest.approx(30.5 / 65.0)
+    del models["gfnn_cubic_3x3_pruned"]["runs"][0]
+    # a seed without free rollouts on one side drops out of both sides of the paired claim
+    models["gfnn_cubic_3x3_pruned"] = runs((1, 2, 3), (30, 31, 32), (100, 150, 0))
+    models["gfnn_cubic_3x3_pruned"]["runs"][2]["free_rejected"] = None
+    models["gfnn_cubic_3x3"] = runs((0, 1, 2, 3), (10, 50, 52, 54), (1700, 1800, 1900, 2000))
+    f3 = judge(extra_claims(models))["free_rejected_ratio_pruned_over_cubic"]
+    assert f3["seeds"] == [[1, 2], [1, 2]] and f3["n_a"] == f3["n_b"] == 2 and f3["ratio"] == pytest.approx(125 / 1850)
+    models["gfnn_cubic_3x3_pruned"] = runs((1, 2), (30, 31), (100, 150))
+    models["gfnn_cubic_3x3"] = runs((0, 1, 2), (10, 50, 52), (1700, 1800, 1900))
     models["gfnn_cubic_3x3"]["runs"][1]["path_lost_fraction"] = 0.5              # seed 1 of the cubic lost
     assert judge(extra_claims(models))["speed_mean_ratio_pruned_over_cubic"]["verdict"] == "not interpretable (path lost)"
     models["gfnn_cubic_3x3"]["runs"][1]["path_lost_fraction"] = 0.0
     models["gfnn_cubic_3x3"]["runs"][0]["path_lost_fraction"] = 0.5              # seed 0 is not in the pairs
     assert judge(extra_claims(models))["speed_mean_ratio_pruned_over_cubic"]["verdict"] == "reproduced"
+
+
+def test_training_lock_excludes_a_second_holder(tmp_path):
+    """Two processes needing the same run never train it at once (experiment._training_lock)."""
+    import fcntl
+
+    from gfnn.locomotion.experiment import _training_lock
+
+    with _training_lock(tmp_path / "run"):
+        with open(tmp_path / "run" / ".train.lock") as f:
+            with pytest.raises(BlockingIOError):
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    with open(tmp_path / "run" / ".train.lock") as f:      # released afterwards
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -101,6 +101,25 @@ def test_prune_cli_replaces_the_unsupported_experts_and_refuses_bad_input(tmp_pa
             assert np.array_equal(b[k][e], a[k][replaced.get(e, e)])
     x = np.asarray(h["meta"]["locomotion"]["initial_input"], np.float32)
     assert np.isfinite(load_runtime(tmp_path / "pruned.json").predict(x)).all()
+    # the draw is the one the run trained on (the KDE draw of a default GFNN run, not all rows) ...
+    from gfnn.locomotion.experts import expert_usage, trained_draw
+    from gfnn.locomotion.train import LocomotionTrainConfig, build_model
+    from gfnn.train.trainer import regularised_parameters
+
+    d = trained_draw(out)
+    run = json.loads((out / "run.json").read_text())
+    assert len(d["indices"]) == run["train_examples_used"] == 500 < len(d["x"])
+    # ... and the L2 coefficient is the trainer's (lambda / number of regularised weights)
+    n = sum(p.numel() for _, p in regularised_parameters(build_model(LocomotionTrainConfig(model="gfnn", hidden=(8, 8)))))
+    assert expert_usage(out, gradient_batches=2)["l2_coefficient"] == pytest.approx(1.0 / n)
+    # a changed draw is refused, naming the folder
+    run2 = {**run, "restructure": {**run["restructure"], "n_distinct": -1}}
+    (out / "run.json").write_text(json.dumps(run2))
+    with pytest.raises(ValueError, match="n_distinct"):
+        trained_draw(out)
+    (out / "run.json").write_text(json.dumps(run))
+    r = runner.invoke(app, ["prune", str(out), "--out", str(out / "model")])      # would overwrite its source
+    assert r.exit_code != 0 and "overwrite" in r.output
     r = runner.invoke(app, ["prune", str(out), "--threshold", "2", "--out", str(tmp_path / "p2")])
     assert r.exit_code != 0 and "threshold" in r.output
     r = runner.invoke(app, ["prune", str(tmp_path), "--out", str(tmp_path / "p3")])

@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from gfnn.locomotion.experiment import ENTRY_DERIVED, THESIS_TABLE_4_2
+from gfnn.locomotion.experiment import ENTRY_DERIVED, JUDGED_SEEDS, THESIS_TABLE_4_2
 from gfnn.train.logs import read_log
 
 __all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
@@ -91,8 +91,15 @@ def _means(models: dict, entry: str, key: str = "speed", seeds=None) -> list[flo
             if r.get(key) and (seeds is None or r.get("seed") in seeds)]
 
 
-def _seeds(models: dict, entry: str) -> set:
-    return {r.get("seed") for r in models.get(entry, {}).get("runs", [])}
+def _seeds(models: dict, entry: str, key: str | None = None) -> set:
+    """Seeds of ``entry``'s runs (that have ``key``, if given)."""
+    return {r.get("seed") for r in models.get(entry, {}).get("runs", []) if key is None or r.get(key)}
+
+
+def _seed_list(models: dict, entry: str, key: str, seeds) -> list:
+    """The seeds of :func:`_means`'s values, in its order."""
+    return [r.get("seed") for r in models.get(entry, {}).get("runs", [])
+            if r.get(key) and (seeds is None or r.get("seed") in seeds)]
 
 
 #: a run has *lost the path* when more than LOST_FRACTION of its lap's frames lie more than
@@ -120,15 +127,20 @@ def ratio_claim(models_a: dict, entry_a: str, models_b: dict, entry_b: str, key:
     None when either side has too few runs."""
     from gfnn.locomotion.evaluate import bootstrap_ratio
 
-    seeds = (_seeds(models_a, entry_a) & _seeds(models_b, entry_b)) if paired else None
-    a, b = _means(models_a, entry_a, key, seeds), _means(models_b, entry_b, key, seeds)
+    # a derived entry's claims use its pre-registered seeds only; paired: the seeds both sides have
+    sa = _seeds(models_a, entry_a, key) & set(JUDGED_SEEDS.get(entry_a, _seeds(models_a, entry_a, key)))
+    sb = _seeds(models_b, entry_b, key) & set(JUDGED_SEEDS.get(entry_b, _seeds(models_b, entry_b, key)))
+    if paired:
+        sa = sb = sa & sb
+    a = [v for _, v in sorted(zip(_seed_list(models_a, entry_a, key, sa), _means(models_a, entry_a, key, sa)))]
+    b = [v for _, v in sorted(zip(_seed_list(models_b, entry_b, key, sb), _means(models_b, entry_b, key, sb)))]
     if not a or not b or (stat == "sd" and (len(a) < 2 or len(b) < 2)):
         return None
-    c = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat), **fields}
+    c = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat, paired=paired), **fields}
     if key == "speed":
-        c["lost_runs"] = lost_runs(models_a, entry_a, seeds) + lost_runs(models_b, entry_b, seeds)
-    if paired:
-        c["seeds"] = sorted(seeds)
+        c["lost_runs"] = lost_runs(models_a, entry_a, sa) + lost_runs(models_b, entry_b, sb)
+    if paired or entry_a in JUDGED_SEEDS or entry_b in JUDGED_SEEDS:
+        c["seeds"] = [sorted(sa), sorted(sb)]
     return c
 
 
@@ -168,7 +180,7 @@ OUR_ENTRIES = (
      ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "unpruned (same seeds)")),
 )
 #: our entries whose pre-registered prediction is about free control (amendment 2026-12-14
-#: 03:40): (claim tag, entry, label, (GFNN reference entry, tag, label)); judged on the mean
+#: 03:20, 03:45): (claim tag, entry, label, (GFNN reference entry, tag, label)); judged on the mean
 #: rejected frames per 10-minute free rollout, ratio below 1
 FREE_CONTROL_CLAIMS = (
     ("l2x100", "gfnn_cubic_3x3_l2x100", "GFNN L2 100", ("gfnn_cubic_3x3", "cubic", "L2 1 (the thesis's)")),

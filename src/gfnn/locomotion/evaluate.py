@@ -302,17 +302,20 @@ def start_test(controller: Controller, speeds: Sequence[float] = (40, 60, 100, 1
 
 
 def bootstrap_ratio(a: Sequence[float], b: Sequence[float], n: int = 10_000, seed: int = 0,
-                    stat: str = "mean") -> dict:
+                    stat: str = "mean", paired: bool = False) -> dict:
     """Ratio ``stat(a) / stat(b)`` over seeds with a 95 % percentile bootstrap interval
-    (seeds of a and b resampled independently). ``stat``: "mean" or "sd" (sample sd)."""
+    (seeds of a and b resampled independently; ``paired``: a[i] and b[i] are the same seed's
+    two models and are resampled together). ``stat``: "mean" or "sd" (sample sd)."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.size < 1 or b.size < 1:
         raise ValueError("need at least one value per model")
+    if paired and a.size != b.size:
+        raise ValueError(f"a paired ratio needs one value per seed on both sides, got {a.size} and {b.size}")
     f = (lambda v, axis=-1: v.mean(axis=axis)) if stat == "mean" else \
         (lambda v, axis=-1: v.std(axis=axis, ddof=1) if v.shape[axis] > 1 else np.full(v.shape[:-1], np.nan))
     rng = np.random.default_rng(seed)
     ia = rng.integers(0, a.size, (n, a.size))
-    ib = rng.integers(0, b.size, (n, b.size))
+    ib = ia if paired else rng.integers(0, b.size, (n, b.size))
     with np.errstate(divide="ignore", invalid="ignore"):
         r = f(a[ia]) / f(b[ib])
         point = float(f(a[None])[0] / f(b[None])[0])
@@ -323,7 +326,7 @@ def bootstrap_ratio(a: Sequence[float], b: Sequence[float], n: int = 10_000, see
     # order statistics (no interpolation: inf - inf would turn an infinite bound into NaN)
     lo, hi = (np.percentile(r, [2.5, 97.5], method="inverted_cdf") if r.size else (np.nan, np.nan))
     return {"ratio": point, "ci95": [float(lo), float(hi)], "n_a": int(a.size), "n_b": int(b.size), "stat": stat,
-            "resamples": int(n), "resamples_undefined": int(nan.sum())}
+            "resamples": int(n), "resamples_undefined": int(nan.sum()), "paired": bool(paired)}
 
 
 def table_4_2_markdown(rows: dict[str, dict]) -> str:

@@ -16,6 +16,7 @@ results.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import functools
 import json
@@ -58,7 +59,7 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
 }
 
 #: training-config overrides of an entry (amendments 2026-12-13 18:38, 21:11, 21:57, 2026-12-14
-#: 03:40): ours, not the thesis's
+#: 03:20): ours, not the thesis's
 ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True},
                                            "gfnn_cubic_3x3_env": {"fit_envelope": True},
                                            "gfnn_cubic_3x3_env_mirror": {"fit_envelope": True, "mirror": True},
@@ -95,9 +96,10 @@ THESIS_TABLE_4_2: dict[str, dict[str, tuple[float, float, float]]] = {
 THESIS_SEEDS = {"mann8": {"path": (8.5, 1.3), "speed": (64.9, 13.9)},
                 "gfnn_cubic_3x3": {"path": (9.5, 0.9), "speed": (32.0, 1.4)}}
 
-DEFAULT_SEEDS = {"gfnn_cubic_3x3": (0, 1, 2, 3, 4, 5), "mann8": (0, 1, 2, 3, 4, 5),
-                 # its rule was found on seed 0 (amendment 2026-12-14 03:45): judged on the others
-                 "gfnn_cubic_3x3_pruned": (1, 2, 3, 4, 5)}
+#: pre-registered seeds a derived entry's claims may use (amendment 2026-12-14 03:45: the pruning
+#: rule was found on seed 0, which is not part of the entry even when run)
+JUDGED_SEEDS = {"gfnn_cubic_3x3_pruned": (1, 2, 3, 4, 5)}
+DEFAULT_SEEDS = {"gfnn_cubic_3x3": (0, 1, 2, 3, 4, 5), "mann8": (0, 1, 2, 3, 4, 5), **JUDGED_SEEDS}
 
 #: protocol §3 as amended 2026-12-13 16:05: the default GeneratorConfig of the reported runs
 FROZEN_GENERATOR_HASH = "e729c9a4950880ee2e525bfce731bfc20a295dbc0e898481968e4555e8af267c"
@@ -344,6 +346,7 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         src_model = src.folder(root) / "model.json"
         if not src_model.is_file() or not _finished(src.folder(root), src.steps):
             run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, **overrides)
+        _retire_stale_derived(out, src.steps)
         if not model.is_file() and job.bake:
             bake_model_file(src_model, job.bake, "linear", out / "model")
             _write_json(out / "run.json", {"baked_from": str(src_model), "steps": src.steps,
@@ -357,7 +360,9 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
                                            "prune": {"threshold": SUPPORT_THRESHOLD,
                                                      "replaced": {str(e): v for e, v in mapping.items()}}})
     elif not _finished(out, job.steps):
-        train_locomotion(job.config(**overrides), out, resume=True)
+        with _training_lock(out):  # another process training this folder: wait for it, then re-check
+            if not _finished(out, job.steps):
+                train_locomotion(job.config(**overrides), out, resume=True)
     if not evaluate:
         return {}
     cache: dict[str, object] = {}  # the dataset is loaded at most once per job
@@ -378,6 +383,40 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
                      start_input=x0, limits=st.limits, setting=name, start_test_too=(name == "rolling"),
                      gamma_support=support)
     return json.loads((out / "eval" / "eval.json").read_text()) if "rolling" in settings else {}
+
+
+@contextlib.contextmanager
+def _training_lock(folder: Path):
+    """An exclusive lock on ``<folder>/.train.lock`` for as long as this process trains there
+    (blocking): two jobs that need the same run (a bake or a derived entry and its source, or
+    two workers) never train it at once."""
+    import fcntl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".train.lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _retire_stale_derived(out: Path, src_steps: int) -> None:
+    """A baked or derived model whose ``run.json`` is missing (interrupted between the two
+    writes) or records another source schedule than ``src_steps`` (its source was extended)
+    is made again: its model file is removed and its evaluations are kept beside, renamed
+    ``<setting folder>.stale-<steps>``."""
+    model, rec = out / "model.json", out / "run.json"
+    if not model.is_file():
+        return
+    steps = json.loads(rec.read_text()).get("steps") if rec.is_file() else None
+    if rec.is_file() and steps == src_steps:
+        return
+    for d in sorted(out.glob("eval*")):
+        if d.is_dir() and ".stale-" not in d.name:
+            d.rename(out / f"{d.name}.stale-{steps}")
+    model.unlink()
+    rec.unlink(missing_ok=True)
 
 
 def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[tuple[str, str, list[int]]]:
@@ -500,7 +539,11 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     continue
                 e = json.loads(ev.read_text())
                 run = json.loads((sd / "run.json").read_text()) if (sd / "run.json").is_file() else {}
-                src = (run.get("data") or {}).get("source") or {}
+                # baked and derived entries have no data.npz of their own: their cubic source's data
+                src_dir = root / ds / "gfnn_cubic_3x3" / sd.name if (ENTRIES[entry][2] or entry in ENTRY_DERIVED) else sd
+                src_run = run if src_dir == sd else (
+                    json.loads((src_dir / "run.json").read_text()) if (src_dir / "run.json").is_file() else {})
+                src = (src_run.get("data") or {}).get("source") or {}
                 gh = src.get("generator_config_hash")
                 if gh:
                     hashes.add(gh)
@@ -508,8 +551,6 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
                     excluded.append({"run": f"{entry}/{sd.name}", "reason": f"generator config hash {gh[:12]}... "
                                                                            f"is not the frozen {frozen_hash[:12]}..."})
                     continue
-                # baked and derived entries have no data.npz of their own: their cubic source's data
-                src_dir = root / ds / "gfnn_cubic_3x3" / sd.name if (ENTRIES[entry][2] or entry in ENTRY_DERIVED) else sd
                 fp = data_fingerprint(src_dir)
                 if fp:
                     prints.setdefault(fp, []).append(f"{entry}/{sd.name}")

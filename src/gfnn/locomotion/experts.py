@@ -44,16 +44,33 @@ def trained_draw(folder: str | os.PathLike) -> dict | None:
         return None
     header, arrays = read_model_file(folder / "model.json")
     kind = header.get("model", {}).get("type")
-    cfg = json.loads((folder / "run.json").read_text()).get("config") or {}
-    meta = header["meta"]["locomotion"]
+    try:
+        run = json.loads((folder / "run.json").read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{folder / 'run.json'}: not valid JSON ({exc})") from None
+    cfg = run.get("config") or {}
+    meta = (header.get("meta") or {}).get("locomotion")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{folder / 'model.json'}: no meta.locomotion (not a locomotion model file)")
     spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
     with np.load(folder / "data.npz", allow_pickle=False) as z:
+        missing = [k for k in ("x_train", "y_train") if k not in z.files]
+        if missing:
+            raise ValueError(f"{folder / 'data.npz'}: missing arrays {missing}")
         x, y = z["x_train"], z["y_train"]
     gamma = locomotion_gamma(spec, float(meta.get("v_max", 300.0)), float(meta.get("a_max", np.pi)),
                              meta.get("a_envelope")).numpy(x, None)
     idx = np.arange(len(x))
-    if cfg.get("restructure", kind == "gfnn"):   # the thesis's default: GFNN restructured, MANN not
-        idx = restructure(gamma, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0))).indices
+    r = cfg.get("restructure")   # None: the thesis's default, GFNN restructured, MANN not (LocomotionTrainConfig)
+    if (cfg.get("model", "gfnn") == "gfnn") if r is None else bool(r):
+        kde = restructure(gamma, n=int(cfg.get("kde_n", 30_000)), seed=int(cfg.get("data_seed", 0)))
+        rec = run.get("restructure") or {}
+        got = kde.summary()
+        for k in ("n_restructured", "n_distinct"):   # the recorded draw, if any, must be the one recomputed
+            if k in rec and int(rec[k]) != int(got[k]):
+                raise ValueError(f"{folder}: the recomputed KDE draw has {k} = {got[k]}, run.json records "
+                                 f"{rec[k]}: the data or the restructuring code changed since training")
+        idx = kde.indices
     return {"folder": folder, "header": header, "arrays": arrays, "kind": kind, "config": cfg,
             "x": x, "y": y, "gamma": gamma, "indices": idx}
 
@@ -95,6 +112,9 @@ def prune_model_file(src_folder: str | os.PathLike, dst: str | os.PathLike,
     from gfnn.nn.predictor import Predictor
     from gfnn.nn.prune import nearest_supported, replace_experts
 
+    src_model = (Path(src_folder) / "model.json").resolve()
+    if Path(str(dst) + ".json").resolve() == src_model or Path(dst).resolve() == src_model:
+        raise ValueError(f"{dst}: the pruned model would overwrite its source {src_model}")
     draw = trained_draw(src_folder)
     if draw is None or draw["kind"] != "gfnn":
         raise ValueError(f"{src_folder}: prune needs a trained GFNN run folder (model.json, data.npz, run.json)")
