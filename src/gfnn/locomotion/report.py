@@ -22,7 +22,7 @@ import numpy as np
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
 from gfnn.locomotion.experts import expert_usage
-from gfnn.locomotion.experiment import (ENTRIES, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
+from gfnn.locomotion.experiment import (ENTRIES, ENTRY_CONFIG, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
                                         aggregate, lap_quality, measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
 
@@ -231,6 +231,8 @@ def figures(root: Path, ds: str, images: Path) -> dict[str, str]:
 # the page
 # ---------------------------------------------------------------------------------------
 def _f(v, nd=1):
+    if isinstance(v, float) and np.isinf(v):  # an unbounded interval (a zero sd in a resample)
+        return "inf" if v > 0 else "-inf"
     return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
@@ -282,10 +284,17 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             L += [f"Generator config hash: `{', '.join(d['generator_config_hashes'])}`.", ""]
         fps_ = d.get("data_fingerprints") or {}
         if fps_:
+            # entries trained on mirrored takes see other data by design (amendment 2026-12-13 21:57)
+            mirrored = {e for e, c in ENTRY_CONFIG.items() if c.get("mirror")}
+            groups = {k: [r for r in v if r.split("/")[0] not in mirrored] for k, v in fps_.items()}
+            groups = {k: v for k, v in groups.items() if v}
             L += [f"Data fingerprints (sha256 of the runs' training and test arrays): "
-                  + "; ".join(f"`{k[:16]}` ({len(v)} runs)" for k, v in fps_.items())
+                  + "; ".join(f"`{k[:16]}` ({len(v)} runs"
+                              + (", mirrored takes" if all(r.split("/")[0] in mirrored for r in v) else "") + ")"
+                              for k, v in fps_.items())
                   + (" — **more than one: the runs of this dataset did not all see the same data**"
-                     if len(fps_) > 1 else " — every run saw the same data") + ".", ""]
+                     if len(groups) > 1 else " — every run saw the same data"
+                     + (" (the mirrored entries their mirrored takes)" if len(fps_) > len(groups) else "")) + ".", ""]
         for x in d.get("excluded") or []:
             L += [f"Excluded: `{x['run']}` ({x['reason']})."]
         sch = d.get("schedule") or {}
