@@ -177,6 +177,38 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
         np.array(u["layers"]["model.layers.2.weight"]["data_over_l2_gradient"]) / 2, rel=1e-5)
     rj.write_text(json.dumps(run))
     assert "### Expert usage and weight growth" in page and "| gfnn_cubic_3x3 seed 0 |" in page
+    # the run ledger beside the JSON: on a machine without the run folders the same results come back
+    from gfnn.locomotion.ledger import load_ledger
+
+    led = load_ledger(tmp_path / "res" / "locomotion_runs.json")
+    assert set(led) == {"synthetic/gfnn_cubic_3x3/seed0", "synthetic/gfnn_cubic_3x3/seed1",
+                        "synthetic/gfnn_cubic_3x3_pruned/seed0", "synthetic/gfnn_linear_5/seed0",
+                        "synthetic/mann8/seed0", "synthetic/mann8/seed1"}
+    assert set(led["synthetic/gfnn_linear_5/seed0"]["settings"]) == {"rolling", "idle", "limited", "clamped"}
+    assert led["synthetic/gfnn_linear_5/seed0"]["start_test"] == out["settings"]["synthetic"]["gfnn_linear_5"]["start_test_seed0"]
+    assert led["synthetic/gfnn_linear_5/seed0"]["data_fingerprint"] == led["synthetic/gfnn_cubic_3x3/seed0"]["data_fingerprint"]
+    out = json.loads((tmp_path / "res" / "locomotion.json").read_text())   # as written (NaN -> null)
+    d = out["datasets"]["synthetic"]
+    write_report(tmp_path / "elsewhere", tmp_path / "res" / "locomotion.json",
+                 tmp_path / "docs" / "results" / "loc.md", datasets=("synthetic",), lap_seconds=1.0)
+    out2 = json.loads((tmp_path / "res" / "locomotion.json").read_text())
+    d2 = out2["datasets"]["synthetic"]
+    assert d2["models"] == d["models"] and d2["claims"] == d["claims"] and out2["settings"] == out["settings"]
+    assert d2["data_fingerprints"] == d["data_fingerprints"] and out2["table_4_1"] == out["table_4_1"]
+    assert d2["expert_usage"] == d["expert_usage"] and d2["test_error_by_speed"] == d["test_error_by_speed"]
+    items = out2["carried"]["items"]
+    assert set(items["synthetic"]["expert_usage"]) == {"gfnn_cubic_3x3 seed 0", "mann8 seed 0"}
+    assert set(items["all"]) == {"table_4_1", "crowd"} and items["synthetic"]["figures"] == {
+        "speed": out["git_commit"], "path": out["git_commit"]}
+    assert "**Carried.**" in (tmp_path / "docs" / "results" / "loc.md").read_text()
+    # a carried item keeps the commit that measured it, report after report
+    prev = json.loads((tmp_path / "res" / "locomotion.json").read_text())
+    prev["git_commit"] = "f" * 40
+    (tmp_path / "res" / "locomotion.json").write_text(json.dumps(prev))
+    write_report(tmp_path / "elsewhere", tmp_path / "res" / "locomotion.json", tmp_path / "docs" / "results" / "loc.md",
+                 datasets=("synthetic",), table41=False, lap_seconds=1.0)
+    out3 = json.loads((tmp_path / "res" / "locomotion.json").read_text())
+    assert out3["carried"]["items"] == items and out3["table_4_1"] == out["table_4_1"]
 
 
 def test_plateau_schedule_follows_the_protocol_rule():
@@ -304,6 +336,33 @@ def test_setting_name_looks_up_the_protocol_settings():
     assert setting_name("rolling", True, True) not in EVAL_SETTINGS
 
 
+def test_ledger_merge_replaces_a_run_whole_and_load_names_the_bad_field(tmp_path):
+    from gfnn.locomotion.ledger import load_ledger, merge, run_key, save_ledger
+
+    def run(seed, settings):
+        return {"dataset": "dog", "entry": "mann8", "seed": seed, "steps": 10,
+                "settings": {s: {"seed": seed, "path": {"mean": v}, "speed": {"mean": v}} for s, v in settings.items()}}
+
+    old = {run_key("dog", "mann8", 0): run(0, {"rolling": 1.0, "idle": 2.0}), run_key("dog", "mann8", 1): run(1, {"rolling": 3.0})}
+    new = {run_key("dog", "mann8", 0): run(0, {"rolling": 5.0})}            # re-trained here: idle not yet evaluated
+    m = merge(old, new)
+    assert set(m["dog/mann8/seed0"]["settings"]) == {"rolling"} and m["dog/mann8/seed1"] == old["dog/mann8/seed1"]
+    f = save_ledger(tmp_path / "runs.json", m)
+    assert load_ledger(f) == m and load_ledger(tmp_path / "absent.json") == {}
+    bad = json.loads(f.read_text())
+    bad["runs"]["dog/mann8/seed1"]["settings"]["rolling"]["speed"] = {"median": 1.0}
+    f.write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match=r"runs.json: run 'dog/mann8/seed1', setting 'rolling': field 'speed'"):
+        load_ledger(f)
+    bad["runs"]["dog/mann8/seed1"]["seed"] = 2
+    f.write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="records dataset/entry/seed dog/mann8/2"):
+        load_ledger(f)
+    f.write_text("{")
+    with pytest.raises(ValueError, match="not JSON"):
+        load_ledger(f)
+
+
 def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
     from gfnn.locomotion.claims import NOT_INTERPRETABLE, extra_claims, judge
 
@@ -332,6 +391,15 @@ def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
     cc = clamped_claims({"gfnn_cubic_3x3": runs(10, 11, 12, lost=0.24)}, models)
     assert cc["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == NOT_INTERPRETABLE
     assert cc["path_mean_ratio_gfnn_over_mann8"]["verdict"] != NOT_INTERPRETABLE
+    # a record reconstructed without its lap frames carries the lost-path verdict alone
+    recon = {"runs": [{"speed": {"mean": m}, "path": {"mean": 1.0}, "path_lost_fraction": None, "path_lost": lost}
+                      for m, lost in ((10, False), (11, True), (12, False))]}
+    cc = clamped_claims({"gfnn_cubic_3x3": recon}, models)
+    assert cc["speed_mean_ratio_gfnn_over_mann8"]["lost_runs"] == 1
+    assert cc["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == NOT_INTERPRETABLE
+    for r in recon["runs"]:
+        r["path_lost"] = False
+    assert clamped_claims({"gfnn_cubic_3x3": recon}, models)["speed_mean_ratio_gfnn_over_mann8"]["lost_runs"] == 0
 
 
 def test_the_l2_entry_is_judged_on_free_control_against_the_thesis_l2_and_on_the_lap_against_mann8_l2():

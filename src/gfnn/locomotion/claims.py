@@ -83,23 +83,17 @@ def verdict(ci: Sequence[float], rule: str, n_a: int, n_b: int, low: float = 0.8
     raise ValueError(f"unknown rule {rule!r}")
 
 
-def _means(models: dict, entry: str, key: str = "speed", seeds=None) -> list[float]:
-    """Per run of ``entry`` (of ``seeds`` only, if given), its ``key`` error's mean ("speed",
-    "path", or "free_rejected": rejected frames per free rollout); runs without that field are
-    left out."""
-    return [r[key]["mean"] for r in models.get(entry, {}).get("runs", [])
-            if r.get(key) and (seeds is None or r.get("seed") in seeds)]
+def _values(models: dict, entry: str, key: str = "speed", seeds=None) -> list[tuple[int, float]]:
+    """``(seed, mean)`` of ``entry``'s runs (of ``seeds`` only, if given) by seed: the mean of their
+    ``key`` ("speed", "path" or "free_rejected": rejected frames per free rollout); runs
+    without that field are left out."""
+    return sorted((r.get("seed"), r[key]["mean"]) for r in models.get(entry, {}).get("runs", [])
+                  if r.get(key) and (seeds is None or r.get("seed") in seeds))
 
 
 def _seeds(models: dict, entry: str, key: str | None = None) -> set:
     """Seeds of ``entry``'s runs (that have ``key``, if given)."""
     return {r.get("seed") for r in models.get(entry, {}).get("runs", []) if key is None or r.get(key)}
-
-
-def _seed_list(models: dict, entry: str, key: str, seeds) -> list:
-    """The seeds of :func:`_means`'s values, in its order."""
-    return [r.get("seed") for r in models.get(entry, {}).get("runs", [])
-            if r.get(key) and (seeds is None or r.get("seed") in seeds)]
 
 
 #: a run has *lost the path* when more than LOST_FRACTION of its lap's frames lie more than
@@ -111,9 +105,14 @@ NOT_INTERPRETABLE = "not interpretable (path lost)"
 
 def lost_runs(models: dict, entry: str, seeds=None) -> int:
     """How many of ``entry``'s runs (of ``seeds`` only, if given) lost the path
-    (``path_lost_fraction`` > LOST_FRACTION)."""
-    return sum(1 for r in models.get(entry, {}).get("runs", [])
-               if (r.get("path_lost_fraction") or 0.0) > LOST_FRACTION and (seeds is None or r.get("seed") in seeds))
+    (``path_lost_fraction`` > LOST_FRACTION; a record reconstructed without the lap's frames
+    carries the verdict alone, as ``path_lost``)."""
+    return sum(1 for r in models.get(entry, {}).get("runs", []) if _lost(r) and (seeds is None or r.get("seed") in seeds))
+
+
+def _lost(r: dict) -> bool:
+    f = r.get("path_lost_fraction")
+    return f > LOST_FRACTION if f is not None else bool(r.get("path_lost"))
 
 
 def ratio_claim(models_a: dict, entry_a: str, models_b: dict, entry_b: str, key: str = "speed",
@@ -132,8 +131,8 @@ def ratio_claim(models_a: dict, entry_a: str, models_b: dict, entry_b: str, key:
     sb = _seeds(models_b, entry_b, key) & set(JUDGED_SEEDS.get(entry_b, _seeds(models_b, entry_b, key)))
     if paired:
         sa = sb = sa & sb
-    a = [v for _, v in sorted(zip(_seed_list(models_a, entry_a, key, sa), _means(models_a, entry_a, key, sa)))]
-    b = [v for _, v in sorted(zip(_seed_list(models_b, entry_b, key, sb), _means(models_b, entry_b, key, sb)))]
+    a = [v for _, v in _values(models_a, entry_a, key, sa)]
+    b = [v for _, v in _values(models_b, entry_b, key, sb)]
     if not a or not b or (stat == "sd" and (len(a) < 2 or len(b) < 2)):
         return None
     c = {**bootstrap_ratio(a, b, seed=bootstrap_seed, stat=stat, paired=paired), **fields}

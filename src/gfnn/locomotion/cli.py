@@ -293,6 +293,7 @@ def experiment(
     free_minutes: float = typer.Option(10.0),
     dry_run: bool = typer.Option(False, help="print the job list only"),
     ensemble: bool = typer.Option(False, help="train all seeds of an entry in one process first"),
+    threads: int = typer.Option(1, min=1, help="torch threads per training (1: one job per core side by side)"),
 ):
     """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md)."""
     from gfnn.locomotion.experiment import ENTRIES, plan, run_job, train_groups
@@ -301,12 +302,12 @@ def experiment(
     sds = tuple(_ints_or_zero(seeds)) if seeds else None
     jobs = plan([d for d in datasets.split(",") if d], ents, sds, steps)
     if ensemble and not dry_run:
-        for ds, entry, group in train_groups(jobs, root):
+        for ds, entry, group in train_groups(jobs, root, num_threads=threads):
             typer.echo(f"trained {ds} {entry} seeds {group} together")
     for j in jobs:
         typer.echo(f"{j.dataset:9s} {j.entry:26s} seed {j.seed} steps {j.steps} -> {j.folder(root)}")
         if not dry_run:
-            r = run_job(j, root, free_minutes)
+            r = run_job(j, root, free_minutes, num_threads=threads)
             typer.echo(f"   path mean {r['path']['mean']:.1f} cm, speed mean {r['speed']['mean']:.1f} cm/s")
 
 

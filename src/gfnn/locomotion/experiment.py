@@ -508,16 +508,20 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
 # ---------------------------------------------------------------------------------------
 # aggregation
 # ---------------------------------------------------------------------------------------
-def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_seed: int = 0,
-              frozen_hash: str | None = FROZEN_GENERATOR_HASH, eval_dir: str = "eval") -> dict:
-    """Collect every finished job under ``root`` into the ``locomotion.json`` structure
-    (the evaluations in ``<run>/<eval_dir>/``: by default the headline setting, see
-    :data:`EVAL_SETTINGS`).
+def aggregate(root: str | os.PathLike | None, datasets=("synthetic", "dog"), bootstrap_seed: int = 0,
+              frozen_hash: str | None = FROZEN_GENERATOR_HASH, eval_dir: str = "eval",
+              runs: dict[str, dict] | None = None) -> dict:
+    """Collect every evaluated run into the ``locomotion.json`` structure, for the evaluation
+    setting whose folder is ``eval_dir`` (by default the headline one, see :data:`EVAL_SETTINGS`).
+    ``runs``: ledger runs (:mod:`gfnn.locomotion.ledger`; default: the run folders under ``root``).
     Synthetic runs whose generator configuration hash is not ``frozen_hash`` are excluded
     (listed under ``excluded``); every run's data fingerprint is listed."""
     from gfnn.locomotion.claims import headline_claims
+    from gfnn.locomotion.ledger import local_runs, records
 
-    root = Path(root)
+    if runs is None:
+        runs = local_runs(root, datasets)
+    setting = next(n for n, st in EVAL_SETTINGS.items() if st.folder == eval_dir)
     out: dict[str, Any] = {
         "protocol": "docs/results/locomotion_protocol.md", "git_commit": _git_commit(),
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -532,65 +536,46 @@ def aggregate(root: str | os.PathLike, datasets=("synthetic", "dog"), bootstrap_
         prints: dict[str, list[str]] = {}
         excluded = []
         for entry in ENTRIES:
-            runs = []
-            for sd in sorted((root / ds / entry).glob("seed*")):
-                ev = sd / eval_dir / "eval.json"
-                if not ev.is_file():
-                    continue
-                e = json.loads(ev.read_text())
-                run = json.loads((sd / "run.json").read_text()) if (sd / "run.json").is_file() else {}
-                # baked and derived entries have no data.npz of their own: their cubic source's data
-                src_dir = root / ds / "gfnn_cubic_3x3" / sd.name if (ENTRIES[entry][2] or entry in ENTRY_DERIVED) else sd
-                src_run = run if src_dir == sd else (
-                    json.loads((src_dir / "run.json").read_text()) if (src_dir / "run.json").is_file() else {})
-                src = (src_run.get("data") or {}).get("source") or {}
-                gh = src.get("generator_config_hash")
+            kept = []
+            for run, rec in records(runs, ds, entry, setting):
+                name = f"{entry}/seed{run['seed']}"
+                gh = run.get("generator_config_hash")
                 if gh:
                     hashes.add(gh)
                 if ds == "synthetic" and gh and frozen_hash and gh != frozen_hash:
-                    excluded.append({"run": f"{entry}/{sd.name}", "reason": f"generator config hash {gh[:12]}... "
-                                                                           f"is not the frozen {frozen_hash[:12]}..."})
+                    excluded.append({"run": name, "reason": f"generator config hash {gh[:12]}... "
+                                                            f"is not the frozen {frozen_hash[:12]}..."})
                     continue
-                fp = data_fingerprint(src_dir)
-                if fp:
-                    prints.setdefault(fp, []).append(f"{entry}/{sd.name}")
-                free = e.get("free_rollouts") or []
-                quality = {k: v for k, v in (e.get("quality") or {}).items() if k != "duty_by_speed"}
-                if quality:  # one source for every run, also those evaluated before these metrics
-                    mf = sd / "model.json" if (sd / "model.json").is_file() else e.get("model_file")
-                    lq = lap_quality(ev.parent / "evaluation_lap.bvh", mf)
-                    if lq is not None:
-                        quality.update({k: v for k, v in lq.items() if k != "duty_by_speed"})
-                lost = path_lost_fraction(ev.parent / "evaluation_lap.npz")
-                rej = [f["report"]["rejected"] for f in free if "report" in f]
-                runs.append({"seed": int(sd.name[4:]), "steps": run.get("steps"), "path": e["path"],
-                             "path_lost_fraction": lost,
-                             "free_rejected": {"mean": float(np.mean(rej)), "n": len(rej)} if rej else None,
-                             "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
-                             "diverged": e["report"]["diverged"],
-                             "free_rollouts_diverged": [f["diverged"] for f in free],
-                             "quality": quality,
-                             "val_loss": run.get("val_loss")})
-            if not runs:
-                continue
-            pm = np.array([r["path"]["mean"] for r in runs])
-            sm = np.array([r["speed"]["mean"] for r in runs])
-            stat = {}
-            for k in ("path", "speed"):
-                for q in ("median", "mean", "sd"):
-                    stat[f"{k}_{q}"] = float(np.mean([r[k][q] for r in runs]))
-            stat.update({
-                "seeds": [r["seed"] for r in runs], "steps": [r["steps"] for r in runs],
-                "path_mean_sd_across_seeds": float(pm.std(ddof=1)) if len(pm) > 1 else None,
-                "speed_mean_sd_across_seeds": float(sm.std(ddof=1)) if len(sm) > 1 else None,
-                "completed_laps": int(sum(r["completed"] for r in runs)), "runs": runs,
-                "thesis": THESIS_TABLE_4_2.get(entry),
-            })
-            models[entry] = stat
+                if run.get("data_fingerprint"):
+                    prints.setdefault(run["data_fingerprint"], []).append(name)
+                kept.append(rec)
+            if kept:
+                models[entry] = _summary(kept, entry)
         claims = headline_claims(models, models, bootstrap_seed)
         out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes),
                                "data_fingerprints": prints, "excluded": excluded}
     return out
+
+
+def _summary(runs: list[dict], entry: str) -> dict:
+    """An entry's Table 4-2 row from its run records: each per-frame statistic averaged over the
+    runs that have it (records reconstructed from summaries hold the means only), the sd
+    across seeds of the per-run means, laps completed."""
+    pm = np.array([r["path"]["mean"] for r in runs])
+    sm = np.array([r["speed"]["mean"] for r in runs])
+    stat: dict[str, Any] = {}
+    for k in ("path", "speed"):
+        for q in ("median", "mean", "sd"):
+            v = [r[k][q] for r in runs if r[k].get(q) is not None]
+            stat[f"{k}_{q}"] = float(np.mean(v)) if v else None
+    stat.update({
+        "seeds": [r["seed"] for r in runs], "steps": [r["steps"] for r in runs],
+        "path_mean_sd_across_seeds": float(pm.std(ddof=1)) if len(pm) > 1 else None,
+        "speed_mean_sd_across_seeds": float(sm.std(ddof=1)) if len(sm) > 1 else None,
+        "completed_laps": int(sum(bool(r["completed"]) for r in runs)), "runs": runs,
+        "thesis": THESIS_TABLE_4_2.get(entry),
+    })
+    return stat
 
 
 # ---------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import numpy as np
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
 from gfnn.locomotion.experts import expert_usage
+from gfnn.locomotion.ledger import LEDGER_NAME, load_ledger, local_runs, merge, run_key, save_ledger
 from gfnn.locomotion.experiment import (ENTRIES, ENTRY_CONFIG, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
                                         aggregate, lap_quality, measure_table_4_1, rolling_start_input)
 from gfnn.train.logs import read_log
@@ -190,9 +191,11 @@ def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
     return d
 
 
-def figures(root: Path, ds: str, images: Path) -> dict[str, str]:
+def figures(root: Path, ds: str, images: Path, curves: dict | None = None, laps: bool = True) -> dict[str, str]:
     """fig. 4-7 (requested vs actual speed), fig. 4-6a (path + trajectories) for the seed-0
-    headline models, and the headline validation curves. Returns name -> file."""
+    headline models on this machine, and the headline validation curves (``curves``: entry ->
+    ``(step, loss)`` pairs; default: the seed-0 run folders'). ``laps=False``: no lap figures
+    (their files are left as they are). Returns name -> file."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -202,13 +205,12 @@ def figures(root: Path, ds: str, images: Path) -> dict[str, str]:
     from gfnn.locomotion.evaluate import plot_path, plot_speed
 
     out: dict[str, str] = {}
-    laps = {e: _lap(root, ds, e) for e in ("gfnn_cubic_3x3", "mann8")}
-    laps = {e: v for e, v in laps.items() if v is not None}
+    laps = {e: v for e in HEADLINE if (v := _lap(root, ds, e)) is not None} if laps else {}
     if laps:
         out["speed"] = str(plot_speed(images / f"locomotion_{ds}_speed.png", laps))
         out["path"] = str(plot_path(images / f"locomotion_{ds}_path.png",
                                     trajectories={e: v["roots"] for e, v in laps.items()}))
-    curves = {e: val_curve(root / ds / e / "seed0") for e in HEADLINE}
+    curves = {e: val_curve(root / ds / e / "seed0") for e in HEADLINE} if curves is None else curves
     curves = {e: c for e, c in curves.items() if c}
     if curves:
         fig, ax = plt.subplots(figsize=(7, 3.2))
@@ -240,17 +242,20 @@ def _image(path, caption: str, page_dir: Path) -> list[str]:
     return ["", f"![{caption}]({os.path.relpath(path, page_dir)})", "", f"*{caption}.*"]
 
 
-def settings_summary(root: Path, datasets: Sequence[str], aggregates: dict | None = None) -> dict:
+def settings_summary(root: Path, datasets: Sequence[str], aggregates: dict | None = None,
+                     runs: dict | None = None) -> dict:
     """Every evaluation setting (protocol amendment 2026-12-13 18:05) side by side, per
     dataset and entry: seeds, mean path/speed error, laps completed, free rollouts diverged,
     and the standstill start test of the headline setting. ``aggregates`` (setting name ->
-    :func:`aggregate` of that setting) reuses aggregations already made; missing ones are made."""
+    :func:`aggregate` of that setting) reuses aggregations already made; missing ones are made.
+    ``runs``: ledger runs (default: the run folders under ``root``)."""
     out: dict = {}
     aggregates = {} if aggregates is None else aggregates
+    runs = local_runs(root, datasets) if runs is None else runs
     for name, st in EVAL_SETTINGS.items():
         start, limits = st.start, st.limits
         if name not in aggregates:
-            aggregates[name] = aggregate(root, list(datasets), eval_dir=st.folder)
+            aggregates[name] = aggregate(root, list(datasets), eval_dir=st.folder, runs=runs)
         agg = aggregates[name]
         for ds, d in agg["datasets"].items():
             for e, m in d["models"].items():
@@ -262,8 +267,7 @@ def settings_summary(root: Path, datasets: Sequence[str], aggregates: dict | Non
                     "free_rollouts": [len(r["free_rollouts_diverged"]) for r in m["runs"]]}
     for ds in datasets:
         for e in ENTRIES:
-            ev = root / ds / e / "seed0" / "eval" / "eval.json"
-            if ev.is_file() and (st := json.loads(ev.read_text()).get("start_test")):
+            if st := (runs.get(run_key(ds, e, 0)) or {}).get("start_test"):
                 out.setdefault(ds, {}).setdefault(e, {})["start_test_seed0"] = st
     return out
 
@@ -278,6 +282,16 @@ def report_markdown(res: dict, page_dir: Path) -> str:
     status = res.get("status", [])
     if status:
         L += ["**Status.** " + " ".join(status), ""]
+    items = (res.get("carried") or {}).get("items") or {}
+    if items:
+        L += ["**Carried.** Every run's numbers come from the run ledger (`benchmarks/results/locomotion_runs.json`). "
+              "These items need a model file or lap arrays that the machine making this page did not have, and are "
+              "kept from the commit that measured them: "
+              + "; ".join(f"commit `{(c or 'unknown')[:10]}`: " + ", ".join(
+                  f"{'' if ds == 'all' else f'`{ds}` '}{sec} ({', '.join(k for k, ck in v.items() if ck == c)})"
+                  for ds, secs in items.items() for sec, v in secs.items() if c in v.values())
+                  for c in sorted({ck for secs in items.values() for v in secs.values() for ck in v.values()},
+                                  key=str)) + ".", ""]
     for ds, d in res["datasets"].items():
         L += [f"## Dataset `{ds}`", ""]
         if d.get("generator_config_hashes"):
@@ -534,33 +548,74 @@ def report_markdown(res: dict, page_dir: Path) -> str:
     return "\n".join(L) + "\n"
 
 
+def _carry(new: dict, old: dict | None, keep) -> tuple[dict, list[str]]:
+    """``new`` plus the items of ``old`` (the previous results) it lacks whose key ``keep``
+    accepts; returns the merged dict and the keys carried."""
+    carried = [k for k in (old or {}) if k not in new and keep(k)]
+    return {**new, **{k: old[k] for k in carried}}, carried
+
+
 def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str | os.PathLike,
                  datasets: Sequence[str] = ("synthetic", "dog"), images: str | os.PathLike | None = None,
                  table41: bool = True, discussion: str | os.PathLike | None = None,
-                 lap_seconds: float = 285.0) -> dict:
-    """Aggregate, judge, measure Table 4-1, draw the figures; write the JSON and the page."""
+                 lap_seconds: float = 285.0, ledger: str | os.PathLike | None = None) -> dict:
+    """Aggregate, judge, measure Table 4-1, draw the figures; write the ledger, the JSON and the page.
+
+    The runs are the ledger's (``ledger``, default ``locomotion_runs.json`` beside ``json_out``)
+    with this machine's run folders replacing theirs (:mod:`gfnn.locomotion.ledger`). What needs
+    a seed-0 model file or lap arrays (figures, test error by speed, expert usage, speed lag,
+    duty factors, Table 4-1, the crowd check) is computed where this machine has them and
+    otherwise carried from the previous ``json_out``, provided the ledger still holds that run;
+    ``carried`` in the JSON lists each such item and the commit it came from."""
     root, page = Path(root), Path(page)
     images = Path(images) if images else page.parent.parent / "images"
-    res = aggregate(root, list(datasets))
+    ledger = Path(ledger) if ledger else Path(json_out).parent / LEDGER_NAME
+    previous = json.loads(Path(json_out).read_text()) if Path(json_out).is_file() else {}
+    prev_commit = previous.get("git_commit")
+    local = local_runs(root, datasets)
+    runs = merge(load_ledger(ledger), local)
+    res = aggregate(root, list(datasets), runs=runs)
+    carried: dict[str, dict[str, dict[str, str]]] = {}  # dataset -> section -> item -> commit measured at
+    prev_items = (previous.get("carried") or {}).get("items") or {}
+
+    def carry(ds: str, section: str, keys: list[str]) -> None:
+        if keys:  # an item carried before keeps the commit it was measured at
+            carried.setdefault(ds, {})[section] = {k: prev_items.get(ds, {}).get(section, {}).get(k, prev_commit)
+                                                   for k in keys}
+
     status = []
     for ds in datasets:
         d = res["datasets"][ds]
+        old = (previous.get("datasets") or {}).get(ds) or {}
+
+        def has_seed0(key: str, ds=ds) -> bool:  # "entry seed 0" or "entry": the ledger holds that run
+            return run_key(ds, key.split(" ")[0], 0) in runs
+
         d["claims"] = judge({**d.get("claims", {}), **extra_claims(d["models"])})
-        curves = {e: val_curve(root / ds / e / "seed0") for e in HEADLINE}
-        done = {e: (root / ds / e / "seed0" / "model.json").is_file() for e in HEADLINE}
+        curves = {e: [tuple(p) for p in (runs.get(run_key(ds, e, 0)) or {}).get("val_curve") or []] for e in HEADLINE}
+        done = {e: run_key(ds, e, 0) in runs for e in HEADLINE}
         d["schedule"] = {**(plateau_schedule(list(curves.values())) if all(done.values())
                             else {"S": None, "reason": "headline runs not finished"}),
                          "curves": {e: c for e, c in curves.items()}}
         if ds in SCHEDULE_WITHDRAWN:  # the rule's S is reported, and that it no longer applies
             d["schedule"]["used"], d["schedule"]["withdrawn"] = 300_000, SCHEDULE_WITHDRAWN[ds]
-        d["figures"] = figures(root, ds, images)
-        d["test_error_by_speed"] = {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))}
-        d["expert_usage"] = {f"{e} seed 0": u for e in ENTRIES if ENTRIES[e][2] is None  # not the bakes
-                             and (u := expert_usage(root / ds / e / "seed0"))}
+        # the lap figures are redrawn only when every headline seed-0 run of the ledger is here
+        here = all(run_key(ds, e, 0) in local for e in HEADLINE if done[e])
+        figs = figures(root, ds, images, curves, laps=here)
+        lap_figs = {k: v for k, v in (old.get("figures") or {}).items() if k in ("speed", "path") and Path(v).is_file()}
+        d["figures"], cf = _carry(figs, {} if here else lap_figs, lambda k: True)
         from gfnn.locomotion.evaluate import speed_lag
 
-        d["speed_lag"] = {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
-                          for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}
+        sections = {
+            "test_error_by_speed": {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))},
+            "expert_usage": {f"{e} seed 0": u for e in ENTRIES if ENTRIES[e][2] is None  # not the bakes
+                             and (u := expert_usage(root / ds / e / "seed0"))},
+            "speed_lag": {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
+                          for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}}
+        carry(ds, "figures", cf)
+        for key, new in sections.items():
+            d[key], c = _carry(new, old.get(key), has_seed0)
+            carry(ds, key, c)
         have = sorted(d["models"])
         missing = [e for e in ENTRIES if e not in d["models"] and ds in ENTRY_DATASETS.get(e, (ds,))]
         training = []
@@ -575,7 +630,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                       + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
     res["status"] = status
     aggregates = {n: res for n, st in EVAL_SETTINGS.items() if st.folder == "eval"}  # the headline one
-    res["settings"] = settings_summary(root, datasets, aggregates)
+    res["settings"] = settings_summary(root, datasets, aggregates, runs)
     clamped = aggregates["clamped"]
     for ds in datasets:
         res["datasets"][ds]["claims_clamped"] = clamped_claims(clamped["datasets"][ds]["models"],
@@ -591,6 +646,10 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                 if c:
                     res["crowd"] = {"dataset": ds, "rows": c}
                 break
+    for key in ("table_4_1", "crowd"):  # measured on another machine's seed-0 models (or not asked for)
+        if key not in res and key in previous and run_key(previous[key].get("dataset", ""), "gfnn_cubic_3x3", 0) in runs:
+            res[key] = previous[key]
+            carry("all", key, [key])
     data_json = Path(json_out).parent / "locomotion_data.json"
     if data_json.is_file():
         res["data"] = {k: v for k, v in json.loads(data_json.read_text()).items() if isinstance(v, dict)}
@@ -604,7 +663,14 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                         q = lap_quality(ev.parent / "evaluation_lap.bvh", json.loads(ev.read_text()).get("model_file"))
                         if q and q.get("duty_by_speed"):
                             models[f"{e} seed 0"] = q["duty_by_speed"]
+                old = (((previous.get("datasets") or {}).get(ds) or {}).get("duty") or {}).get("models")
+                models, c = _carry(models, old, lambda k, ds=ds: run_key(ds, k.split(" ")[0], 0) in runs)
+                carry(ds, "duty", c)
                 res["datasets"][ds]["duty"] = {"reference": ref, "models": models}
+    if carried:
+        res["carried"] = {"about": "computed on another machine (its model files are not here); item -> commit",
+                          "items": carried}
+    save_ledger(ledger, runs)
     write_json(json_out, res)
     text = report_markdown(res, page.parent)
     if discussion and Path(discussion).is_file():
