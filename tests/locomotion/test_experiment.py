@@ -491,3 +491,23 @@ def test_training_lock_excludes_a_second_holder(tmp_path):
                 fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
     with open(tmp_path / "run" / ".train.lock") as f:      # released afterwards
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def test_train_groups_holds_every_members_training_lock(tmp_path, monkeypatch):
+    import fcntl
+
+    import gfnn.locomotion.train as train_mod
+    from gfnn.locomotion.experiment import train_groups
+
+    seen = []
+
+    def fake_train_seeds(cfg, seeds, out_dir, resume=False):
+        for s in seeds:                                        # a single job would block here
+            with open(tmp_path / f"synthetic/mann8/seed{s}/.train.lock") as f:
+                with pytest.raises(BlockingIOError):
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        seen.append(list(seeds))
+
+    monkeypatch.setattr(train_mod, "train_seeds", fake_train_seeds)
+    jobs = plan(datasets=("synthetic",), entries=["mann8"], seeds=(0, 2), steps=2)
+    assert train_groups(jobs, tmp_path) == [("synthetic", "mann8", [0, 2])] and seen == [[0, 2]]

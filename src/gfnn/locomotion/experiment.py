@@ -423,7 +423,8 @@ def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[
     """Train the unfinished seeds of each (dataset, entry) together with
     :func:`gfnn.locomotion.train.train_seeds` (baked entries excluded: they come from the
     cubic GFNN's seeds). The members land in the same ``seed<k>`` folders as single jobs,
-    so :func:`run_job` then only evaluates them. Returns the groups trained."""
+    so :func:`run_job` then only evaluates them. Each member's training lock is held meanwhile
+    (:func:`_training_lock`), like a single job's. Returns the groups trained."""
     from gfnn.locomotion.train import train_seeds
 
     root = Path(root)
@@ -437,8 +438,13 @@ def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[
     done = []
     for (ds, entry, steps), seeds in groups.items():
         job = Job(ds, entry, seeds[0], steps)
-        train_seeds(job.config(**overrides), sorted(seeds), root / ds / entry, resume=True)
-        done.append((ds, entry, sorted(seeds)))
+        with contextlib.ExitStack() as stack:  # every member's folder, in seed order (no lock cycle)
+            for s in sorted(seeds):
+                stack.enter_context(_training_lock(replace(job, seed=s).folder(root)))
+            todo = sorted(s for s in seeds if not _finished(replace(job, seed=s).folder(root), steps))
+            if todo:  # another process may have trained some while this one waited
+                train_seeds(job.config(**overrides), todo, root / ds / entry, resume=True)
+                done.append((ds, entry, todo))
     return done
 
 
