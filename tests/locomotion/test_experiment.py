@@ -41,17 +41,21 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
                  max_seconds=1.0, settings=("rolling",), **over)
     assert np.isfinite(rp["path"]["mean"])
     pr = json.loads((tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/run.json").read_text())
+    bk = json.loads((tmp_path / "synthetic/gfnn_linear_5/seed0/run.json").read_text())
+    src_model = str(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json")
+    assert bk["derived_from"] == {"model": src_model, "how": "bake", "grid": 5, "mode": "linear"} and bk["steps"] == 3
+    assert pr["derived_from"]["model"] == src_model and pr["derived_from"]["how"] == "prune" and pr["steps"] == 3
     from gfnn.io.modelfile import read_model_file as _rmf
     from gfnn.locomotion.experts import SUPPORT_THRESHOLD, blend_weights, trained_draw
 
     mass = np.abs(blend_weights(trained_draw(tmp_path / "synthetic/gfnn_cubic_3x3/seed0"))).mean(0)
-    replaced = {int(e): v for e, v in pr["prune"]["replaced"].items()}
+    replaced = {int(e): v for e, v in pr["derived_from"]["replaced"].items()}
     assert set(replaced) == set(np.flatnonzero(mass < SUPPORT_THRESHOLD)) and all(v // 3 == 1 for v in replaced.values())
     (_, a_src), (h_pr, a_pr) = (_rmf(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json"),
                                 _rmf(tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/model.json"))
     for e, v in replaced.items():
         assert np.array_equal(a_pr["model.layers.2.weight"][e], a_src["model.layers.2.weight"][v])
-    assert h_pr["meta"]["pruned_from"]["replaced"] == pr["prune"]["replaced"]
+    assert h_pr["meta"]["pruned_from"]["replaced"] == pr["derived_from"]["replaced"]
     assert not (tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/data.npz").exists()
     # a derived model whose source schedule changed is made again, its evaluations kept aside
     prj = tmp_path / "synthetic/gfnn_cubic_3x3_pruned/seed0/run.json"

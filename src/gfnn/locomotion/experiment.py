@@ -347,18 +347,18 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         if not src_model.is_file() or not _finished(src.folder(root), src.steps):
             run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, **overrides)
         _retire_stale_derived(out, src.steps)
-        if not model.is_file() and job.bake:
-            bake_model_file(src_model, job.bake, "linear", out / "model")
-            _write_json(out / "run.json", {"baked_from": str(src_model), "steps": src.steps,
-                                           "config": job.config(**overrides).to_dict(), "bake": job.bake})
-        elif not model.is_file() and job.derived == "prune":
-            from gfnn.locomotion.experts import SUPPORT_THRESHOLD, prune_model_file
+        if not model.is_file():  # one record for every derived model: its source and how it was made
+            if job.bake:
+                bake_model_file(src_model, job.bake, "linear", out / "model")
+                how = {"how": "bake", "grid": job.bake, "mode": "linear"}
+            else:
+                from gfnn.locomotion.experts import SUPPORT_THRESHOLD, prune_model_file
 
-            _, mapping = prune_model_file(src.folder(root), out / "model")
-            _write_json(out / "run.json", {"pruned_from": str(src_model), "steps": src.steps,
-                                           "config": job.config(**overrides).to_dict(),
-                                           "prune": {"threshold": SUPPORT_THRESHOLD,
-                                                     "replaced": {str(e): v for e, v in mapping.items()}}})
+                _, mapping = prune_model_file(src.folder(root), out / "model")
+                how = {"how": job.derived, "threshold": SUPPORT_THRESHOLD,
+                       "replaced": {str(e): v for e, v in mapping.items()}}
+            _write_json(out / "run.json", {"derived_from": {"model": str(src_model), **how}, "steps": src.steps,
+                                           "config": job.config(**overrides).to_dict()})
     elif not _finished(out, job.steps):
         with _training_lock(out):  # another process training this folder: wait for it, then re-check
             if not _finished(out, job.steps):
