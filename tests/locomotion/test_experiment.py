@@ -28,7 +28,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
     assert j.bake == 7 and j.trained_from().entry == "gfnn_cubic_3x3" and j.restructure
 
 
-def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
+def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     over = dict(minutes=0.4, test_minutes=0.2, hidden=(8, 8), kde_n=300, val_every=0, checkpoint_every=0,
                 log_every=0, progress=False)
     for entry in ("gfnn_linear_5", "mann8"):
@@ -181,6 +181,17 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path):
         np.array(u["layers"]["model.layers.2.weight"]["data_over_l2_gradient"]) / 2, rel=1e-5)
     rj.write_text(json.dumps(run))
     assert "### Expert usage and weight growth" in page and "| gfnn_cubic_3x3 seed 0 |" in page
+    # the report's usage is kept in the run folder and reused until the run's files change
+    import gfnn.locomotion.experts as ex
+
+    assert (rj.parent / ex.USAGE_CACHE).is_file()
+    with monkeypatch.context() as mp:
+        mp.setattr(ex, "expert_usage", lambda *a, **k: pytest.fail("recomputed an unchanged run"))
+        assert ex.cached_expert_usage(rj.parent) == json.loads((rj.parent / ex.USAGE_CACHE).read_text())["usage"]
+    rj.write_text(json.dumps({**run, "config": {**run["config"], "l2": 2 * run["config"]["l2"]}}))
+    assert ex.cached_expert_usage(rj.parent)["layers"]["model.layers.2.weight"]["data_over_l2_gradient"] == pytest.approx(
+        u2["layers"]["model.layers.2.weight"]["data_over_l2_gradient"], rel=1e-6)
+    rj.write_text(json.dumps(run))
     # the run ledger beside the JSON: on a machine without the run folders the same results come back
     from gfnn.locomotion.ledger import load_ledger
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["SUPPORT_THRESHOLD", "trained_draw", "blend_weights", "expert_usage", "unsupported_experts",
+__all__ = ["SUPPORT_THRESHOLD", "trained_draw", "blend_weights", "expert_usage", "cached_expert_usage", "unsupported_experts",
            "prune_model_file"]
 
 #: an expert whose mean |blend weight| over the trained-on draw is below this is unsupported
@@ -178,6 +178,41 @@ def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
             "experts": int(w.shape[1]), "examples": int(len(w)), "mean_weight": mass.tolist(),
             "dominant_share": dominant.tolist(), "layers": layers, "l2_coefficient": c,
             "gradient_batches": int(gradient_batches) if grads else 0}
+
+
+#: the file :func:`cached_expert_usage` keeps in a run folder
+USAGE_CACHE = "expert_usage.json"
+
+
+def cached_expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
+    """:func:`expert_usage`, kept in ``<folder>/expert_usage.json`` and reused while the run's
+    inputs to it are unchanged (the model, weight and data files' sizes and modification
+    times, the run record's content, ``gradient_batches``): the KDE redraw and the gradient
+    batches take tens of seconds a model, and a report reads every seed-0 model."""
+    import hashlib
+
+    from gfnn.fsutil import write_json
+
+    folder = Path(folder)
+    h = hashlib.sha256(str(int(gradient_batches)).encode())
+    for f in sorted(folder.glob("model.*")) + [folder / "data.npz"]:
+        if f.is_file():
+            st = f.stat()
+            h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns};".encode())
+    if (folder / "run.json").is_file():
+        h.update(json.dumps(json.loads((folder / "run.json").read_text()), sort_keys=True).encode())
+    key, cache = h.hexdigest(), folder / USAGE_CACHE
+    if cache.is_file():
+        try:
+            c = json.loads(cache.read_text())
+            if c.get("key") == key:
+                return c["usage"]
+        except (json.JSONDecodeError, KeyError, AttributeError):
+            pass  # a damaged cache is recomputed
+    u = expert_usage(folder, gradient_batches)
+    if u is not None:
+        write_json(cache, {"key": key, "usage": u})
+    return u
 
 
 def _mean_data_gradients(model_file: Path, x: np.ndarray, y: np.ndarray, idx: np.ndarray,

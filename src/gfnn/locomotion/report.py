@@ -21,7 +21,7 @@ import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
 from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
-from gfnn.locomotion.experts import expert_usage
+from gfnn.locomotion.experts import cached_expert_usage, expert_usage
 from gfnn.locomotion.ledger import LEDGER_NAME, load_ledger, local_runs, merge, run_key, save_ledger
 from gfnn.locomotion.experiment import (ENTRIES, ENTRY_CONFIG, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
                                         aggregate, lap_quality, measure_table_4_1, rolling_start_input)
@@ -609,7 +609,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         sections = {
             "test_error_by_speed": {e: t for e in HEADLINE if (t := test_error_by_speed(root / ds / e / "seed0"))},
             "expert_usage": {f"{e} seed 0": u for e in ENTRIES if ENTRIES[e][2] is None  # not the bakes
-                             and (u := expert_usage(root / ds / e / "seed0"))},
+                             and (u := cached_expert_usage(root / ds / e / "seed0"))},
             "speed_lag": {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
                           for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}}
         carry(ds, "figures", cf)
