@@ -87,7 +87,8 @@ def test_crowd_grouping_few_distinct_experts():
     base = pred.example_inputs[:3]
     x = np.repeat(base, [50, 70, 80], axis=0)
     y = rt.predict(x)
-    np.testing.assert_array_equal(y[:50], np.repeat(y[:1], 50, axis=0))
+    # equal up to rounding: BLAS may tile the rows of one product differently (1 ulp apart)
+    np.testing.assert_allclose(y[:50], np.repeat(y[:1], 50, axis=0), rtol=1e-6, atol=1e-6)
     assert _rel(y, _torch(pred, x)) <= 1e-5
 
 
