@@ -376,6 +376,14 @@ def test_ledger_merge_replaces_a_run_whole_and_load_names_the_bad_field(tmp_path
     f.write_text("{")
     with pytest.raises(ValueError, match="not JSON"):
         load_ledger(f)
+    # a non-finite lap mean is stored as null: it loads, and the entry's mean is NaN, not a crash
+    m["dog/mann8/seed1"]["settings"]["rolling"]["speed"]["mean"] = float("nan")
+    for r in m.values():
+        r["settings"]["rolling"].update(completed=True, steps=10)
+    save_ledger(f, m)
+    res = aggregate(None, datasets=("dog",), runs=load_ledger(f))
+    assert np.isnan(res["datasets"]["dog"]["models"]["mann8"]["speed_mean"])
+    assert res["datasets"]["dog"]["models"]["mann8"]["path_mean"] == pytest.approx(4.0)
 
 
 def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():

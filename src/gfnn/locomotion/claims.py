@@ -87,8 +87,8 @@ def _values(models: dict, entry: str, key: str = "speed", seeds=None) -> list[tu
     """``(seed, mean)`` of ``entry``'s runs (of ``seeds`` only, if given) by seed: the mean of their
     ``key`` ("speed", "path" or "free_rejected": rejected frames per free rollout); runs
     without that field are left out."""
-    return sorted((r.get("seed"), r[key]["mean"]) for r in models.get(entry, {}).get("runs", [])
-                  if r.get(key) and (seeds is None or r.get("seed") in seeds))
+    return sorted((r.get("seed"), np.nan if r[key].get("mean") is None else r[key]["mean"])  # null: non-finite
+                  for r in models.get(entry, {}).get("runs", []) if r.get(key) and (seeds is None or r.get("seed") in seeds))
 
 
 def _seeds(models: dict, entry: str, key: str | None = None) -> set:

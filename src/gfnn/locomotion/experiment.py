@@ -567,11 +567,17 @@ def _summary(runs: list[dict], entry: str) -> dict:
     """An entry's Table 4-2 row from its run records: each per-frame statistic averaged over the
     runs that have it (records reconstructed from summaries hold the means only), the sd
     across seeds of the per-run means, laps completed."""
-    pm = np.array([r["path"]["mean"] for r in runs])
-    sm = np.array([r["speed"]["mean"] for r in runs])
+    def nan(v):  # a non-finite mean comes back from the ledger as null
+        return np.nan if v is None else v
+
+    pm = np.array([nan(r["path"]["mean"]) for r in runs], dtype=np.float64)
+    sm = np.array([nan(r["speed"]["mean"]) for r in runs], dtype=np.float64)
     stat: dict[str, Any] = {}
     for k in ("path", "speed"):
         for q in ("median", "mean", "sd"):
+            if q == "mean":  # every record has one (a null one makes the entry's NaN)
+                stat[f"{k}_{q}"] = float(np.mean(pm if k == "path" else sm))
+                continue
             v = [r[k][q] for r in runs if r[k].get(q) is not None]
             stat[f"{k}_{q}"] = float(np.mean(v)) if v else None
     stat.update({

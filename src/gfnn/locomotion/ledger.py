@@ -141,8 +141,9 @@ def load_ledger(path: str | os.PathLike) -> dict[str, dict]:
         for name, rec in r["settings"].items():
             if name not in EVAL_SETTINGS:
                 raise ValueError(f"{path}: run {key!r}: unknown setting {name!r} (known: {', '.join(EVAL_SETTINGS)})")
-            for f in ("path", "speed"):
-                if not isinstance(rec.get(f), dict) or not isinstance(rec[f].get("mean"), (int, float)):
+            for f in ("path", "speed"):  # null: a non-finite mean, as the JSON writer stores it
+                if not isinstance(rec.get(f), dict) or "mean" not in rec[f] or not (
+                        rec[f]["mean"] is None or isinstance(rec[f]["mean"], (int, float))):
                     raise ValueError(f"{path}: run {key!r}, setting {name!r}: field {f!r} needs a numeric 'mean'")
     return d["runs"]
 
