@@ -578,6 +578,12 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
     carried: dict[str, dict[str, dict[str, str]]] = {}  # dataset -> section -> item -> commit measured at
     prev_items = (previous.get("carried") or {}).get("items") or {}
 
+    def elsewhere(ds: str, entry: str) -> bool:
+        """The ledger holds the entry's seed-0 run and this machine does not: an item needing its
+        files may be carried (a run here is another model, or its item could not be computed)."""
+        key = run_key(ds, entry, 0)
+        return key in runs and key not in local
+
     def carry(ds: str, section: str, keys: list[str]) -> None:
         if keys:  # an item carried before keeps the commit it was measured at
             carried.setdefault(ds, {})[section] = {k: prev_items.get(ds, {}).get(section, {}).get(k, prev_commit)
@@ -588,8 +594,8 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         d = res["datasets"][ds]
         old = (previous.get("datasets") or {}).get(ds) or {}
 
-        def has_seed0(key: str, ds=ds) -> bool:  # "entry seed 0" or "entry": the ledger holds that run
-            return run_key(ds, key.split(" ")[0], 0) in runs
+        def has_seed0(key: str, ds=ds) -> bool:  # "entry seed 0" or "entry": measured elsewhere only
+            return elsewhere(ds, key.split(" ")[0])
 
         d["claims"] = judge({**d.get("claims", {}), **extra_claims(d["models"])})
         curves = {e: [tuple(p) for p in (runs.get(run_key(ds, e, 0)) or {}).get("val_curve") or []] for e in HEADLINE}
@@ -647,7 +653,8 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                     res["crowd"] = {"dataset": ds, "rows": c}
                 break
     for key in ("table_4_1", "crowd"):  # measured on another machine's seed-0 models (or not asked for)
-        if key not in res and key in previous and run_key(previous[key].get("dataset", ""), "gfnn_cubic_3x3", 0) in runs:
+        if key not in res and key in previous and (elsewhere(previous[key].get("dataset", ""), "gfnn_cubic_3x3")
+                                                   or not table41):
             res[key] = previous[key]
             carry("all", key, [key])
     data_json = Path(json_out).parent / "locomotion_data.json"
@@ -664,7 +671,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                         if q and q.get("duty_by_speed"):
                             models[f"{e} seed 0"] = q["duty_by_speed"]
                 old = (((previous.get("datasets") or {}).get(ds) or {}).get("duty") or {}).get("models")
-                models, c = _carry(models, old, lambda k, ds=ds: run_key(ds, k.split(" ")[0], 0) in runs)
+                models, c = _carry(models, old, lambda k, ds=ds: elsewhere(ds, k.split(" ")[0]))
                 carry(ds, "duty", c)
                 res["datasets"][ds]["duty"] = {"reference": ref, "models": models}
     if carried:
