@@ -9,12 +9,16 @@ alone would make files 0600). Pure standard library: importable by the numpy run
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
@@ -97,3 +101,40 @@ def save_figure(fig, path: str | os.PathLike, close: bool = True, **savefig_kw) 
 
             plt.close(fig)
     return path
+
+
+def versions_key(files: Iterable[str | os.PathLike], *extra: str) -> str:
+    """A key that changes when any of ``files`` changes version (appears, vanishes, or changes
+    size or modification time) or any of ``extra`` (e.g. a record's content, a code version)
+    changes: what :func:`cached_json` compares."""
+    h = hashlib.sha256()
+    for f in files:
+        f = Path(f)
+        st = f.stat() if f.is_file() else None
+        h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns};".encode() if st else f"{f.name}:-;".encode())
+    for e in extra:
+        h.update(b"\0" + str(e).encode())
+    return h.hexdigest()
+
+
+def cached_json(cache: str | os.PathLike, key: str, compute: Callable[[], T]) -> T:
+    """``compute()``, kept in the JSON file ``cache`` under ``key`` and reused while the key is
+    the same (see :func:`versions_key`). A damaged or stale cache is recomputed; a None result
+    is not kept (nor anything when ``cache`` cannot be written). The value is returned as JSON
+    gives it back (:func:`json_clean`), the first time as every later time."""
+    cache = Path(cache)
+    if cache.is_file():
+        try:
+            c = json.loads(cache.read_text())
+            if c.get("key") == key:
+                return c["value"]
+        except (OSError, json.JSONDecodeError, KeyError, AttributeError):
+            pass  # recomputed below
+    v = compute()
+    if v is None:
+        return v
+    try:
+        write_json(cache, {"key": key, "value": v})
+    except OSError:  # a read-only run folder: the value still counts, it is just not kept
+        pass
+    return json.loads(json.dumps(json_clean(v)))

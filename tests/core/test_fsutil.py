@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from gfnn.fsutil import atomic_path, atomic_write_text, json_clean, write_json
+from gfnn.fsutil import atomic_path, atomic_write_text, cached_json, json_clean, versions_key, write_json
 
 
 def test_atomic_write_replaces_and_keeps_permissions(tmp_path):
@@ -35,6 +35,35 @@ def test_json_clean_and_write(tmp_path):
     assert json_clean(obj) == {"1": 1.5, "a": [0, 1, 2], "n": None, "t": [2, None]}
     p = write_json(tmp_path / "x.json", obj)
     assert json.loads(p.read_text())["a"] == [0, 1, 2]
+
+
+def test_cached_json_reuses_until_the_key_changes(tmp_path):
+    """The value is computed once per key; a changed input file version, a changed extra, a
+    damaged cache file all recompute; a None result is not kept; the first answer equals the
+    later ones (both as JSON gives them back)."""
+    calls = []
+
+    def compute(v):
+        def f():
+            calls.append(v)
+            return v
+        return f
+
+    data, cache = tmp_path / "data.bin", tmp_path / "c.json"
+    data.write_bytes(b"1")
+    k = versions_key([data, tmp_path / "absent"], "x")
+    assert cached_json(cache, k, compute({"a": (1, float("nan"))})) == {"a": [1, None]}
+    assert cached_json(cache, k, compute("other")) == {"a": [1, None]} and len(calls) == 1
+    assert versions_key([data, tmp_path / "absent"], "y") != k                   # extra counts
+    os.utime(data, ns=(1, 1))
+    k2 = versions_key([data, tmp_path / "absent"], "x")
+    assert k2 != k and cached_json(cache, k2, compute(2)) == 2 and len(calls) == 2
+    (tmp_path / "absent").write_bytes(b"")                                        # a file appearing counts
+    assert versions_key([data, tmp_path / "absent"], "x") != k2
+    cache.write_text("{not json")
+    assert cached_json(cache, k2, compute(3)) == 3 and len(calls) == 3
+    none = tmp_path / "none.json"
+    assert cached_json(none, k2, compute(None)) is None and not none.exists()
 
 
 def _umask():

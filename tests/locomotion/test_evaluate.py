@@ -169,8 +169,9 @@ def test_glide_fraction_flags_a_frozen_pose_sliding_along_and_not_a_gait():
 
 
 def test_lap_quality_reads_the_bvh_and_sees_it_rewritten(tmp_path):
-    """The report's gliding metric comes from the lap BVH, read once per file version: a
-    rewritten BVH (new size/mtime) is read again, not answered from the cache."""
+    """The report's gliding metric comes from the lap BVH, read once per file version (kept
+    beside it): a rewritten BVH (new size/mtime) is read again, not answered from the cache."""
+    import gfnn.locomotion.experiment as ex
     from gfnn.locomotion.experiment import lap_quality
 
     def lap_glide_fraction(f, model_file):
@@ -184,6 +185,10 @@ def test_lap_quality_reads_the_bvh_and_sees_it_rewritten(tmp_path):
     save_bvh(m, f)
     walking = lap_glide_fraction(f, None)
     assert walking is not None and walking < 0.2
+    assert (tmp_path / ex.LAP_QUALITY_CACHE).is_file()
+    with pytest.MonkeyPatch.context() as mp:                              # an unchanged lap is not read again
+        mp.setattr(ex, "_lap_quality", lambda *a: pytest.fail("re-read an unchanged lap"))
+        assert lap_glide_fraction(f, None) == walking
     rot = np.repeat(m.rotations[:1], len(m.rotations), axis=0)            # one pose, carried along
     pos = np.repeat(m.positions[:1], len(m.positions), axis=0)
     pos[:, 0] = m.positions[0, 0] + np.linspace(0, 1, len(pos))[:, None] * (m.positions[-1, 0] - m.positions[0, 0])

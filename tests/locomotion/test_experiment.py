@@ -171,7 +171,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     assert all(-1.0 <= v["spearman"] <= 1.0 for v in u["layers"].values())
     assert u["gradient_batches"] == 200 and u["l2_coefficient"] > 0
     assert all(np.isfinite(r) and r > 0 for v in u["layers"].values() for r in v["data_over_l2_gradient"])
-    from gfnn.locomotion.report import expert_usage
+    from gfnn.locomotion.experts import expert_usage
 
     rj = tmp_path / "synthetic/gfnn_cubic_3x3/seed0/run.json"
     run = json.loads(rj.read_text())
@@ -187,7 +187,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     assert (rj.parent / ex.USAGE_CACHE).is_file()
     with monkeypatch.context() as mp:
         mp.setattr(ex, "expert_usage", lambda *a, **k: pytest.fail("recomputed an unchanged run"))
-        assert ex.cached_expert_usage(rj.parent) == json.loads((rj.parent / ex.USAGE_CACHE).read_text())["usage"]
+        assert ex.cached_expert_usage(rj.parent) == json.loads((rj.parent / ex.USAGE_CACHE).read_text())["value"]
     rj.write_text(json.dumps({**run, "config": {**run["config"], "l2": 2 * run["config"]["l2"]}}))
     assert ex.cached_expert_usage(rj.parent)["layers"]["model.layers.2.weight"]["data_over_l2_gradient"] == pytest.approx(
         u2["layers"]["model.layers.2.weight"]["data_over_l2_gradient"], rel=1e-6)

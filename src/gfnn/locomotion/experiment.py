@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import functools
+import inspect
 import json
 import math
 import os
@@ -107,12 +108,19 @@ FROZEN_GENERATOR_HASH = "e729c9a4950880ee2e525bfce731bfc20a295dbc0e898481968e455
 
 def data_fingerprint(folder: str | os.PathLike) -> str | None:
     """sha256 over the training and test arrays of a run's ``data.npz`` (None if absent):
-    pins the data where a generator *configuration* hash cannot pin generator code."""
-    import hashlib
+    pins the data where a generator *configuration* hash cannot pin generator code. Kept in
+    ``<folder>/data_fingerprint.json`` while the file's version is unchanged."""
+    from gfnn.fsutil import cached_json, versions_key
 
     f = Path(folder) / "data.npz"
     if not f.is_file():
         return None
+    return cached_json(f.parent / "data_fingerprint.json", versions_key([f]), lambda: _array_hash(f))
+
+
+def _array_hash(f: Path) -> str:
+    import hashlib
+
     h = hashlib.sha256()
     with np.load(f, allow_pickle=False) as z:
         for k in ("x_train", "y_train", "x_test", "y_test"):
@@ -263,17 +271,24 @@ def lap_quality(bvh: str | os.PathLike, model_file: str | os.PathLike | None) ->
     (contact fraction, sliding, duty per speed band; measured from the controller's ground
     plane, :data:`gfnn.locomotion.evaluate.CONTROLLER_GROUND`, protocol amendment of
     2026-12-14) from an evaluation lap's BVH: the one source the results use for every run,
-    whenever it was evaluated. None without the BVH or the model's feet. Each version of the
-    two files (path, size, mtime) is read once per process: the report aggregates every
-    setting."""
+    whenever it was evaluated. None without the BVH or the model's feet. Kept beside the BVH in
+    ``lap_quality.json`` while the two files' versions and the measuring code are unchanged
+    (:func:`gfnn.fsutil.cached_json`): the report aggregates every setting of every run.
+    Non-finite values come back as None (JSON)."""
+    from gfnn.fsutil import cached_json, versions_key
+    from gfnn.locomotion import evaluate
+
     bvh = Path(bvh)
     if not bvh.is_file():
         return None
-    st = bvh.stat()
     mf = Path(model_file) if model_file else None
-    ms = mf.stat() if mf is not None and mf.is_file() else None
-    return _lap_quality_cached(str(bvh.resolve()), st.st_size, st.st_mtime_ns, str(mf) if mf else None,
-                               (ms.st_size, ms.st_mtime_ns) if ms else None)
+    code = Path(evaluate.__file__).read_text() + _LAP_QUALITY_CODE
+    key = versions_key([bvh] + ([mf] if mf else []), str(mf), code)
+    return cached_json(bvh.parent / LAP_QUALITY_CACHE, key, lambda: _lap_quality(bvh, mf))
+
+
+#: the file :func:`lap_quality` keeps beside an evaluation lap
+LAP_QUALITY_CACHE = "lap_quality.json"
 
 
 def path_lost_fraction(lap_npz: str | os.PathLike) -> float | None:
@@ -297,8 +312,7 @@ def _path_lost_cached(f: str, size: int, mtime_ns: int) -> float | None:
     return float(np.mean(~(pe <= LOST_CM))) if pe.size else None
 
 
-@functools.lru_cache(maxsize=1024)
-def _lap_quality_cached(bvh: str, size: int, mtime_ns: int, model_file: str | None, model_version) -> dict | None:
+def _lap_quality(bvh: Path, model_file: Path | None) -> dict | None:
     from gfnn.io.modelfile import read_header
     from gfnn.locomotion.evaluate import CONTROLLER_GROUND, contact_profile, glide_fraction
     from gfnn.locomotion.features import LocomotionSpec
@@ -318,6 +332,10 @@ def _lap_quality_cached(bvh: str, size: int, mtime_ns: int, model_file: str | No
     return {"glide_fraction": glide_fraction(P, feet, m.fps)["glide_fraction"],
             "contact_fraction": cp["contact_fraction"], "foot_sliding_cm_s": cp["sliding_cm_s"],
             "foot_sliding_mean_cm_s": cp["sliding_mean_cm_s"], "duty_by_speed": cp["duty_by_speed"]}
+
+
+#: the measuring function's own source, part of :func:`lap_quality`'s cache key
+_LAP_QUALITY_CODE = inspect.getsource(_lap_quality)
 
 
 def _data_file(root: Path, job: Job) -> Path:

@@ -186,33 +186,16 @@ USAGE_CACHE = "expert_usage.json"
 
 def cached_expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
     """:func:`expert_usage`, kept in ``<folder>/expert_usage.json`` and reused while the run's
-    inputs to it are unchanged (the model, weight and data files' sizes and modification
-    times, the run record's content, ``gradient_batches``): the KDE redraw and the gradient
-    batches take tens of seconds a model, and a report reads every seed-0 model."""
-    import hashlib
-
-    from gfnn.fsutil import write_json
+    inputs to it are unchanged (the model, weight and data files' versions, the run record's
+    content, ``gradient_batches``; :func:`gfnn.fsutil.cached_json`): the KDE redraw and the
+    gradient batches take tens of seconds a model, and a report reads every seed-0 model."""
+    from gfnn.fsutil import cached_json, versions_key
 
     folder = Path(folder)
-    h = hashlib.sha256(str(int(gradient_batches)).encode())
-    for f in sorted(folder.glob("model.*")) + [folder / "data.npz"]:
-        if f.is_file():
-            st = f.stat()
-            h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns};".encode())
-    if (folder / "run.json").is_file():
-        h.update(json.dumps(json.loads((folder / "run.json").read_text()), sort_keys=True).encode())
-    key, cache = h.hexdigest(), folder / USAGE_CACHE
-    if cache.is_file():
-        try:
-            c = json.loads(cache.read_text())
-            if c.get("key") == key:
-                return c["usage"]
-        except (json.JSONDecodeError, KeyError, AttributeError):
-            pass  # a damaged cache is recomputed
-    u = expert_usage(folder, gradient_batches)
-    if u is not None:
-        write_json(cache, {"key": key, "usage": u})
-    return u
+    rj = folder / "run.json"
+    record = json.dumps(json.loads(rj.read_text()), sort_keys=True) if rj.is_file() else ""
+    key = versions_key(sorted(folder.glob("model.*")) + [folder / "data.npz"], str(int(gradient_batches)), record)
+    return cached_json(folder / USAGE_CACHE, key, lambda: expert_usage(folder, gradient_batches))
 
 
 def _mean_data_gradients(model_file: Path, x: np.ndarray, y: np.ndarray, idx: np.ndarray,
