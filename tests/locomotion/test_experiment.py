@@ -534,3 +534,41 @@ def test_train_groups_holds_every_members_training_lock(tmp_path, monkeypatch):
     monkeypatch.setattr(train_mod, "train_seeds", fake_train_seeds)
     jobs = plan(datasets=("synthetic",), entries=["mann8"], seeds=(0, 2), steps=2)
     assert train_groups(jobs, tmp_path) == [("synthetic", "mann8", [0, 2])] and seen == [[0, 2]]
+
+
+def test_two_workers_share_the_evaluations_each_setting_once(tmp_path, monkeypatch):
+    """Workers given the settings in other orders (``experiment --settings``) split them: a
+    setting being evaluated is locked, the other worker waits, then finds it done."""
+    import threading
+    import time
+
+    import gfnn.locomotion.experiment as ex
+
+    calls, errors = [], []
+
+    def fake_evaluate(model, out_dir, *a, setting, **k):
+        calls.append(setting)
+        time.sleep(0.3)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "eval.json").write_text(json.dumps({"setting": setting}))
+
+    for name, fake in (("_finished", lambda *a: True), ("evaluate_job", fake_evaluate), ("_data_file", lambda *a: None),
+                       ("rolling_start_input", lambda f: None), ("data_gamma_support", lambda *a: None)):
+        monkeypatch.setattr(ex, name, fake)
+    job = Job("synthetic", "gfnn_cubic_3x3", 0, 3)
+
+    def worker(order):
+        try:
+            assert ex.run_job(job, tmp_path, settings=order) == {"setting": "rolling"}
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    orders = [("rolling", "idle", "limited", "clamped"), ("rolling", "clamped", "limited", "idle")]
+    ts = [threading.Thread(target=worker, args=(o,)) for o in orders]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    assert errors == [] and sorted(calls) == sorted(ex.EVAL_SETTINGS)
+    with pytest.raises(ValueError, match="unknown evaluation setting"):
+        ex.run_job(job, tmp_path, settings=("rolling", "fast"))

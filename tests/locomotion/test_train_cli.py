@@ -276,3 +276,13 @@ def test_direction_envelope_trains_writes_its_envelope_and_exports_to_onnx(tmp_p
         s = ort.InferenceSession(str(p))
         y = s.run(None, {s.get_inputs()[0].name: x})[0]
         np.testing.assert_allclose(y, rt.predict(x), atol=1e-4, rtol=1e-4)
+
+
+def test_experiment_settings_option_is_validated(tmp_path):
+    r = runner.invoke(app, ["experiment", "--root", str(tmp_path), "--datasets", "synthetic", "--entries", "mann8",
+                            "--seeds", "0", "--settings", "rolling,fast", "--dry-run"])
+    msg = " ".join(r.output.replace("│", " ").split())                 # the error box wraps lines
+    assert r.exit_code != 0 and "fast" in msg and "rolling, idle, limited, clamped" in msg
+    r = runner.invoke(app, ["experiment", "--root", str(tmp_path), "--datasets", "synthetic", "--entries", "mann8",
+                            "--seeds", "0", "--settings", "limited,rolling", "--dry-run"])
+    assert r.exit_code == 0 and "synthetic" in r.output and "mann8" in r.output

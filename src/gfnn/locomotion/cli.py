@@ -294,21 +294,30 @@ def experiment(
     dry_run: bool = typer.Option(False, help="print the job list only"),
     ensemble: bool = typer.Option(False, help="train all seeds of an entry in one process first"),
     threads: int = typer.Option(1, min=1, help="torch threads per training (1: one job per core side by side)"),
+    settings: str = typer.Option("", help="evaluation settings in the order to run them (default: all: "
+                                 "rolling,idle,limited,clamped); a second process given another order "
+                                 "shares the evaluations (each setting is locked while evaluated)"),
 ):
     """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md)."""
-    from gfnn.locomotion.experiment import ENTRIES, plan, run_job, train_groups
+    from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, plan, run_job, train_groups
 
     ents = [e for e in entries.split(",") if e] or list(ENTRIES)
     sds = tuple(_ints_or_zero(seeds)) if seeds else None
     jobs = plan([d for d in datasets.split(",") if d], ents, sds, steps)
+    order = tuple(x for x in settings.split(",") if x) or tuple(EVAL_SETTINGS)
+    bad = [x for x in order if x not in EVAL_SETTINGS]
+    if bad:
+        raise typer.BadParameter(f"unknown setting(s) {', '.join(bad)}; choose from {', '.join(EVAL_SETTINGS)}",
+                                 param_hint="--settings")
     if ensemble and not dry_run:
         for ds, entry, group in train_groups(jobs, root, num_threads=threads):
             typer.echo(f"trained {ds} {entry} seeds {group} together")
     for j in jobs:
         typer.echo(f"{j.dataset:9s} {j.entry:26s} seed {j.seed} steps {j.steps} -> {j.folder(root)}")
         if not dry_run:
-            r = run_job(j, root, free_minutes, num_threads=threads)
-            typer.echo(f"   path mean {r['path']['mean']:.1f} cm, speed mean {r['speed']['mean']:.1f} cm/s")
+            r = run_job(j, root, free_minutes, settings=order, num_threads=threads)
+            if r:
+                typer.echo(f"   path mean {r['path']['mean']:.1f} cm, speed mean {r['speed']['mean']:.1f} cm/s")
 
 
 @app.command()

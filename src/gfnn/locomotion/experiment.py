@@ -390,33 +390,47 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
             cache[key] = make()
         return cache[key]
 
+    unknown = [n for n in settings if n not in EVAL_SETTINGS]
+    if unknown:
+        raise ValueError(f"unknown evaluation setting(s) {unknown}: choose from {list(EVAL_SETTINGS)}")
     for name in settings:
         st = EVAL_SETTINGS[name]
         if (out / st.folder / "eval.json").is_file() or (st.clamp and job.kind != "gfnn"):
             continue
-        data_file = cached("file", lambda: _data_file(root, job)) if (st.start == "rolling" or st.clamp) else None
-        x0 = cached("x0", lambda: rolling_start_input(data_file)) if st.start == "rolling" else None
-        support = cached("support", lambda: data_gamma_support(data_file, model)) if st.clamp else None
-        evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
-                     start_input=x0, limits=st.limits, setting=name, start_test_too=(name == "rolling"),
-                     gamma_support=support)
+        # another process evaluating this setting (workers taking the settings in other orders):
+        # wait for it, then re-check
+        with _folder_lock(out / st.folder, ".eval.lock"):
+            if (out / st.folder / "eval.json").is_file():
+                continue
+            data_file = cached("file", lambda: _data_file(root, job)) if (st.start == "rolling" or st.clamp) else None
+            x0 = cached("x0", lambda: rolling_start_input(data_file)) if st.start == "rolling" else None
+            support = cached("support", lambda: data_gamma_support(data_file, model)) if st.clamp else None
+            evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
+                         start_input=x0, limits=st.limits, setting=name, start_test_too=(name == "rolling"),
+                         gamma_support=support)
     return json.loads((out / "eval" / "eval.json").read_text()) if "rolling" in settings else {}
 
 
 @contextlib.contextmanager
-def _training_lock(folder: Path):
-    """An exclusive lock on ``<folder>/.train.lock`` for as long as this process trains there
-    (blocking): two jobs that need the same run (a bake or a derived entry and its source, or
-    two workers) never train it at once."""
+def _folder_lock(folder: Path, name: str):
+    """An exclusive, blocking lock on ``<folder>/<name>`` for as long as this process works
+    there (``fcntl.flock``: released by the kernel if the process dies)."""
     import fcntl
 
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / ".train.lock", "w") as f:
+    with open(folder / name, "w") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
         try:
             yield
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _training_lock(folder: Path):
+    """The lock on ``<folder>/.train.lock`` held while this process trains there: two jobs that
+    need the same run (a bake or a derived entry and its source, or two workers) never train
+    it at once."""
+    return _folder_lock(folder, ".train.lock")
 
 
 def _retire_stale_derived(out: Path, src_steps: int) -> None:
