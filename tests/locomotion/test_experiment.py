@@ -572,3 +572,23 @@ def test_two_workers_share_the_evaluations_each_setting_once(tmp_path, monkeypat
     assert errors == [] and sorted(calls) == sorted(ex.EVAL_SETTINGS)
     with pytest.raises(ValueError, match="unknown evaluation setting"):
         ex.run_job(job, tmp_path, settings=("rolling", "fast"))
+
+
+def test_evaluation_runs_on_one_blas_thread_unless_told(monkeypatch):
+    """evaluate_job limits BLAS to ``blas_threads`` (default 1) for its duration, then restores it."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import gfnn.locomotion.experiment as ex
+
+    def blas():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    if not blas():
+        pytest.skip("numpy without a BLAS threadpoolctl sees")
+    seen = []
+    monkeypatch.setattr(ex, "_evaluate_job", lambda *a: seen.append(blas()) or {})
+    with threadpool_limits(limits=2, user_api="blas"):
+        ex.evaluate_job("model.json", "out")
+        ex.evaluate_job("model.json", "out", blas_threads=None)
+        assert set(blas()) == {2}                                  # restored afterwards
+    assert set(seen[0]) == {1} and set(seen[1]) == {2}

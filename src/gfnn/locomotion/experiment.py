@@ -490,7 +490,8 @@ def _finished(folder: Path, steps: int) -> bool:
 def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_minutes: float = 10.0,
                  free_seeds=(0, 1, 2), max_seconds: float = 285.0, name: str = "", plots: bool = True,
                  bvh: bool = True, start_input=None, limits: bool = False, setting: str = "",
-                 start_test_too: bool = False, gamma_support: dict | None = None) -> dict:
+                 start_test_too: bool = False, gamma_support: dict | None = None,
+                 blas_threads: int | None = 1) -> dict:
     """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``
     (+ ``evaluation_lap.npz``/``.bvh``, ``path.png`` (fig. 4-6a) and ``speed.png`` (fig. 4-7)).
 
@@ -498,7 +499,19 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     rollouts and the standstill start test (``start_test_too``) always start from the
     model file's. ``limits``: the controller's data-envelope limits (turn rate and
     acceleration) on, for the lap and the free rollouts. ``gamma_support``: clamp the GFNN's
-    grid coordinate into it (lap and free rollouts; setting ``clamped``)."""
+    grid coordinate into it (lap and free rollouts; setting ``clamped``). ``blas_threads``:
+    BLAS threads meanwhile (``threadpoolctl``; None: the library's default). One frame is a
+    few GEMVs that more threads barely speed up; beside a training, two threads made the
+    numpy runtime 2.6 times slower per frame here (12.4 against 4.7 ms, GFNN 3x3)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        return _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input,
+                             limits, setting, start_test_too, gamma_support)
+
+
+def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input, limits,
+                  setting, start_test_too, gamma_support) -> dict:
     from gfnn.locomotion.controller import Controller, ControllerConfig, save_rollout_bvh
     from gfnn.locomotion.evaluate import (CONTROLLER_GROUND, evaluate_path, free_rollout, motion_quality, plot_path,
                                           plot_speed, start_test)
