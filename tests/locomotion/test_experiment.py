@@ -575,20 +575,20 @@ def test_two_workers_share_the_evaluations_each_setting_once(tmp_path, monkeypat
 
 
 def test_evaluation_runs_on_one_blas_thread_unless_told(monkeypatch):
-    """evaluate_job limits BLAS to ``blas_threads`` (default 1) for its duration, then restores it."""
-    from threadpoolctl import threadpool_info, threadpool_limits
-
+    """evaluate_job sets OpenBLAS to ``blas_threads`` (default 1) for its duration, then restores it."""
     import gfnn.locomotion.experiment as ex
+    from gfnn.runtime import get_blas_threads, set_blas_threads
 
-    def blas():
-        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
-
-    if not blas():
-        pytest.skip("numpy without a BLAS threadpoolctl sees")
+    before = get_blas_threads()
+    if before is None:
+        pytest.skip("numpy without an OpenBLAS to set")
     seen = []
-    monkeypatch.setattr(ex, "_evaluate_job", lambda *a: seen.append(blas()) or {})
-    with threadpool_limits(limits=2, user_api="blas"):
+    monkeypatch.setattr(ex, "_evaluate_job", lambda *a: seen.append(get_blas_threads()) or {})
+    try:
+        set_blas_threads(2)
         ex.evaluate_job("model.json", "out")
+        assert get_blas_threads() == 2                                 # restored afterwards
         ex.evaluate_job("model.json", "out", blas_threads=None)
-        assert set(blas()) == {2}                                  # restored afterwards
-    assert set(seen[0]) == {1} and set(seen[1]) == {2}
+    finally:
+        set_blas_threads(before)
+    assert seen == [1, 2]

@@ -500,14 +500,21 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     model file's. ``limits``: the controller's data-envelope limits (turn rate and
     acceleration) on, for the lap and the free rollouts. ``gamma_support``: clamp the GFNN's
     grid coordinate into it (lap and free rollouts; setting ``clamped``). ``blas_threads``:
-    BLAS threads meanwhile (``threadpoolctl``; None: the library's default). One frame is a
-    few GEMVs that more threads barely speed up; beside a training, two threads made the
-    numpy runtime 2.6 times slower per frame here (12.4 against 4.7 ms, GFNN 3x3)."""
-    from threadpoolctl import threadpool_limits
+    OpenBLAS threads meanwhile, restored afterwards (:func:`gfnn.runtime.set_blas_threads`;
+    None: left as it is). One frame is a few GEMVs that more threads barely speed up; beside a
+    training, two threads made the numpy runtime 2.6 times slower per frame here (12.4
+    against 4.7 ms, GFNN 3x3)."""
+    from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
-    with threadpool_limits(limits=blas_threads, user_api="blas"):
+    before = get_blas_threads() if blas_threads is not None else None
+    if blas_threads is not None:
+        set_blas_threads(blas_threads)
+    try:
         return _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input,
                              limits, setting, start_test_too, gamma_support)
+    finally:
+        if before is not None:
+            set_blas_threads(before)
 
 
 def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input, limits,
