@@ -299,16 +299,15 @@ def experiment(
                                  "shares the evaluations (each setting is locked while evaluated)"),
 ):
     """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md)."""
-    from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, plan, run_job, train_groups
+    from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, check_settings, plan, run_job, train_groups
 
     ents = [e for e in entries.split(",") if e] or list(ENTRIES)
     sds = tuple(_ints_or_zero(seeds)) if seeds else None
     jobs = plan([d for d in datasets.split(",") if d], ents, sds, steps)
-    order = tuple(x for x in settings.split(",") if x) or tuple(EVAL_SETTINGS)
-    bad = [x for x in order if x not in EVAL_SETTINGS]
-    if bad:
-        raise typer.BadParameter(f"unknown setting(s) {', '.join(bad)}; choose from {', '.join(EVAL_SETTINGS)}",
-                                 param_hint="--settings")
+    try:
+        order = check_settings(tuple(x for x in settings.split(",") if x) or tuple(EVAL_SETTINGS))
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--settings") from None
     if ensemble and not dry_run:
         for ds, entry, group in train_groups(jobs, root, num_threads=threads):
             typer.echo(f"trained {ds} {entry} seeds {group} together")

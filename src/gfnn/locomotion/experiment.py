@@ -220,6 +220,14 @@ EVAL_SETTINGS: dict[str, EvalSetting] = {
 }
 
 
+def check_settings(settings) -> tuple[str, ...]:
+    """``settings`` as a tuple, or ValueError naming the unknown ones and the known."""
+    unknown = [n for n in settings if n not in EVAL_SETTINGS]
+    if unknown:
+        raise ValueError(f"unknown evaluation setting(s) {', '.join(unknown)}; choose from {', '.join(EVAL_SETTINGS)}")
+    return tuple(settings)
+
+
 def setting_name(start: str, limits: bool, clamp: bool) -> str:
     """The :data:`EVAL_SETTINGS` name of an evaluation's (start, limits, clamp) combination,
     else a descriptive ``start+limits+clamped`` label for combinations the protocol lacks."""
@@ -276,14 +284,12 @@ def lap_quality(bvh: str | os.PathLike, model_file: str | os.PathLike | None) ->
     (:func:`gfnn.fsutil.cached_json`): the report aggregates every setting of every run.
     Non-finite values come back as None (JSON)."""
     from gfnn.fsutil import cached_json, versions_key
-    from gfnn.locomotion import evaluate
 
     bvh = Path(bvh)
     if not bvh.is_file():
         return None
     mf = Path(model_file) if model_file else None
-    code = Path(evaluate.__file__).read_text() + _LAP_QUALITY_CODE
-    key = versions_key([bvh] + ([mf] if mf else []), str(mf), code)
+    key = versions_key([bvh] + ([mf] if mf else []), str(mf), _lap_quality_code())
     return cached_json(bvh.parent / LAP_QUALITY_CACHE, key, lambda: _lap_quality(bvh, mf))
 
 
@@ -338,6 +344,17 @@ def _lap_quality(bvh: Path, model_file: Path | None) -> dict | None:
 _LAP_QUALITY_CODE = inspect.getsource(_lap_quality)
 
 
+@functools.cache
+def _lap_quality_code() -> str:
+    """A digest of the code :func:`lap_quality` measures with (its own and
+    ``gfnn.locomotion.evaluate``'s source), read once per process."""
+    import hashlib
+
+    from gfnn.locomotion import evaluate
+
+    return hashlib.sha256((Path(evaluate.__file__).read_text() + _LAP_QUALITY_CODE).encode()).hexdigest()
+
+
 def _data_file(root: Path, job: Job) -> Path:
     """The cached original dataset of a job: its (or its bake source's) run folder, else the
     entry folder (seeds trained together), else any run of the same dataset (all share one
@@ -390,9 +407,7 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
             cache[key] = make()
         return cache[key]
 
-    unknown = [n for n in settings if n not in EVAL_SETTINGS]
-    if unknown:
-        raise ValueError(f"unknown evaluation setting(s) {unknown}: choose from {list(EVAL_SETTINGS)}")
+    check_settings(settings)
     for name in settings:
         st = EVAL_SETTINGS[name]
         if (out / st.folder / "eval.json").is_file() or (st.clamp and job.kind != "gfnn"):
