@@ -137,6 +137,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     # the trained seed-0 runs and the bake (via its cubic source); the fabricated seed-1 runs have no data
     assert sorted(v for vs in d["data_fingerprints"].values() for v in vs) == [
         "gfnn_cubic_3x3/seed0", "gfnn_cubic_3x3_pruned/seed0", "gfnn_linear_5/seed0", "mann8/seed0"]
+    assert d["data_classes"] == [{"fingerprints": list(d["data_fingerprints"]), "sketched": True}]
     assert d["schedule"]["S"] is None and d["figures"]["speed"].endswith("locomotion_synthetic_speed.png")
     assert (tmp_path / "docs" / "images" / "locomotion_synthetic_speed.png").is_file()
     assert set(out["table_4_1"]["rows"]) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8"}
@@ -202,6 +203,9 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     assert set(led["synthetic/gfnn_linear_5/seed0"]["settings"]) == {"rolling", "idle", "limited", "clamped"}
     assert led["synthetic/gfnn_linear_5/seed0"]["start_test"] == out["settings"]["synthetic"]["gfnn_linear_5"]["start_test_seed0"]
     assert led["synthetic/gfnn_linear_5/seed0"]["data_fingerprint"] == led["synthetic/gfnn_cubic_3x3/seed0"]["data_fingerprint"]
+    ident = led["synthetic/gfnn_cubic_3x3/seed0"]["data_identity"]
+    assert ident["examples"] and set(ident["sketch"]) == {"x_train", "y_train", "x_test", "y_test"}
+    assert led["synthetic/mann8/seed1"]["data_identity"] is None     # a fabricated run without data
     out = json.loads((tmp_path / "res" / "locomotion.json").read_text())   # as written (NaN -> null)
     d = out["datasets"]["synthetic"]
     write_report(tmp_path / "elsewhere", tmp_path / "res" / "locomotion.json",
@@ -210,6 +214,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     d2 = out2["datasets"]["synthetic"]
     assert d2["models"] == d["models"] and d2["claims"] == d["claims"] and out2["settings"] == out["settings"]
     assert d2["data_fingerprints"] == d["data_fingerprints"] and out2["table_4_1"] == out["table_4_1"]
+    assert d2["data_classes"] == d["data_classes"]                   # the sketches come back from the ledger
     assert d2["expert_usage"] == d["expert_usage"] and d2["test_error_by_speed"] == d["test_error_by_speed"]
     items = out2["carried"]["items"]
     assert set(items["synthetic"]["expert_usage"]) == {"gfnn_cubic_3x3 seed 0", "mann8 seed 0"}

@@ -108,26 +108,12 @@ FROZEN_GENERATOR_HASH = "e729c9a4950880ee2e525bfce731bfc20a295dbc0e898481968e455
 
 def data_fingerprint(folder: str | os.PathLike) -> str | None:
     """sha256 over the training and test arrays of a run's ``data.npz`` (None if absent):
-    pins the data where a generator *configuration* hash cannot pin generator code. Kept in
-    ``<folder>/data_fingerprint.json`` while the file's version is unchanged."""
-    from gfnn.fsutil import cached_json, versions_key
+    pins the data where a generator *configuration* hash cannot pin generator code. Bit-level:
+    see :func:`gfnn.locomotion.fingerprint.data_identity` for the comparison up to rounding."""
+    from gfnn.locomotion.fingerprint import data_identity
 
-    f = Path(folder) / "data.npz"
-    if not f.is_file():
-        return None
-    return cached_json(f.parent / "data_fingerprint.json", versions_key([f]), lambda: _array_hash(f))
-
-
-def _array_hash(f: Path) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    with np.load(f, allow_pickle=False) as z:
-        for k in ("x_train", "y_train", "x_test", "y_test"):
-            a = np.ascontiguousarray(z[k])
-            h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode())
-            h.update(a.tobytes())
-    return h.hexdigest()
+    ident = data_identity(folder)
+    return None if ident is None else ident["sha256"]
 
 
 @dataclass(frozen=True)
@@ -588,8 +574,11 @@ def aggregate(root: str | os.PathLike | None, datasets=("synthetic", "dog"), boo
     setting whose folder is ``eval_dir`` (by default the headline one, see :data:`EVAL_SETTINGS`).
     ``runs``: ledger runs (:mod:`gfnn.locomotion.ledger`; default: the run folders under ``root``).
     Synthetic runs whose generator configuration hash is not ``frozen_hash`` are excluded
-    (listed under ``excluded``); every run's data fingerprint is listed."""
+    (listed under ``excluded``); every run's data fingerprint is listed, and the fingerprints'
+    classes of data equal up to float rounding (``data_classes``,
+    :func:`gfnn.locomotion.fingerprint.rounding_classes`)."""
     from gfnn.locomotion.claims import headline_claims
+    from gfnn.locomotion.fingerprint import rounding_classes
     from gfnn.locomotion.ledger import local_runs, records
 
     if runs is None:
@@ -607,6 +596,7 @@ def aggregate(root: str | os.PathLike | None, datasets=("synthetic", "dog"), boo
         models: dict[str, Any] = {}
         hashes = set()
         prints: dict[str, list[str]] = {}
+        idents: dict[str, dict | None] = {}
         excluded = []
         for entry in ENTRIES:
             kept = []
@@ -621,12 +611,15 @@ def aggregate(root: str | os.PathLike | None, datasets=("synthetic", "dog"), boo
                     continue
                 if run.get("data_fingerprint"):
                     prints.setdefault(run["data_fingerprint"], []).append(name)
+                    if run.get("data_identity") or run["data_fingerprint"] not in idents:
+                        idents[run["data_fingerprint"]] = run.get("data_identity")
                 kept.append(rec)
             if kept:
                 models[entry] = _summary(kept, entry)
         claims = headline_claims(models, models, bootstrap_seed)
         out["datasets"][ds] = {"models": models, "claims": claims, "generator_config_hashes": sorted(hashes),
-                               "data_fingerprints": prints, "excluded": excluded}
+                               "data_fingerprints": prints, "data_classes": rounding_classes(idents),
+                               "excluded": excluded}
     return out
 
 

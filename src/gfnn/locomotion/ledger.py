@@ -9,7 +9,8 @@ it::
     {"format": 1, "runs": {"dog/gfnn_cubic_3x3/seed0": {
         "dataset": "dog", "entry": "gfnn_cubic_3x3", "seed": 0, "steps": 300000,
         "val_loss": ..., "val_curve": [[step, loss], ...],
-        "generator_config_hash": ..., "data_fingerprint": ...,
+        "generator_config_hash": ..., "data_fingerprint": <sha256>,
+        "data_identity": {"examples": <sha256>, "sketch": {...}} | null,
         "recorded": {"commit": ..., "date": ...}, "source": "run folder" | "<how reconstructed>",
         "start_test": {...} | null,
         "settings": {"rolling": <run record>, "idle": ..., "limited": ..., "clamped": ...}}}}
@@ -76,7 +77,8 @@ def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
 def local_runs(root: str | os.PathLike, datasets: Sequence[str]) -> dict[str, dict]:
     """Every run folder under ``root`` with at least one evaluated setting, as ledger runs."""
     from gfnn.locomotion.claims import val_curve
-    from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, Job, _git_commit, data_fingerprint
+    from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, Job, _git_commit
+    from gfnn.locomotion.fingerprint import data_identity
 
     root = Path(root)
     out: dict[str, dict] = {}
@@ -98,12 +100,14 @@ def local_runs(root: str | os.PathLike, datasets: Sequence[str]) -> dict[str, di
                 src_run = run if src_dir == sd else (
                     json.loads((src_dir / "run.json").read_text()) if (src_dir / "run.json").is_file() else {})
                 ev0 = sd / EVAL_SETTINGS["rolling"].folder / "eval.json"
+                ident = data_identity(src_dir)
                 out[run_key(ds, entry, seed)] = {
                     "dataset": ds, "entry": entry, "seed": seed, "steps": run.get("steps"),
                     "val_loss": run.get("val_loss"), "val_curve": [list(p) for p in val_curve(src_dir)],
                     "generator_config_hash": ((src_run.get("data") or {}).get("source") or {}).get(
                         "generator_config_hash"),
-                    "data_fingerprint": data_fingerprint(src_dir),
+                    "data_fingerprint": ident and ident["sha256"],
+                    "data_identity": ident and {"examples": ident["examples"], "sketch": ident["sketch"]},
                     "recorded": {"commit": _git_commit(), "date": now}, "source": "run folder",
                     "start_test": json.loads(ev0.read_text()).get("start_test") if ev0.is_file() else None,
                     "settings": settings}

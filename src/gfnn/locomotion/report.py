@@ -297,17 +297,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             L += [f"Generator config hash: `{', '.join(d['generator_config_hashes'])}`.", ""]
         fps_ = d.get("data_fingerprints") or {}
         if fps_:
-            # entries trained on mirrored takes see other data by design (amendment 2026-12-13 21:57)
-            mirrored = {e for e, c in ENTRY_CONFIG.items() if c.get("mirror")}
-            groups = {k: [r for r in v if r.split("/")[0] not in mirrored] for k, v in fps_.items()}
-            groups = {k: v for k, v in groups.items() if v}
-            L += [f"Data fingerprints (sha256 of the runs' training and test arrays): "
-                  + "; ".join(f"`{k[:16]}` ({len(v)} runs"
-                              + (", mirrored takes" if all(r.split("/")[0] in mirrored for r in v) else "") + ")"
-                              for k, v in fps_.items())
-                  + (" — **more than one: the runs of this dataset did not all see the same data**"
-                     if len(groups) > 1 else " — every run saw the same data"
-                     + (" (the mirrored entries their mirrored takes)" if len(fps_) > len(groups) else "")) + ".", ""]
+            L += [_data_sentence(fps_, d.get("data_classes")), ""]
         for x in d.get("excluded") or []:
             L += [f"Excluded: `{x['run']}` ({x['reason']})."]
         sch = d.get("schedule") or {}
@@ -683,3 +673,40 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
         text += "\n" + Path(discussion).read_text()
     atomic_write_text(page, text)
     return res
+
+
+def _data_sentence(prints: dict[str, list[str]], classes: list[dict] | None) -> str:
+    """The results page's sentence on the data the runs of a dataset saw: their sha256
+    fingerprints, and whether those differ by more than float rounding (``classes``:
+    :func:`gfnn.locomotion.fingerprint.rounding_classes`; None for results made before it)."""
+    # entries trained on mirrored takes see other data by design (amendment 2026-12-13 21:57)
+    mirrored = {e for e, c in ENTRY_CONFIG.items() if c.get("mirror")}
+
+    def only_mirrored(k):
+        return all(r.split("/")[0] in mirrored for r in prints.get(k, []))
+
+    own = [k for k in prints if not only_mirrored(k)]
+    s = ("Data fingerprints (sha256 of the runs' training and test arrays): "
+         + "; ".join(f"`{k[:16]}` ({len(v)} run{'s' if len(v) != 1 else ''}"
+                     + (", mirrored takes" if only_mirrored(k) else "") + ")" for k, v in prints.items()))
+    tail = " (the mirrored entries their mirrored takes)" if len(prints) > len(own) else ""
+    if len(own) <= 1:
+        return s + " — every run saw the same data" + tail + "."
+    if classes is None:
+        return s + " — **more than one: the runs of this dataset did not all see the same data**."
+    cls = [c for c in classes if any(k in own for k in c["fingerprints"])]
+    known = [c for c in cls if c["sketched"]]
+    blind = [k for c in cls if not c["sketched"] for k in c["fingerprints"]]
+    if len(known) > 1:
+        return s + (" — **the runs of this dataset did not all see the same data**: more than float rounding "
+                    "separates " + " from ".join("/".join(f"`{k[:8]}`" for k in c["fingerprints"]) for c in known)
+                    + " (data sketch, `gfnn.locomotion.fingerprint`).")
+    if not blind:
+        return s + (" — not bit-identical, but every run saw the same examples with values equal up to float "
+                    "rounding (data sketch, `gfnn.locomotion.fingerprint`: BLAS kernels round differently on "
+                    "other CPUs)" + tail + ".")
+    return s + (" — " + ", ".join(f"`{k[:8]}`" for k in blind) + " recorded before data sketches existed: "
+                "whether " + ("it differs" if len(blind) == 1 else "they differ")
+                + " from the others by more than float rounding cannot be read from the ledger"
+                + ("; the others saw the same examples up to float rounding" if known and len(
+                    known[0]["fingerprints"]) > 1 else "") + " (see the discussion).")
