@@ -59,11 +59,20 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     assert (sup is not None) == (model == "gfnn")
     if sup:
         assert len(sup["lo"]) == len(sup["hi"]) == 10 and all(a <= b for a, b in zip(sup["lo"], sup["hi"]))
+    from gfnn.runtime import get_blas_threads, set_blas_threads
+
+    before = get_blas_threads()
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--bvh",
-                            str(tmp_path / "r.bvh"), "--json", "--limit-turn", "--limit-accel"])
+                            str(tmp_path / "r.bvh"), "--json", "--limit-turn", "--limit-accel",
+                            "--blas-threads", "2"])
     assert r.exit_code == 0, r.output
     rep = json.loads(r.output)
     assert rep["frames"] == 24 and (tmp_path / "r.bvh").is_file()
+    if before is not None:                   # numpy on OpenBLAS: the option reaches it
+        assert get_blas_threads() == 2
+        r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json"])
+        assert r.exit_code == 0 and get_blas_threads() == 1, r.output    # the default: one thread
+        set_blas_threads(before)
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json", "--clamp-gamma"])
     if model == "gfnn":   # the support is in the model file
         assert r.exit_code == 0, r.output

@@ -152,6 +152,8 @@ def rollout(
     limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
     clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
                                                  "(model file's gamma_support; recommended for live use)"),
+    blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
+                                                    "frame by frame; 0: leave the library's default)"),
 ):
     """Run the controller with a constant stick (or random control) and report."""
     import numpy as np
@@ -159,7 +161,8 @@ def rollout(
     from gfnn.locomotion.controller import ControllerConfig, RandomStick, Stick, save_rollout_bvh
     from gfnn.locomotion.evaluate import actual_speed
 
-    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma))
+    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma),
+                    blas_threads)
     ctrl = RandomStick(random_seed, fps=c.spec.fps) if random_seed is not None else Stick(direction, speed)
     frames = c.rollout(ctrl, int(round(seconds * c.spec.fps)))
     roots = np.stack([f.root for f in frames])
@@ -209,12 +212,13 @@ def evaluate(
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
 
 
-def _controller(model_file: Path, config):
-    """A controller on the model file, with the config's requirements reported as CLI errors."""
+def _controller(model_file: Path, config, blas_threads: int = 0):
+    """A controller on the model file, with the config's requirements reported as CLI errors;
+    ``blas_threads`` > 0 sets OpenBLAS's thread count (0 leaves it)."""
     from gfnn.locomotion.controller import load_controller
 
     try:
-        return load_controller(model_file, config=config)
+        return load_controller(model_file, config=config, blas_threads=blas_threads or None)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
 
@@ -393,6 +397,8 @@ def stream(
     limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
     clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
                                                  "(model file's gamma_support; recommended for live use)"),
+    blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
+                                                    "frame by frame; 0: leave the library's default)"),
 ):
     """Pose stream as JSON lines: control ``{"direction": rad, "speed": cm/s}`` lines on stdin,
     one frame per line on stdout (index, root, yaw, joint positions and rotations, diverged).
@@ -412,7 +418,8 @@ def stream(
 
     from gfnn.locomotion.controller import Control, ControllerConfig
 
-    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma))
+    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma),
+                    blas_threads)
 
     def parse(line: str):
         line = line.strip()

@@ -539,11 +539,13 @@ class Controller:
 
 
 def load_controller(path: str | os.PathLike, config: ControllerConfig | None = None, root=(0.0, 0.0, 0.0),
-                    yaw: float = 0.0) -> Controller:
-    """A :class:`Controller` on the numpy runtime of a saved locomotion model file."""
+                    yaw: float = 0.0, blas_threads: int | None = None) -> Controller:
+    """A :class:`Controller` on the numpy runtime of a saved locomotion model file.
+    ``blas_threads``: passed to :func:`gfnn.runtime.load_runtime` (process-wide; 1 is fastest
+    for one frame at a time, see docs/model_files.md)."""
     from gfnn.runtime import load_runtime
 
-    return Controller(load_runtime(path), config=config, root=root, yaw=yaw)
+    return Controller(load_runtime(path, blas_threads=blas_threads), config=config, root=root, yaw=yaw)
 
 
 # ---------------------------------------------------------------------------------------
