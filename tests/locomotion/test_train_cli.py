@@ -191,6 +191,12 @@ def test_stream_command_emits_json_frames_and_survives_bad_control(tmp_path):
     recs = [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
     assert [f["frame"] for f in recs] == [1, 2, 3, 4, 5]
     assert all(np.isfinite(np.asarray(f["joints"])).all() and len(f["joints"]) == 27 for f in recs)
+    err = r.stderr.splitlines()
+    assert any("ignored control line 'not json'" in e for e in err)
+    assert any(e.startswith("warning (ControlWarning, frame 2)") for e in err), err   # the NaN direction
+    rep = json.loads(next(e for e in err if e.startswith("report "))[len("report "):])
+    assert rep["frames"] == 5 and rep["control_ignored"] + rep["control_clamped"] >= 1
+    assert rep["warnings"]["ControlWarning"] >= 1
 
 
 def test_locomotion_gamma_exports_to_onnx(tmp_path):

@@ -387,6 +387,10 @@ def render(
                                        start, fps)))
 
 
+#: warnings of each kind that ``stream`` prints in full before only counting them
+STREAM_WARNINGS_SHOWN = 3
+
+
 @app.command()
 def stream(
     model_file: Path = typer.Argument(...),
@@ -407,7 +411,10 @@ def stream(
     ``--frames`` asks for more). ``--realtime``: a reader thread applies each control line
     from the next frame on while frames are emitted at 24 fps, until ``--frames`` or the end
     of stdin. Unparsable lines are reported on stderr and skipped; NaN or absurd values go
-    to the controller, which ignores or clamps them.
+    to the controller, which ignores or clamps them. Its warnings (ignored or clamped control,
+    rejected frames of a diverging rollout) go to stderr, the first few of each kind in full,
+    and a last stderr line ``report {...}`` counts everything (frames, rejected, first
+    divergence, control ignored / clamped, warnings by kind).
     """
     import sys
     import threading
@@ -438,42 +445,63 @@ def stream(
                "rotations": np.round(f.joint_rotations, 5).tolist(), "diverged": bool(f.diverged)}
         sys.stdout.write(json.dumps(rec) + "\n")
         sys.stdout.flush()
+        upcoming[0] = f.index + 1
 
-    warnings.simplefilter("ignore")
-    if not realtime:
-        ctrl = Control(0.0, 0.0)
-        n = 0
-        for line in sys.stdin:
-            k = parse(line)
-            if k is None:
-                continue
-            ctrl = k
-            if frames and n >= frames:
-                break
+    seen: dict[str, int] = {}
+    upcoming = [1]  # the frame being made: the one a warning belongs to
+
+    def show(message, category, *_args, **_kw):
+        # warnings (ignored or clamped control, rejected frames) go to stderr, the first few
+        # of each kind in full; the final report counts them all
+        n = seen[category.__name__] = seen.get(category.__name__, 0) + 1
+        if n <= STREAM_WARNINGS_SHOWN:
+            typer.echo(f"warning ({category.__name__}, frame {upcoming[0]}): {message}", err=True)
+        elif n == STREAM_WARNINGS_SHOWN + 1:
+            typer.echo(f"further {category.__name__} warnings are counted in the final report", err=True)
+
+    def run():
+        if not realtime:
+            ctrl = Control(0.0, 0.0)
+            n = 0
+            for line in sys.stdin:
+                k = parse(line)
+                if k is None:
+                    continue
+                ctrl = k
+                if frames and n >= frames:
+                    break
+                emit(c.step(ctrl))
+                n += 1
+            while frames and n < frames:
+                emit(c.step(ctrl))
+                n += 1
+            return
+        state = {"control": Control(0.0, 0.0), "eof": False}
+        lock = threading.Lock()
+
+        def reader():
+            for line in sys.stdin:
+                k = parse(line)
+                if k is not None:
+                    with lock:
+                        state["control"] = k
+            state["eof"] = True
+
+        threading.Thread(target=reader, daemon=True).start()
+        t0, n = time.perf_counter(), 0
+        while (frames == 0 and not state["eof"]) or (frames and n < frames):
+            with lock:
+                ctrl = state["control"]
             emit(c.step(ctrl))
             n += 1
-        while frames and n < frames:
-            emit(c.step(ctrl))
-            n += 1
-        return
-    state = {"control": Control(0.0, 0.0), "eof": False}
-    lock = threading.Lock()
+            wait = t0 + n / c.spec.fps - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
 
-    def reader():
-        for line in sys.stdin:
-            k = parse(line)
-            if k is not None:
-                with lock:
-                    state["control"] = k
-        state["eof"] = True
-
-    threading.Thread(target=reader, daemon=True).start()
-    t0, n = time.perf_counter(), 0
-    while (frames == 0 and not state["eof"]) or (frames and n < frames):
-        with lock:
-            ctrl = state["control"]
-        emit(c.step(ctrl))
-        n += 1
-        wait = t0 + n / c.spec.fps - time.perf_counter()
-        if wait > 0:
-            time.sleep(wait)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = show
+        try:
+            run()
+        finally:  # also on Ctrl-C or a closed stdout: what happened to the stream
+            typer.echo("report " + json.dumps(_clean({**c.report.to_dict(), "warnings": seen})), err=True)

@@ -286,19 +286,13 @@ LAP_QUALITY_CACHE = "lap_quality.json"
 def path_lost_fraction(lap_npz: str | os.PathLike) -> float | None:
     """The share of an evaluation lap's frames more than :data:`gfnn.locomotion.claims.LOST_CM`
     from the path (a NaN root counts as lost; the lost-path rule of the amendment of 2026-12-14
-    02:06), from the lap's ``evaluation_lap.npz``; None without it or with no frames. Each file
-    version is read once per process, like :func:`lap_quality`."""
+    02:06), from the lap's ``evaluation_lap.npz``; None without it or with no frames. Read
+    each time: one small array, milliseconds."""
+    from gfnn.locomotion.claims import LOST_CM
+
     f = Path(lap_npz)
     if not f.is_file():
         return None
-    st = f.stat()
-    return _path_lost_cached(str(f.resolve()), st.st_size, st.st_mtime_ns)
-
-
-@functools.lru_cache(maxsize=1024)
-def _path_lost_cached(f: str, size: int, mtime_ns: int) -> float | None:
-    from gfnn.locomotion.claims import LOST_CM
-
     with np.load(f, allow_pickle=False) as z:
         pe = np.asarray(z["path_error"], dtype=np.float64)
     return float(np.mean(~(pe <= LOST_CM))) if pe.size else None
