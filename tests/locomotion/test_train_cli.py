@@ -162,6 +162,14 @@ def test_bvh_folder_source_matches_the_clips(tmp_path):
     ref = extract_features(clips[i])
     np.testing.assert_allclose(d.x_test, ref.x, atol=2e-2)
     np.testing.assert_allclose(d.y_test, ref.y, atol=2e-2)
+    assert d.source["test_fraction"] == 0.34 and d.source["split_seed"] == 0   # the split it used
+    # a bare folder splits by the caller's seed (--data-seed), not a fixed one
+    assert len({tuple(build_dataset(str(tmp_path), test_fraction=0.34, seed=s).clips_test) for s in range(6)}) > 1
+    # a dataset TOML without [roles] on the dog's skeleton: the dog's roles, the TOML's split
+    (tmp_path / "dataset.toml").write_text('path = "."\n[split]\ntest_fraction = 0.34\nseed = 3\n')
+    t = build_dataset(str(tmp_path / "dataset.toml"))
+    assert t.source["test_fraction"] == 0.34 and t.source["split_seed"] == 3 and len(t.clips_test) == 1
+    assert t.x_train.shape[1] == 210
 
 
 def test_controller_runs_cubic_linear_and_constant_runtimes(tmp_path):

@@ -167,24 +167,27 @@ def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5,
         sk = next(iter(clips.values())).skeleton
         return ({n: clips[n] for n in train}, {n: clips[n] for n in test}, _spec_for(sk, None, spec),
                 info, skeleton_dict(sk))
-    from gfnn.motion.dataset import DatasetConfig, load_dataset, split_by_take
+    from gfnn.motion.dataset import DatasetConfig, JointRoles, load_dataset, split_by_take
 
     p = Path(source)
     if p.is_dir() and (p / "dataset.toml").is_file():
         p = p / "dataset.toml"
     if p.is_file() and p.suffix == ".toml":
         cfg = DatasetConfig.from_toml(p)
-        roles = cfg.roles
+        # a TOML without [roles] (or with only the defaults) on the dog's skeleton uses the dog's
+        roles = None if cfg.roles == JointRoles() else cfg.roles
+        frac, split_seed = cfg.test_fraction, cfg.seed   # the dataset's own split ([split])
     elif p.is_dir():
         cfg = DatasetConfig(path=p, fps=spec.fps)
         roles = None
+        frac, split_seed = test_fraction, seed           # a bare folder: the caller's split
     else:
         raise FileNotFoundError(f"--data {source!r}: not 'synthetic', 'dog', a dataset TOML or a folder")
     cfg.fps = spec.fps
     clips = load_dataset(cfg)
     sk = next(iter(clips.values())).skeleton
-    train, test = split_by_take(list(clips), cfg.test_fraction if roles is not None else test_fraction, cfg.seed)
-    info = {"kind": "bvh", "path": str(cfg.path), "glob": cfg.glob, "test_fraction": cfg.test_fraction}
+    train, test = split_by_take(list(clips), frac, split_seed)
+    info = {"kind": "bvh", "path": str(cfg.path), "glob": cfg.glob, "test_fraction": frac, "split_seed": split_seed}
     return ({n: clips[n] for n in train}, {n: clips[n] for n in test}, _spec_for(sk, roles, spec), info,
             skeleton_dict(sk))
 
