@@ -309,3 +309,16 @@ def test_experiment_settings_option_is_validated(tmp_path):
     r = runner.invoke(app, ["experiment", "--root", str(tmp_path), "--datasets", "synthetic", "--entries", "mann8",
                             "--seeds", "0", "--settings", "limited,rolling", "--dry-run"])
     assert r.exit_code == 0 and "synthetic" in r.output and "mann8" in r.output
+
+
+def test_render_labels_name_what_differs_between_the_paths(tmp_path):
+    from gfnn.locomotion.cli import distinct_labels
+
+    r = tmp_path / "runs" / "dog"
+    lap = "seed2/eval/evaluation_lap.bvh"
+    assert distinct_labels([r / "gfnn_cubic_3x3" / lap, r / "mann8" / lap]) == ["gfnn_cubic_3x3", "mann8"]
+    assert distinct_labels([r / "gfnn" / "seed0/eval/x.bvh", r / "mann8" / "seed2/eval/x.bvh"]) == [
+        "gfnn/seed0", "mann8/seed2"]
+    assert distinct_labels([r / "a.bvh", r / "b.bvh"]) == ["a", "b"]
+    assert distinct_labels([r / "a.bvh", r / "a.bvh"]) == ["a (1)", "a (2)"]
+    assert distinct_labels([r / "mann8" / lap]) == ["seed2"]

@@ -367,7 +367,8 @@ def table41(
 def render(
     bvh_files: list[Path] = typer.Argument(..., help="rollout BVH files (e.g. DIR/eval/evaluation_lap.bvh)"),
     out: Path = typer.Option(..., help="GIF (or MP4) path"),
-    names: str = typer.Option("", help="comma-separated labels (default: parent folder names)"),
+    names: str = typer.Option("", help="comma-separated labels (default: the part of each path that differs, "
+                                       "e.g. the entry of runs/.../<entry>/seed0/eval/evaluation_lap.bvh)"),
     seconds: float = typer.Option(20.0, help="length of the video"),
     start: float = typer.Option(0.0, help="first second of the rollouts drawn"),
     fps: float = typer.Option(12.0, help="output frame rate (frame skipping; playback stays real time)"),
@@ -378,13 +379,34 @@ def render(
     from gfnn.locomotion.evaluate import render_side_by_side
     from gfnn.motion import load_bvh
 
-    labels = [n for n in names.split(",") if n] or [p.parent.parent.name or p.stem for p in bvh_files]
+    labels = [n for n in names.split(",") if n] or distinct_labels(bvh_files)
     if len(labels) != len(bvh_files):
         raise typer.BadParameter("give one name per BVH file")
     motions = [load_bvh(p) for p in bvh_files]
     pos = {lab: m.global_positions() for lab, m in zip(labels, motions)}
     typer.echo(str(render_side_by_side(pos, skeleton_dict(motions[0].skeleton), out, motions[0].fps, seconds,
                                        start, fps)))
+
+
+def distinct_labels(paths: list[Path]) -> list[str]:
+    """Labels for files from the part of their paths that differs: the folders and name left
+    when the parts all share at the end and at the start are dropped (``.../gfnn_cubic_3x3/
+    seed0/eval/evaluation_lap.bvh`` and ``.../mann8/seed0/eval/...`` give ``gfnn_cubic_3x3``
+    and ``mann8``); one file: its run folder's name; the same path twice: numbered."""
+    if len(paths) == 1:
+        p = Path(paths[0])
+        return [p.parent.parent.name or p.stem]
+    parts = [list(Path(p).resolve().with_suffix("").parts) for p in paths]
+    while all(len(q) > 1 for q in parts) and len({q[-1] for q in parts}) == 1:
+        for q in parts:
+            q.pop()
+    while all(len(q) > 1 for q in parts) and len({q[0] for q in parts}) == 1:
+        for q in parts:
+            q.pop(0)
+    labels = ["/".join(q) for q in parts]
+    if len(set(labels)) < len(labels):   # the same file more than once
+        labels = [f"{Path(p).stem} ({i + 1})" for i, p in enumerate(paths)]
+    return labels
 
 
 #: warnings of each kind that ``stream`` prints in full before only counting them

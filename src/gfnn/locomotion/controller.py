@@ -36,7 +36,7 @@ predicted trajectory are re-initialised from the start pose at the current root 
 
 Optional turn limit (``limit_turn=True``; off in the evaluation protocol): the direction
 used in step 3 turns towards the requested one at most at the rate the training data
-shows at the current speed (``meta.locomotion.turn_envelope``: 99th percentile of the
+shows at the current speed (``meta.locomotion.turn_envelope``: 95th percentile of the
 turn rate per 25 cm/s speed band, written by training), so a live user's stick reversal
 at a gallop becomes a wide turn the network has seen instead of a request outside the
 data. Likewise ``limit_accel=True`` changes the requested speed at most at the data's

@@ -401,8 +401,8 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
             x0 = cached("x0", lambda: rolling_start_input(data_file)) if st.start == "rolling" else None
             support = cached("support", lambda: data_gamma_support(data_file, model)) if st.clamp else None
             evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
-                         start_input=x0, limits=st.limits, setting=name, start_test_too=(name == "rolling"),
-                         gamma_support=support)
+                         name=f"{job.entry} seed {job.seed}", start_input=x0, limits=st.limits, setting=name,
+                         start_test_too=(name == "rolling"), gamma_support=support)
     return json.loads((out / "eval" / "eval.json").read_text()) if "rolling" in settings else {}
 
 
