@@ -322,3 +322,37 @@ def test_render_labels_name_what_differs_between_the_paths(tmp_path):
     assert distinct_labels([r / "a.bvh", r / "b.bvh"]) == ["a", "b"]
     assert distinct_labels([r / "a.bvh", r / "a.bvh"]) == ["a (1)", "a (2)"]
     assert distinct_labels([r / "mann8" / lap]) == ["seed2"]
+
+
+def test_damaged_dataset_cache_is_named_and_rebuilt(tmp_path, caplog):
+    import logging
+
+    from gfnn.locomotion.dataset import LocomotionData
+
+    out, _ = _train(tmp_path, "gfnn", 2)
+    good = LocomotionData.load(out / "data.npz")
+    (tmp_path / "junk.npz").write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(ValueError, match=r"junk\.npz: not a readable locomotion dataset file"):
+        LocomotionData.load(tmp_path / "junk.npz")
+    np.savez(tmp_path / "other.npz", x_train=good.x_train)
+    with pytest.raises(ValueError, match=r"other\.npz.*no array\(s\) y_train"):
+        LocomotionData.load(tmp_path / "other.npz")
+    (out / "data.npz").write_bytes((out / "data.npz").read_bytes()[:1000])    # truncated by a crash
+    with caplog.at_level(logging.WARNING):
+        _train(tmp_path, "gfnn", 2)                                           # same folder: rebuilt
+    assert any("rebuilding the dataset" in r.getMessage() for r in caplog.records)
+    again = LocomotionData.load(out / "data.npz")
+    np.testing.assert_array_equal(again.x_train, good.x_train)
+
+
+def test_controller_errors_name_the_model_file(tmp_path):
+    from gfnn.locomotion.controller import ControllerConfig, load_controller
+
+    out, _ = _train(tmp_path, "mann8", 2)
+    with pytest.raises(ValueError, match=r"mann8[/\\]model\.json: clamp_gamma needs a GFNN"):
+        load_controller(out / "model.json", config=ControllerConfig(clamp_gamma=True))
+    h = json.loads((out / "model.json").read_text())
+    del h["meta"]["locomotion"]["initial_input"]
+    (out / "model.json").write_text(json.dumps(h))
+    with pytest.raises(ValueError, match=r"model\.json: no initial_input given and the model file has none"):
+        load_controller(out / "model.json")

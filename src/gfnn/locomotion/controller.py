@@ -542,10 +542,16 @@ def load_controller(path: str | os.PathLike, config: ControllerConfig | None = N
                     yaw: float = 0.0, blas_threads: int | None = None) -> Controller:
     """A :class:`Controller` on the numpy runtime of a saved locomotion model file.
     ``blas_threads``: passed to :func:`gfnn.runtime.load_runtime` (process-wide; 1 is fastest
-    for one frame at a time, see docs/model_files.md)."""
+    for one frame at a time, see docs/model_files.md). What the file's ``meta.locomotion``
+    lacks or gets wrong raises ``ValueError`` naming the file."""
     from gfnn.runtime import load_runtime
 
-    return Controller(load_runtime(path, blas_threads=blas_threads), config=config, root=root, yaw=yaw)
+    rt = load_runtime(path, blas_threads=blas_threads)
+    try:
+        return Controller(rt, config=config, root=root, yaw=yaw)
+    except (ValueError, KeyError, TypeError) as exc:
+        msg = f"field {exc.args[0]!r} missing" if isinstance(exc, KeyError) else str(exc)
+        raise ValueError(f"{path}: {msg} (meta.locomotion of the model file)") from None
 
 
 # ---------------------------------------------------------------------------------------

@@ -46,6 +46,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,12 +110,27 @@ class LocomotionData:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> LocomotionData:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in z.files if k != "meta"}
-        return cls(spec=LocomotionSpec.from_dict(meta["spec"]), clips_train=list(meta["clips_train"]),
-                   clips_test=list(meta["clips_test"]), source=meta["source"],
-                   skeleton=meta.get("skeleton", {}), **arrays)
+        """A file written by :meth:`save`; anything else (damaged, truncated, another npz)
+        raises ``ValueError`` naming the file and what is wrong with it."""
+        need = ("x_train", "y_train", "x_test", "y_test", "clip_train", "clip_test", "frame_train",
+                "frame_test", "meta")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [k for k in need if k not in z.files]
+                if missing:
+                    raise ValueError(f"no array(s) {', '.join(missing)}")
+                meta = json.loads(str(z["meta"]))
+                arrays = {k: z[k] for k in need if k != "meta"}
+            for k in ("spec", "clips_train", "clips_test", "source"):
+                if k not in meta:
+                    raise ValueError(f"meta has no field {k!r}")
+            return cls(spec=LocomotionSpec.from_dict(meta["spec"]), clips_train=list(meta["clips_train"]),
+                       clips_test=list(meta["clips_test"]), source=meta["source"],
+                       skeleton=meta.get("skeleton", {}), **arrays)
+        except FileNotFoundError:
+            raise
+        except (ValueError, OSError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path}: not a readable locomotion dataset file ({exc})") from None
 
 
 def skeleton_dict(skeleton) -> dict:

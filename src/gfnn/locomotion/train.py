@@ -279,8 +279,12 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
     key = data_key(**cfg.data_args(), **extra)
     cache = Path(out_dir) / "data.npz" if out_dir is not None else None
     if data is None and cache is not None and cache.is_file():
-        d = LocomotionData.load(cache)
-        if d.source.get("key") == key:
+        try:
+            d = LocomotionData.load(cache)
+        except ValueError as exc:   # a derived file: rebuilt (and rewritten atomically) below
+            log.warning("rebuilding the dataset: %s", exc)
+            d = None
+        if d is not None and d.source.get("key") == key:
             data = d
             log.info("dataset from cache %s", cache)
     if data is None:
