@@ -140,7 +140,13 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     assert d["data_classes"] == [{"fingerprints": list(d["data_fingerprints"]), "sketched": True}]
     assert d["schedule"]["S"] is None and d["figures"]["speed"].endswith("locomotion_synthetic_speed.png")
     assert (tmp_path / "docs" / "images" / "locomotion_synthetic_speed.png").is_file()
-    assert set(out["table_4_1"]["rows"]) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8"}
+    rows = out["table_4_1"]["rows"]
+    assert set(rows) >= {"gfnn_cubic_3x3", "gfnn_linear_3", "gfnn_linear_11", "mann8", "mann9"}
+    assert rows["mann9"]["model"] == "untrained" and rows["mann8"]["model"] == "seed0"
+    assert rows["mann9"]["parameters"] == 4_958_688                           # the thesis's architecture
+    # the plain linear row is the layout without duplicated weights, the ":cells" row the other
+    assert rows["gfnn_linear_3"]["weight_mib"] < rows["gfnn_linear_3:cells"]["weight_mib"]
+    assert "| mann9 | untrained |" in page
     assert "## Table 4-1, measured" in page and json.loads((tmp_path / "res" / "locomotion.json").read_text())
     crowd = out["crowd"]["rows"]["gfnn_cubic_3x3"]
     assert 0 < crowd["nrmse_normalised_vs_float32"] < 0.05 and crowd["characters_per_frame"] > 0

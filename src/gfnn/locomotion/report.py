@@ -33,7 +33,8 @@ HEADLINE = ("gfnn_cubic_3x3", "mann8")
 #: Table 4-1 of the thesis: ms per frame (i7-7700K, Unity) and memory MiB
 THESIS_TABLE_4_1 = {
     "gfnn_cubic_3x3": {"parameters": 4_956_759, "ms": 7.91, "mib": 18.9},
-    **{f"gfnn_linear_{n}": {"parameters": n * n * 550_751, "ms": ms, "mib": mib}
+    # as printed: the trained 3x3's count for every bake (its memory column counts the N² experts)
+    **{f"gfnn_linear_{n}": {"parameters": 4_956_759, "ms": ms, "mib": mib}
        for n, ms, mib in ((3, 3.89, 18.9), (5, 3.85, 52.5), (7, 3.87, 102.9), (9, 3.82, 170.2), (11, 3.75, 254.2))},
     "mann8": {"parameters": 4_407_904, "ms": 5.67, "mib": 16.8},
     "mann9": {"parameters": 4_958_688, "ms": 6.13, "mib": 18.9},
@@ -44,27 +45,42 @@ THESIS_TABLE_4_1 = {
 # Table 4-1 and figures
 # ---------------------------------------------------------------------------------------
 def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
-    """Measured Table 4-1 on the dataset's seed-0 models (linear bakes made on the fly from the
-    cubic model when their entries are not evaluated yet), one process, one thread."""
+    """Measured Table 4-1 on the dataset's trained models (seed 0, else the lowest seed with a
+    model file: cost and timing depend on the architecture, not the seed; linear bakes made on
+    the fly from the cubic model when their entries are not evaluated yet; MANN 9, untrained so
+    far, as an untrained network of its architecture), one process, one thread."""
     import torch
 
-    from gfnn.locomotion.train import bake_model_file
+    from gfnn.locomotion.train import LocomotionTrainConfig, bake_model_file, train_locomotion
     from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
+    def first_seed(entry: str) -> Path | None:
+        seeds = sorted((int(d.name[4:]), d) for d in (root / dataset / entry).glob("seed*")
+                       if d.name[4:].isdigit() and (d / "model.json").is_file())
+        return seeds[0][1] / "model.json" if seeds else None
+
     files: dict[str, str] = {}
-    cubic = root / dataset / "gfnn_cubic_3x3" / "seed0" / "model.json"
+    source: dict[str, str] = {}
+    cubic = first_seed("gfnn_cubic_3x3")
     with tempfile.TemporaryDirectory() as tmp:
-        if cubic.is_file():
+        if cubic is not None:
             files["gfnn_cubic_3x3"] = str(cubic)
             for n in (3, 5, 7, 9, 11):
-                f = root / dataset / f"gfnn_linear_{n}" / "seed0" / "model.json"
+                f = cubic.parents[2] / f"gfnn_linear_{n}" / cubic.parent.name / "model.json"
                 files[f"gfnn_linear_{n}"] = str(f if f.is_file() else bake_model_file(cubic, n, "linear",
                                                                                        Path(tmp) / f"l{n}"))
                 files[f"gfnn_linear_{n}:cells"] = files[f"gfnn_linear_{n}"]
+            source.update({k: cubic.parent.name for k in files})
         for e in ("mann8", "mann9"):
-            f = root / dataset / e / "seed0" / "model.json"
-            if f.is_file():
-                files[e] = str(f)
+            f = first_seed(e)
+            if f is not None:
+                files[e], source[e] = str(f), f.parent.name
+            elif e == "mann9" and files:
+                # the architecture's cost without a trained model: 1 step on 30 s of data
+                cfg = LocomotionTrainConfig(model="mann9", data="synthetic", minutes=0.5, test_minutes=0.25,
+                                            steps=1, kde_n=500, val_every=1, checkpoint_every=1, progress=False)
+                files[e] = str(train_locomotion(cfg, Path(tmp) / "mann9")["model_file"])
+                source[e] = "untrained"
         if not files:
             return {}
         threads, blas = torch.get_num_threads(), get_blas_threads()
@@ -76,6 +92,8 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
             torch.set_num_threads(threads)
             if blas:
                 set_blas_threads(blas)
+    for k, r in rows.items():
+        r["model"] = source.get(k)
     ref = rows.get("mann8", {}).get("ms_numpy")
     for k, r in rows.items():
         r["thesis"] = THESIS_TABLE_4_1.get(k.split(":")[0])
@@ -521,16 +539,24 @@ def report_markdown(res: dict, page_dir: Path) -> str:
     t41 = res.get("table_4_1") or {}
     if t41.get("rows"):
         L += ["## Table 4-1, measured", "",
-              f"Dataset `{t41['dataset']}` seed-0 models, batch 1, one thread, median of {t41['repeats']} calls after 20 "
+              f"Dataset `{t41['dataset']}` models (column *from*: the run timed; cost and timing depend on the "
+              f"architecture only), batch 1, one thread, median of {t41['repeats']} calls after 20 "
               "warm-up calls (protocol §7). Thesis: i7-7700K inside Unity; compare ratios, not milliseconds. "
               "`:cells`: the numpy runtime's opt-in cell layout for linear grids (duplicated weights, one GEMV per "
-              "layer; docs/model_files.md).", "",
-              "| model | parameters | flops | weights MiB (thesis) | numpy ms | numpy / MANN 8 | torch ms | thesis ms (/ MANN 8) |",
-              "|---|---|---|---|---|---|---|---|"]
+              "layer; docs/model_files.md); a plain linear row is the layout without duplicates. *Parameters*: "
+              "those of the file timed, so an N x N bake counts its N² experts (as the thesis's memory column "
+              "does; its parameter column prints the trained 3x3's 4,956,759 for every bake). *Flops*: one "
+              "convention for every model, 2 per multiply-add of what the runtime computes; the thesis's column "
+              "mixes conventions (GFNN cubic 12.1 M, linear 3.3 M, MANN 8 9.4 M printed), recomputed per "
+              "convention in [core.md](core.md#cost-accounting-gfnnnncost). *Weights MiB*: the runtime's "
+              "weight arrays in memory, not the process's memory.", "",
+              "| model | from | parameters | flops | weights MiB (thesis) | numpy ms | numpy / MANN 8 | torch ms | thesis ms (/ MANN 8) |",
+              "|---|---|---|---|---|---|---|---|---|"]
         tm = THESIS_TABLE_4_1["mann8"]["ms"]
         for k, r in t41["rows"].items():
             th = r.get("thesis") or {}
-            L.append(f"| {k} | {r['parameters']:,} | {r['flops']:,} | {r['weight_mib']:.1f} ({th.get('mib', '')}) | "
+            L.append(f"| {k} | {r.get('model') or 'seed0'} | {r['parameters']:,} | {r['flops']:,} | "
+                     f"{r['weight_mib']:.1f} ({th.get('mib', '')}) | "
                      f"{r['ms_numpy']:.3f} | {_f(r.get('numpy_vs_mann8'), 2)} | {r['ms_torch']:.3f} | "
                      + (f"{th['ms']} ({th['ms'] / tm:.2f})" if th.get("ms") else "") + " |")
         L.append("")
