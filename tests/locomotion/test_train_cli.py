@@ -356,3 +356,24 @@ def test_controller_errors_name_the_model_file(tmp_path):
     (out / "model.json").write_text(json.dumps(h))
     with pytest.raises(ValueError, match=r"model\.json: no initial_input given and the model file has none"):
         load_controller(out / "model.json")
+
+
+def test_data_command_draws_one_gamma_panel_per_gait(tmp_path, monkeypatch):
+    import gfnn.locomotion.evaluate as ev
+    from gfnn.motion.procedural import LABEL_NAMES
+
+    drawn = {}
+    real = ev.plot_gamma
+
+    def spy(out, groups, **kw):
+        drawn.update(groups)
+        return real(out, groups, **kw)
+
+    monkeypatch.setattr(ev, "plot_gamma", spy)
+    r = runner.invoke(app, ["data", "--data", "synthetic", "--out", str(tmp_path), "--minutes", "0.5",
+                            "--kde-n", "300"])
+    assert r.exit_code == 0, r.output
+    assert all((tmp_path / f).is_file() for f in ("gamma.png", "density.png", "kde.json"))
+    gaits = [k for k in drawn if k != "all"]
+    assert len(gaits) >= 2 and set(gaits) <= set(LABEL_NAMES)      # half a minute shows several gaits
+    assert sum(len(drawn[k]) for k in gaits) == len(drawn["all"])   # every example in one gait panel

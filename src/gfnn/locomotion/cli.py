@@ -239,8 +239,9 @@ def data_cmd(
     kde_n: int = typer.Option(30_000),
     v_max: float = typer.Option(300.0),
 ):
-    """Grid-coordinate plots of a dataset, its KDE restructuring summary and the duty factors
-    per speed band (the contact-pattern reference for rollouts)."""
+    """Grid-coordinate plots of a dataset (fig. 4-4: all examples, then one panel per gait of
+    the procedural data or per take of a real one), its KDE restructuring (fig. 4-5, summary)
+    and the duty factors per speed band (the contact-pattern reference for rollouts)."""
     import numpy as np
 
     from gfnn.locomotion.dataset import build_dataset
@@ -251,6 +252,14 @@ def data_cmd(
     d = build_dataset(data, minutes=minutes, seed=seed)
     g = locomotion_gamma(d.spec, v_max).numpy(d.x_train, None)
     groups = {"all": g}
+    if data == "synthetic":   # one panel per gait, as fig. 4-4 has one per action
+        from gfnn.motion.procedural import GeneratorConfig, generate
+
+        lab = generate(minutes=minutes, seed=seed, config=GeneratorConfig(fps=d.spec.fps)).labels
+        gait = lab.gait[d.frame_train]
+        for k, name in enumerate(lab.gait_names):
+            if np.any(gait == k):
+                groups[name] = g[gait == k]
     for i, n in enumerate(d.clips_train):
         if len(d.clips_train) > 1 and i < 8:
             groups[n] = g[d.clip_train == i]
