@@ -30,6 +30,8 @@ from gfnn.train.logs import read_log
 __all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed"]
 
 HEADLINE = ("gfnn_cubic_3x3", "mann8")
+#: the models of fig. 4-7 (the thesis's four), drawn where their seed-0 laps exist
+FIG_4_7 = ("gfnn_cubic_3x3", "gfnn_linear_7", "mann8", "mann9")
 #: Table 4-1 of the thesis: ms per frame (i7-7700K, Unity) and memory MiB
 THESIS_TABLE_4_1 = {
     "gfnn_cubic_3x3": {"parameters": 4_956_759, "ms": 7.91, "mib": 18.9},
@@ -210,7 +212,7 @@ def _lap(root: Path, ds: str, entry: str, seed: int = 0) -> dict | None:
 
 def figures(root: Path, ds: str, images: Path, curves: dict | None = None, laps: bool = True) -> dict[str, str]:
     """fig. 4-7 (requested vs actual speed), fig. 4-6a (path + trajectories) for the seed-0
-    headline models on this machine, and the headline validation curves (``curves``: entry ->
+    models of :data:`FIG_4_7` on this machine, and the headline validation curves (``curves``: entry ->
     ``(step, loss)`` pairs; default: the seed-0 run folders'). ``laps=False``: no lap figures
     (their files are left as they are). Returns name -> file."""
     import matplotlib
@@ -222,7 +224,7 @@ def figures(root: Path, ds: str, images: Path, curves: dict | None = None, laps:
     from gfnn.locomotion.evaluate import plot_path, plot_speed
 
     out: dict[str, str] = {}
-    laps = {e: v for e in HEADLINE if (v := _lap(root, ds, e)) is not None} if laps else {}
+    laps = {e: v for e in FIG_4_7 if (v := _lap(root, ds, e)) is not None} if laps else {}
     if laps:
         out["speed"] = str(plot_speed(images / f"locomotion_{ds}_speed.png", laps))
         out["path"] = str(plot_path(images / f"locomotion_{ds}_path.png",
