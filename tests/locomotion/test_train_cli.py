@@ -377,3 +377,14 @@ def test_data_command_draws_one_gamma_panel_per_gait(tmp_path, monkeypatch):
     gaits = [k for k in drawn if k != "all"]
     assert len(gaits) >= 2 and set(gaits) <= set(LABEL_NAMES)      # half a minute shows several gaits
     assert sum(len(drawn[k]) for k in gaits) == len(drawn["all"])   # every example in one gait panel
+    # a model's own grid coordinates: a narrower direction axis spreads gamma_1 wider
+    out, _ = _train(tmp_path, "gfnn", 2, "--a-max", "60")
+    wide = drawn["all"].copy()
+    r = runner.invoke(app, ["data", "--data", "synthetic", "--out", str(tmp_path / "m"), "--minutes", "0.5",
+                            "--kde-n", "300", "--axes-from", str(out / "model.json")])
+    assert r.exit_code == 0, r.output
+    assert np.std(drawn["all"][:, 0]) > np.std(wide[:, 0])
+    m8, _ = _train(tmp_path, "mann8", 2)
+    r = runner.invoke(app, ["data", "--data", "synthetic", "--out", str(tmp_path / "m"), "--minutes", "0.5",
+                            "--axes-from", str(m8 / "model.json")])
+    assert r.exit_code != 0 and "not a GFNN model file" in r.output

@@ -238,6 +238,9 @@ def data_cmd(
     seed: int = typer.Option(0),
     kde_n: int = typer.Option(30_000),
     v_max: float = typer.Option(300.0),
+    axes_from: Optional[Path] = typer.Option(None, help="a GFNN model file: its grid coordinates (fitted axes, "
+                                                        "--a-max, the direction envelope) instead of eq. 4.1-4.3 "
+                                                        "with --v-max"),
 ):
     """Grid-coordinate plots of a dataset (fig. 4-4: all examples, then one panel per gait of
     the procedural data or per take of a real one), its KDE restructuring (fig. 4-5, summary)
@@ -250,7 +253,15 @@ def data_cmd(
     from gfnn.locomotion.kde import restructure
 
     d = build_dataset(data, minutes=minutes, seed=seed)
-    g = locomotion_gamma(d.spec, v_max).numpy(d.x_train, None)
+    if axes_from is not None:
+        from gfnn.runtime import load_runtime
+
+        gfn = getattr(load_runtime(axes_from), "gamma_fn", None)
+        if gfn is None or getattr(gfn, "external", False):
+            raise typer.BadParameter(f"{axes_from}: not a GFNN model file with a built-in grid coordinate")
+        g = np.asarray(gfn.numpy(d.x_train.astype(np.float32), None), dtype=np.float64)
+    else:
+        g = locomotion_gamma(d.spec, v_max).numpy(d.x_train, None)
     groups = {"all": g}
     if data == "synthetic":   # one panel per gait, as fig. 4-4 has one per action
         from gfnn.motion.procedural import GeneratorConfig, generate
