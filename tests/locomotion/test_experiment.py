@@ -212,6 +212,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     ident = led["synthetic/gfnn_cubic_3x3/seed0"]["data_identity"]
     assert ident["examples"] and set(ident["sketch"]) == {"x_train", "y_train", "x_test", "y_test"}
     assert led["synthetic/mann8/seed1"]["data_identity"] is None     # a fabricated run without data
+    assert led["synthetic/gfnn_linear_5/seed0"]["data_identity"] is None  # a bake: its source's, kept once
     out = json.loads((tmp_path / "res" / "locomotion.json").read_text())   # as written (NaN -> null)
     d = out["datasets"]["synthetic"]
     write_report(tmp_path / "elsewhere", tmp_path / "res" / "locomotion.json",

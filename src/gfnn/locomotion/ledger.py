@@ -10,7 +10,8 @@ it::
         "dataset": "dog", "entry": "gfnn_cubic_3x3", "seed": 0, "steps": 300000,
         "val_loss": ..., "val_curve": [[step, loss], ...],
         "generator_config_hash": ..., "data_fingerprint": <sha256>,
-        "data_identity": {"examples": <sha256>, "sketch": {...}} | null,
+        "data_identity": {"examples": <sha256>, "sketch": {...}} | null,   # gfnn.locomotion.fingerprint;
+                                                  # null for runs on another run's data (bakes, pruned)
         "recorded": {"commit": ..., "date": ...}, "source": "run folder" | "<how reconstructed>",
         "start_test": {...} | null,
         "settings": {"rolling": <run record>, "idle": ..., "limited": ..., "clamped": ...}}}}
@@ -107,7 +108,9 @@ def local_runs(root: str | os.PathLike, datasets: Sequence[str]) -> dict[str, di
                     "generator_config_hash": ((src_run.get("data") or {}).get("source") or {}).get(
                         "generator_config_hash"),
                     "data_fingerprint": ident and ident["sha256"],
-                    "data_identity": ident and {"examples": ident["examples"], "sketch": ident["sketch"]},
+                    # kept once, by the run that owns the data (derived runs share its sha256)
+                    "data_identity": ident and src_dir == sd and {"examples": ident["examples"],
+                                                                   "sketch": ident["sketch"]} or None,
                     "recorded": {"commit": _git_commit(), "date": now}, "source": "run folder",
                     "start_test": json.loads(ev0.read_text()).get("start_test") if ev0.is_file() else None,
                     "settings": settings}
