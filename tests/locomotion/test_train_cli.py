@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 
 import numpy as np
 import pytest
@@ -239,6 +240,11 @@ def test_evaluate_cli_rolling_start_clamp_and_start_test(tmp_path):
     r = runner.invoke(app, ["evaluate", str(out / "model.json"), "--out", str(ev), "--rolling-start",
                             str(tmp_path / "missing.npz")])
     assert r.exit_code != 0 and "missing.npz" in r.output
+    (tmp_path / "junk.npz").write_bytes(b"not an npz")
+    r = runner.invoke(app, ["evaluate", str(out / "model.json"), "--out", str(ev), "--rolling-start",
+                            str(tmp_path / "junk.npz")])
+    said = " ".join(re.sub(r"[│╭╮╰╯─]", " ", r.output).split())             # rich wraps the box
+    assert r.exit_code == 2 and "junk.npz: not a readable locomotion dataset file" in said   # a usage error
 
 
 def run_axes(out):

@@ -198,7 +198,10 @@ def evaluate(
 
     if rolling_start is not None and not rolling_start.is_file():
         raise typer.BadParameter(f"{rolling_start}: no such data file (expected a run's data.npz)")
-    x0 = rolling_start_input(rolling_start) if rolling_start is not None else None
+    try:
+        x0 = rolling_start_input(rolling_start) if rolling_start is not None else None
+    except ValueError as exc:   # not a run's data.npz: named by LocomotionData.load
+        raise typer.BadParameter(f"--rolling-start: {exc}") from None
     support = None
     if clamp_gamma:
         meta = (read_header(model_file)[0].get("meta") or {}).get("locomotion") or {}
