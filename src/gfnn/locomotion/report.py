@@ -49,8 +49,8 @@ THESIS_TABLE_4_1 = {
 def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     """Measured Table 4-1 on the dataset's trained models (seed 0, else the lowest seed with a
     model file: cost and timing depend on the architecture, not the seed; linear bakes made on
-    the fly from the cubic model when their entries are not evaluated yet; MANN 9, untrained so
-    far, as an untrained network of its architecture), one process, one thread."""
+    the fly from the cubic model when their entries are not evaluated yet; a MANN without a
+    trained model here as an untrained network of its architecture), one process, one thread."""
     import torch
 
     from gfnn.locomotion.train import LocomotionTrainConfig, bake_model_file, train_locomotion
@@ -77,11 +77,11 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
             f = first_seed(e)
             if f is not None:
                 files[e], source[e] = str(f), f.parent.name
-            elif e == "mann9" and files:
-                # the architecture's cost without a trained model: 1 step on 30 s of data
-                cfg = LocomotionTrainConfig(model="mann9", data="synthetic", minutes=0.5, test_minutes=0.25,
+            elif files:
+                # the architecture's cost without a trained model here: 1 step on 30 s of data
+                cfg = LocomotionTrainConfig(model=e, data="synthetic", minutes=0.5, test_minutes=0.25,
                                             steps=1, kde_n=500, val_every=1, checkpoint_every=1, progress=False)
-                files[e] = str(train_locomotion(cfg, Path(tmp) / "mann9")["model_file"])
+                files[e] = str(train_locomotion(cfg, Path(tmp) / e)["model_file"])
                 source[e] = "untrained"
         if not files:
             return {}
