@@ -662,19 +662,25 @@ def timing_input(rt) -> np.ndarray:
     return x[None]
 
 
-def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 200, warmup: int = 20) -> dict:
+def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 200, warmup: int = 20,
+                      rounds: int = 5) -> dict:
     """Parameters, flops (``gfnn.nn.cost``, one convention), ms per frame at batch 1 on the
     numpy runtime and the torch Predictor, and expert-weight memory, in one process
     (input: :func:`timing_input`).
 
-    Thread counts are whatever the process has (set ``OMP_NUM_THREADS``/``torch.set_num_threads``
-    before calling; the results record them)."""
+    Timing is interleaved: ``rounds`` rounds, each timing every model in turn for
+    ``repeats / rounds`` calls after ``warmup / rounds`` untimed ones, so a drift of the
+    machine's speed (another process, frequency) falls on every model alike; ``ms_*`` is the
+    median over all calls, ``ms_*_rounds`` each round's median (their spread is the
+    measurement's). Thread counts are whatever the process has (set ``OMP_NUM_THREADS``/
+    ``torch.set_num_threads`` before calling; the results record them)."""
     import torch
 
     from gfnn.io import load_model
     from gfnn.nn.cost import cost
     from gfnn.runtime import load_runtime
 
+    calls: dict[str, Any] = {}
     rows = {}
     for name, f in model_files.items():
         # a name ending in ":cells" times the numpy runtime's opt-in cell layout (linear grids);
@@ -686,26 +692,33 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
         x = timing_input(rt)
         xt = torch.from_numpy(x)
 
-        def t_np():
+        def t_np(rt=rt, x=x):
             rt.predict(x)
 
-        def t_torch():
+        def t_torch(pred=pred, xt=xt):
             with torch.no_grad():
                 pred(xt)
 
-        times = {}
-        for key, fn in (("numpy", t_np), ("torch", t_torch)):
-            for _ in range(warmup):
-                fn()
-            ts = []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                fn()
-                ts.append(time.perf_counter() - t0)
-            times[key] = float(np.median(ts) * 1e3)
+        calls[name] = {"numpy": t_np, "torch": t_torch}
         c = cost(pred.model)
         rows[name] = {"parameters": int(sum(p.numel() for p in pred.model.parameters())),
                       "flops": int(c.flops), "cost": _clean(c.to_dict()),
-                      "ms_numpy": times["numpy"], "ms_torch": times["torch"],
                       "weight_mib": rt.weight_bytes / 2 ** 20, "torch_threads": torch.get_num_threads()}
+    per_round = max(1, repeats // rounds)
+    times = {name: {"numpy": [], "torch": []} for name in calls}
+    for _ in range(rounds):
+        for name, fns in calls.items():
+            for key, fn in fns.items():
+                for _ in range(max(1, warmup // rounds)):
+                    fn()
+                ts = []
+                for _ in range(per_round):
+                    t0 = time.perf_counter()
+                    fn()
+                    ts.append(time.perf_counter() - t0)
+                times[name][key].append(ts)
+    for name, tk in times.items():
+        for key, rs in tk.items():
+            rows[name][f"ms_{key}"] = float(np.median(np.concatenate(rs)) * 1e3)
+            rows[name][f"ms_{key}_rounds"] = [float(np.median(r) * 1e3) for r in rs]
     return rows

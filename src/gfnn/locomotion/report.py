@@ -97,10 +97,13 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     for k, r in rows.items():
         r["model"] = source.get(k)
     ref = rows.get("mann8", {}).get("ms_numpy")
+    ref_rounds = rows.get("mann8", {}).get("ms_numpy_rounds")
     for k, r in rows.items():
         r["thesis"] = THESIS_TABLE_4_1.get(k.split(":")[0])
         if ref:
             r["numpy_vs_mann8"] = r["ms_numpy"] / ref
+        if ref_rounds and r.get("ms_numpy_rounds"):   # the same round's MANN 8: drift cancels
+            r["numpy_vs_mann8_rounds"] = [a / b for a, b in zip(r["ms_numpy_rounds"], ref_rounds)]
     return {"dataset": dataset, "threads": 1, "repeats": repeats, "rows": rows}
 
 
@@ -543,7 +546,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
         L += ["## Table 4-1, measured", "",
               f"Dataset `{t41['dataset']}` models (column *from*: the run timed; cost and timing depend on the "
               f"architecture only), batch 1, one thread, median of {t41['repeats']} calls after 20 "
-              "warm-up calls (protocol §7). Thesis: i7-7700K inside Unity; compare ratios, not milliseconds. "
+              "warm-up calls (protocol §7), interleaved over rounds (every model timed in each round; in "
+              "brackets the range over rounds of the ratio to the same round's MANN 8, the measurement's "
+              "spread on a shared machine). Thesis: i7-7700K inside Unity; compare ratios, not milliseconds. "
               "`:cells`: the numpy runtime's opt-in cell layout for linear grids (duplicated weights, one GEMV per "
               "layer; docs/model_files.md); a plain linear row is the layout without duplicates. *Parameters*: "
               "those of the file timed, so an N x N bake counts its N² experts (as the thesis's memory column "
@@ -559,7 +564,9 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             th = r.get("thesis") or {}
             L.append(f"| {k} | {r.get('model') or 'seed0'} | {r['parameters']:,} | {r['flops']:,} | "
                      f"{r['weight_mib']:.1f} ({th.get('mib', '')}) | "
-                     f"{r['ms_numpy']:.3f} | {_f(r.get('numpy_vs_mann8'), 2)} | {r['ms_torch']:.3f} | "
+                     f"{r['ms_numpy']:.3f} | {_f(r.get('numpy_vs_mann8'), 2)}"
+                     + (f" ({min(rr):.2f}-{max(rr):.2f})" if (rr := r.get("numpy_vs_mann8_rounds")) else "")
+                     + f" | {r['ms_torch']:.3f} | "
                      + (f"{th['ms']} ({th['ms'] / tm:.2f})" if th.get("ms") else "") + " |")
         L.append("")
     return "\n".join(L) + "\n"
