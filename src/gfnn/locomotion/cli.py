@@ -255,13 +255,15 @@ def data_cmd(
     from gfnn.locomotion.gamma import locomotion_gamma
     from gfnn.locomotion.kde import restructure
 
-    d = build_dataset(data, minutes=minutes, seed=seed)
-    if axes_from is not None:
+    gfn = None
+    if axes_from is not None:   # checked before the (slow) dataset is built
         from gfnn.runtime import load_runtime
 
         gfn = getattr(load_runtime(axes_from), "gamma_fn", None)
         if gfn is None or getattr(gfn, "external", False):
             raise typer.BadParameter(f"{axes_from}: not a GFNN model file with a built-in grid coordinate")
+    d = build_dataset(data, minutes=minutes, seed=seed)
+    if gfn is not None:
         g = np.asarray(gfn.numpy(d.x_train.astype(np.float32), None), dtype=np.float64)
     else:
         g = locomotion_gamma(d.spec, v_max).numpy(d.x_train, None)
