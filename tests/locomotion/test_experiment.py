@@ -147,10 +147,12 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     # the plain linear row is the layout without duplicated weights, the ":cells" row the other
     assert rows["gfnn_linear_3"]["weight_mib"] < rows["gfnn_linear_3:cells"]["weight_mib"]
     assert "| mann9 | untrained |" in page
-    # interleaved rounds: each round's ratio to the same round's MANN 8
-    assert len(rows["mann8"]["ms_numpy_rounds"]) == 5 and rows["mann8"]["numpy_vs_mann8_rounds"] == [1.0] * 5
-    assert min(rows["gfnn_cubic_3x3"]["ms_torch_rounds"]) <= rows["gfnn_cubic_3x3"]["ms_torch"] <= max(
-        rows["gfnn_cubic_3x3"]["ms_torch_rounds"])
+    # interleaved rounds: every model timed in each of the 5 rounds, ratios per round to MANN 8's
+    assert all(len(r["ms_numpy_rounds"]) == len(r["ms_torch_rounds"]) == 5 for r in rows.values())
+    c = rows["gfnn_cubic_3x3"]
+    assert c["numpy_vs_mann8_rounds"] == pytest.approx(
+        [a / b for a, b in zip(c["ms_numpy_rounds"], rows["mann8"]["ms_numpy_rounds"])])
+    assert "(" in page.split("| gfnn_cubic_3x3 | seed0 |")[1].split("\n")[0]   # the range over rounds
     assert "## Table 4-1, measured" in page and json.loads((tmp_path / "res" / "locomotion.json").read_text())
     crowd = out["crowd"]["rows"]["gfnn_cubic_3x3"]
     assert 0 < crowd["nrmse_normalised_vs_float32"] < 0.05 and crowd["characters_per_frame"] > 0

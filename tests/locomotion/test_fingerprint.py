@@ -75,7 +75,7 @@ def _swap(a, i, j):
     return b
 
 
-def test_sketch_is_deterministic_and_batched_alike():
+def test_sketch_is_deterministic_and_dtype_independent():
     a = features(3)
     assert array_sketch(a) == array_sketch(a.copy())
     assert array_sketch(a) == array_sketch(a.astype(np.float64))  # computed in float64 either way
@@ -125,6 +125,20 @@ def test_compare_reads_rounding_examples_and_missing_sketches(tmp_path):
     assert compare(a, other_values) == "different"       # same examples, other values
     assert compare(a, b["sha256"]) == "unknown"            # a record made before sketches
     assert compare(a["sha256"], a) == "identical"
+
+
+def test_empty_split_and_missing_example_indices(tmp_path):
+    f = _npz(tmp_path / "a" / "data.npz")
+    z = dict(np.load(f))
+    z["x_test"], z["y_test"] = z["x_test"][:0], z["y_test"][:0]        # a one-take folder: no test split
+    z["clip_test"], z["frame_test"] = z["clip_test"][:0], z["frame_test"][:0]
+    np.savez(tmp_path / "e.npz", **z)
+    e = identity_of_npz(tmp_path / "e.npz")
+    assert e["sketch"]["x_test"] == {"shape": [0, 21], "values": []}
+    assert compare(e, e) == "identical" and compare(e, {**e, "sha256": "other"}) == "rounding"
+    a = identity_of_npz(f)
+    assert compare(a, e) == "different"                                # other examples
+    assert compare({**a, "examples": None}, {**a, "sha256": "x", "examples": None}) == "unknown"
 
 
 def test_rounding_classes_are_transitive_and_keep_unsketched_apart(tmp_path):

@@ -70,10 +70,12 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     rep = json.loads(r.output)
     assert rep["frames"] == 24 and (tmp_path / "r.bvh").is_file()
     if before is not None:                   # numpy on OpenBLAS: the option reaches it
-        assert get_blas_threads() == 2
-        r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json"])
-        assert r.exit_code == 0 and get_blas_threads() == 1, r.output    # the default: one thread
-        set_blas_threads(before)
+        try:
+            assert get_blas_threads() == 2
+            r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json"])
+            assert r.exit_code == 0 and get_blas_threads() == 1, r.output    # the default: one thread
+        finally:
+            set_blas_threads(before)
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json", "--clamp-gamma"])
     if model == "gfnn":   # the support is in the model file
         assert r.exit_code == 0, r.output
@@ -383,6 +385,10 @@ def test_data_command_draws_one_gamma_panel_per_gait(tmp_path, monkeypatch):
     gaits = [k for k in drawn if k != "all"]
     assert len(gaits) >= 2 and set(gaits) <= set(LABEL_NAMES)      # half a minute shows several gaits
     assert sum(len(drawn[k]) for k in gaits) == len(drawn["all"])   # every example in one gait panel
+    v = {k: float(np.mean(drawn[k][:, 1])) for k in gaits}           # gamma_2: the velocity coordinate
+    fast = [k for k in ("canter", "gallop") if k in v]
+    if "walk" in v and fast:                                          # the labels sit on their examples
+        assert v["walk"] < v[fast[0]]
     # a model's own grid coordinates: a narrower direction axis spreads gamma_1 wider
     out, _ = _train(tmp_path, "gfnn", 2, "--a-max", "60")
     wide = drawn["all"].copy()

@@ -241,7 +241,7 @@ def data_cmd(
     seed: int = typer.Option(0),
     kde_n: int = typer.Option(30_000),
     v_max: float = typer.Option(300.0),
-    axes_from: Optional[Path] = typer.Option(None, help="a GFNN model file: its grid coordinates (fitted axes, "
+    axes_from: Optional[Path] = typer.Option(None, exists=True, dir_okay=False, help="a GFNN model file: its grid coordinates (fitted axes, "
                                                         "--a-max, the direction envelope) instead of eq. 4.1-4.3 "
                                                         "with --v-max"),
 ):

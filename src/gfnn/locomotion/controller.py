@@ -549,9 +549,10 @@ def load_controller(path: str | os.PathLike, config: ControllerConfig | None = N
     rt = load_runtime(path, blas_threads=blas_threads)
     try:
         return Controller(rt, config=config, root=root, yaw=yaw)
-    except (ValueError, KeyError, TypeError) as exc:
-        msg = f"field {exc.args[0]!r} missing" if isinstance(exc, KeyError) else str(exc)
-        raise ValueError(f"{path}: {msg} (meta.locomotion of the model file)") from None
+    except KeyError as exc:     # a field the file's meta.locomotion lacks
+        raise ValueError(f"{path}: field {exc.args[0]!r} missing in meta.locomotion") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
 # ---------------------------------------------------------------------------------------

@@ -129,7 +129,7 @@ class LocomotionData:
                        skeleton=meta.get("skeleton", {}), **arrays)
         except FileNotFoundError:
             raise
-        except (ValueError, OSError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        except (ValueError, OSError, KeyError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"{path}: not a readable locomotion dataset file ({exc})") from None
 
 

@@ -682,13 +682,14 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
 
     calls: dict[str, Any] = {}
     rows = {}
+    preds: dict[str, Any] = {}   # one torch model per file (a plain and a ":cells" row share it)
     for name, f in model_files.items():
         # a name ending in ":cells" times the numpy runtime's opt-in cell layout (linear grids);
         # a plain name the layout without duplicated weights (where "auto" would pick cells)
         rt = load_runtime(f, layout="cells" if name.endswith(":cells") else "auto")
         if rt.layout == "cells" and not name.endswith(":cells"):
             rt = load_runtime(f, layout="sparse")
-        pred = load_model(f)
+        pred = preds[str(f)] = preds.get(str(f)) or load_model(f)
         x = timing_input(rt)
         xt = torch.from_numpy(x)
 

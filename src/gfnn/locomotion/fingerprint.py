@@ -15,7 +15,7 @@ and Sandybridge = Prescott, one float32 ulp apart; an earlier machine gave a thi
 
 :func:`compare` reads two identities as ``"identical"`` (same sha256), ``"rounding"`` (same
 examples, sketches within :data:`SKETCH_ATOL`), ``"different"`` or ``"unknown"`` (an identity
-without a sketch, e.g. a run recorded before sketches existed).
+without a sketch, e.g. a run recorded before sketches existed, or without example indices).
 """
 
 from __future__ import annotations
@@ -100,7 +100,9 @@ def identity_of_npz(f: str | os.PathLike) -> dict:
             a = np.ascontiguousarray(z[k])
             h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode())
             h.update(a.tobytes())
-            sketch[k] = {"shape": list(a.shape), "values": [float(f"{v:.12g}") for v in array_sketch(a)]}
+            # an empty split (a one-take folder, test_fraction 0) has a shape and nothing to sketch
+            vals = array_sketch(a) if a.size else []
+            sketch[k] = {"shape": list(a.shape), "values": [float(f"{v:.12g}") for v in vals]}
         try:
             meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
         except json.JSONDecodeError:
@@ -131,17 +133,17 @@ def compare(a: dict | None, b: dict | None, atol: float = SKETCH_ATOL) -> str:
     a, b = norm(a), norm(b)
     if a.get("sha256") and a.get("sha256") == b.get("sha256"):
         return "identical"
-    if not (a.get("sketch") and b.get("sketch")):
-        return "unknown"
-    if a.get("examples") is None or a.get("examples") != b.get("examples"):
+    if not (a.get("sketch") and b.get("sketch")) or a.get("examples") is None or b.get("examples") is None:
+        return "unknown"      # no sketch, or no example indices to tell the examples apart
+    if a["examples"] != b["examples"]:
         return "different"
     sa, sb = a["sketch"], b["sketch"]
     if set(sa) != set(sb):
         return "different"
     for k in sa:
-        if sa[k]["shape"] != sb[k]["shape"]:
+        if sa[k]["shape"] != sb[k]["shape"] or len(sa[k]["values"]) != len(sb[k]["values"]):
             return "different"
-        if np.max(np.abs(np.subtract(sa[k]["values"], sb[k]["values"]))) > atol:
+        if sa[k]["values"] and np.max(np.abs(np.subtract(sa[k]["values"], sb[k]["values"]))) > atol:
             return "different"
     return "rounding"
 

@@ -63,6 +63,7 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
 
     files: dict[str, str] = {}
     source: dict[str, str] = {}
+    threads, blas = torch.get_num_threads(), get_blas_threads()   # before any fallback training
     cubic = first_seed("gfnn_cubic_3x3")
     with tempfile.TemporaryDirectory() as tmp:
         if cubic is not None:
@@ -80,12 +81,13 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
             elif files:
                 # the architecture's cost without a trained model here: 1 step on 30 s of data
                 cfg = LocomotionTrainConfig(model=e, data="synthetic", minutes=0.5, test_minutes=0.25,
-                                            steps=1, kde_n=500, val_every=1, checkpoint_every=1, progress=False)
+                                            steps=1, kde_n=500, val_every=1, checkpoint_every=1, progress=False,
+                                            num_threads=0)
                 files[e] = str(train_locomotion(cfg, Path(tmp) / e)["model_file"])
                 source[e] = "untrained"
         if not files:
+            torch.set_num_threads(threads)
             return {}
-        threads, blas = torch.get_num_threads(), get_blas_threads()
         torch.set_num_threads(1)
         set_blas_threads(1)
         try:
@@ -629,8 +631,8 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                          "curves": {e: c for e, c in curves.items()}}
         if ds in SCHEDULE_WITHDRAWN:  # the rule's S is reported, and that it no longer applies
             d["schedule"]["used"], d["schedule"]["withdrawn"] = 300_000, SCHEDULE_WITHDRAWN[ds]
-        # the lap figures are redrawn only when every headline seed-0 run of the ledger is here
-        here = all(run_key(ds, e, 0) in local for e in HEADLINE if done[e])
+        # the lap figures are redrawn only when every seed-0 run of their models in the ledger is here
+        here = all(run_key(ds, e, 0) in local for e in FIG_4_7 if run_key(ds, e, 0) in runs)
         figs = figures(root, ds, images, curves, laps=here)
         lap_figs = {k: v for k, v in (old.get("figures") or {}).items() if k in ("speed", "path") and Path(v).is_file()}
         d["figures"], cf = _carry(figs, {} if here else lap_figs, lambda k: True)
@@ -742,6 +744,7 @@ def _data_sentence(prints: dict[str, list[str]], classes: list[dict] | None) -> 
                     "other CPUs)" + tail + ".")
     return s + (" — " + ", ".join(f"`{k[:8]}`" for k in blind) + " recorded before data sketches existed: "
                 "whether " + ("it differs" if len(blind) == 1 else "they differ")
-                + " from the others by more than float rounding cannot be read from the ledger"
+                + (" from the others" if known else " from each other")
+                + " by more than float rounding cannot be read from the ledger"
                 + ("; the others saw the same examples up to float rounding" if known and len(
                     known[0]["fingerprints"]) > 1 else "") + " (see the discussion).")

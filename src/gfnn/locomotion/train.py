@@ -276,6 +276,8 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
         from gfnn.motion.procedural import config_hash
 
         extra["generator_config_hash"] = config_hash()
+    elif cfg.data != "dog":   # a BVH folder: split by the caller's seed since 2026-12-18
+        extra["split_rule"] = 2
     key = data_key(**cfg.data_args(), **extra)
     cache = Path(out_dir) / "data.npz" if out_dir is not None else None
     if data is None and cache is not None and cache.is_file():
