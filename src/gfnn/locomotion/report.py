@@ -53,6 +53,7 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     trained model here as an untrained network of its architecture), one process, one thread."""
     import torch
 
+    from gfnn.locomotion.dataset import build_dataset
     from gfnn.locomotion.train import LocomotionTrainConfig, bake_model_file, train_locomotion
     from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
@@ -65,6 +66,7 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     source: dict[str, str] = {}
     threads, blas = torch.get_num_threads(), get_blas_threads()   # before any fallback training
     cubic = first_seed("gfnn_cubic_3x3")
+    tiny = None
     with tempfile.TemporaryDirectory() as tmp:
         if cubic is not None:
             files["gfnn_cubic_3x3"] = str(cubic)
@@ -79,11 +81,14 @@ def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
             if f is not None:
                 files[e], source[e] = str(f), f.parent.name
             elif files:
-                # the architecture's cost without a trained model here: 1 step on 30 s of data
+                # the architecture's cost without a trained model here: 1 step on 30 s of data,
+                # built once for both MANNs
                 cfg = LocomotionTrainConfig(model=e, data="synthetic", minutes=0.5, test_minutes=0.25,
                                             steps=1, kde_n=500, val_every=1, checkpoint_every=1, progress=False,
                                             num_threads=0)
-                files[e] = str(train_locomotion(cfg, Path(tmp) / e)["model_file"])
+                if tiny is None:
+                    tiny = build_dataset(**cfg.data_args())
+                files[e] = str(train_locomotion(cfg, Path(tmp) / e, data=tiny)["model_file"])
                 source[e] = "untrained"
         if not files:
             torch.set_num_threads(threads)
