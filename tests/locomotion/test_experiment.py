@@ -610,3 +610,129 @@ def test_evaluation_runs_on_one_blas_thread_unless_told(monkeypatch):
     finally:
         set_blas_threads(before)
     assert seen == [1, 2]
+
+
+def _hold(path):
+    """Hold ``path``'s flock from another open file (as another process would)."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    f = open(path, "a")
+    fcntl.flock(f, fcntl.LOCK_EX)
+    return f
+
+
+def test_not_waiting_for_a_held_lock_raises_busy_and_a_free_one_is_taken(tmp_path):
+    from gfnn.locomotion.experiment import Busy, _folder_lock, _locked
+
+    assert not _locked(tmp_path / "run", ".train.lock") and not (tmp_path / "run").exists()  # a probe creates nothing
+    f = _hold(tmp_path / "run" / ".train.lock")
+    try:
+        assert _locked(tmp_path / "run", ".train.lock")
+        with pytest.raises(Busy, match="another process holds .train.lock"):
+            with _folder_lock(tmp_path / "run", ".train.lock", wait=False):
+                pass
+    finally:
+        f.close()
+    assert not _locked(tmp_path / "run", ".train.lock")
+    with _folder_lock(tmp_path / "run", ".train.lock", wait=False):
+        assert _locked(tmp_path / "run", ".train.lock")
+
+
+def _fake_run(folder, steps=3, settings=("eval",)):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "model.json").write_text("{}")
+    (folder / "run.json").write_text(json.dumps({"steps": steps}))
+    for s in settings:
+        (folder / s).mkdir(exist_ok=True)
+        (folder / s / "eval.json").write_text("{}")
+
+
+def test_job_status_reads_every_state_without_touching_the_job(tmp_path):
+    from gfnn.locomotion.experiment import EVAL_SETTINGS, job_status, settings_needed
+
+    every = [st.folder for st in EVAL_SETTINGS.values()]
+    cubic, mann, lin = (Job("dog", e, 1, 3) for e in ("gfnn_cubic_3x3", "mann8", "gfnn_linear_5"))
+    assert "clamped" in settings_needed(cubic) and "clamped" not in settings_needed(mann)
+    assert job_status(cubic, tmp_path) == ("to do", "train gfnn_cubic_3x3 seed 1 from step 0, then evaluate")
+    rec = {"steps": 3, "settings": {s: {} for s in EVAL_SETTINGS}}
+    ledger = {"dog/gfnn_cubic_3x3/seed1": rec, "dog/gfnn_linear_5/seed1": rec,
+              "dog/mann8/seed1": {"steps": 3, "settings": {s: {} for s in settings_needed(mann)}}}
+    assert job_status(cubic, tmp_path, ledger)[0] == "recorded"
+    assert job_status(mann, tmp_path, ledger)[0] == "recorded"          # MANN has no clamped setting
+    assert job_status(lin, tmp_path, ledger)[0] == "recorded"
+    assert job_status(Job("dog", "gfnn_cubic_3x3", 1, 9), tmp_path, ledger)[0] == "lost"  # another schedule
+    del ledger["dog/gfnn_linear_5/seed1"]
+    state, detail = job_status(lin, tmp_path, ledger)                  # its source is recorded, not here
+    assert state == "lost" and "its source gfnn_cubic_3x3 seed 1" in detail
+    src = cubic.folder(tmp_path)
+    (src / "checkpoints").mkdir(parents=True)
+    (src / "checkpoints" / "latest.json").write_text(json.dumps({"step": 2500}))
+    assert job_status(cubic, tmp_path, ledger) == ("to do", "train gfnn_cubic_3x3 seed 1 from step 2,500, then evaluate")
+    f = _hold(src / ".train.lock")
+    try:
+        assert job_status(lin, tmp_path, ledger) == ("busy", "gfnn_cubic_3x3 seed 1 is training in another process")
+    finally:
+        f.close()
+    _fake_run(src, settings=every[:2])
+    assert job_status(lin, tmp_path, ledger) == ("to do", "evaluate " + ", ".join(EVAL_SETTINGS))
+    assert job_status(cubic, tmp_path, ledger) == ("to do", "evaluate " + ", ".join(list(EVAL_SETTINGS)[2:]))
+    _fake_run(src, settings=every)
+    assert job_status(cubic, tmp_path, ledger) == ("done", "evaluated here")
+    assert not (lin.folder(tmp_path)).exists()
+
+
+def test_a_worker_that_does_not_wait_skips_busy_trainings_and_settings(tmp_path, monkeypatch):
+    import gfnn.locomotion.experiment as ex
+
+    calls = []
+    monkeypatch.setattr(ex, "evaluate_job", lambda model, out_dir, *a, setting, **k: (
+        calls.append(setting), out_dir.mkdir(parents=True, exist_ok=True), (out_dir / "eval.json").write_text("{}")))
+    for name, fake in (("_data_file", lambda *a: None), ("rolling_start_input", lambda f: None),
+                       ("data_gamma_support", lambda *a: None)):
+        monkeypatch.setattr(ex, name, fake)
+    job = Job("synthetic", "mann8", 0, 3)
+    out = job.folder(tmp_path)
+    held = [_hold(out / ".train.lock"), _hold(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/.train.lock")]
+    try:                                                   # not trained, training held elsewhere
+        with pytest.raises(ex.Busy):
+            ex.run_job(job, tmp_path, wait=False)
+        with pytest.raises(ex.Busy):                       # a bake whose source is busy too
+            ex.run_job(Job("synthetic", "gfnn_linear_3", 0, 3), tmp_path, wait=False)
+    finally:
+        for f in held:
+            f.close()
+    assert calls == [] and not (tmp_path / "synthetic/gfnn_linear_3/seed0/model.json").exists()
+    _fake_run(out, settings=())
+    g = _hold(out / "eval" / ".eval.lock")                  # another worker evaluates `rolling`
+    try:
+        assert ex.run_job(job, tmp_path, wait=False) == {}
+    finally:
+        g.close()
+    assert calls == [s for s in ex.settings_needed(job) if s != "rolling"]
+    assert ex.run_job(job, tmp_path, wait=False) == {} and calls[-1] == "rolling"
+
+
+def test_experiment_dry_run_prints_states_and_skip_recorded_drops_the_ledgers_runs(tmp_path):
+    from typer.testing import CliRunner
+
+    from gfnn.locomotion.cli import app
+    from gfnn.locomotion.ledger import save_ledger
+
+    rec = {"dataset": "dog", "entry": "mann8", "seed": 0, "steps": 3,
+           "settings": {s: {"path": {"mean": 1.0}, "speed": {"mean": 2.0}} for s in ("rolling", "idle", "limited")}}
+    ledger = save_ledger(tmp_path / "runs.json", {"dog/mann8/seed0": rec,
+                                                  "dog/mann8/seed1": {**rec, "seed": 1}})
+    _fake_run(tmp_path / "root/dog/mann8/seed1", steps=3, settings=("eval",))   # here, partly evaluated
+    base = ["experiment", "--root", str(tmp_path / "root"), "--datasets", "dog", "--entries", "mann8",
+            "--seeds", "0,1,2", "--steps", "3", "--ledger", str(ledger)]
+    r = CliRunner().invoke(app, [*base, "--dry-run"])
+    assert r.exit_code == 0, r.output
+    lines = r.output.splitlines()
+    assert len(lines) == 3 and "[recorded: in the run ledger]" in lines[0]
+    assert "[to do: evaluate idle, limited]" in lines[1] and "[to do: train mann8 seed 2 from step 0" in lines[2]
+    r = CliRunner().invoke(app, [*base, "--dry-run", "--skip-recorded"])
+    assert r.exit_code == 0 and [ln.split()[3] for ln in r.output.splitlines()] == ["1", "2"]
+    (tmp_path / "bad.json").write_text("{")
+    r = CliRunner().invoke(app, [*base[:-1], str(tmp_path / "bad.json"), "--dry-run"])
+    assert r.exit_code == 2 and "not JSON" in " ".join(r.output.replace("│", " ").split())

@@ -326,9 +326,23 @@ def experiment(
     settings: str = typer.Option("", help="evaluation settings in the order to run them (default: all: "
                                  "rolling,idle,limited,clamped); a second process given another order "
                                  "shares the evaluations (each setting is locked while evaluated)"),
+    skip_recorded: bool = typer.Option(False, help="skip jobs the run ledger already holds, and jobs whose "
+                                       "recorded model is not here (they would train a new model of a "
+                                       "recorded seed)"),
+    skip_busy: bool = typer.Option(False, help="skip a job another process is training (and a setting it is "
+                                   "evaluating) instead of waiting: N processes with --threads 1 then "
+                                   "share one queue, one per core"),
+    ledger: Path = typer.Option(Path("benchmarks/results/locomotion_runs.json"),
+                                help="the run ledger --skip-recorded and --dry-run read"),
 ):
-    """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md)."""
-    from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, check_settings, plan, run_job, train_groups
+    """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md).
+
+    --dry-run prints each job's state (done, recorded, lost, busy, to do). Several workers
+    on one machine: start this command once per core with --threads 1 --skip-busy (and
+    --skip-recorded to leave the ledger's runs alone)."""
+    from gfnn.locomotion.experiment import (ENTRIES, EVAL_SETTINGS, Busy, check_settings, job_status, plan,
+                                            run_job, train_groups)
+    from gfnn.locomotion.ledger import load_ledger
 
     ents = [e for e in entries.split(",") if e] or list(ENTRIES)
     sds = tuple(_ints_or_zero(seeds)) if seeds else None
@@ -337,15 +351,29 @@ def experiment(
         order = check_settings(tuple(x for x in settings.split(",") if x) or tuple(EVAL_SETTINGS))
     except ValueError as e:
         raise typer.BadParameter(str(e), param_hint="--settings") from None
+    try:
+        runs = load_ledger(ledger) if (skip_recorded or dry_run) else {}
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--ledger") from None
+    if skip_recorded:
+        jobs = [j for j in jobs if job_status(j, root, runs, order)[0] not in ("recorded", "lost")]
     if ensemble and not dry_run:
         for ds, entry, group in train_groups(jobs, root, num_threads=threads):
             typer.echo(f"trained {ds} {entry} seeds {group} together")
     for j in jobs:
-        typer.echo(f"{j.dataset:9s} {j.entry:26s} seed {j.seed} steps {j.steps} -> {j.folder(root)}")
-        if not dry_run:
-            r = run_job(j, root, free_minutes, settings=order, num_threads=threads)
-            if r:
-                typer.echo(f"   path mean {r['path']['mean']:.1f} cm, speed mean {r['speed']['mean']:.1f} cm/s")
+        head = f"{j.dataset:9s} {j.entry:26s} seed {j.seed} steps {j.steps} -> {j.folder(root)}"
+        if dry_run:
+            state, detail = job_status(j, root, runs, order)
+            typer.echo(f"{head}  [{state}: {detail}]")
+            continue
+        typer.echo(head)
+        try:
+            r = run_job(j, root, free_minutes, settings=order, num_threads=threads, wait=not skip_busy)
+        except Busy as e:
+            typer.echo(f"   skipped: {e}")
+            continue
+        if r:
+            typer.echo(f"   path mean {r['path']['mean']:.1f} cm, speed mean {r['speed']['mean']:.1f} cm/s")
 
 
 @app.command()

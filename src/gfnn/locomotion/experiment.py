@@ -38,7 +38,7 @@ from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
 
 __all__ = ["ENTRIES", "ENTRY_DERIVED", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
-           "aggregate", "measure_table_4_1", "timing_input", "train_groups",
+           "aggregate", "measure_table_4_1", "timing_input", "train_groups", "Busy", "job_status", "settings_needed",
            "EVAL_SETTINGS", "EvalSetting", "setting_name", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
@@ -348,9 +348,15 @@ def _data_file(root: Path, job: Job) -> Path:
 
 
 def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_seeds=(0, 1, 2),
-            evaluate: bool = True, max_seconds: float = 285.0, settings=tuple(EVAL_SETTINGS), **overrides) -> dict:
+            evaluate: bool = True, max_seconds: float = 285.0, settings=tuple(EVAL_SETTINGS), wait: bool = True,
+            **overrides) -> dict:
     """Train (resuming) or bake the job's model, then evaluate it in each of ``settings``
-    (each skipped when its ``eval.json`` exists). Returns the headline evaluation."""
+    (each skipped when its ``eval.json`` exists). Returns the headline evaluation ({} when
+    it is not there yet).
+
+    ``wait=False`` (workers sharing one queue, ``experiment --skip-busy``): a training that
+    another process holds raises :class:`Busy` instead of waiting for it, and a setting another
+    process is evaluating is left to that process."""
     from gfnn.locomotion.train import bake_model_file, train_locomotion
 
     root = Path(root)
@@ -360,7 +366,8 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         src = job.trained_from()
         src_model = src.folder(root) / "model.json"
         if not src_model.is_file() or not _finished(src.folder(root), src.steps):
-            run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, **overrides)
+            run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, wait=wait,
+                    **overrides)
         _retire_stale_derived(out, src.steps)
         if not model.is_file():  # one record for every derived model: its source and how it was made
             if job.bake:
@@ -375,7 +382,7 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
             _write_json(out / "run.json", {"derived_from": {"model": str(src_model), **how}, "steps": src.steps,
                                            "config": job.config(**overrides).to_dict()})
     elif not _finished(out, job.steps):
-        with _training_lock(out):  # another process training this folder: wait for it, then re-check
+        with _training_lock(out, wait):  # another process training this folder: wait for it, then re-check
             if not _finished(out, job.steps):
                 train_locomotion(job.config(**overrides), out, resume=True)
     if not evaluate:
@@ -393,8 +400,12 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
         if (out / st.folder / "eval.json").is_file() or (st.clamp and job.kind != "gfnn"):
             continue
         # another process evaluating this setting (workers taking the settings in other orders):
-        # wait for it, then re-check
-        with _folder_lock(out / st.folder, ".eval.lock"):
+        # wait for it, then re-check (or, not waiting, leave it to that process)
+        with contextlib.ExitStack() as stack:
+            try:
+                stack.enter_context(_folder_lock(out / st.folder, ".eval.lock", wait))
+            except Busy:
+                continue
             if (out / st.folder / "eval.json").is_file():
                 continue
             data_file = cached("file", lambda: _data_file(root, job)) if (st.start == "rolling" or st.clamp) else None
@@ -403,29 +414,94 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
             evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
                          name=f"{job.entry} seed {job.seed}", start_input=x0, limits=st.limits, setting=name,
                          start_test_too=(name == "rolling"), gamma_support=support)
-    return json.loads((out / "eval" / "eval.json").read_text()) if "rolling" in settings else {}
+    head = out / EVAL_SETTINGS["rolling"].folder / "eval.json"
+    return json.loads(head.read_text()) if "rolling" in settings and head.is_file() else {}
+
+
+class Busy(RuntimeError):
+    """Another process holds the lock a job needs (``run_job(wait=False)``)."""
 
 
 @contextlib.contextmanager
-def _folder_lock(folder: Path, name: str):
-    """An exclusive, blocking lock on ``<folder>/<name>`` for as long as this process works
-    there (``fcntl.flock``: released by the kernel if the process dies)."""
+def _folder_lock(folder: Path, name: str, wait: bool = True):
+    """An exclusive lock on ``<folder>/<name>`` for as long as this process works there
+    (``fcntl.flock``: released by the kernel if the process dies). ``wait=False``: raise
+    :class:`Busy` at once if another process holds it."""
     import fcntl
 
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / name, "w") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
+    with open(folder / name, "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise Busy(f"{folder}: another process holds {name}") from None
         try:
             yield
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def _training_lock(folder: Path):
+def _training_lock(folder: Path, wait: bool = True):
     """The lock on ``<folder>/.train.lock`` held while this process trains there: two jobs that
     need the same run (a bake or a derived entry and its source, or two workers) never train
     it at once."""
-    return _folder_lock(folder, ".train.lock")
+    return _folder_lock(folder, ".train.lock", wait)
+
+
+def _locked(folder: Path, name: str) -> bool:
+    """Whether another process holds ``<folder>/<name>`` now (a probe; creates nothing)."""
+    if not (folder / name).is_file():
+        return False
+    try:
+        with _folder_lock(folder, name, wait=False):
+            return False
+    except Busy:
+        return True
+
+
+def settings_needed(job: Job, settings=tuple(EVAL_SETTINGS)) -> tuple[str, ...]:
+    """The evaluation settings that apply to ``job`` (``clamped`` is for GFNN grids only)."""
+    return tuple(s for s in settings if not (EVAL_SETTINGS[s].clamp and job.kind != "gfnn"))
+
+
+def job_status(job: Job, root: str | os.PathLike, ledger: dict[str, dict] | None = None,
+               settings=tuple(EVAL_SETTINGS)) -> tuple[str, str]:
+    """Where a job stands, as ``(state, detail)``, without touching it. States:
+
+    * ``"done"``: every applicable setting evaluated here;
+    * ``"recorded"``: not here, but the run ledger holds it at this schedule in every setting;
+    * ``"lost"``: the ledger holds this run (or a derived job's source) but its model is not
+      here, so running the job would train a *new* model of a recorded seed (the ledger would
+      then take the new one, :func:`gfnn.locomotion.ledger.merge`);
+    * ``"busy"``: another process holds its (or its source's) training lock;
+    * ``"to do"``: anything else (detail: the checkpoint step reached, or what is left).
+    """
+    from gfnn.locomotion.ledger import run_key
+
+    root, ledger = Path(root), ledger or {}
+    need = settings_needed(job, settings)
+    out = job.folder(root)
+    left = [s for s in need if not (out / EVAL_SETTINGS[s].folder / "eval.json").is_file()]
+    if (out / "model.json").is_file() and not left:
+        return "done", "evaluated here"
+    rec = ledger.get(run_key(job.dataset, job.entry, job.seed))
+    src = job.trained_from() or job
+    src_out = src.folder(root)
+    here = (src_out / "model.json").is_file() or (src_out / "checkpoints").is_dir()  # what training would resume
+    if not here and rec is not None and rec.get("steps") == job.steps and all(s in rec["settings"] for s in need):
+        return "recorded", "in the run ledger"
+    src_rec = ledger.get(run_key(src.dataset, src.entry, src.seed))
+    if not here and (rec is not None or src_rec is not None):
+        what = "this run" if rec is not None else f"its source {src.entry} seed {src.seed}"
+        return "lost", f"the ledger holds {what}, whose model is not here: running it would train a new model"
+    if _locked(src_out, ".train.lock"):
+        return "busy", f"{src.entry} seed {src.seed} is training in another process"
+    if not _finished(src_out, src.steps):
+        ck = src_out / "checkpoints" / "latest.json"
+        step = json.loads(ck.read_text()).get("step", 0) if ck.is_file() else 0
+        return "to do", f"train {src.entry} seed {src.seed} from step {step:,}" + (
+            ", then evaluate" if left else "")
+    return "to do", "evaluate " + ", ".join(left)
 
 
 def _retire_stale_derived(out: Path, src_steps: int) -> None:
