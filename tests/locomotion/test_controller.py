@@ -384,3 +384,61 @@ def test_example_history_reproduces_the_start_inputs_past_trajectory(tiny_runtim
     assert np.abs(unpack_input(c.last_input, s)["traj_pos"][: s.past]).max() == 0.0
     with pytest.raises(ValueError, match="history"):
         c.reset(history="moving")
+
+
+class _Scripted:
+    """The tiny runtime with its root displacement replaced: straight ahead at ``speed`` cm/s."""
+
+    def __init__(self, rt, spec):
+        from gfnn.locomotion.features import output_layout
+
+        self.rt, self.header, self.speed = rt, rt.header, 0.0
+        self.cols, self.fps = output_layout(spec).slice("root_disp"), spec.fps
+
+    def predict(self, x):
+        y = np.array(self.rt.predict(x), dtype=np.float64)
+        y[..., self.cols] = [0.0, self.speed / self.fps]
+        return y
+
+
+def test_start_assist_kicks_a_still_character_then_hands_back_the_request(tiny_runtime, small_data):
+    rt, _ = tiny_runtime
+    lenient = dict(diverge_bone_ratio=(0.0, 1e9), diverge_joint_radius=1e9, diverge_root_speed=1e9)
+    model = _Scripted(rt, small_data.spec)
+    c = Controller(model, config=ControllerConfig(start_assist=150.0, start_assist_s=0.5, **lenient))
+    fed = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for _ in range(15):                       # a character that never starts: kicked again when still
+            c.step(Control(0.0, 40.0))
+            fed.append(c.desired_speed)
+    assert fed[:12] == [150.0] * 12 and c.report.start_assists == 2 and fed[12:] == [150.0] * 3
+    assert c.report.to_dict()["start_assists"] == 2
+
+    c.reset()
+    fed = []
+    for k in range(40):                           # starts walking at 60 cm/s on the third frame
+        model.speed = 60.0 if k >= 2 else 0.0
+        fr = c.step(Control(0.0, 40.0))
+        fed.append(c.desired_speed)
+        assert fr.control.speed == 40.0           # the frames keep the user's request
+    assert fed[:12] == [150.0] * 12 and fed[12:] == [40.0] * 28 and c.report.start_assists == 1
+
+    c.reset()
+    model.speed = 0.0
+    for v, want in ((0.0, 0.0), (200.0, 200.0), (40.0, 150.0), (5.0, 5.0), (40.0, 150.0)):
+        c.step(Control(0.0, v))                   # none when asked to stand or for more than the kick;
+        assert c.desired_speed == want, (v, want)  # a stop cancels a kick, the next request kicks again
+    assert c.report.start_assists == 2
+
+    off = Controller(model, config=ControllerConfig(**lenient))
+    for _ in range(3):
+        off.step(Control(0.0, 40.0))
+    assert off.desired_speed == 40.0 and off.report.start_assists == 0
+
+
+@pytest.mark.parametrize("bad", [dict(start_assist=5.0), dict(start_assist=float("nan")),
+                                 dict(start_assist_s=-1.0), dict(still_speed=float("inf"))])
+def test_a_bad_start_assist_is_refused(bad):
+    with pytest.raises(ValueError, match="start_assist|still_speed"):
+        ControllerConfig(**bad)

@@ -152,6 +152,8 @@ def rollout(
     limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
     clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
                                                  "(model file's gamma_support; recommended for live use)"),
+    start_assist: float = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is "
+                                       "asked to move slower than this (150 starts every model tried; 0: off)"),
     blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
                                                     "frame by frame; 0: leave the library's default)"),
 ):
@@ -161,8 +163,8 @@ def rollout(
     from gfnn.locomotion.controller import ControllerConfig, RandomStick, Stick, save_rollout_bvh
     from gfnn.locomotion.evaluate import actual_speed
 
-    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma),
-                    blas_threads)
+    c = _controller(model_file, _controller_config(ControllerConfig, limit_turn=limit_turn, limit_accel=limit_accel,
+                                                   clamp_gamma=clamp_gamma, start_assist=start_assist), blas_threads)
     ctrl = RandomStick(random_seed, fps=c.spec.fps) if random_seed is not None else Stick(direction, speed)
     frames = c.rollout(ctrl, int(round(seconds * c.spec.fps)))
     roots = np.stack([f.root for f in frames])
@@ -213,6 +215,14 @@ def evaluate(
                        start_input=x0, limits=limits, start_test_too=start_test, setting=setting,
                        gamma_support=support)
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
+
+
+def _controller_config(cls, **fields):
+    """A ControllerConfig from CLI options, its validation errors as CLI errors."""
+    try:
+        return cls(**fields)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
 
 
 def _controller(model_file: Path, config, blas_threads: int = 0):
@@ -476,6 +486,8 @@ def stream(
     limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
     clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
                                                  "(model file's gamma_support; recommended for live use)"),
+    start_assist: float = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is "
+                                       "asked to move slower than this (150 starts every model tried; 0: off)"),
     blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
                                                     "frame by frame; 0: leave the library's default)"),
 ):
@@ -500,8 +512,8 @@ def stream(
 
     from gfnn.locomotion.controller import Control, ControllerConfig
 
-    c = _controller(model_file, ControllerConfig(limit_turn=limit_turn, limit_accel=limit_accel, clamp_gamma=clamp_gamma),
-                    blas_threads)
+    c = _controller(model_file, _controller_config(ControllerConfig, limit_turn=limit_turn, limit_accel=limit_accel,
+                                                   clamp_gamma=clamp_gamma, start_assist=start_assist), blas_threads)
 
     def parse(line: str):
         line = line.strip()

@@ -49,6 +49,15 @@ coordinate into the training data's support at the current speed coordinate
 request far outside the data (a reversal at speed) uses the experts that saw data instead
 of the grid corner's extrapolation.
 
+Optional start assist (``start_assist`` > 0 cm/s; off in every evaluation setting): the
+thesis's features carry no gait or intent input, and from a standstill a request of 40-100
+cm/s leaves both GFNN and MANN standing (the results page's standstill start test), while
+150 cm/s starts every model tried. So when the character is still (root slower than
+``still_speed`` over the last 0.5 s) and asked for more than ``still_speed`` but less than
+``start_assist``, the controller requests ``start_assist`` for ``start_assist_s`` seconds,
+then the user's speed (``report.start_assists`` counts the kicks; a request at or below
+``still_speed`` cancels one). The emitted frames keep the user's control.
+
 Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
 :meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
 turn them into a :class:`gfnn.motion.Motion` / BVH file on the model's skeleton.
@@ -103,12 +112,21 @@ class ControllerConfig:
     limit_accel: bool = False             # change the requested speed at most at the data's rate
     accel_margin: float = 1.0             # x meta.locomotion.acceleration_limit_cm_s2
     clamp_gamma: bool = False             # GFNN: clip gamma_1 into the data's support (meta.locomotion.gamma_support)
+    start_assist: float = 0.0             # cm/s requested for start_assist_s when a still character is asked to move (0: off)
+    start_assist_s: float = 0.5
+    still_speed: float = 10.0             # cm/s: root speed over the last 0.5 s below this counts as still
 
     def __post_init__(self):
         if self.on_divergence not in ("hold", "raise"):
             raise ValueError(f"on_divergence must be 'hold' or 'raise', got {self.on_divergence!r}")
         if not 0.0 <= self.joint_blend <= 1.0:
             raise ValueError(f"joint_blend must be in [0, 1], got {self.joint_blend}")
+        for f in ("start_assist", "start_assist_s", "still_speed"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{f} must be a finite number >= 0, got {v!r}")
+        if self.start_assist and self.start_assist <= self.still_speed:
+            raise ValueError(f"start_assist ({self.start_assist} cm/s) must exceed still_speed ({self.still_speed} cm/s)")
 
 
 @dataclass
@@ -142,6 +160,7 @@ class RolloutReport:
     control_ignored: int = 0
     control_clamped: int = 0
     recoveries: int = 0
+    start_assists: int = 0
 
     @property
     def diverged(self) -> bool:
@@ -151,7 +170,7 @@ class RolloutReport:
         return {"frames": self.frames, "rejected": self.rejected, "diverged": self.diverged,
                 "first_divergence": self.first_divergence, "reasons": dict(self.reasons),
                 "control_ignored": self.control_ignored, "control_clamped": self.control_clamped,
-                "recoveries": self.recoveries}
+                "recoveries": self.recoveries, "start_assists": self.start_assists}
 
 
 # ---------------------------------------------------------------------------------------
@@ -316,6 +335,7 @@ class Controller:
         self._control = Control(self.yaw, 0.0)
         self.desired_direction = self.yaw
         self.desired_speed = 0.0
+        self._assist_left = 0
         self.last_gamma: np.ndarray | None = None
         self.last_input: np.ndarray | None = None
         self.report = RolloutReport()
@@ -385,6 +405,30 @@ class Controller:
         sp, w = self._envelope
         return float(np.interp(speed, sp, w)) * self.config.turn_margin
 
+    def is_still(self) -> bool:
+        """Whether the root moved slower than ``still_speed`` over the last 0.5 s."""
+        k = min(max(1, int(round(0.5 * self.spec.fps))), len(self._hist_root) - 1)
+        d = self._hist_root[-1] - self._hist_root[-1 - k]
+        return math.hypot(float(d[0]), float(d[2])) * self.spec.fps / k < self.config.still_speed
+
+    def _assisted_speed(self, speed: float) -> float:
+        """The start assist (``start_assist`` > 0): a still character asked for a speed above
+        ``still_speed`` but below ``start_assist`` gets ``start_assist`` for ``start_assist_s``
+        seconds, then the request; a request at or below ``still_speed`` cancels it."""
+        cfg = self.config
+        if cfg.start_assist <= 0.0:
+            return speed
+        if speed <= cfg.still_speed:
+            self._assist_left = 0
+            return speed
+        if self._assist_left == 0 and speed < cfg.start_assist and self.is_still():
+            self._assist_left = max(1, int(round(cfg.start_assist_s * self.spec.fps)))
+            self.report.start_assists += 1
+        if self._assist_left > 0:
+            self._assist_left -= 1
+            return max(speed, cfg.start_assist)
+        return speed
+
     def _blend_future(self, ctrl: Control) -> tuple[np.ndarray, np.ndarray]:
         s, cfg = self.spec, self.config
         dt = s.dt
@@ -395,12 +439,13 @@ class Controller:
         else:
             self.desired_direction = ctrl.direction
         direction = self.desired_direction
+        speed = self._assisted_speed(ctrl.speed)
         if cfg.limit_accel:
-            dv = ctrl.speed - self.desired_speed
+            dv = speed - self.desired_speed
             lim = float(self._accel) * cfg.accel_margin * dt
             self.desired_speed += max(-lim, min(lim, dv))
         else:
-            self.desired_speed = ctrl.speed
+            self.desired_speed = speed
         a = 1.0 - math.exp(-dt / cfg.control_tau_s) if cfg.control_tau_s > 0 else 1.0
         v_req = self.desired_speed * np.array([math.sin(direction), 0.0, math.cos(direction)])
         self.v_target = self.v_target + a * (v_req - self.v_target)
