@@ -671,7 +671,8 @@ def test_job_status_reads_every_state_without_touching_the_job(tmp_path):
     assert job_status(cubic, tmp_path, ledger) == ("to do", "train gfnn_cubic_3x3 seed 1 from step 2,500, then evaluate")
     f = _hold(src / ".train.lock")
     try:
-        assert job_status(lin, tmp_path, ledger) == ("busy", "gfnn_cubic_3x3 seed 1 is training in another process")
+        assert job_status(lin, tmp_path, ledger) == (
+            "busy", "gfnn_cubic_3x3 seed 1 is training (or being derived) in another process")
     finally:
         f.close()
     _fake_run(src, settings=every[:2])
@@ -680,6 +681,45 @@ def test_job_status_reads_every_state_without_touching_the_job(tmp_path):
     _fake_run(src, settings=every)
     assert job_status(cubic, tmp_path, ledger) == ("done", "evaluated here")
     assert not (lin.folder(tmp_path)).exists()
+    assert job_status(Job("dog", "gfnn_cubic_3x3", 1, 9), tmp_path, ledger)[1].startswith(
+        "train gfnn_cubic_3x3 seed 1 from step 2,500")       # evaluated, but at another schedule: not done
+    _fake_run(lin.folder(tmp_path), steps=2, settings=every)    # made from the source at 2 steps: stale
+    assert job_status(lin, tmp_path, ledger) == ("to do", "make it again from its source (its record is stale)")
+    import shutil
+
+    shutil.rmtree(lin.folder(tmp_path))
+    _fake_run(lin.folder(tmp_path), steps=3, settings=every[:1])
+    assert job_status(lin, tmp_path, ledger) == ("to do", "evaluate " + ", ".join(list(EVAL_SETTINGS)[1:]))
+    shutil.rmtree(src)                                        # a made derived job needs no source to evaluate
+    assert job_status(lin, tmp_path, ledger)[0] == "to do"
+    _fake_run(lin.folder(tmp_path), steps=3, settings=every)
+    assert job_status(lin, tmp_path, ledger) == ("done", "evaluated here")
+
+
+def test_a_made_derived_job_is_evaluated_without_its_source(tmp_path, monkeypatch):
+    """A bake made from its source at the job's schedule is evaluated even when the source's
+    folder is gone (another machine): the source is not trained again."""
+    import gfnn.locomotion.experiment as ex
+    import gfnn.locomotion.train as train_mod
+
+    def no_training(*a, **k):
+        raise AssertionError("the source was trained again")
+
+    monkeypatch.setattr(train_mod, "train_locomotion", no_training)
+    monkeypatch.setattr(train_mod, "bake_model_file", no_training)
+    seen = []
+    monkeypatch.setattr(ex, "evaluate_job", lambda model, out_dir, *a, setting, **k: (
+        seen.append(setting), out_dir.mkdir(parents=True, exist_ok=True), (out_dir / "eval.json").write_text("{}")))
+    for name, fake in (("_data_file", lambda *a: None), ("rolling_start_input", lambda f: None),
+                       ("data_gamma_support", lambda *a: None)):
+        monkeypatch.setattr(ex, name, fake)
+    job = Job("dog", "gfnn_linear_5", 1, 3)
+    _fake_run(job.folder(tmp_path), steps=3, settings=("eval",))
+    ex.run_job(job, tmp_path)
+    assert seen == list(ex.EVAL_SETTINGS)[1:]
+    _fake_run(job.folder(tmp_path), steps=2, settings=())      # stale (another schedule): needs its source
+    with pytest.raises(AssertionError, match="trained again"):
+        ex.run_job(job, tmp_path)
 
 
 def test_a_worker_that_does_not_wait_skips_busy_trainings_and_settings(tmp_path, monkeypatch):
@@ -733,6 +773,14 @@ def test_experiment_dry_run_prints_states_and_skip_recorded_drops_the_ledgers_ru
     assert "[to do: evaluate idle, limited]" in lines[1] and "[to do: train mann8 seed 2 from step 0" in lines[2]
     r = CliRunner().invoke(app, [*base, "--dry-run", "--skip-recorded"])
     assert r.exit_code == 0 and [ln.split()[3] for ln in r.output.splitlines()] == ["1", "2"]
+    r = CliRunner().invoke(app, [*base[:-1], str(tmp_path / "none.json"), "--skip-recorded", "--dry-run"])
+    assert r.exit_code == 2 and "no such file" in " ".join(r.output.replace("│", " ").split())
+    f = _hold(tmp_path / "root/dog/mann8/seed2/.train.lock")   # another worker trains seed 2
+    try:
+        r = CliRunner().invoke(app, [*base, "--skip-recorded", "--skip-busy", "--seeds", "2"])
+    finally:
+        f.close()
+    assert r.exit_code == 0 and "skipped:" in r.output and "another process holds .train.lock" in r.output
     (tmp_path / "bad.json").write_text("{")
     r = CliRunner().invoke(app, [*base[:-1], str(tmp_path / "bad.json"), "--dry-run"])
     assert r.exit_code == 2 and "not JSON" in " ".join(r.output.replace("│", " ").split())

@@ -330,8 +330,9 @@ def experiment(
     seeds: str = typer.Option("", help="seeds for every entry (default: protocol: 0-2, 0-5 headline)"),
     steps: int = typer.Option(300_000, help="schedule (record shorter ones in the results)"),
     free_minutes: float = typer.Option(10.0),
-    dry_run: bool = typer.Option(False, help="print the job list only"),
-    ensemble: bool = typer.Option(False, help="train all seeds of an entry in one process first"),
+    dry_run: bool = typer.Option(False, help="print the job list with each job's state only"),
+    ensemble: bool = typer.Option(False, help="train all seeds of an entry in one process first (waits for "
+                                  "busy members, whatever --skip-busy says)"),
     threads: int = typer.Option(1, min=1, help="torch threads per training (1: one job per core side by side)"),
     settings: str = typer.Option("", help="evaluation settings in the order to run them (default: all: "
                                  "rolling,idle,limited,clamped); a second process given another order "
@@ -361,6 +362,9 @@ def experiment(
         order = check_settings(tuple(x for x in settings.split(",") if x) or tuple(EVAL_SETTINGS))
     except ValueError as e:
         raise typer.BadParameter(str(e), param_hint="--settings") from None
+    if skip_recorded and not ledger.is_file():
+        raise typer.BadParameter(f"{ledger}: no such file (run from the repository root or pass --ledger); without "
+                                 "it every recorded run would be trained again", param_hint="--ledger")
     try:
         runs = load_ledger(ledger) if (skip_recorded or dry_run) else {}
     except ValueError as e:

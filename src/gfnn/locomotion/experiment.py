@@ -365,22 +365,25 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
     if job.trained_from() is not None:
         src = job.trained_from()
         src_model = src.folder(root) / "model.json"
-        if not src_model.is_file() or not _finished(src.folder(root), src.steps):
+        if _derived_current(out, src.steps):
+            pass          # made from its source at this schedule: the source is not needed again
+        elif not src_model.is_file() or not _finished(src.folder(root), src.steps):
             run_job(src, root, free_minutes, free_seeds, evaluate=False, max_seconds=max_seconds, wait=wait,
                     **overrides)
-        _retire_stale_derived(out, src.steps)
-        if not model.is_file():  # one record for every derived model: its source and how it was made
-            if job.bake:
-                bake_model_file(src_model, job.bake, "linear", out / "model")
-                how = {"how": "bake", "grid": job.bake, "mode": "linear"}
-            else:
-                from gfnn.locomotion.experts import SUPPORT_THRESHOLD, prune_model_file
+        with _training_lock(out, wait):  # two workers never make (or retire) one derived model at once
+            _retire_stale_derived(out, src.steps)
+            if not model.is_file():  # one record for every derived model: its source and how it was made
+                if job.bake:
+                    bake_model_file(src_model, job.bake, "linear", out / "model")
+                    how = {"how": "bake", "grid": job.bake, "mode": "linear"}
+                else:
+                    from gfnn.locomotion.experts import SUPPORT_THRESHOLD, prune_model_file
 
-                _, mapping = prune_model_file(src.folder(root), out / "model")
-                how = {"how": job.derived, "threshold": SUPPORT_THRESHOLD,
-                       "replaced": {str(e): v for e, v in mapping.items()}}
-            _write_json(out / "run.json", {"derived_from": {"model": str(src_model), **how}, "steps": src.steps,
-                                           "config": job.config(**overrides).to_dict()})
+                    _, mapping = prune_model_file(src.folder(root), out / "model")
+                    how = {"how": job.derived, "threshold": SUPPORT_THRESHOLD,
+                           "replaced": {str(e): v for e, v in mapping.items()}}
+                _write_json(out / "run.json", {"derived_from": {"model": str(src_model), **how}, "steps": src.steps,
+                                               "config": job.config(**overrides).to_dict()})
     elif not _finished(out, job.steps):
         with _training_lock(out, wait):  # another process training this folder: wait for it, then re-check
             if not _finished(out, job.steps):
@@ -414,8 +417,22 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
             evaluate_job(model, out / st.folder, free_minutes if st.free else 0.0, free_seeds, max_seconds,
                          name=f"{job.entry} seed {job.seed}", start_input=x0, limits=st.limits, setting=name,
                          start_test_too=(name == "rolling"), gamma_support=support)
+    return _headline(out, settings)
+
+
+def _headline(out: Path, settings) -> dict:
     head = out / EVAL_SETTINGS["rolling"].folder / "eval.json"
     return json.loads(head.read_text()) if "rolling" in settings and head.is_file() else {}
+
+
+def _derived_current(out: Path, src_steps: int) -> bool:
+    """A baked or derived model made from its source at ``src_steps`` (see :func:`_retire_stale_derived`)."""
+    rec = out / "run.json"
+    return (out / "model.json").is_file() and rec.is_file() and json.loads(rec.read_text()).get("steps") == src_steps
+
+
+#: non-blocking attempts (0.05 s apart) before a lock counts as held by a worker
+_BUSY_TRIES = 5
 
 
 class Busy(RuntimeError):
@@ -431,10 +448,14 @@ def _folder_lock(folder: Path, name: str, wait: bool = True):
 
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / name, "a") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
-            raise Busy(f"{folder}: another process holds {name}") from None
+        for attempt in range(1 if wait else _BUSY_TRIES):  # a status probe holds a lock for microseconds
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+                break
+            except BlockingIOError:
+                if attempt == _BUSY_TRIES - 1:
+                    raise Busy(f"{folder}: another process holds {name}") from None
+                time.sleep(0.05)
         try:
             yield
         finally:
@@ -468,7 +489,8 @@ def job_status(job: Job, root: str | os.PathLike, ledger: dict[str, dict] | None
                settings=tuple(EVAL_SETTINGS)) -> tuple[str, str]:
     """Where a job stands, as ``(state, detail)``, without touching it. States:
 
-    * ``"done"``: every applicable setting evaluated here;
+    * ``"done"``: trained to the job's schedule (a derived job: made from its source at that
+      schedule) and every applicable setting evaluated here;
     * ``"recorded"``: not here, but the run ledger holds it at this schedule in every setting;
     * ``"lost"``: the ledger holds this run (or a derived job's source) but its model is not
       here, so running the job would train a *new* model of a recorded seed (the ledger would
@@ -482,26 +504,34 @@ def job_status(job: Job, root: str | os.PathLike, ledger: dict[str, dict] | None
     need = settings_needed(job, settings)
     out = job.folder(root)
     left = [s for s in need if not (out / EVAL_SETTINGS[s].folder / "eval.json").is_file()]
-    if (out / "model.json").is_file() and not left:
-        return "done", "evaluated here"
-    rec = ledger.get(run_key(job.dataset, job.entry, job.seed))
     src = job.trained_from() or job
     src_out = src.folder(root)
+    made = _derived_current(out, src.steps) if src is not job else _finished(out, job.steps)
+    if made and not left:
+        return "done", "evaluated here"
+    if src is not job and made:
+        return "to do", "evaluate " + ", ".join(left)
+    rec = ledger.get(run_key(job.dataset, job.entry, job.seed))
     here = (src_out / "model.json").is_file() or (src_out / "checkpoints").is_dir()  # what training would resume
     if not here and rec is not None and rec.get("steps") == job.steps and all(s in rec["settings"] for s in need):
         return "recorded", "in the run ledger"
     src_rec = ledger.get(run_key(src.dataset, src.entry, src.seed))
     if not here and (rec is not None or src_rec is not None):
         what = "this run" if rec is not None else f"its source {src.entry} seed {src.seed}"
-        return "lost", f"the ledger holds {what}, whose model is not here: running it would train a new model"
-    if _locked(src_out, ".train.lock"):
-        return "busy", f"{src.entry} seed {src.seed} is training in another process"
+        return "lost", (f"the ledger holds {what}, whose model is not here: running it would train a new "
+                        "model (copy the run folder here to evaluate it, or run without --skip-recorded to retrain)")
+    if _locked(src_out, ".train.lock") or (src is not job and _locked(out, ".train.lock")):
+        return "busy", f"{src.entry} seed {src.seed} is training (or being derived) in another process"
     if not _finished(src_out, src.steps):
         ck = src_out / "checkpoints" / "latest.json"
+        ens = src_out.parent / "ensemble" / "checkpoints" / "latest.json"   # seeds trained together
+        where = ""
+        if not ck.is_file() and ens.is_file():
+            ck, where = ens, " (ensemble)"
         step = json.loads(ck.read_text()).get("step", 0) if ck.is_file() else 0
-        return "to do", f"train {src.entry} seed {src.seed} from step {step:,}" + (
+        return "to do", f"train {src.entry} seed {src.seed} from step {step:,}{where}" + (
             ", then evaluate" if left else "")
-    return "to do", "evaluate " + ", ".join(left)
+    return "to do", ("evaluate " + ", ".join(left)) if left else "make it again from its source (its record is stale)"
 
 
 def _retire_stale_derived(out: Path, src_steps: int) -> None:
