@@ -11,7 +11,7 @@ model, 126-142 cm/s reached) for 0.5 s, still below 10 cm/s. One probe came befo
 script, on three of the models below (dog GFNN cubic and MANN 8 seed 2, synthetic GFNN cubic
 seed 1; 0.5 s and 1 s kicks): a 1 s kick overshot 100 cm/s to 140 on the dog GFNN, so 0.5 s.
 
-Scenarios, each with the assist off and on, from the model file's start pose:
+Scenarios, from the model file's start pose:
 
 * ``start``: :func:`gfnn.locomotion.evaluate.start_test` at 40, 60, 100, 150 cm/s (6 s each,
   mean root speed over the last 2 s, glide share of the second half);
@@ -19,6 +19,8 @@ Scenarios, each with the assist off and on, from the model file's start pose:
   60, 100 cm/s: per go, the mean root speed over its last 2 s; a go *started* when that is at
   least half of v and the root does not glide; the share of stops that came to rest (root
   slower than 10 cm/s over the stop's last second); rejected frames.
+
+Each with the assist off, on, and on with the controller's turn and acceleration limits.
 
 Run (about 2 minutes on one core; the models are the run folders with a model file under
 ``--root`` of the entries in ``--entries``: GFNN cubic, pruned, linear 7 and MANN 8)::
@@ -64,30 +66,34 @@ def stop_and_go(c, v: float) -> dict:
     from gfnn.locomotion.evaluate import glide_fraction
 
     fps = c.spec.fps
+    if c.skeleton is None or not all(f in c.skeleton["names"] for f in c.spec.feet):
+        raise ValueError("the model file has no skeleton with the spec's feet in meta.locomotion")
     names = list(c.skeleton["names"])
     feet = [names.index(f) for f in c.spec.feet]
     go, stop, tail = int(round(GO_S * fps)), int(round(STOP_S * fps)), int(round(2 * fps))
     c.reset()
     stick = Stick(c.yaw, 0.0)
-    reached, started, rested, trace = [], [], [], []
+    roots, phases = [c.root.copy()], []
     for _ in range(CYCLES):
-        stick.speed = v
-        fr = c.rollout(stick, go)
-        r = np.stack([f.root for f in fr])
-        sp = np.linalg.norm(np.diff(r[:, [0, 2]], axis=0), axis=1) * fps
-        P = np.stack([f.joint_positions for f in fr[go // 2:]])
-        glide = glide_fraction(P, feet, fps)["glide_fraction"]
-        reached.append(float(sp[-tail:].mean()))
-        started.append(bool(reached[-1] >= 0.5 * v and glide < 0.5))
-        trace += np.round(sp, 1).tolist()
-        stick.speed = 0.0
-        fr = c.rollout(stick, stop)
-        r = np.stack([f.root for f in fr])
-        sp = np.linalg.norm(np.diff(r[:, [0, 2]], axis=0), axis=1) * fps
-        rested.append(bool(sp[-int(fps):].mean() < ASSIST["still_speed"]))
-        trace += np.round(sp, 1).tolist()
-    return {"reached_cm_s": reached, "started": started, "rested": rested,
-            "rejected": c.report.rejected, "start_assists": c.report.start_assists, "speed_trace": trace}
+        for speed, n in ((v, go), (0.0, stop)):
+            stick.speed = speed
+            fr = c.rollout(stick, n)
+            phases.append((speed, len(roots), [f.joint_positions for f in fr]))
+            roots += [f.root for f in fr]
+    r = np.stack(roots)
+    sp = np.linalg.norm(np.diff(r[:, [0, 2]], axis=0), axis=1) * fps   # sp[i]: frame i's step, request i
+    reached, started, rested = [], [], []
+    for speed, start, P in phases:
+        seg = sp[start - 1:start - 1 + len(P)]
+        if speed > 0:
+            glide = glide_fraction(np.stack(P[len(P) // 2:]), feet, fps)["glide_fraction"]
+            reached.append(float(seg[-tail:].mean()))
+            started.append(bool(reached[-1] >= 0.5 * v and glide < 0.5))
+        else:
+            rested.append(bool(seg[-int(round(fps)):].mean() < ASSIST["still_speed"]))
+    return {"reached_cm_s": reached, "started": started, "rested": rested, "fps": fps,
+            "rejected": c.report.rejected, "start_assists": c.report.start_assists,
+            "speed_trace": np.round(sp, 1).tolist()}
 
 
 def measure(mf: Path) -> dict:
@@ -95,7 +101,8 @@ def measure(mf: Path) -> dict:
     from gfnn.locomotion.evaluate import start_test
 
     out = {}
-    for name, cfg in (("off", ControllerConfig()), ("on", ControllerConfig(**ASSIST))):
+    for name, cfg in (("off", ControllerConfig()), ("on", ControllerConfig(**ASSIST)),
+                      ("on, limited", ControllerConfig(**ASSIST, limit_turn=True, limit_accel=True))):
         c = load_controller(mf, config=cfg, blas_threads=1)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -117,7 +124,7 @@ def write_page(res: dict, page: Path, png: Path) -> None:
 
     rows = []
     for label, r in res["models"].items():
-        for name in ("off", "on"):
+        for name in r:
             m = r[name]
             sg = m["stop_and_go"]
             starts = sum(sum(x["started"]) for x in sg.values())
@@ -132,11 +139,14 @@ def write_page(res: dict, page: Path, png: Path) -> None:
         "# Starting from rest: the controller's start assist",
         "",
         f"Made by `{meta['command']}` at commit `{meta['git_commit'][:10]}`, {meta['date']} "
-        f"(models: every run folder with a model file under `{res['root']}`). Not a pre-registered "
+        f"(models: the run folders of {', '.join(f'`{e}`' for e in res['entries'])} with a model file under "
+        f"`{res['root']}`). Not a pre-registered "
         "comparison: a runtime option, measured on the models this machine had; no evaluation-path "
         "result uses it. The assist's values were fixed beforehand (see `benchmarks/locomotion_start_assist.py`): "
         f"{ASSIST['start_assist']:g} cm/s for {ASSIST['start_assist_s']:g} s when the root is slower than "
-        f"{ASSIST['still_speed']:g} cm/s over 0.5 s.",
+        f"{ASSIST['still_speed']:g} cm/s over 0.5 s. `on, limited` adds the controller's data-envelope "
+        "turn and acceleration limits (the kick passes the acceleration limit, which then brings the request "
+        "down to the user's).",
         "",
         "Columns: the standstill start test (cm/s reached over the last 2 s when asked for "
         + ", ".join(f"{v:g}" for v in START_SPEEDS) + " cm/s from the start pose); stop-and-go "
@@ -153,8 +163,8 @@ def write_page(res: dict, page: Path, png: Path) -> None:
     ]
     labels = list(res["models"])
     fig, axes = plt.subplots(len(labels), 1, figsize=(9, 1.9 * len(labels)), sharex=True, squeeze=False)
-    fps = 24.0
     for ax, label in zip(axes[:, 0], labels):
+        fps = res["models"][label]["off"]["stop_and_go"]["60"]["fps"]
         for name, col in (("off", "tab:gray"), ("on", "tab:blue")):
             tr = res["models"][label][name]["stop_and_go"]["60"]["speed_trace"]
             ax.plot(np.arange(len(tr)) / fps, tr, color=col, lw=1, label=f"assist {name}")
@@ -185,7 +195,7 @@ def main(argv=None) -> None:
     if not models:
         raise SystemExit(f"{args.root}: no run folder with a model.json")
     res = {"meta": metadata(), "root": str(args.root.relative_to(ROOT) if args.root.is_relative_to(ROOT) else args.root),
-           "assist": ASSIST, "models": {}}
+           "entries": [e for e in args.entries.split(",") if e], "assist": ASSIST, "models": {}}
     for mf in models:
         res["models"][_label(mf)] = measure(mf)
         print(_label(mf), "done", flush=True)

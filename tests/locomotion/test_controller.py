@@ -409,11 +409,10 @@ def test_start_assist_kicks_a_still_character_then_hands_back_the_request(tiny_r
     fed = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for _ in range(15):                       # a character that never starts: kicked again when still
+        for _ in range(30):                       # a character that never starts: one kick, no surges
             c.step(Control(0.0, 40.0))
             fed.append(c.desired_speed)
-    assert fed[:12] == [150.0] * 12 and c.report.start_assists == 2 and fed[12:] == [150.0] * 3
-    assert c.report.to_dict()["start_assists"] == 2
+    assert fed[:12] == [150.0] * 12 and fed[12:] == [40.0] * 18 and c.report.to_dict()["start_assists"] == 1
 
     c.reset()
     fed = []
@@ -428,8 +427,32 @@ def test_start_assist_kicks_a_still_character_then_hands_back_the_request(tiny_r
     model.speed = 0.0
     for v, want in ((0.0, 0.0), (200.0, 200.0), (40.0, 150.0), (5.0, 5.0), (40.0, 150.0)):
         c.step(Control(0.0, v))                   # none when asked to stand or for more than the kick;
-        assert c.desired_speed == want, (v, want)  # a stop cancels a kick, the next request kicks again
+        assert c.desired_speed == want, (v, want)  # a stop cancels a kick and arms the next
     assert c.report.start_assists == 2
+
+    header = {**rt.header, "meta": {**rt.header["meta"], "locomotion": {
+        **rt.header["meta"]["locomotion"], "acceleration_limit_cm_s2": 240.0}}}
+    model.header = header                         # with the acceleration limit: the kick passes it,
+    lim = Controller(model, config=ControllerConfig(start_assist=150.0, limit_accel=True, **lenient))
+    fed = []
+    for _ in range(26):                           # then the limit brings the request down 10 a frame
+        lim.step(Control(0.0, 40.0))
+        fed.append(lim.desired_speed)
+    np.testing.assert_allclose(fed, [150.0] * 12 + [140.0 - 10.0 * k for k in range(11)] + [40.0] * 3)
+
+    class Broken(_Scripted):
+        def predict(self, x):
+            return np.full_like(super().predict(x), np.nan)
+
+    held = Controller(Broken(rt, small_data.spec), config=ControllerConfig(start_assist=150.0, recover_after=5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        held.step(Control(0.0, 40.0))            # the first frame kicks (nothing rejected yet) ...
+        kicks = held.report.start_assists
+        for _ in range(12):                       # ... none while frames are rejected, one after each re-init
+            held.step(Control(0.0, 40.0))
+    assert kicks == 1 and held.report.rejected == 13 and held.report.recoveries == 2
+    assert held.report.start_assists == 1 + held.report.recoveries
 
     off = Controller(model, config=ControllerConfig(**lenient))
     for _ in range(3):
@@ -438,7 +461,8 @@ def test_start_assist_kicks_a_still_character_then_hands_back_the_request(tiny_r
 
 
 @pytest.mark.parametrize("bad", [dict(start_assist=5.0), dict(start_assist=float("nan")),
-                                 dict(start_assist_s=-1.0), dict(still_speed=float("inf"))])
+                                 dict(start_assist_s=-1.0), dict(still_speed=float("inf")),
+                                 dict(start_assist=500.0), dict(start_assist=150.0, start_assist_s=0.0)])
 def test_a_bad_start_assist_is_refused(bad):
     with pytest.raises(ValueError, match="start_assist|still_speed"):
         ControllerConfig(**bad)

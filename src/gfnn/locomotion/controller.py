@@ -54,9 +54,11 @@ thesis's features carry no gait or intent input, and from a standstill a request
 cm/s leaves both GFNN and MANN standing (the results page's standstill start test), while
 150 cm/s starts every model tried. So when the character is still (root slower than
 ``still_speed`` over the last 0.5 s) and asked for more than ``still_speed`` but less than
-``start_assist``, the controller requests ``start_assist`` for ``start_assist_s`` seconds,
-then the user's speed (``report.start_assists`` counts the kicks; a request at or below
-``still_speed`` cancels one). The emitted frames keep the user's control.
+``start_assist``, the controller requests ``start_assist`` for ``start_assist_s`` seconds
+(past the acceleration limit, if on, which then brings the request down to the user's),
+then the user's speed. One kick per start: a reset, a request at or below ``still_speed``
+(which cancels a kick) or a re-initialisation after a divergence arms the next; none while
+a divergence is held. ``report.start_assists`` counts them; the frames keep the user's control.
 
 Output: :meth:`Controller.stream` yields :class:`Frame` objects (a live pose stream);
 :meth:`Controller.rollout` collects them and :func:`frames_to_motion` / :func:`save_rollout_bvh`
@@ -125,8 +127,12 @@ class ControllerConfig:
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{f} must be a finite number >= 0, got {v!r}")
-        if self.start_assist and self.start_assist <= self.still_speed:
-            raise ValueError(f"start_assist ({self.start_assist} cm/s) must exceed still_speed ({self.still_speed} cm/s)")
+        if self.start_assist:
+            if not self.still_speed < self.start_assist <= self.max_speed:
+                raise ValueError(f"start_assist ({self.start_assist:g} cm/s) must exceed still_speed "
+                                 f"({self.still_speed:g} cm/s) and be at most max_speed ({self.max_speed:g} cm/s)")
+            if self.still_speed <= 0.0 or self.start_assist_s <= 0.0:
+                raise ValueError("start_assist needs still_speed > 0 and start_assist_s > 0")
 
 
 @dataclass
@@ -336,6 +342,7 @@ class Controller:
         self.desired_direction = self.yaw
         self.desired_speed = 0.0
         self._assist_left = 0
+        self._assist_armed = True
         self.last_gamma: np.ndarray | None = None
         self.last_input: np.ndarray | None = None
         self.report = RolloutReport()
@@ -411,23 +418,28 @@ class Controller:
         d = self._hist_root[-1] - self._hist_root[-1 - k]
         return math.hypot(float(d[0]), float(d[2])) * self.spec.fps / k < self.config.still_speed
 
-    def _assisted_speed(self, speed: float) -> float:
-        """The start assist (``start_assist`` > 0): a still character asked for a speed above
-        ``still_speed`` but below ``start_assist`` gets ``start_assist`` for ``start_assist_s``
-        seconds, then the request; a request at or below ``still_speed`` cancels it."""
+    def _start_kick(self, speed: float) -> float | None:
+        """The start assist (``start_assist`` > 0): the speed to request this frame instead of
+        the user's, or None. A still character asked for more than ``still_speed`` but less than
+        ``start_assist`` gets ``start_assist`` for ``start_assist_s`` seconds. One kick per
+        start: it is armed again by a reset, a request at or below ``still_speed`` (which also
+        cancels a kick) and a pose re-initialisation after a divergence; none is given while a
+        divergence is being held (the root stands still there because frames are rejected)."""
         cfg = self.config
         if cfg.start_assist <= 0.0:
-            return speed
+            return None
         if speed <= cfg.still_speed:
-            self._assist_left = 0
-            return speed
-        if self._assist_left == 0 and speed < cfg.start_assist and self.is_still():
+            self._assist_left, self._assist_armed = 0, True
+            return None
+        if (self._assist_armed and self._assist_left == 0 and speed < cfg.start_assist and self._rejected_run == 0
+                and self.is_still()):
             self._assist_left = max(1, int(round(cfg.start_assist_s * self.spec.fps)))
+            self._assist_armed = False
             self.report.start_assists += 1
         if self._assist_left > 0:
             self._assist_left -= 1
             return max(speed, cfg.start_assist)
-        return speed
+        return None
 
     def _blend_future(self, ctrl: Control) -> tuple[np.ndarray, np.ndarray]:
         s, cfg = self.spec, self.config
@@ -439,13 +451,15 @@ class Controller:
         else:
             self.desired_direction = ctrl.direction
         direction = self.desired_direction
-        speed = self._assisted_speed(ctrl.speed)
+        kick = self._start_kick(ctrl.speed)
         if cfg.limit_accel:
-            dv = speed - self.desired_speed
+            dv = ctrl.speed - self.desired_speed
             lim = float(self._accel) * cfg.accel_margin * dt
             self.desired_speed += max(-lim, min(lim, dv))
         else:
-            self.desired_speed = speed
+            self.desired_speed = ctrl.speed
+        if kick is not None:   # past the acceleration limit: a ramp to the kick would be no kick
+            self.desired_speed = kick
         a = 1.0 - math.exp(-dt / cfg.control_tau_s) if cfg.control_tau_s > 0 else 1.0
         v_req = self.desired_speed * np.array([math.sin(direction), 0.0, math.cos(direction)])
         self.v_target = self.v_target + a * (v_req - self.v_target)
@@ -550,6 +564,7 @@ class Controller:
                 self._init_pose()
                 self.v_target = np.zeros(3)
                 self._rejected_run = 0
+                self._assist_left, self._assist_armed = 0, True   # a fresh start for the fresh pose
                 self.report.recoveries += 1
         else:
             self._rejected_run = 0
