@@ -784,3 +784,23 @@ def test_experiment_dry_run_prints_states_and_skip_recorded_drops_the_ledgers_ru
     (tmp_path / "bad.json").write_text("{")
     r = CliRunner().invoke(app, [*base[:-1], str(tmp_path / "bad.json"), "--dry-run"])
     assert r.exit_code == 2 and "not JSON" in " ".join(r.output.replace("│", " ").split())
+
+
+def test_extending_a_trained_run_retires_its_old_evaluations(tmp_path, monkeypatch):
+    """A run trained further (a longer schedule) is another model: the evaluations of the
+    shorter one are kept beside as ``<folder>.stale-<steps>`` and the run is evaluated again."""
+    import gfnn.locomotion.experiment as ex
+    import gfnn.locomotion.train as train_mod
+
+    job = Job("dog", "mann8", 0, 3)
+    out = job.folder(tmp_path)
+    _fake_run(out, steps=2, settings=("eval", "eval_idle"))
+    (out / "eval.stale-2").mkdir()                         # retired once already at this schedule
+    monkeypatch.setattr(train_mod, "train_locomotion", lambda cfg, o, resume: (o / "run.json").write_text(
+        json.dumps({"steps": cfg.steps})))
+    ex.run_job(job, tmp_path, evaluate=False)
+    assert sorted(d.name for d in out.iterdir() if d.is_dir()) == ["eval.stale-2", "eval.stale-2-1",
+                                                                    "eval_idle.stale-2"]
+    assert (out / "eval.stale-2-1" / "eval.json").is_file()
+    ex.run_job(job, tmp_path, evaluate=False)              # finished: nothing retired again
+    assert (out / "eval.stale-2-1").is_dir() and not (out / "eval.stale-3").exists()

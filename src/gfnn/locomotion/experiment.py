@@ -387,7 +387,10 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
     elif not _finished(out, job.steps):
         with _training_lock(out, wait):  # another process training this folder: wait for it, then re-check
             if not _finished(out, job.steps):
+                before = _run_steps(out) if (out / "model.json").is_file() else None
                 train_locomotion(job.config(**overrides), out, resume=True)
+                if before is not None:   # extended to a longer schedule: its evaluations are of the old model
+                    _retire_evaluations(out, before)
     if not evaluate:
         return {}
     cache: dict[str, object] = {}  # the dataset is loaded at most once per job
@@ -545,11 +548,26 @@ def _retire_stale_derived(out: Path, src_steps: int) -> None:
     steps = json.loads(rec.read_text()).get("steps") if rec.is_file() else None
     if rec.is_file() and steps == src_steps:
         return
-    for d in sorted(out.glob("eval*")):
-        if d.is_dir() and ".stale-" not in d.name:
-            d.rename(out / f"{d.name}.stale-{steps}")
+    _retire_evaluations(out, steps)
     model.unlink()
     rec.unlink(missing_ok=True)
+
+
+def _retire_evaluations(out: Path, steps) -> None:
+    """Keep a run's evaluations of an older model beside, as ``<setting folder>.stale-<steps>``
+    (the ledger and the report read only the setting folders themselves)."""
+    for d in sorted(out.glob("eval*")):
+        if d.is_dir() and ".stale-" not in d.name:
+            target = out / f"{d.name}.stale-{steps}"
+            k = 1
+            while target.exists():   # retired twice at one schedule: keep both
+                target, k = out / f"{d.name}.stale-{steps}-{k}", k + 1
+            d.rename(target)
+
+
+def _run_steps(out: Path):
+    rec = out / "run.json"
+    return json.loads(rec.read_text()).get("steps") if rec.is_file() else None
 
 
 def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[tuple[str, str, list[int]]]:
