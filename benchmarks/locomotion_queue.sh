@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The rest of issue 5's pre-registered matrix, in the order the protocol and its amendments
+# give (docs/results/locomotion_protocol.md; docs/locomotion.md, "Workers sharing one queue").
+#
+# Start it once per core, from the repository root; the copies share the work:
+#
+#   setsid nohup benchmarks/locomotion_queue.sh > runs/logs/queue_a.log 2>&1 < /dev/null &
+#   setsid nohup benchmarks/locomotion_queue.sh > runs/logs/queue_b.log 2>&1 < /dev/null &
+#
+# Each step is one `gfnn locomotion experiment` with --skip-busy (a job another copy trains, or a
+# setting it evaluates, is left to it) and --skip-recorded (runs the committed ledger holds are
+# not trained again; a bake of a seed whose model is on another machine is skipped). Every job
+# resumes from its checkpoint, so a killed queue is restarted with the same command. Then
+# `gfnn locomotion report --root runs/locomotion` (Table 4-1 on a quiet CPU) writes the results.
+# `DRY=1 benchmarks/locomotion_queue.sh` prints what is left, job by job, and starts nothing.
+set -u
+cd "$(dirname "$0")/.."
+ROOT=${ROOT:-runs/locomotion}
+BIN=${BIN:-.venv/bin/gfnn}
+step() {  # datasets entries seeds
+    echo "== $(date -u +%FT%TZ) $1 $2 seeds $3"
+    "$BIN" locomotion experiment --root "$ROOT" --threads 1 --skip-busy --skip-recorded ${DRY:+--dry-run} \
+        --datasets "$1" --entries "$2" --seeds "$3" || echo "!! step failed (rc $?): $1 $2 $3"
+}
+DERIVED=gfnn_linear_3,gfnn_linear_5,gfnn_linear_7,gfnn_linear_9,gfnn_linear_11
+# 1. the headline pair to three seeds on both datasets, with the cubic's bakes and pruned twin
+step synthetic gfnn_cubic_3x3,$DERIVED,gfnn_cubic_3x3_pruned 2
+step synthetic mann8 2
+# 2. the L2 entries (amendment 2026-12-14 03:20: dog seed 0 first, then MANN, then synthetic)
+step dog gfnn_cubic_3x3_l2x100 0
+step dog mann8_l2x100 0
+step synthetic gfnn_cubic_3x3_l2x100 0
+step synthetic mann8_l2x100 0
+# 3. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds
+for s in 3 4 5; do
+    step dog gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
+    step dog mann8 $s
+done
+# 4. the L2 entries' second and third seeds
+for s in 1 2; do
+    step dog gfnn_cubic_3x3_l2x100,mann8_l2x100 $s
+    step synthetic gfnn_cubic_3x3_l2x100,mann8_l2x100 $s
+done
+for s in 3 4 5; do
+    step synthetic gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
+    step synthetic mann8 $s
+done
+# 5. everything else, in the protocol's order (norestruct, fit, envelope, mirrored, MANN 9, restructured MANN)
+step synthetic,dog "" ""
+echo "== $(date -u +%FT%TZ) queue done"
