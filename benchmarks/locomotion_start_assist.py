@@ -28,7 +28,8 @@ Run (about 2 minutes on one core; the models are the run folders with a model fi
     .venv/bin/python benchmarks/locomotion_start_assist.py --root runs/locomotion
 
 Writes ``benchmarks/results/locomotion_start_assist.json``, ``docs/results/locomotion_start_assist.md``
-and ``docs/results/locomotion_start_assist.png`` (atomically).
+(with ``benchmarks/locomotion_start_assist_discussion.md``, hand-written, appended) and
+``docs/results/locomotion_start_assist.png`` (atomically).
 """
 
 from __future__ import annotations
@@ -179,6 +180,9 @@ def write_page(res: dict, page: Path, png: Path) -> None:
     fig.savefig(tmp, dpi=80)
     plt.close(fig)
     tmp.replace(png)
+    disc = Path(__file__).with_name("locomotion_start_assist_discussion.md")   # hand-written, appended
+    if disc.is_file():
+        text += ["", disc.read_text().rstrip(), ""]
     tmp = page.with_suffix(".tmp")
     tmp.write_text("\n".join(text))
     tmp.replace(page)
