@@ -639,6 +639,19 @@ def test_not_waiting_for_a_held_lock_raises_busy_and_a_free_one_is_taken(tmp_pat
         assert _locked(tmp_path / "run", ".train.lock")
 
 
+def _fake_evaluations(monkeypatch) -> list:
+    """Evaluations that only write an empty ``eval.json``; returns the settings evaluated, in order."""
+    import gfnn.locomotion.experiment as ex
+
+    seen = []
+    monkeypatch.setattr(ex, "evaluate_job", lambda model, out_dir, *a, setting, **k: (
+        seen.append(setting), out_dir.mkdir(parents=True, exist_ok=True), (out_dir / "eval.json").write_text("{}")))
+    for name, fake in (("_data_file", lambda *a: None), ("rolling_start_input", lambda f: None),
+                       ("data_gamma_support", lambda *a: None)):
+        monkeypatch.setattr(ex, name, fake)
+    return seen
+
+
 def _fake_run(folder, steps=3, settings=("eval",)):
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "model.json").write_text("{}")
@@ -707,12 +720,7 @@ def test_a_made_derived_job_is_evaluated_without_its_source(tmp_path, monkeypatc
 
     monkeypatch.setattr(train_mod, "train_locomotion", no_training)
     monkeypatch.setattr(train_mod, "bake_model_file", no_training)
-    seen = []
-    monkeypatch.setattr(ex, "evaluate_job", lambda model, out_dir, *a, setting, **k: (
-        seen.append(setting), out_dir.mkdir(parents=True, exist_ok=True), (out_dir / "eval.json").write_text("{}")))
-    for name, fake in (("_data_file", lambda *a: None), ("rolling_start_input", lambda f: None),
-                       ("data_gamma_support", lambda *a: None)):
-        monkeypatch.setattr(ex, name, fake)
+    seen = _fake_evaluations(monkeypatch)
     job = Job("dog", "gfnn_linear_5", 1, 3)
     _fake_run(job.folder(tmp_path), steps=3, settings=("eval",))
     ex.run_job(job, tmp_path)
@@ -725,12 +733,7 @@ def test_a_made_derived_job_is_evaluated_without_its_source(tmp_path, monkeypatc
 def test_a_worker_that_does_not_wait_skips_busy_trainings_and_settings(tmp_path, monkeypatch):
     import gfnn.locomotion.experiment as ex
 
-    calls = []
-    monkeypatch.setattr(ex, "evaluate_job", lambda model, out_dir, *a, setting, **k: (
-        calls.append(setting), out_dir.mkdir(parents=True, exist_ok=True), (out_dir / "eval.json").write_text("{}")))
-    for name, fake in (("_data_file", lambda *a: None), ("rolling_start_input", lambda f: None),
-                       ("data_gamma_support", lambda *a: None)):
-        monkeypatch.setattr(ex, name, fake)
+    calls = _fake_evaluations(monkeypatch)
     job = Job("synthetic", "mann8", 0, 3)
     out = job.folder(tmp_path)
     held = [_hold(out / ".train.lock"), _hold(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/.train.lock")]
