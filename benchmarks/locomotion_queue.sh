@@ -23,20 +23,21 @@ step() {  # datasets entries seeds
         --datasets "$1" --entries "$2" --seeds "$3" || echo "!! step failed (rc $?): $1 $2 $3"
 }
 DERIVED=gfnn_linear_3,gfnn_linear_5,gfnn_linear_7,gfnn_linear_9,gfnn_linear_11
-# 1. the headline pair to three seeds on both datasets, with the cubic's bakes and pruned twin
+# 1. the headline pair to three seeds on both datasets (with the cubic's bakes and pruned twin),
+#    and the L2 entries (amendment 2026-12-14 03:20: dog seed 0 first, then MANN, then synthetic);
+#    the first two were started in session 10, so two copies resume both at once
 step synthetic gfnn_cubic_3x3,$DERIVED,gfnn_cubic_3x3_pruned 2
-step synthetic mann8 2
-# 2. the L2 entries (amendment 2026-12-14 03:20: dog seed 0 first, then MANN, then synthetic)
 step dog gfnn_cubic_3x3_l2x100 0
+step synthetic mann8 2
 step dog mann8_l2x100 0
 step synthetic gfnn_cubic_3x3_l2x100 0
 step synthetic mann8_l2x100 0
-# 3. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds
+# 2. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds
 for s in 3 4 5; do
     step dog gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
     step dog mann8 $s
 done
-# 4. the L2 entries' second and third seeds
+# 3. the L2 entries' second and third seeds
 for s in 1 2; do
     step dog gfnn_cubic_3x3_l2x100,mann8_l2x100 $s
     step synthetic gfnn_cubic_3x3_l2x100,mann8_l2x100 $s
@@ -45,6 +46,6 @@ for s in 3 4 5; do
     step synthetic gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
     step synthetic mann8 $s
 done
-# 5. everything else, in the protocol's order (norestruct, fit, envelope, mirrored, MANN 9, restructured MANN)
+# 4. everything else, in the protocol's order (norestruct, fit, envelope, mirrored, MANN 9, restructured MANN)
 step synthetic,dog "" ""
 echo "== $(date -u +%FT%TZ) queue done"
