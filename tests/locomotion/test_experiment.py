@@ -284,6 +284,15 @@ def test_claims_d_e_and_the_combined_verdict():
     assert c["speed_mean_ratio_mann8_restruct_over_mann8"]["verdict"] == "reproduced"
     assert c["speed_mean_ratio_linear11_over_linear3"]["verdict"] == "reproduced"
     assert c["e_combined"]["verdict"] == "reproduced"
+    # the paired reading beside (e): each bake over its own cubic seed, an interval and no verdict
+    seeded = {e: {"runs": [{**r, "seed": k} for k, r in enumerate(m["runs"])]} for e, m in models.items()}
+    seeded["gfnn_linear_3"]["runs"] = seeded["gfnn_linear_3"]["runs"][1:]          # seeds 1, 2 only
+    cp = judge(extra_claims(seeded))
+    pr = cp["speed_mean_ratio_linear3_over_cubic_paired"]
+    assert pr["verdict"] == "descriptive (no pre-registered rule)" and pr["seeds"] == [[1, 2], [1, 2]]
+    assert pr["ratio"] == pytest.approx((43 + 44) / (31 + 32))
+    assert set(cp["e_combined"]["parts"]) == {f"speed_mean_ratio_linear{n}_over_cubic" for n in (3, 5, 7, 9, 11)} | {
+        "speed_mean_ratio_linear11_over_linear3"}                              # the paired reading is no part of it
     models["gfnn_linear_11"] = runs(20, 21, 22)        # better than cubic: (e) fails
     c = judge(extra_claims(models))
     assert c["speed_mean_ratio_linear11_over_cubic"]["verdict"] == "not reproduced"

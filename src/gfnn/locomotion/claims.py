@@ -101,6 +101,8 @@ def _seeds(models: dict, entry: str, key: str | None = None) -> set:
 #: running at a request frozen by the lap's stalled progress, not speed control
 LOST_CM, LOST_FRACTION = 300.0, 0.10
 NOT_INTERPRETABLE = "not interpretable (path lost)"
+#: the verdict column of a reading that is not a pre-registered claim
+DESCRIPTIVE = "descriptive (no pre-registered rule)"
 
 
 def lost_runs(models: dict, entry: str, seeds=None) -> int:
@@ -191,11 +193,12 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
     """Claims (d) and (e): restructuring, and linear bakes against cubic."""
     out: dict[str, dict] = {}
 
-    def add(name, ea, eb, rule, thesis, claim, key="speed", stat="mean", min_seeds=2):
+    def add(name, ea, eb, rule, thesis, claim, key="speed", stat="mean", min_seeds=2, paired=None, **extra):
         # an entry derived from the other's runs (the pruned grids) is compared seed by seed
-        paired = ea in ENTRY_DERIVED and eb == "gfnn_cubic_3x3"
+        if paired is None:
+            paired = ea in ENTRY_DERIVED and eb == "gfnn_cubic_3x3"
         c = ratio_claim(models, ea, models, eb, key, stat, bootstrap_seed, paired, thesis=thesis, rule=rule,
-                        claim=claim, min_seeds=min_seeds, entries=[ea, eb])
+                        claim=claim, min_seeds=min_seeds, entries=[ea, eb], **extra)
         if c is not None:
             out[name] = c
 
@@ -209,6 +212,11 @@ def extra_claims(models: dict, bootstrap_seed: int = 0) -> dict[str, dict]:
             T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1], f"e: linear {n}x{n} worse than cubic")
     add("speed_mean_ratio_linear11_over_linear3", "gfnn_linear_11", "gfnn_linear_3",
         "below1", T["gfnn_linear_11"]["speed"][1] / T["gfnn_linear_3"]["speed"][1], "e: linear improves with the grid")
+    for n in (3, 5, 7, 9, 11):  # each bake against the cubic model it was baked from: not a registered rule
+        add(f"speed_mean_ratio_linear{n}_over_cubic_paired", f"gfnn_linear_{n}", "gfnn_cubic_3x3", "above1",
+            T[f"gfnn_linear_{n}"]["speed"][1] / T["gfnn_cubic_3x3"]["speed"][1],
+            f"e, paired (descriptive): linear {n}x{n} over the cubic it was baked from, same seeds",
+            paired=True, descriptive=True)
     for tag, entry, label, (mann, m_tag, m_label), (gfnn, g_tag, g_label) in OUR_ENTRIES:
         add(f"speed_mean_ratio_{tag}_over_{m_tag}", entry, mann, "below1", None,
             f"ours: {label} lower mean speed error than {m_label}")
@@ -252,6 +260,9 @@ def judge(claims: dict[str, dict]) -> dict[str, dict]:
         rule, label, n_min = RULES.get(k, (c.get("rule"), c.get("claim"), c.get("min_seeds", 2)))
         c["rule"], c["claim"], c["min_seeds"] = rule, label, n_min
         c["verdict"] = verdict(c["ci95"], rule, c["n_a"], c["n_b"], min_seeds=n_min)
+        if c.get("descriptive"):  # a reading beside the registered claims: its interval, no verdict
+            c["verdict"] = DESCRIPTIVE
+            continue
         if c.get("lost_runs"):  # set on speed claims only: a dog that lost the path, at any seed count
             c["verdict"] = NOT_INTERPRETABLE
         if k == "speed_mean_ratio_gfnn_over_mann8" and c["verdict"] == "reproduced":
