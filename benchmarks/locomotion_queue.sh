@@ -46,6 +46,7 @@ for s in 3 4 5; do
     step synthetic gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
     step synthetic mann8 $s
 done
-# 4. everything else, in the protocol's order (norestruct, fit, envelope, mirrored, MANN 9, restructured MANN)
+# 4. everything else, seed by seed in the protocol's entry order (norestruct, fit, envelope,
+#    mirrored, restructured MANN 8, MANN 9, restructured MANN 9, ...)
 step synthetic,dog "" ""
 echo "== $(date -u +%FT%TZ) queue done"

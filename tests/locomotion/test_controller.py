@@ -453,6 +453,13 @@ def test_start_assist_kicks_a_still_character_then_hands_back_the_request(tiny_r
             held.step(Control(0.0, 40.0))
     assert kicks == 1 and held.report.rejected == 13 and held.report.recoveries == 2
     assert held.report.start_assists == 1 + held.report.recoveries
+    held = Controller(Broken(rt, small_data.spec), config=ControllerConfig(start_assist=150.0, recover_after=100))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        held.step(Control(0.0, 0.0))              # rejected while standing: the kick is armed ...
+        for _ in range(5):
+            held.step(Control(0.0, 40.0))        # ... but not given while the divergence is held
+    assert held.report.rejected == 6 and held.report.start_assists == 0 and held.desired_speed == 40.0
 
     off = Controller(model, config=ControllerConfig(**lenient))
     for _ in range(3):

@@ -631,6 +631,30 @@ def _hold(path):
     return f
 
 
+def test_not_waiting_retries_a_lock_held_for_a_moment(tmp_path, monkeypatch):
+    """A worker that does not wait still retries for a moment (a status probe holds a lock for
+    microseconds): a lock released within the retries is taken, with one try it is Busy."""
+    import threading
+    import time
+
+    import gfnn.locomotion.experiment as ex
+
+    def hold_for(seconds):
+        f = _hold(tmp_path / "run" / ".train.lock")
+        threading.Timer(seconds, f.close).start()
+
+    monkeypatch.setattr(ex, "_BUSY_TRIES", 1)
+    hold_for(0.3)
+    with pytest.raises(ex.Busy):
+        with ex._folder_lock(tmp_path / "run", ".train.lock", wait=False):
+            pass
+    time.sleep(0.5)
+    monkeypatch.setattr(ex, "_BUSY_TRIES", 60)            # 3 s of retries
+    hold_for(0.1)
+    with ex._folder_lock(tmp_path / "run", ".train.lock", wait=False):
+        assert ex._locked(tmp_path / "run", ".train.lock")
+
+
 def test_not_waiting_for_a_held_lock_raises_busy_and_a_free_one_is_taken(tmp_path):
     from gfnn.locomotion.experiment import Busy, _folder_lock, _locked
 
@@ -693,16 +717,20 @@ def test_job_status_reads_every_state_without_touching_the_job(tmp_path):
     assert job_status(cubic, tmp_path, ledger) == ("to do", "train gfnn_cubic_3x3 seed 1 from step 2,500, then evaluate")
     f = _hold(src / ".train.lock")
     try:
-        assert job_status(lin, tmp_path, ledger) == (
-            "busy", "gfnn_cubic_3x3 seed 1 is training (or being derived) in another process")
+        assert job_status(lin, tmp_path, ledger) == ("busy", "gfnn_cubic_3x3 seed 1 is training in another process")
     finally:
         f.close()
     _fake_run(src, settings=every[:2])
-    assert job_status(lin, tmp_path, ledger) == ("to do", "evaluate " + ", ".join(EVAL_SETTINGS))
+    assert job_status(lin, tmp_path, ledger) == ("to do", "make it from its source, then evaluate " + ", ".join(EVAL_SETTINGS))
+    f = _hold(lin.folder(tmp_path) / ".train.lock")
+    try:
+        assert job_status(lin, tmp_path, ledger) == ("busy", "gfnn_linear_5 seed 1 is being made from its source in another process")
+    finally:
+        f.close()
     assert job_status(cubic, tmp_path, ledger) == ("to do", "evaluate " + ", ".join(list(EVAL_SETTINGS)[2:]))
     _fake_run(src, settings=every)
     assert job_status(cubic, tmp_path, ledger) == ("done", "evaluated here")
-    assert not (lin.folder(tmp_path)).exists()
+    assert [f.name for f in lin.folder(tmp_path).iterdir()] == [".train.lock"]   # only the test's own lock
     assert job_status(Job("dog", "gfnn_cubic_3x3", 1, 9), tmp_path, ledger)[1].startswith(
         "train gfnn_cubic_3x3 seed 1 from step 2,500")       # evaluated, but at another schedule: not done
     _fake_run(lin.folder(tmp_path), steps=2, settings=every)    # made from the source at 2 steps: stale
@@ -816,3 +844,18 @@ def test_extending_a_trained_run_retires_its_old_evaluations(tmp_path, monkeypat
     assert (out / "eval.stale-2-1" / "eval.json").is_file()
     ex.run_job(job, tmp_path, evaluate=False)              # finished: nothing retired again
     assert (out / "eval.stale-2-1").is_dir() and not (out / "eval.stale-3").exists()
+
+
+def test_extending_seeds_together_retires_their_old_evaluations_first(tmp_path, monkeypatch):
+    import gfnn.locomotion.train as train_mod
+    from gfnn.locomotion.experiment import train_groups
+
+    _fake_run(tmp_path / "synthetic/mann8/seed0", steps=2, settings=("eval",))
+    seen = []
+
+    def fake_train_seeds(cfg, seeds, out_dir, resume=False):   # retired before the training starts
+        seen.append(sorted(d.name for d in (tmp_path / "synthetic/mann8/seed0").iterdir() if d.is_dir()))
+
+    monkeypatch.setattr(train_mod, "train_seeds", fake_train_seeds)
+    train_groups(plan(datasets=("synthetic",), entries=["mann8"], seeds=(0, 1), steps=3), tmp_path)
+    assert seen == [["eval.stale-2"]]

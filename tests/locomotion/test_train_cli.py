@@ -80,7 +80,8 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
                             "--start-assist", "150"])
     assert r.exit_code == 0 and json.loads(r.output)["start_assists"] >= 1, r.output   # from the start pose
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--start-assist", "5"])
-    assert r.exit_code == 2 and "start-assist" in r.output and "still speed" in r.output
+    flat = " ".join(r.output.replace("│", " ").split())
+    assert r.exit_code == 2 and "start-assist" in flat and "still speed" in flat
     r = runner.invoke(app, ["rollout", str(out / "model.json"), "--seconds", "1", "--json", "--clamp-gamma"])
     if model == "gfnn":   # the support is in the model file
         assert r.exit_code == 0, r.output

@@ -387,10 +387,8 @@ def run_job(job: Job, root: str | os.PathLike, free_minutes: float = 10.0, free_
     elif not _finished(out, job.steps):
         with _training_lock(out, wait):  # another process training this folder: wait for it, then re-check
             if not _finished(out, job.steps):
-                before = _run_steps(out) if (out / "model.json").is_file() else None
+                _retire_before_extending(out)
                 train_locomotion(job.config(**overrides), out, resume=True)
-                if before is not None:   # extended to a longer schedule: its evaluations are of the old model
-                    _retire_evaluations(out, before)
     if not evaluate:
         return {}
     cache: dict[str, object] = {}  # the dataset is loaded at most once per job
@@ -523,18 +521,24 @@ def job_status(job: Job, root: str | os.PathLike, ledger: dict[str, dict] | None
         what = "this run" if rec is not None else f"its source {src.entry} seed {src.seed}"
         return "lost", (f"the ledger holds {what}, whose model is not here: running it would train a new "
                         "model (copy the run folder here to evaluate it, or run without --skip-recorded to retrain)")
-    if _locked(src_out, ".train.lock") or (src is not job and _locked(out, ".train.lock")):
-        return "busy", f"{src.entry} seed {src.seed} is training (or being derived) in another process"
+    if _locked(src_out, ".train.lock"):
+        return "busy", f"{src.entry} seed {src.seed} is training in another process"
+    if src is not job and _locked(out, ".train.lock"):
+        return "busy", f"{job.entry} seed {job.seed} is being made from its source in another process"
     if not _finished(src_out, src.steps):
         ck = src_out / "checkpoints" / "latest.json"
         ens = src_out.parent / "ensemble" / "checkpoints" / "latest.json"   # seeds trained together
         where = ""
         if not ck.is_file() and ens.is_file():
-            ck, where = ens, " (ensemble)"
+            where = (f" (an ensemble checkpoint at step {json.loads(ens.read_text()).get('step', 0):,} "
+                     "resumes only with --ensemble)")
         step = json.loads(ck.read_text()).get("step", 0) if ck.is_file() else 0
         return "to do", f"train {src.entry} seed {src.seed} from step {step:,}{where}" + (
             ", then evaluate" if left else "")
-    return "to do", ("evaluate " + ", ".join(left)) if left else "make it again from its source (its record is stale)"
+    if src is not job:
+        return "to do", ("make it from its source, then evaluate " + ", ".join(left)) if left else \
+            "make it again from its source (its record is stale)"
+    return "to do", "evaluate " + ", ".join(left)
 
 
 def _retire_stale_derived(out: Path, src_steps: int) -> None:
@@ -565,9 +569,13 @@ def _retire_evaluations(out: Path, steps) -> None:
             d.rename(target)
 
 
-def _run_steps(out: Path):
+def _retire_before_extending(out: Path) -> None:
+    """A trained run about to be trained further (a longer schedule) is another model: its
+    evaluations are retired first, so a kill during the training cannot leave them standing for
+    the new model."""
     rec = out / "run.json"
-    return json.loads(rec.read_text()).get("steps") if rec.is_file() else None
+    if (out / "model.json").is_file() and rec.is_file():
+        _retire_evaluations(out, json.loads(rec.read_text()).get("steps"))
 
 
 def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[tuple[str, str, list[int]]]:
@@ -594,6 +602,8 @@ def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[
                 stack.enter_context(_training_lock(replace(job, seed=s).folder(root)))
             todo = sorted(s for s in seeds if not _finished(replace(job, seed=s).folder(root), steps))
             if todo:  # another process may have trained some while this one waited
+                for s in todo:
+                    _retire_before_extending(replace(job, seed=s).folder(root))
                 train_seeds(job.config(**overrides), todo, root / ds / entry, resume=True)
                 done.append((ds, entry, todo))
     return done
