@@ -426,10 +426,18 @@ def _headline(out: Path, settings) -> dict:
     return json.loads(head.read_text()) if "rolling" in settings and head.is_file() else {}
 
 
+def _run_steps(out: Path) -> int | None:
+    """The schedule a run folder's model was made at (``run.json``'s steps); None without a
+    model file and its record."""
+    rec = out / "run.json"
+    if not (out / "model.json").is_file() or not rec.is_file():
+        return None
+    return json.loads(rec.read_text()).get("steps")
+
+
 def _derived_current(out: Path, src_steps: int) -> bool:
     """A baked or derived model made from its source at ``src_steps`` (see :func:`_retire_stale_derived`)."""
-    rec = out / "run.json"
-    return (out / "model.json").is_file() and rec.is_file() and json.loads(rec.read_text()).get("steps") == src_steps
+    return _run_steps(out) == src_steps
 
 
 #: non-blocking attempts (0.05 s apart) before a lock counts as held by a worker
@@ -547,11 +555,9 @@ def _retire_stale_derived(out: Path, src_steps: int) -> None:
     is made again: its model file is removed and its evaluations are kept beside, renamed
     ``<setting folder>.stale-<steps>``."""
     model, rec = out / "model.json", out / "run.json"
-    if not model.is_file():
+    if not model.is_file() or _derived_current(out, src_steps):
         return
-    steps = json.loads(rec.read_text()).get("steps") if rec.is_file() else None
-    if rec.is_file() and steps == src_steps:
-        return
+    steps = _run_steps(out)
     _retire_evaluations(out, steps)
     model.unlink()
     rec.unlink(missing_ok=True)
@@ -573,9 +579,9 @@ def _retire_before_extending(out: Path) -> None:
     """A trained run about to be trained further (a longer schedule) is another model: its
     evaluations are retired first, so a kill during the training cannot leave them standing for
     the new model."""
-    rec = out / "run.json"
-    if (out / "model.json").is_file() and rec.is_file():
-        _retire_evaluations(out, json.loads(rec.read_text()).get("steps"))
+    steps = _run_steps(out)
+    if steps is not None:
+        _retire_evaluations(out, steps)
 
 
 def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[tuple[str, str, list[int]]]:
@@ -610,10 +616,8 @@ def train_groups(jobs: list[Job], root: str | os.PathLike, **overrides) -> list[
 
 
 def _finished(folder: Path, steps: int) -> bool:
-    f = folder / "run.json"
-    if not (folder / "model.json").is_file() or not f.is_file():
-        return False
-    return int(json.loads(f.read_text()).get("steps", -1)) >= steps
+    done = _run_steps(folder)
+    return done is not None and int(done) >= steps
 
 
 def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_minutes: float = 10.0,
