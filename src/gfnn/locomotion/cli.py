@@ -219,15 +219,11 @@ def evaluate(
 
 def _controller_config(cls, **fields):
     """A ControllerConfig from CLI options, its validation errors as CLI errors."""
-    still = cls.__dataclass_fields__["still_speed"].default
-    v = fields.get("start_assist", 0.0)
-    if v and not still < v <= cls.__dataclass_fields__["max_speed"].default:
-        raise typer.BadParameter(f"0 (off) or a speed above {still:g} cm/s (the still speed) and at most "
-                                 f"{cls.__dataclass_fields__['max_speed'].default:g}, got {v:g}", param_hint="--start-assist")
     try:
         return cls(**fields)
     except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from None
+        hint = "--start-assist" if str(exc).startswith("start_assist") else None
+        raise typer.BadParameter(str(exc), param_hint=hint) from None
 
 
 def _controller(model_file: Path, config, blas_threads: int = 0):

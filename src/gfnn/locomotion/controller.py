@@ -129,8 +129,9 @@ class ControllerConfig:
                 raise ValueError(f"{f} must be a finite number >= 0, got {v!r}")
         if self.start_assist:
             if not self.still_speed < self.start_assist <= self.max_speed:
-                raise ValueError(f"start_assist ({self.start_assist:g} cm/s) must exceed still_speed "
-                                 f"({self.still_speed:g} cm/s) and be at most max_speed ({self.max_speed:g} cm/s)")
+                raise ValueError(f"start_assist ({self.start_assist:g} cm/s) must be 0 (off) or exceed the still "
+                                 f"speed (still_speed, {self.still_speed:g} cm/s) and be at most max_speed "
+                                 f"({self.max_speed:g} cm/s)")
             if self.still_speed <= 0.0 or self.start_assist_s <= 0.0:
                 raise ValueError("start_assist needs still_speed > 0 and start_assist_s > 0")
 
