@@ -17,6 +17,10 @@ set -u
 cd "$(dirname "$0")/.."
 ROOT=${ROOT:-runs/locomotion}
 BIN=${BIN:-.venv/bin/gfnn}
+# glibc malloc: keep freed memory in the heap instead of returning it to the kernel, so a training
+# step does not page-fault its ~10 MB gradient buffers in afresh (measured 2026-12-20: 1.14 M page
+# faults in 320 GFNN steps, 86 k with these; speed only, the arithmetic is unchanged)
+export MALLOC_MMAP_THRESHOLD_=${MALLOC_MMAP_THRESHOLD_:-33554432} MALLOC_TRIM_THRESHOLD_=${MALLOC_TRIM_THRESHOLD_:-1073741824} MALLOC_TOP_PAD_=${MALLOC_TOP_PAD_:-67108864}
 step() {  # datasets entries seeds
     echo "== $(date -u +%FT%TZ) $1 $2 seeds $3"
     "$BIN" locomotion experiment --root "$ROOT" --threads 1 --skip-busy --skip-recorded ${DRY:+--dry-run} \
@@ -24,11 +28,14 @@ step() {  # datasets entries seeds
 }
 DERIVED=gfnn_linear_3,gfnn_linear_5,gfnn_linear_7,gfnn_linear_9,gfnn_linear_11
 # 1. the headline pair to three seeds on both datasets (with the cubic's bakes and pruned twin),
-#    and the L2 entries (amendment 2026-12-14 03:20: dog seed 0 first, then MANN, then synthetic);
-#    the first two were started in session 10, so two copies resume both at once
-step synthetic gfnn_cubic_3x3,$DERIVED,gfnn_cubic_3x3_pruned 2
-step dog gfnn_cubic_3x3_l2x100 0
+#    and the L2 entries (amendment 2026-12-14 03:20: dog seed 0 first, then MANN, then synthetic).
+#    The synthetic seed-2 pair first, one per copy, then the cubic's bakes: a bake needs its source
+#    model on this machine, and runs/ did not survive into session 11 (every model trained before
+#    it is gone), so a seed's derived entries are made in the session that trains its cubic.
+step synthetic gfnn_cubic_3x3 2
 step synthetic mann8 2
+step synthetic $DERIVED,gfnn_cubic_3x3_pruned 2
+step dog gfnn_cubic_3x3_l2x100 0
 step dog mann8_l2x100 0
 step synthetic gfnn_cubic_3x3_l2x100 0
 step synthetic mann8_l2x100 0

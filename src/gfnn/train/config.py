@@ -69,6 +69,7 @@ class TrainConfig:
     progress: bool = True
     tensorboard: bool = False
     num_threads: int = 0
+    retain_memory: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))

@@ -46,6 +46,7 @@ from gfnn.train.checkpoint import (CheckpointError, clear_checkpoints, latest_ch
                                    save_checkpoint, unpack_optimizer)
 from gfnn.train.config import ConfigError, TrainConfig
 from gfnn.train.logs import CsvLog, ProgressBar, TensorBoardLog
+from gfnn.train.memory import retain_freed_memory
 
 __all__ = ["train", "TrainResult", "Callback", "BatchSampler", "regularised_parameters",
            "l2_penalty", "default_forward", "make_loss", "make_adam", "evaluate"]
@@ -292,6 +293,8 @@ def train(model: nn.Module, data: Mapping[str, Any], config: TrainConfig | None 
         raise ValueError("resume=True needs out_dir")
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
+    if cfg.retain_memory:
+        retain_freed_memory()
 
     owns_group = ddp.init_distributed()
     try:
