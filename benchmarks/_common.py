@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.bench.timing import interleaved_calls
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 
@@ -54,24 +56,14 @@ def write_json(path: Path, obj) -> None:
 
 
 def interleaved(fns: dict, rounds: int, inner: int, warmup: int = 1) -> dict[str, np.ndarray]:
-    """Time each callable ``inner`` times per round, alternating between them every round.
+    """Seconds per call of each callable, one mean per round: ``inner`` timed calls per round,
+    alternating between the callables every round (:func:`gfnn.bench.timing.interleaved_calls`).
 
-    Returns seconds per call for every round: on a noisy machine the alternation makes the
-    ratio between two callables measured in the same round far more stable than their
-    absolute times.
+    On a noisy machine the alternation makes the ratio between two callables measured in the
+    same round far more stable than their absolute times.
     """
-    for f in fns.values():
-        for _ in range(warmup):
-            f()
-    out = {k: [] for k in fns}
-    for r in range(rounds):
-        names = list(fns) if r % 2 == 0 else list(fns)[::-1]
-        for k in names:
-            t = time.perf_counter()
-            for _ in range(inner):
-                fns[k]()
-            out[k].append((time.perf_counter() - t) / inner)
-    return {k: np.asarray(v) for k, v in out.items()}
+    t = interleaved_calls(fns, rounds=rounds, calls=inner, warmup=warmup)
+    return {k: np.asarray([r.mean() for r in v]) for k, v in t.items()}
 
 
 def ratio_ci(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -> dict:

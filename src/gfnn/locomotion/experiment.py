@@ -806,7 +806,8 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
     numpy runtime and the torch Predictor, and expert-weight memory, in one process
     (input: :func:`timing_input`).
 
-    Timing is interleaved: ``rounds`` rounds, each timing every model in turn for
+    Timing is interleaved (:func:`gfnn.bench.timing.interleaved_calls`): ``rounds`` rounds,
+    each timing every model in turn (the order reversed every other round) for
     ``repeats / rounds`` calls after ``warmup / rounds`` untimed ones, so a drift of the
     machine's speed (another process, frequency) falls on every model alike; ``ms_*`` is the
     median over all calls, ``ms_*_rounds`` each round's median (their spread is the
@@ -814,6 +815,7 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
     ``torch.set_num_threads`` before calling; the results record them)."""
     import torch
 
+    from gfnn.bench.timing import interleaved_calls
     from gfnn.io import load_model
     from gfnn.nn.cost import cost
     from gfnn.runtime import load_runtime
@@ -843,21 +845,10 @@ def measure_table_4_1(model_files: dict[str, str | os.PathLike], repeats: int = 
         rows[name] = {"parameters": int(sum(p.numel() for p in pred.model.parameters())),
                       "flops": int(c.flops), "cost": _clean(c.to_dict()),
                       "weight_mib": rt.weight_bytes / 2 ** 20, "torch_threads": torch.get_num_threads()}
-    per_round = max(1, repeats // rounds)
-    times = {name: {"numpy": [], "torch": []} for name in calls}
-    for _ in range(rounds):
-        for name, fns in calls.items():
-            for key, fn in fns.items():
-                for _ in range(max(1, warmup // rounds)):
-                    fn()
-                ts = []
-                for _ in range(per_round):
-                    t0 = time.perf_counter()
-                    fn()
-                    ts.append(time.perf_counter() - t0)
-                times[name][key].append(ts)
-    for name, tk in times.items():
-        for key, rs in tk.items():
-            rows[name][f"ms_{key}"] = float(np.median(np.concatenate(rs)) * 1e3)
-            rows[name][f"ms_{key}_rounds"] = [float(np.median(r) * 1e3) for r in rs]
+    times = interleaved_calls({(name, key): fn for name, fns in calls.items() for key, fn in fns.items()},
+                              rounds=rounds, calls=max(1, repeats // rounds), warmup=0,
+                              rewarm=max(1, warmup // rounds))
+    for (name, key), rs in times.items():
+        rows[name][f"ms_{key}"] = float(np.median(np.concatenate(rs)) * 1e3)
+        rows[name][f"ms_{key}_rounds"] = [float(np.median(r) * 1e3) for r in rs]
     return rows
