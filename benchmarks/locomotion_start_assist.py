@@ -64,7 +64,7 @@ def _label(mf: Path) -> str:
 def stop_and_go(c, v: float) -> dict:
     """Three cycles of go (``v``) / stop from the start pose; see the module docstring."""
     from gfnn.locomotion.controller import Stick
-    from gfnn.locomotion.evaluate import glide_fraction
+    from gfnn.locomotion.evaluate import glide_fraction, step_speeds
 
     fps = c.spec.fps
     if c.skeleton is None or not all(f in c.skeleton["names"] for f in c.spec.feet):
@@ -82,7 +82,7 @@ def stop_and_go(c, v: float) -> dict:
             phases.append((speed, len(roots), [f.joint_positions for f in fr]))
             roots += [f.root for f in fr]
     r = np.stack(roots)
-    sp = np.linalg.norm(np.diff(r[:, [0, 2]], axis=0), axis=1) * fps   # sp[i]: frame i's step, request i
+    sp = step_speeds(r, fps)   # sp[i]: frame i's step, request i
     reached, started, rested = [], [], []
     for speed, start, P in phases:
         seg = sp[start - 1:start - 1 + len(P)]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from gfnn.locomotion.evaluate import (actual_speed, bootstrap_ratio, error_stats, evaluate_path,
-                                      evaluate_trajectory, motion_quality, plot_path, plot_speed)
+                                      evaluate_trajectory, motion_quality, plot_path, plot_speed,
+                                      step_speeds)
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
 
@@ -45,6 +46,14 @@ def test_actual_speed_is_a_centred_one_second_average():
     assert a[47] == pytest.approx(60.0, abs=120 / 24 + 1e-9)   # half way through the ramp
     assert np.all(np.diff(a[30:70]) >= -1e-9)
     assert actual_speed(roots, fps, 2.0)[52] < a[52]           # longer window, slower response
+
+
+
+def test_step_speeds_are_ground_speeds_of_each_step():
+    roots = np.array([[0.0, 5.0, 0.0], [3.0, 90.0, 4.0], [3.0, -7.0, 4.0]])   # height ignored
+    assert step_speeds(roots, 24.0) == pytest.approx([5.0 * 24, 0.0])
+    assert step_speeds(roots[:, [0, 2]], 10.0) == pytest.approx([50.0, 0.0])   # planar input
+    assert step_speeds(roots[:1], 24.0).shape == (0,)
 
 
 def test_error_stats_and_bootstrap():

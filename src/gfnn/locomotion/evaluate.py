@@ -40,6 +40,14 @@ __all__ = ["render_side_by_side", "start_test", "speed_lag", "dataset_contact_pr
 SPEED_BANDS: tuple[tuple[float, float], ...] = ((0, 50), (50, 120), (120, 200), (200, 1e9))
 
 
+def step_speeds(roots: np.ndarray, fps: float = 24.0) -> np.ndarray:
+    """Root ground speed (cm/s) of each frame-to-frame step, ``|p_{t+1} - p_t| fps``:
+    ``roots`` (T, 3) (y ignored) or (T, 2) planar -> (T - 1,)."""
+    p = np.asarray(roots, dtype=np.float64)
+    p = p[:, [0, 2]] if p.shape[-1] == 3 else p
+    return np.linalg.norm(np.diff(p, axis=0), axis=1) * fps
+
+
 def actual_speed(roots: np.ndarray, fps: float = 24.0, window_s: float = 1.0) -> np.ndarray:
     """Root ground speed (cm/s) per frame, averaged over a centred ``window_s`` window.
 
@@ -49,11 +57,9 @@ def actual_speed(roots: np.ndarray, fps: float = 24.0, window_s: float = 1.0) ->
     """
     from scipy.ndimage import uniform_filter1d
 
-    p = np.asarray(roots, dtype=np.float64)
-    p = p[:, [0, 2]] if p.shape[-1] == 3 else p
-    if len(p) < 2:
-        return np.zeros(len(p))
-    v = np.linalg.norm(np.diff(p, axis=0), axis=1) * fps
+    if len(roots) < 2:
+        return np.zeros(len(roots))
+    v = step_speeds(roots, fps)
     v = np.append(v, v[-1])
     w = max(1, int(round(window_s * fps)))
     return uniform_filter1d(v, size=w, mode="nearest") if w > 1 else v
@@ -290,7 +296,7 @@ def start_test(controller: Controller, speeds: Sequence[float] = (40, 60, 100, 1
         controller.reset()
         frames = controller.rollout(Stick(controller.yaw, float(v)), n)
         roots = np.stack([f.root for f in frames])
-        sp = np.linalg.norm(np.diff(roots[:, [0, 2]], axis=0), axis=1) * fps
+        sp = step_speeds(roots, fps)
         out[f"{float(v):g}"] = float(sp[-tail:].mean())
         if feet is not None:
             P = np.stack([f.joint_positions for f in frames[n // 2:]])
