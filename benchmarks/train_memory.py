@@ -22,6 +22,7 @@ import sys
 import numpy as np
 
 from _common import RESULTS, ROOT, metadata, ratio_ci, write_json
+from gfnn.train import TrainConfig
 
 WARMUP = 20
 SCRIPT = r"""
@@ -70,6 +71,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
+    meta = metadata()   # before the readings: its load average is the one at the start
+    meta["machine"]["torch_threads"] = args.threads   # the readings' (this process only waits)
     rows = []
     for model in ("gfnn_cubic_3x3", "mann8"):
         per = {s: [] for s in SETTINGS}
@@ -80,14 +83,13 @@ def main() -> None:
         ms = {s: np.array([p["ms_per_step"] for p in per[s]]) for s in SETTINGS}
         faults = {s: np.array([p["faults_per_step"] for p in per[s]]) for s in SETTINGS}
         rows.append({
-            "model": model, "batch": 32,
+            "model": model, "batch": TrainConfig().batch_size,
             "ms_per_step": {s: ms[s].tolist() for s in SETTINGS},
             "faults_per_step": {s: faults[s].tolist() for s in SETTINGS},
             "median_ms_per_step": {s: float(np.median(ms[s])) for s in SETTINGS},
             "median_faults_per_step": {s: float(np.median(faults[s])) for s in SETTINGS},
             "speedup": ratio_ci(ms["default"], ms["retained"]),  # time ratio default / retained
         })
-    meta = metadata()
     meta["load_avg_at_end"] = os.getloadavg()
     res = {"meta": meta, "steps_per_reading": args.steps, "warmup_steps": WARMUP,
            "threads": args.threads, "rows": rows}
@@ -128,7 +130,9 @@ def page(res: dict) -> None:
         "Each reading is one process training a quadruped-size model (210 -> 512 -> 512 -> 351, batch 32, "
         f"SSE loss, L2 1.0, fused Adam) for {res['steps_per_reading']} steps after {res['warmup_steps']} "
         "warm-up steps, with glibc's default malloc settings or with `gfnn.train.memory.retain_freed_memory` "
-        "(the trainer's default since 2026-12-20). No thesis number: the thesis reports no training speed.", "",
+        "(the trainer's default since 2026-12-20). No thesis number: the thesis reports no training speed. "
+        f"With {len(res['rows'][0]['ms_per_step']['default'])} rounds a bootstrap interval of the median "
+        "ratio is close to the range of the per-round ratios.", "",
         "| model | ms/step default | ms/step retained | speed-up (default / retained), 95 % CI | "
         "page faults/step default | retained |",
         "|---|---|---|---|---|---|",

@@ -19,9 +19,9 @@ def test_counts_order_and_shapes():
 
 
 def test_each_call_is_timed_on_its_own():
-    out = interleaved_calls({"slow": lambda: time.sleep(0.02), "fast": lambda: None}, rounds=2, calls=3, warmup=0)
-    assert all((r >= 0.019).all() for r in out["slow"])
-    assert all((r < 0.019).all() for r in out["fast"])
+    out = interleaved_calls({"slow": lambda: time.sleep(0.05), "fast": lambda: None}, rounds=2, calls=3, warmup=0)
+    assert all((r >= 0.049).all() for r in out["slow"])
+    assert all((r < 0.04).all() for r in out["fast"])   # a no-op, even if preempted once
 
 
 @pytest.mark.parametrize("rounds,calls", [(0, 1), (1, 0)])

@@ -37,27 +37,43 @@ print(json.dumps({"faults_per_step": (cb.at[30] - cb.at[10]) / 20, "applied": me
 """
 
 
-def _run(retain: bool, env: dict | None = None) -> dict:
-    e = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+def _python(args: list[str], env: dict | None = None) -> dict:
+    # glibc's own defaults: no malloc variables, tunables or preloaded allocator from outside
+    e = {k: v for k, v in os.environ.items()
+         if not k.startswith("MALLOC_") and k not in ("GLIBC_TUNABLES", "LD_PRELOAD")}
     e.update(env or {})
-    out = subprocess.run([sys.executable, "-c", SCRIPT, "1" if retain else "0"], env=e,
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, *args], env=e, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _run(retain: bool) -> dict:
+    return _python(["-c", SCRIPT, "1" if retain else "0"])
+
+
+def _applied(env: dict) -> dict:
+    return _python(["-c", "import json; from gfnn.train import memory; "
+                          "print(json.dumps(memory.retain_freed_memory()))"], env)
 
 
 def test_retained_memory_stops_the_per_step_page_faults():
     on, off = _run(True), _run(False)
     assert set(on["applied"]) == {"MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_"}
     assert off["applied"] is None  # never called
-    # measured here: ~25 faults per step retained, ~4 900 (19 MB re-faulted) by glibc's default
+    # measured here: 0-25 faults per step retained, 1 700-4 900 (7-19 MB re-faulted) by glibc's default
     assert on["faults_per_step"] < 200, on
+    if off["faults_per_step"] < 500:
+        pytest.skip(f"this C library's default allocator does not re-fault ({off}): nothing to fix here")
     assert off["faults_per_step"] > 10 * max(on["faults_per_step"], 1.0), (on, off)
 
 
 def test_a_variable_the_user_set_is_left_alone():
-    got = _run(True, {"MALLOC_TOP_PAD_": "0"})
-    assert set(got["applied"]) == {"MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_"}
+    assert set(_applied({"MALLOC_TOP_PAD_": "0"})) == {"MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_"}
+
+
+def test_glibc_malloc_tunables_turn_it_off():
+    assert _applied({"GLIBC_TUNABLES": "glibc.malloc.trim_threshold=0"}) == {}
+    assert len(_applied({"GLIBC_TUNABLES": "glibc.rtld.optional_static_tls=512"})) == 3   # not malloc
 
 
 def test_idempotent(monkeypatch):

@@ -33,7 +33,7 @@ from gfnn.fsutil import save_figure
 from gfnn.locomotion.controller import Controller, PathFollower, RandomStick, Stick
 from gfnn.locomotion.path import ClosedPath, SpeedProfile, evaluation_path, evaluation_speed_profile
 
-__all__ = ["render_side_by_side", "start_test", "speed_lag", "dataset_contact_profile", "actual_speed", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
+__all__ = ["render_side_by_side", "start_test", "speed_lag", "dataset_contact_profile", "actual_speed", "step_speeds", "error_stats", "track_progress", "evaluate_path", "evaluate_trajectory",
            "motion_quality", "free_rollout", "bootstrap_ratio", "contact_profile", "SPEED_BANDS", "CONTROLLER_GROUND",
            "plot_path", "plot_speed", "plot_gamma", "plot_density", "table_4_2_markdown"]
 

@@ -7,18 +7,28 @@ glibc returns large freed blocks to the kernel (blocks above ``M_MMAP_THRESHOLD`
 thresholds adapt to *one* block size, not to a training step that frees and re-allocates
 several gradient and activation buffers of 4-10 MB every step (``zero_grad(set_to_none=True)``
 frees the gradients, ``backward`` allocates them again). Every re-allocation is then faulted in
-afresh, page by page, and the kernel zeroes each page: measured on the locomotion GFNN 3x3
-(5 M parameters, batch 32, one thread), ~4 900 minor page faults per step (19 MB) by default,
-~25 with :func:`retain_freed_memory` (``benchmarks/train_memory.py``, results in
-``docs/results/train_memory.md``). In a virtual machine a fault costs several microseconds.
+afresh, page by page, and the kernel zeroes each page: measured on the locomotion models (GFNN
+3x3 and MANN 8, 4.4-5 M parameters, batch 32, one thread; ``benchmarks/train_memory.py``,
+``docs/results/train_memory.md``) 1 700-4 000 minor page faults per step (7-16 MB) by default,
+0-8 with :func:`retain_freed_memory`, and 1.1-1.3x faster steps beside two other trainings. In
+a virtual machine a fault costs several microseconds.
 
 :func:`retain_freed_memory` raises the mmap threshold to glibc's maximum (32 MiB: smaller
 blocks come from the heap), the trim threshold to 1 GiB and the top pad to 64 MiB, so freed
-blocks stay mapped and are reused. The cost is resident memory: up to the largest step's
-working set stays allocated between steps (a few tens of MB for the thesis's models). The
-environment variables ``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_`` and
-``MALLOC_TOP_PAD_`` (read by glibc at start-up) do the same for any process; where one of them
-is set, it is left as the user set it.
+blocks stay mapped and are reused. The cost is resident memory: freed memory up to 1 GiB stays
+with the process instead of going back to the system (for the thesis's models a training's
+working set is a few tens of MB).
+
+The settings are **process-wide and permanent**: they outlive :func:`gfnn.train.train` and apply
+to everything else in the process (an application embedding the trainer included); a later
+``retain_memory=False`` cannot undo them. Where the user chose malloc settings, they are left
+alone: a ``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_`` or ``MALLOC_TOP_PAD_`` in the
+environment keeps its parameter as it is (these variables, read by glibc at start-up, do the same
+as this function for any process; one set in ``os.environ`` after start-up is not read by glibc,
+and the parameter then keeps glibc's default), and ``GLIBC_TUNABLES`` naming any
+``glibc.malloc.`` tunable turns the function off. Under a preloaded allocator (jemalloc,
+tcmalloc via ``LD_PRELOAD``) glibc's ``mallopt`` still accepts the call but allocation goes
+elsewhere: nothing changes, and the returned settings say what glibc was told.
 """
 
 from __future__ import annotations
@@ -52,7 +62,7 @@ def retain_freed_memory() -> dict[str, int]:
     if _applied is not None:
         return dict(_applied)
     _applied = {}
-    if not sys.platform.startswith("linux"):
+    if not sys.platform.startswith("linux") or "glibc.malloc." in os.environ.get("GLIBC_TUNABLES", ""):
         return {}
     try:
         libc = ctypes.CDLL(None)
