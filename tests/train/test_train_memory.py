@@ -60,7 +60,7 @@ def test_retained_memory_stops_the_per_step_page_faults():
     on, off = _run(True), _run(False)
     assert set(on["applied"]) == {"MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_"}
     assert off["applied"] is None  # never called
-    # measured here: 0-25 faults per step retained, 1 700-4 900 (7-19 MB re-faulted) by glibc's default
+    # measured here: 0-25 faults per step retained, 1 100-4 900 (4-19 MB re-faulted) by glibc's default
     assert on["faults_per_step"] < 200, on
     if off["faults_per_step"] < 500:
         pytest.skip(f"this C library's default allocator does not re-fault ({off}): nothing to fix here")

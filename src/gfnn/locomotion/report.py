@@ -121,11 +121,11 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
     outputs' spread and over the output normalisation std), characters per 60 Hz frame at
     ``n`` characters on ``threads`` cores, and the evaluation lap driven by it (path/speed
     means beside the float32 model's, headline setting ``rolling``)."""
-    import time
     import warnings
 
     import torch
 
+    from gfnn.bench.timing import interleaved_calls
     from gfnn.locomotion.controller import Controller
     from gfnn.locomotion.evaluate import evaluate_path
     from gfnn.nn.crowd import CrowdRuntime
@@ -150,13 +150,8 @@ def crowd_check(root: Path, dataset: str, n: int = 1000, rounds: int = 7, thread
         torch.set_num_threads(threads)
         try:
             xs = x[np.arange(n) % len(x)]
-            for _ in range(3):  # oneDNN/AMX warm-up: the first calls of a shape run at half speed here
-                bf.predict(xs)
-            ts = []
-            for _ in range(rounds):
-                t0 = time.perf_counter()
-                bf.predict(xs)
-                ts.append(time.perf_counter() - t0)
+            # 3 warm-up calls: oneDNN/AMX runs the first calls of a shape at half speed here
+            ts = interleaved_calls({"bf16": lambda: bf.predict(xs)}, rounds=1, calls=rounds, warmup=3)["bf16"][0]
             row.update({"characters": n, "threads": threads, "ms": float(np.median(ts) * 1e3),
                         "characters_per_frame": float(n * (1000 / 60) / (np.median(ts) * 1e3))})
             torch.set_num_threads(1)

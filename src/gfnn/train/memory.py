@@ -9,8 +9,8 @@ several gradient and activation buffers of 4-10 MB every step (``zero_grad(set_t
 frees the gradients, ``backward`` allocates them again). Every re-allocation is then faulted in
 afresh, page by page, and the kernel zeroes each page: measured on the locomotion models (GFNN
 3x3 and MANN 8, 4.4-5 M parameters, batch 32, one thread; ``benchmarks/train_memory.py``,
-``docs/results/train_memory.md``) 1 700-4 000 minor page faults per step (7-16 MB) by default,
-0-8 with :func:`retain_freed_memory`, and 1.1-1.3x faster steps beside two other trainings. In
+``docs/results/train_memory.md``) 1 100-4 200 minor page faults per step (4-17 MB) by default,
+0-7 with :func:`retain_freed_memory`, and 1.18x / 1.31x faster steps beside two other trainings. In
 a virtual machine a fault costs several microseconds.
 
 :func:`retain_freed_memory` raises the mmap threshold to glibc's maximum (32 MiB: smaller
