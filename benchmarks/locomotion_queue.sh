@@ -17,10 +17,7 @@ set -u
 cd "$(dirname "$0")/.."
 ROOT=${ROOT:-runs/locomotion}
 BIN=${BIN:-.venv/bin/gfnn}
-# glibc malloc: keep freed memory in the heap instead of returning it to the kernel, so a training
-# step does not page-fault its ~10 MB gradient buffers in afresh (measured 2026-12-20: 1.14 M page
-# faults in 320 GFNN steps, 86 k with these; speed only, the arithmetic is unchanged)
-export MALLOC_MMAP_THRESHOLD_=${MALLOC_MMAP_THRESHOLD_:-33554432} MALLOC_TRIM_THRESHOLD_=${MALLOC_TRIM_THRESHOLD_:-1073741824} MALLOC_TOP_PAD_=${MALLOC_TOP_PAD_:-67108864}
+# (the trainer keeps freed memory in the heap itself: TrainConfig.retain_memory, gfnn.train.memory)
 step() {  # datasets entries seeds
     echo "== $(date -u +%FT%TZ) $1 $2 seeds $3"
     "$BIN" locomotion experiment --root "$ROOT" --threads 1 --skip-busy --skip-recorded ${DRY:+--dry-run} \
