@@ -389,6 +389,14 @@ def test_ledger_merge_replaces_a_run_whole_and_load_names_the_bad_field(tmp_path
     new = {run_key("dog", "mann8", 0): run(0, {"rolling": 5.0})}            # re-trained here: idle not yet evaluated
     m = merge(old, new)
     assert set(m["dog/mann8/seed0"]["settings"]) == {"rolling"} and m["dog/mann8/seed1"] == old["dog/mann8/seed1"]
+    # a local run equal to the ledger's but for its stamp keeps the first stamp; a changed one takes its own
+    stamped = {k: {**r, "recorded": {"commit": "first", "date": "d0"}} for k, r in old.items()}
+    again = {k: {**r, "recorded": {"commit": "now", "date": "d1"}, "steps": np.int64(10)} for k, r in old.items()}
+    again["dog/mann8/seed1"]["settings"] = {"rolling": {"seed": 1, "path": {"mean": 4.0}, "speed": {"mean": 4.0}}}
+    m2 = merge(stamped, again)
+    assert m2["dog/mann8/seed0"]["recorded"] == {"commit": "first", "date": "d0"}
+    assert m2["dog/mann8/seed1"]["recorded"] == {"commit": "now", "date": "d1"}
+    assert m2["dog/mann8/seed0"]["settings"] == old["dog/mann8/seed0"]["settings"]
     f = save_ledger(tmp_path / "runs.json", m)
     assert load_ledger(f) == m and load_ledger(tmp_path / "absent.json") == {}
     bad = json.loads(f.read_text())

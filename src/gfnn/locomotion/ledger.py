@@ -20,7 +20,8 @@ A *run record* is one evaluation setting's entry of ``models[entry]["runs"]`` in
 ``locomotion.json`` (:func:`setting_record`). A run folder on this machine with an
 evaluation replaces the ledger's record of that run as a whole (:func:`merge`: a re-trained
 seed is another model, its old settings are not mixed in); a run the ledger holds and this
-machine does not is kept. Nothing here selects or drops a result.
+machine does not is kept, and so is the ``recorded`` stamp of a local run whose record did not
+change. Nothing here selects or drops a result.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gfnn.fsutil import write_json
+from gfnn.fsutil import json_clean, write_json
 
 __all__ = ["FORMAT", "LEDGER_NAME", "run_key", "setting_record", "local_runs", "merge", "load_ledger",
            "save_ledger", "records"]
@@ -119,8 +120,22 @@ def local_runs(root: str | os.PathLike, datasets: Sequence[str]) -> dict[str, di
 
 def merge(ledger: dict[str, dict], local: dict[str, dict]) -> dict[str, dict]:
     """The ledger's runs with every run this machine has replacing its record as a whole;
-    sorted by key."""
-    return dict(sorted({**ledger, **local}.items()))
+    sorted by key. A local run whose record is the ledger's apart from ``recorded`` keeps the
+    ledger's ``recorded`` (the commit and date it was first recorded at), so a report that
+    changes nothing about a run does not rewrite it."""
+    out = dict(ledger)
+    for key, run in local.items():
+        old = ledger.get(key)
+        if old is not None and "recorded" in old and _comparable(old) == _comparable(run):
+            run = {**run, "recorded": old["recorded"]}
+        out[key] = run
+    return dict(sorted(out.items()))
+
+
+def _comparable(run: dict) -> dict:
+    """A run as the ledger file stores it (strict JSON, see :func:`gfnn.fsutil.json_clean`),
+    without ``recorded``."""
+    return json.loads(json.dumps(json_clean({k: v for k, v in run.items() if k != "recorded"})))
 
 
 def load_ledger(path: str | os.PathLike) -> dict[str, dict]:
