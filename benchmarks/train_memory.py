@@ -4,8 +4,8 @@
 
 Quadruped-size models (Table 4-1: 210 -> 512 -> 512 -> 351, batch 32, the locomotion
 trainer's defaults): GFNN cubic 3x3 and MANN 8. malloc settings are process-wide, so every
-reading is a fresh process running :func:`gfnn.train.train` for ``--steps`` steps after 20
-warm-up steps; the process reports the wall time and the minor page faults (``ru_minflt``) of
+reading is a fresh process (:mod:`gfnn.bench.train_steps`) running :func:`gfnn.train.train` for
+``--steps`` steps after 20 warm-up steps; the process reports the wall time and the minor page faults (``ru_minflt``) of
 those steps. Rounds alternate the order of the two settings; the reported number is the median
 of per-round time ratios (default / retained) with a bootstrap 95 % CI. Writes
 benchmarks/results/train_memory.json and docs/results/train_memory.md (+ .png).
@@ -25,43 +25,14 @@ from _common import RESULTS, ROOT, metadata, ratio_ci, write_json
 from gfnn.train import TrainConfig
 
 WARMUP = 20
-SCRIPT = r"""
-import json, resource, sys, time, torch
-model_name, retain, steps, threads = sys.argv[1], sys.argv[2] == "1", int(sys.argv[3]), int(sys.argv[4])
-torch.set_num_threads(threads)
-from gfnn.locomotion.train import mann_gating_features
-from gfnn.nn.models import GFNN, MANN
-from gfnn.train import Callback, TrainConfig, train
-
-class Clock(Callback):
-    def __init__(self): self.at = {}
-    def on_step(self, step, loss):
-        if step in (WARMUP, WARMUP + steps):
-            self.at[step] = (time.perf_counter(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt)
-
-torch.manual_seed(0)
-if model_name == "gfnn_cubic_3x3":
-    model = GFNN(210, 351, (512, 512), (3, 3), periodic=(True, False), activation="relu", dropout=0.3)
-else:
-    model = MANN(210, 351, (512, 512), 8, gating_features=mann_gating_features(), activation="relu", dropout=0.3)
-g = torch.Generator().manual_seed(0)
-data = {"x": torch.randn(4096, 210, generator=g), "y": torch.randn(4096, 351, generator=g)}
-if model_name == "gfnn_cubic_3x3":
-    data["gamma"] = torch.rand(4096, 2, generator=g)
-cb = Clock()
-train(model, data, TrainConfig(steps=WARMUP + steps, lr=1e-4, l2=1.0, loss="sse", progress=False,
-                               log_every=0, val_every=0, checkpoint_every=0, retain_memory=retain),
-      callbacks=[cb])
-(t0, f0), (t1, f1) = cb.at[WARMUP], cb.at[WARMUP + steps]
-print(json.dumps({"ms_per_step": (t1 - t0) / steps * 1e3, "faults_per_step": (f1 - f0) / steps}))
-""".replace("WARMUP", str(WARMUP))
 SETTINGS = ("default", "retained")
 
 
 def reading(model: str, setting: str, steps: int, threads: int) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
-    out = subprocess.run([sys.executable, "-c", SCRIPT, model, "1" if setting == "retained" else "0",
-                          str(steps), str(threads)], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-m", "gfnn.bench.train_steps", model,
+                          "1" if setting == "retained" else "0", str(steps), str(threads), str(WARMUP)],
+                         env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

@@ -11,30 +11,8 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc mallopt is Linux-only")
 
-# One process per reading: malloc settings are process-wide and cannot be undone.
-SCRIPT = r"""
-import json, resource, sys, torch
-torch.set_num_threads(1)
-from gfnn.nn.models import GFNN
-from gfnn.train import Callback, TrainConfig, train
-from gfnn.train import memory
-
-class Faults(Callback):
-    def __init__(self): self.at = {}
-    def on_step(self, step, loss):
-        if step in (10, 30): self.at[step] = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-
-torch.manual_seed(0)
-# the locomotion GFNN's size (thesis 4.4.3): its middle-layer gradient is a 9.4 MB buffer
-model = GFNN(210, 351, (512, 512), (3, 3), periodic=(True, False), dropout=0.3)
-g = torch.Generator().manual_seed(0)
-data = {"x": torch.randn(256, 210, generator=g), "gamma": torch.rand(256, 2, generator=g),
-        "y": torch.randn(256, 351, generator=g)}
-cb = Faults()
-train(model, data, TrainConfig(steps=30, progress=False, log_every=0, val_every=0,
-                               checkpoint_every=0, retain_memory=sys.argv[1] == "1"), callbacks=[cb])
-print(json.dumps({"faults_per_step": (cb.at[30] - cb.at[10]) / 20, "applied": memory._applied}))
-"""
+# One process per reading (gfnn.bench.train_steps): malloc settings are process-wide and cannot
+# be undone. The locomotion GFNN's size (thesis 4.4.3): its middle-layer gradient is a 9.4 MB buffer.
 
 
 def _python(args: list[str], env: dict | None = None) -> dict:
@@ -48,7 +26,7 @@ def _python(args: list[str], env: dict | None = None) -> dict:
 
 
 def _run(retain: bool) -> dict:
-    return _python(["-c", SCRIPT, "1" if retain else "0"])
+    return _python(["-m", "gfnn.bench.train_steps", "gfnn_cubic_3x3", "1" if retain else "0", "20", "1", "10"])
 
 
 def _applied(env: dict) -> dict:
