@@ -4,7 +4,7 @@
 
 Quadruped-size models (Table 4-1: 210 -> 512 -> 512 -> 351, batch 32, the locomotion
 trainer's defaults): GFNN cubic 3x3 and MANN 8. malloc settings are process-wide, so every
-reading is a fresh process (:mod:`gfnn.bench.train_steps`) running :func:`gfnn.train.train` for
+reading is a fresh process (:mod:`gfnn.locomotion.train_steps`) running :func:`gfnn.train.train` for
 ``--steps`` steps after 20 warm-up steps; the process reports the wall time and the minor page faults (``ru_minflt``) of
 those steps. Rounds alternate the order of the two settings; the reported number is the median
 of per-round time ratios (default / retained) with a bootstrap 95 % CI. Writes
@@ -30,7 +30,7 @@ SETTINGS = ("default", "retained")
 
 def reading(model: str, setting: str, steps: int, threads: int) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
-    out = subprocess.run([sys.executable, "-m", "gfnn.bench.train_steps", model,
+    out = subprocess.run([sys.executable, "-m", "gfnn.locomotion.train_steps", model,
                           "1" if setting == "retained" else "0", str(steps), str(threads), str(WARMUP)],
                          env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])

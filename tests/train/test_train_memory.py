@@ -11,7 +11,7 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc mallopt is Linux-only")
 
-# One process per reading (gfnn.bench.train_steps): malloc settings are process-wide and cannot
+# One process per reading (gfnn.locomotion.train_steps): malloc settings are process-wide and cannot
 # be undone. The locomotion GFNN's size (thesis 4.4.3): its middle-layer gradient is a 9.4 MB buffer.
 
 
@@ -26,7 +26,7 @@ def _python(args: list[str], env: dict | None = None) -> dict:
 
 
 def _run(retain: bool) -> dict:
-    return _python(["-m", "gfnn.bench.train_steps", "gfnn_cubic_3x3", "1" if retain else "0", "20", "1", "10"])
+    return _python(["-m", "gfnn.locomotion.train_steps", "gfnn_cubic_3x3", "1" if retain else "0", "20", "1", "10"])
 
 
 def _applied(env: dict) -> dict:

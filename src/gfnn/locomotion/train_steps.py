@@ -4,7 +4,7 @@ Used by ``benchmarks/train_memory.py`` and ``tests/train/test_train_memory.py`` 
 :func:`gfnn.train.memory.retain_freed_memory`. Its malloc settings are process-wide and cannot
 be undone, so each reading is a fresh interpreter::
 
-    python -m gfnn.bench.train_steps {gfnn_cubic_3x3|mann8} {0|1} STEPS [THREADS] [WARMUP]
+    python -m gfnn.locomotion.train_steps {gfnn_cubic_3x3|mann8} {0|1} STEPS [THREADS] [WARMUP]
 
 prints one JSON line: ``ms_per_step`` and ``faults_per_step`` (minor page faults,
 ``ru_minflt``) of the ``STEPS`` steps after ``WARMUP`` warm-up steps, and ``applied`` (the
@@ -67,11 +67,11 @@ def measure(model_name: str, retain: bool, steps: int, threads: int = 1, warmup:
 
 def main(argv: list[str]) -> None:
     if not 3 <= len(argv) <= 5 or argv[1] not in ("0", "1"):
-        raise SystemExit("usage: python -m gfnn.bench.train_steps {gfnn_cubic_3x3|mann8} {0|1} STEPS [THREADS] [WARMUP]")
+        raise SystemExit("usage: python -m gfnn.locomotion.train_steps {gfnn_cubic_3x3|mann8} {0|1} STEPS [THREADS] [WARMUP]")
     try:
         print(json.dumps(measure(argv[0], argv[1] == "1", *(int(a) for a in argv[2:]))))
     except ValueError as exc:  # a bad model name or count: say what to fix, no traceback
-        raise SystemExit(f"gfnn.bench.train_steps: {exc}") from None
+        raise SystemExit(f"gfnn.locomotion.train_steps: {exc}") from None
 
 
 if __name__ == "__main__":
