@@ -77,4 +77,4 @@ def test_live_trace_highlight_dot(sword):
 def test_greeting_diagram_shows_guards(greeting):
     text = to_dot(greeting)
     assert "event.progress >= react_at" in text
-    assert '\\"' not in text or text.count('"') % 2 == 0
+    assert text.replace('\\"', "").count('"') % 2 == 0   # unescaped quotes come in pairs

@@ -346,13 +346,13 @@ def test_action_order_variables_and_chain_context(write_machine):
 
 def test_failing_event_is_all_or_nothing():
     """An action that fails on entry must not leave the machine stuck in a transient state."""
-    from gfnn.behaviour import Behaviour, Event, load_machine
+    from gfnn.behaviour import Behaviour, BehaviourError, Event, load_machine
 
     b = Behaviour(load_machine("sword_fighting"), preset="D", seed=0)
     b.tick(0.1, ["is_close"])
     assert b.state == "Defending"
     before = (list(b.trace), b.time)
-    with pytest.raises(Exception):
+    with pytest.raises(BehaviourError, match="cannot counter 'No gesture'"):
         b.tick(0.1, [Event("player_attacked", {"direction": "No gesture"})])
     assert b.state == "Defending"
     assert list(b.trace) == before[0]

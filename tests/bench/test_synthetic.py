@@ -169,7 +169,7 @@ def test_interp_baseline_exact_on_a_plane():
     inside = Delaunay(d["x_train"]).find_simplex(d["x_test"]) >= 0
     err = np.asarray(out["linear_interp_data"]["test_abs_errors"])
     assert inside.sum() >= 30 and err[inside].max() < 1e-9  # inside the hull: exact
-    assert (err[~inside] > 0).all() if (~inside).any() else True  # outside: nearest value
+    assert (~inside).any() and (err[~inside] > 0).all()  # outside the hull (there are such points): nearest value
     assert out["linear_interp_grid15"]["test"]["mean"] < 0.5
 
 

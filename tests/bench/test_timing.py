@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from gfnn.bench.timing import interleaved_calls
@@ -21,7 +22,10 @@ def test_counts_order_and_shapes():
 def test_each_call_is_timed_on_its_own():
     out = interleaved_calls({"slow": lambda: time.sleep(0.05), "fast": lambda: None}, rounds=2, calls=3, warmup=0)
     assert all((r >= 0.049).all() for r in out["slow"])
-    assert all((r < 0.04).all() for r in out["fast"])   # a no-op, even if preempted once
+    # a no-op is timed alone, not with the sleep before it: the median call is far below the sleep
+    # (the median, so that one preemption on a loaded machine cannot fail the test)
+    fast = np.concatenate(out["fast"])
+    assert np.median(fast) < 0.005 and fast.shape == (6,)
 
 
 @pytest.mark.parametrize("rounds,calls", [(0, 1), (1, 0)])

@@ -232,6 +232,7 @@ def test_torch_equals_numpy(grid, data, mode):
     i_n, s_n = sparse_grid_weights(g, sizes, periodic, mode)
     i_t, s_t = sparse_grid_weights(torch.from_numpy(g), sizes, periodic, mode)
     np.testing.assert_array_equal(i_t.numpy(), i_n)
+    np.testing.assert_allclose(s_t.numpy(), s_n, atol=1e-14)
 
 
 def test_gradcheck_float64():

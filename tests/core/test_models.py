@@ -114,10 +114,16 @@ def test_gradcheck_gfnn_and_mann():
 def test_gradients_reach_active_experts_only():
     m = GFNN(2, 1, (4,), (6,), (False,))
     x = torch.randn(3, 2)
-    g = torch.full((3, 1), 0.0)  # clamped start: experts 0..2 active (with merged weights)
-    m(x, g, strategy="outputs_sparse").sum().backward()
-    used = m.layers[0].weight.grad.abs().sum(dim=(1, 2)) > 0
-    assert used.tolist() == [True, False, False, False, False, False]
+    g = torch.full((3, 1), 0.1)  # clamped axis, between knots 0 and 1: experts 0..2 have non-zero weights
+    grads = {}
+    for s in STRATS:
+        m.zero_grad(set_to_none=True)
+        m(x, g, strategy=s).sum().backward()
+        grads[s] = m.layers[0].weight.grad.clone()
+        used = grads[s].abs().sum(dim=(1, 2)) > 0
+        assert used.tolist() == [True, True, True, False, False, False], s
+    for s in STRATS:   # every strategy gives the same gradient, the sparse ones included
+        torch.testing.assert_close(grads[s], grads[STRATS[0]])
 
 
 def test_pfnn_is_periodic_4():
@@ -146,8 +152,13 @@ def test_dropout_is_drop_probability():
     torch.testing.assert_close(m(x, g), m(x, g))  # no dropout at evaluation
     m.train()
     assert not torch.equal(m(x, g), m(x, g))  # dropout active in training
-    h = torch.nn.functional.dropout(torch.ones(10000), m.dropout, True)
-    assert abs((h == 0).float().mean().item() - 0.75) < 0.03
+    seen = []  # what the first expert layer receives: the dropped-out input
+    hook = m.layers[0].register_forward_pre_hook(lambda _mod, args: seen.append(args[0].detach().clone()))
+    m(torch.ones(200, 50), torch.rand(200, 1))
+    hook.remove()
+    h = seen[0]
+    assert abs((h == 0).float().mean().item() - 0.75) < 0.03   # 0.75 of the units dropped, not kept
+    torch.testing.assert_close(h[h != 0], torch.full_like(h[h != 0], 4.0))  # survivors scaled by 1 / (1 - p)
     with pytest.raises(ValueError, match="drop probability"):
         GFNN(2, 1, (4,), (2,), dropout=1.0)
 

@@ -114,7 +114,7 @@ class Exploding:
 
 
 @pytest.mark.parametrize("junk,reason", [(lambda y: np.full_like(y, np.nan), "non_finite"),
-                                         (lambda y: y * 1e4, None)])
+                                         (lambda y: y * 1e4, "root_speed")])
 def test_divergence_is_detected_reported_and_never_leaks(tiny_runtime, junk, reason):
     rt, _ = tiny_runtime
     m = Exploding(rt, 10, junk)
@@ -123,8 +123,7 @@ def test_divergence_is_detected_reported_and_never_leaks(tiny_runtime, junk, rea
         frames = c.rollout(Stick(0.0, 100.0), 20)
     _assert_finite(frames)
     assert c.report.diverged and c.report.first_divergence == 10 and c.report.rejected == 10
-    if reason:
-        assert c.report.reasons == {reason: 10}
+    assert c.report.reasons == {reason: 10}, c.report.reasons
     assert [f.diverged for f in frames] == [False] * 10 + [True] * 10
     np.testing.assert_array_equal(frames[-1].joint_positions, frames[9].joint_positions)
     c2 = Controller(Exploding(rt, 3, junk), config=ControllerConfig(on_divergence="raise"))
@@ -316,17 +315,23 @@ def test_gamma_clamp_keeps_the_grid_coordinate_inside_the_data_support(tiny_runt
 
         def predict(self, x, gamma=None):
             self.seen.append(None if gamma is None else np.array(gamma))
+            self.raw.append(np.asarray(self.gamma_fn.numpy(np.asarray(x, np.float32)[None], None))[0])
             return self.rt.predict(x, gamma)
 
     spy = Spy(rt)
+    spy.raw = []   # the grid coordinate the model's own gamma function gives each frame's input
     c2 = Controller(spy, config=ControllerConfig(clamp_gamma=True), gamma_support=sup)
     stick = RandomStick(1, hold_s=(0.3, 0.6))
     frames = [c2.step(stick) for _ in range(48)]
     assert all(g is not None for g in spy.seen)
+    assert not all(f.diverged for f in frames)
     assert all(np.allclose(g, f.gamma) for g, f in zip(spy.seen, frames) if not f.diverged)
-    raw = rt.gamma_fn.numpy(c2.last_input[None].astype(np.float32), None)[0]
-    assert np.all((np.array(spy.seen)[:, 0] >= 0.45 - 1e-6) & (np.array(spy.seen)[:, 0] <= 0.55 + 1e-6))
-    assert raw.shape == (2,)
+    seen, raw = np.array(spy.seen), np.array(spy.raw)
+    assert ((raw[:, 0] < 0.45) | (raw[:, 0] > 0.55)).any()            # the clamp was binding
+    # and what the model ran on is the raw coordinate clipped into the support (the same lo/hi
+    # in every speed band here), the speed coordinate untouched
+    np.testing.assert_allclose(seen[:, 0], np.clip(raw[:, 0], 0.45, 0.55), atol=1e-6)
+    np.testing.assert_allclose(seen[:, 1], raw[:, 1], atol=1e-6)
 
 
 @pytest.mark.parametrize("bad, msg", [

@@ -643,7 +643,6 @@ def test_not_waiting_retries_a_lock_held_for_a_moment(tmp_path, monkeypatch):
     """A worker that does not wait still retries for a moment (a status probe holds a lock for
     microseconds): a lock released within the retries is taken, with one try it is Busy."""
     import threading
-    import time
 
     import gfnn.locomotion.experiment as ex
 
@@ -652,11 +651,11 @@ def test_not_waiting_retries_a_lock_held_for_a_moment(tmp_path, monkeypatch):
         threading.Timer(seconds, f.close).start()
 
     monkeypatch.setattr(ex, "_BUSY_TRIES", 1)
-    hold_for(0.3)
+    held = _hold(tmp_path / "run" / ".train.lock")   # released by hand: no race with a timer
     with pytest.raises(ex.Busy):
         with ex._folder_lock(tmp_path / "run", ".train.lock", wait=False):
             pass
-    time.sleep(0.5)
+    held.close()
     monkeypatch.setattr(ex, "_BUSY_TRIES", 60)            # 3 s of retries
     hold_for(0.1)
     with ex._folder_lock(tmp_path / "run", ".train.lock", wait=False):

@@ -111,11 +111,25 @@ def test_pack_unpack_roundtrip(small_data):
 
 
 def test_rotation_block_is_the_two_axis_form_of_the_global_rotation(small_data):
-    # decode one example's 6-D rotations and check they are orthonormal frames
-    o = unpack_output(small_data.y_train[:50])
-    m = Q.matrix_from_6d(o["joint_rot"])
-    np.testing.assert_allclose(m[..., :, 0], o["joint_rot"][..., :3], atol=1e-5)
-    np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-5)
+    # a clip with known joint rotations: Tail (child of the root) turned 0.5 rad about x, Tail1
+    # 0.3 rad about y below it (its end site inherits both); the block holds each joint's global rotation in the character
+    # frame (the root's yaw removed) as its matrix's first two columns
+    m = _clip(T=60, yaw0=0.7)
+    names = list(m.skeleton.names)
+    tail, tail1 = names.index("Tail"), names.index("Tail1")
+    rx, ry = Q.q_from_axis_angle([1.0, 0.0, 0.0], 0.5), Q.q_from_axis_angle([0.0, 1.0, 0.0], 0.3)
+    m.rotations[:, tail], m.rotations[:, tail1] = rx, ry
+    rot = unpack_output(extract_features(m).y)["joint_rot"]
+    expect = np.broadcast_to(Q.q_to_6d(Q.identity()), rot.shape).copy()
+    expect[:, tail] = Q.q_to_6d(rx)
+    expect[:, [tail1, names.index("Tail1Site")]] = Q.q_to_6d(Q.qmul(rx, ry))
+    np.testing.assert_allclose(rot, expect, atol=1e-5)
+    # on real examples both stored axes are unit length and orthogonal (an orthonormal frame's columns)
+    o = unpack_output(small_data.y_train[:50])["joint_rot"]
+    a, b = o[..., :3], o[..., 3:]
+    np.testing.assert_allclose(np.linalg.norm(a, axis=-1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(b, axis=-1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(np.sum(a * b, axis=-1), 0.0, atol=1e-5)
 
 
 def test_wrong_rate_or_skeleton_is_rejected():

@@ -126,6 +126,15 @@ def test_gamma_of_the_training_data_uses_the_future_columns(small_data):
     np.testing.assert_allclose(fut[:, 0], 0.0, atol=1e-6)     # r^t_0 is the current point
     V, A = velocity_direction(fut)
     np.testing.assert_allclose(g, grid_coordinates(V, A), atol=1e-5)
+    # the columns themselves, from the thesis's layout rather than from future_columns: the input
+    # starts with 12 trajectory points (6 past, then 6 future), two numbers each, point-major
+    assert future_columns(s) == list(range(12, 24))
+    # a planted future: straight ahead-left at 45 deg, 150 cm/s (25 cm per 4-frame sample), only
+    # in those columns; the past points and the rest of the row are left as the data had them
+    x = small_data.x_train[:1].copy()
+    k = np.arange(6)[:, None]
+    x[0, 12:24] = (k * 25.0 * np.array([np.cos(np.pi / 4), np.sin(np.pi / 4)])).ravel()
+    np.testing.assert_allclose(locomotion_gamma(s).numpy(x, None)[0], [0.625, 0.5], atol=1e-3)
 
 
 @settings(max_examples=40, deadline=None)

@@ -99,6 +99,13 @@ def test_bake_cli_gives_a_linear_model(tmp_path):
     assert lin.mode == "linear" and lin.grid_sizes == (5, 5)
     x = np.asarray(cub.header["meta"]["locomotion"]["initial_input"], np.float32)
     assert np.isfinite(lin.predict(x)).all()
+    # at the baked grid's knots the linear model is the cubic one (eq. 3.9-3.10), off them it is not
+    knots = [np.arange(n) / (n if p else n - 1) for n, p in zip(lin.grid_sizes, lin.periodic)]
+    g = np.stack(np.meshgrid(*knots, indexing="ij"), -1).reshape(-1, 2).astype(np.float32)
+    xs = np.repeat(x[None], len(g), 0)
+    np.testing.assert_allclose(lin.predict(xs, g), cub.predict(xs, g), rtol=1e-4, atol=1e-3)
+    off = g[:1] + np.float32(0.5) * np.array([[knots[0][1], knots[1][1]]], np.float32)   # a cell's centre
+    assert not np.allclose(lin.predict(xs[:1], off), cub.predict(xs[:1], off), rtol=1e-4, atol=1e-3)
 
 
 def test_prune_cli_replaces_the_unsupported_experts_and_refuses_bad_input(tmp_path):
@@ -148,7 +155,7 @@ def test_bad_options_are_reported(tmp_path):
     r = runner.invoke(app, ["train", "--model", "pfnn", "--out", str(tmp_path / "x")])
     assert r.exit_code != 0 and "model must be one of" in r.output
     r = runner.invoke(app, ["train", "--hidden", "a,b", "--out", str(tmp_path / "x")])
-    assert r.exit_code != 0
+    assert r.exit_code == 2 and "expected comma-separated integers, got 'a,b'" in r.output, r.output
 
 
 def test_features_command_prints_the_layout():

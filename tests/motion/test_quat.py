@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation as R
@@ -91,8 +91,7 @@ def test_round_trips(q):
 @given(arrays(np.float64, (2, 3), elements=finite))
 def test_q_between_maps_u_to_v(uv):
     u, v = uv
-    if np.linalg.norm(u) < 1e-3 or np.linalg.norm(v) < 1e-3:
-        return
+    assume(np.linalg.norm(u) >= 1e-3 and np.linalg.norm(v) >= 1e-3)
     q = Q.q_between(u, v)
     np.testing.assert_allclose(np.linalg.norm(q), 1.0, atol=1e-12)
     np.testing.assert_allclose(Q.qrot(q, u / np.linalg.norm(u)), v / np.linalg.norm(v),

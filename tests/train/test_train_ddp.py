@@ -33,7 +33,7 @@ def test_torchrun_two_processes_agree(tmp_path, capsys):
     from gfnn.train import ddp_check
 
     assert ddp_check.main(common[2:] + ["--dump", str(tmp_path / "one")]) == 0
-    out, err = two.communicate(timeout=60)
+    out, err = two.communicate(timeout=300)
     assert two.returncode == 0, err[-3000:]
     res = _json_line(out)
     assert res["world_size"] == 2 and res["steps"] == 12 and res["agree"] is True

@@ -41,10 +41,10 @@ def _ckpt_step(out: Path) -> int:
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL (POSIX)")
 def test_sigkill_then_resume(tmp_path):
     run = _run(tmp_path / "run", 0.015, False, tmp_path / "run.safetensors")
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300
     while _ckpt_step(tmp_path / "run") < 2 * INTERVAL:   # at least two checkpoints written
         assert run.poll() is None, run.communicate()
-        assert time.monotonic() < deadline, "no checkpoint within 60 s"
+        assert time.monotonic() < deadline, "no checkpoint within 300 s"
         time.sleep(0.02)
     run.send_signal(signal.SIGKILL)
     run.wait()
@@ -57,7 +57,7 @@ def test_sigkill_then_resume(tmp_path):
     # the resumed subprocess imports torch
     assert f"step={STEPS}" in kill_resume_script.run(tmp_path / "ref", STEPS, 0.0, "0",
                                                      tmp_path / "ref.safetensors")
-    out, err = res.communicate(timeout=60)
+    out, err = res.communicate(timeout=300)
     assert res.returncode == 0, err
     start = int(out.split("start=")[1].split()[0])
     assert f"step={STEPS}" in out

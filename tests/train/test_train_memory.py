@@ -54,8 +54,10 @@ def test_glibc_malloc_tunables_turn_it_off():
     assert len(_applied({"GLIBC_TUNABLES": "glibc.rtld.optional_static_tls=512"})) == 3   # not malloc
 
 
-def test_idempotent(monkeypatch):
-    from gfnn.train import memory
-
-    monkeypatch.setattr(memory, "_applied", {"MALLOC_TOP_PAD_": 1})
-    assert memory.retain_freed_memory() == {"MALLOC_TOP_PAD_": 1}
+def test_idempotent():
+    # a second call returns the first call's settings, even where the environment changed between
+    # them (glibc read the environment once, at start-up; the first call already set the values)
+    out = _python(["-c", "import json, os; from gfnn.train import memory; a = memory.retain_freed_memory(); "
+                         "os.environ['MALLOC_TOP_PAD_'] = '0'; b = memory.retain_freed_memory(); "
+                         "print(json.dumps({'a': a, 'b': b}))"])
+    assert len(out["a"]) == 3 and out["b"] == out["a"]
