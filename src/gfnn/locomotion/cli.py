@@ -153,7 +153,8 @@ def rollout(
     clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
                                                  "(model file's gamma_support; recommended for live use)"),
     start_assist: float = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is "
-                                       "asked to move slower than this (150 starts every model tried; 0: off)"),
+                                       "asked to move slower than this (0: off; 150 started the dog models and the synthetic GFNNs "
+                                       "tried, not the synthetic MANN 8: docs/results/locomotion_start_assist.md)"),
     blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
                                                     "frame by frame; 0: leave the library's default)"),
 ):
@@ -397,7 +398,7 @@ def report(
     json_out: Path = typer.Option(Path("benchmarks/results/locomotion.json"), "--json"),
     page: Path = typer.Option(Path("docs/results/locomotion.md")),
     datasets: str = typer.Option("synthetic,dog"),
-    table41: bool = typer.Option(True, help="measure Table 4-1 on the seed-0 models (about a minute)"),
+    table41: bool = typer.Option(True, help="measure Table 4-1 on the seed-0 models, else the lowest trained seed's (about a minute)"),
     discussion: Path = typer.Option(Path("benchmarks/locomotion_discussion.md"),
                                     help="hand-written discussion appended to the page (if it exists)"),
 ):
@@ -492,7 +493,8 @@ def stream(
     clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
                                                  "(model file's gamma_support; recommended for live use)"),
     start_assist: float = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is "
-                                       "asked to move slower than this (150 starts every model tried; 0: off)"),
+                                       "asked to move slower than this (0: off; 150 started the dog models and the synthetic GFNNs "
+                                       "tried, not the synthetic MANN 8: docs/results/locomotion_start_assist.md)"),
     blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
                                                     "frame by frame; 0: leave the library's default)"),
 ):

@@ -12,7 +12,7 @@ from pathlib import Path
 import typer
 
 app = typer.Typer(no_args_is_help=True, add_completion=False,
-                  help="Motion data: render clips, foot-contact timelines, dog conversion.")
+                  help="Motion data: render clips, foot-contact timelines, dog conversion, procedural generation.")
 
 _FOOT_WORDS = ("foot", "toe", "ankle")
 
