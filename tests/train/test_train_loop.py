@@ -282,11 +282,24 @@ def test_csv_log_columns(tmp_path):
     train(make_model(0), make_data(64), TrainConfig(steps=50, **FAST), val_data=make_data(32, 1),
           out_dir=tmp_path)
     text = (tmp_path / "train_log.csv").read_text().splitlines()
-    assert text[0] == "step,loss,l2,val_loss,lr,samples_per_s,wall_time"
+    assert text[0] == "step,loss,l2,val_loss,lr,samples_per_s,wall_time,smooth"
     rows = read_log(tmp_path / "train_log.csv")
     assert [r["step"] for r in rows] == [25, 50]
     assert rows[0]["val_loss"] is None and rows[1]["val_loss"] is not None
     assert all(r["samples_per_s"] > 0 and r["wall_time"] > 0 for r in rows)
+    assert all(r["smooth"] is None for r in rows)   # the grid-smoothness term is off
+
+
+def test_a_log_from_before_the_smooth_column_reads_and_resumes(tmp_path):
+    cfg = TrainConfig(steps=50, **FAST)
+    train(make_model(0), make_data(64), cfg, out_dir=tmp_path)
+    log = tmp_path / "train_log.csv"
+    old = [",".join(line.split(",")[:7]) for line in log.read_text().splitlines()]   # the 7 columns of before
+    log.write_text("\n".join(old) + "\n")
+    assert [r["smooth"] for r in read_log(log)] == [None, None]
+    train(make_model(0), make_data(64), cfg.replace(steps=75), out_dir=tmp_path, resume=True)
+    text = log.read_text().splitlines()
+    assert text[0].endswith(",smooth") and [r["step"] for r in read_log(log)] == [25, 50, 75]
 
 
 from hypothesis import given, settings, strategies as st  # noqa: E402

@@ -143,6 +143,21 @@ class GFNN(_ExpertStack):
     def active_experts(self) -> int:
         return active_count(self.grid_sizes, self.mode)
 
+    def grid_smoothness(self) -> torch.Tensor:
+        """Mean squared difference of neighbouring experts' weights (:mod:`gfnn.nn.smooth`; ours),
+        the penalty ``TrainConfig.grid_smoothness`` weights."""
+        from gfnn.nn.smooth import grid_laplacian, grid_smoothness
+
+        return grid_smoothness([layer.weight for layer in self.layers], grid_laplacian(self.grid_sizes, self.periodic))
+
+    def add_grid_smoothness_grad_(self, lam: float) -> None:
+        """Add the gradient of ``lam * grid_smoothness()`` to the weights' ``.grad`` in place."""
+        from gfnn.nn.smooth import add_grid_smoothness_grad_, grid_laplacian
+
+        if getattr(self, "_laplacian", None) is None:   # the grid does not change: made once
+            self._laplacian = grid_laplacian(self.grid_sizes, self.periodic)
+        add_grid_smoothness_grad_([layer.weight for layer in self.layers], self._laplacian, lam)
+
     def mixture(self, gamma: torch.Tensor) -> Mixture:
         idx, w = sparse_grid_weights(gamma, self.grid_sizes, self.periodic, self.mode)
         return Mixture(self.num_experts, w.to(self.layers[0].weight.dtype), idx)

@@ -9,6 +9,8 @@ that loads from a TOML table (``[train]`` by default) and maps CLI overrides ont
 * ``l2``, ``l2_reading``, ``l2_biases``: the L2 term of eq. A.10 (see ``docs/training.md``
   for why ``l2_reading = "mean"`` is the default reading of the thesis's lambda = 1 and 100).
 * ``batch_size``, ``steps``, ``sampling``, ``seed``: random batches (§4.4: 32 per step).
+* ``grid_smoothness``: ``lambda_s`` of a penalty on neighbouring experts' weight differences
+  (ours, not the thesis's; GFNN only; :mod:`gfnn.nn.smooth`), 0 (off) by default.
 
 Dropout is a property of the model (``GFNN(..., dropout=0.3)``); the trainer only switches
 ``train()`` / ``eval()``.
@@ -57,6 +59,7 @@ class TrainConfig:
     l2: float = 0.0
     l2_reading: str = "mean"
     l2_biases: bool = False
+    grid_smoothness: float = 0.0
     loss: str = "mse"
     grad_clip: float = 0.0
     sampling: str = "replacement"
@@ -94,6 +97,7 @@ class TrainConfig:
              f"must be two values in [0, 1), got {self.betas}")
         need(self.eps > 0, "eps", f"must be > 0, got {self.eps}")
         need(self.l2 >= 0, "l2", f"must be >= 0, got {self.l2}")
+        need(self.grid_smoothness >= 0, "grid_smoothness", f"must be >= 0 (0 = off), got {self.grid_smoothness}")
         need(self.l2_reading in L2_READINGS, "l2_reading",
              f"must be one of {L2_READINGS}, got {self.l2_reading!r}")
         need(self.loss in LOSSES, "loss", f"must be one of {LOSSES}, got {self.loss!r}")

@@ -4,7 +4,10 @@
 ``step`` (optimizer steps done), ``loss`` (mean data loss over the steps since the last row,
 all ranks), ``l2`` (the L2 term added to it at the last step), ``val_loss`` (empty when no
 validation ran at that step), ``lr``, ``samples_per_s`` (global samples per second over the
-window) and ``wall_time`` (seconds of training, summed over resumed sessions).
+window), ``wall_time`` (seconds of training, summed over resumed sessions) and ``smooth``
+(the grid-smoothness term ``lambda_s * S`` at that step; empty when it is off). A log written
+before the ``smooth`` column existed reads with ``smooth`` None, and a resume rewrites it with
+the column.
 
 On resume the CSV is cut back to the rows with ``step <=`` the checkpoint's step (the rows
 after it are redone), so a killed and resumed run has the same rows as an uninterrupted one
@@ -26,7 +29,7 @@ __all__ = ["COLUMNS", "CsvLog", "TensorBoardLog", "ProgressBar", "read_log"]
 
 log = logging.getLogger("gfnn.train")
 
-COLUMNS = ("step", "loss", "l2", "val_loss", "lr", "samples_per_s", "wall_time")
+COLUMNS = ("step", "loss", "l2", "val_loss", "lr", "samples_per_s", "wall_time", "smooth")
 
 
 def _fmt(v: Any) -> str:
@@ -113,7 +116,7 @@ class TensorBoardLog:
         if self.writer is None:
             return
         step = int(row["step"])
-        for k in ("loss", "l2", "val_loss", "lr", "samples_per_s"):
+        for k in ("loss", "l2", "val_loss", "lr", "samples_per_s", "smooth"):
             v = row.get(k)
             if v is not None and not (isinstance(v, float) and math.isnan(v)):
                 self.writer.add_scalar(f"train/{k}", float(v), step)

@@ -18,6 +18,12 @@ on random mini-batches, the way every model of the thesis is trained (§4.4: 100
   group of the regularised parameters (the same ``grad + wd * theta`` inside the fused
   kernel: bit-identical parameters, tested, and one pass over the weights less per step,
   ~9 % of a GFNN 3x3 step on the CPU); with clipping it is added before the clip.
+  ``grid_smoothness = lambda_s > 0`` (ours, GFNN only) adds the term
+  ``lambda_s * model.grid_smoothness()``, the mean squared difference of neighbouring experts'
+  weights (:mod:`gfnn.nn.smooth`): its gradient ``2 lambda_s / (P N) * L W`` is added to the
+  data gradient after ``backward`` (``model.add_grid_smoothness_grad_``, one matrix product per
+  layer), before clipping; the logged ``loss`` stays the data loss, the term has its own column
+  (``smooth``).
 * Optimizer: ``torch.optim.Adam(fused=True)`` (works on CPU in torch 2.13); if construction
   fails the non-fused Adam is used and the reason logged.
 * Determinism: same seed, data, model initialisation and thread count give bit-identical
@@ -60,7 +66,7 @@ LossFn = Callable[[torch.Tensor, Batch], torch.Tensor]
 LOG_CSV = "train_log.csv"
 # Fields that change the optimisation trajectory: a resume must not change them.
 TRAJECTORY_FIELDS = ("batch_size", "lr", "betas", "eps", "fused", "l2", "l2_reading",
-                     "l2_biases", "loss", "grad_clip", "sampling", "seed")
+                     "l2_biases", "grid_smoothness", "loss", "grad_clip", "sampling", "seed")
 
 
 class Callback:
@@ -321,6 +327,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
 
     params = [p for p in model.parameters() if p.requires_grad]
     names = [n_ for n_, p in model.named_parameters() if p.requires_grad]
+    smooth = _smoothness_term(model, cfg)
     reg = regularised_parameters(model, cfg.l2_biases)
     reg_params = [p for _, p in reg]
     coef = l2_coefficient(cfg, sum(p.numel() for p in reg_params))
@@ -460,6 +467,8 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
                             p.grad = (2.0 * coef) * p.detach().clone()
                         else:
                             p.grad.add_(p, alpha=2.0 * coef)
+            if smooth is not None:   # its gradient, added like the L2's (identical on every rank)
+                model.add_grid_smoothness_grad_(cfg.grid_smoothness)
             if cfg.grad_clip:
                 torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
             optimizer.step()
@@ -485,6 +494,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
                     "step": step,
                     "loss": tot_loss / max(tot_steps, 1.0),
                     "l2": float(l2_penalty(reg_params, coef)),
+                    "smooth": _smooth_value(smooth, cfg),
                     "val_loss": val,
                     "lr": optimizer.param_groups[0]["lr"],
                     "samples_per_s": win_samples / max(now - win_t0, 1e-9),
@@ -526,12 +536,33 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
     return result
 
 
+def _smoothness_term(model: nn.Module, cfg: TrainConfig) -> Callable[[], torch.Tensor] | None:
+    """The model's ``grid_smoothness`` (its value, without the lambda) when
+    ``cfg.grid_smoothness`` asks for it, else None; a model without a grid of experts (no
+    ``grid_smoothness`` and ``add_grid_smoothness_grad_``) is a configuration error."""
+    if not cfg.grid_smoothness:
+        return None
+    fn = getattr(model, "grid_smoothness", None)
+    if not callable(fn) or not callable(getattr(model, "add_grid_smoothness_grad_", None)):
+        raise ConfigError(f"TrainConfig.grid_smoothness: needs a model with a grid of experts (GFNN, PFNN); "
+                          f"{type(model).__name__} has none (set it to 0)")
+    return fn
+
+
+def _smooth_value(smooth: Callable[[], torch.Tensor] | None, cfg: TrainConfig) -> float | None:
+    if smooth is None:
+        return None
+    with torch.no_grad():
+        return float(cfg.grid_smoothness * smooth())
+
+
 def _check_resume(meta: Mapping[str, Any], cfg: TrainConfig, names: list[str], world: int) -> None:
     saved = meta.get("config", {})
     now = cfg.to_dict()
-    diff = [k for k in TRAJECTORY_FIELDS if saved.get(k) != now.get(k)]
+    default = TrainConfig().to_dict()   # a field newer than the checkpoint: it trained with the default
+    diff = [k for k in TRAJECTORY_FIELDS if saved.get(k, default.get(k)) != now.get(k)]
     if diff:
-        detail = ", ".join(f"{k}: checkpoint {saved.get(k)!r} vs now {now.get(k)!r}" for k in diff)
+        detail = ", ".join(f"{k}: checkpoint {saved.get(k, default.get(k))!r} vs now {now.get(k)!r}" for k in diff)
         raise ConfigError(f"cannot resume: training options changed ({detail})")
     if meta.get("param_names") != names:
         raise CheckpointError("cannot resume: the model's parameters differ from the checkpoint's")
