@@ -34,6 +34,8 @@ step synthetic mann8 2
 step synthetic $DERIVED,gfnn_cubic_3x3_pruned 2
 step dog gfnn_cubic_3x3_l2x100 0
 step dog mann8_l2x100 0
+# the grid-smoothness entry (amendment 2026-12-20 08:39): dog seed 0 first, then synthetic
+step dog gfnn_cubic_3x3_smooth 0
 step synthetic gfnn_cubic_3x3_l2x100 0
 step synthetic mann8_l2x100 0
 # 2. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds
@@ -41,10 +43,11 @@ for s in 3 4 5; do
     step dog gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
     step dog mann8 $s
 done
-# 3. the L2 entries' second and third seeds
+# 3. the L2 and smoothness entries' second and third seeds
+step synthetic gfnn_cubic_3x3_smooth 0
 for s in 1 2; do
-    step dog gfnn_cubic_3x3_l2x100,mann8_l2x100 $s
-    step synthetic gfnn_cubic_3x3_l2x100,mann8_l2x100 $s
+    step dog gfnn_cubic_3x3_l2x100,mann8_l2x100,gfnn_cubic_3x3_smooth $s
+    step synthetic gfnn_cubic_3x3_l2x100,mann8_l2x100,gfnn_cubic_3x3_smooth $s
 done
 for s in 3 4 5; do
     step synthetic gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s

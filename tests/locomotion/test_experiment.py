@@ -19,7 +19,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 5 + 3 * 13) + 2 * 3  # 13 three-seed entries on both, 2 on `dog` only
+    assert len(jobs) == 2 * (6 + 6 + 5 + 3 * 14) + 2 * 3  # 14 three-seed entries on both, 2 on `dog` only
     assert {j.dataset for j in jobs if j.entry in ("gfnn_cubic_3x3_env_mirror", "mann8_mirror")} == {"dog"}
     assert Job("dog", "mann8_mirror", 0, 10).config().mirror and not Job("dog", "mann8", 0, 10).config().mirror
     with pytest.raises(ValueError):
@@ -458,6 +458,34 @@ def test_a_speed_claim_with_a_run_that_lost_the_path_is_not_interpretable():
     for r in recon["runs"]:
         r["path_lost"] = False
     assert clamped_claims({"gfnn_cubic_3x3": recon}, models)["speed_mean_ratio_gfnn_over_mann8"]["lost_runs"] == 0
+
+
+def test_the_smoothness_entry_trains_the_thesis_gfnn_with_lambda_s_and_is_judged_like_the_l2_one():
+    """Amendment 2026-12-20 08:39: gfnn_cubic_3x3 with grid_smoothness = 100 and nothing else
+    changed; judged on free-control rejections against gfnn_cubic_3x3 and on the lap against
+    MANN 8 (the thesis's L2: the penalty has no MANN counterpart)."""
+    from gfnn.locomotion.claims import extra_claims, judge
+    from gfnn.locomotion.experiment import ENTRY_CONFIG, Job
+    from gfnn.locomotion.train import LocomotionTrainConfig
+
+    smooth, plain = Job("dog", "gfnn_cubic_3x3_smooth", 0, 10).config(), Job("dog", "gfnn_cubic_3x3", 0, 10).config()
+    assert smooth.grid_smoothness == 100.0 and plain.grid_smoothness == 0.0
+    assert {**smooth.to_dict(), "grid_smoothness": 0.0} == plain.to_dict()      # the only difference
+    assert smooth.train_config().grid_smoothness == 100.0 and smooth.train_config().l2 == 1.0
+    assert set(ENTRY_CONFIG["gfnn_cubic_3x3_smooth"]) == {"grid_smoothness"}
+    with pytest.raises(ValueError, match="grid_smoothness .* needs the gfnn model"):
+        LocomotionTrainConfig(model="mann8", grid_smoothness=1.0)
+
+    def runs(speeds, rejected):
+        return {"runs": [{"speed": {"mean": v}, "path": {"mean": 1.0}, "free_rejected": {"mean": r, "n": 3}}
+                         for v, r in zip(speeds, rejected)]}
+
+    models = {"gfnn_cubic_3x3": runs((30, 31), (1700, 1800)), "mann8": runs((60, 70), (0, 0)),
+              "gfnn_cubic_3x3_smooth": runs((29, 30), (100, 200))}
+    c = judge(extra_claims(models))
+    assert c["free_rejected_ratio_smooth_over_cubic"]["verdict"] == "reproduced"
+    assert c["speed_mean_ratio_smooth_over_mann8"]["verdict"] == "reproduced"
+    assert c["path_mean_ratio_smooth_over_cubic"]["verdict"] == "not reproduced"   # equal paths: not lower
 
 
 def test_the_l2_entry_is_judged_on_free_control_against_the_thesis_l2_and_on_the_lap_against_mann8_l2():

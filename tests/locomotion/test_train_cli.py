@@ -156,6 +156,8 @@ def test_bad_options_are_reported(tmp_path):
     assert r.exit_code != 0 and "model must be one of" in r.output
     r = runner.invoke(app, ["train", "--hidden", "a,b", "--out", str(tmp_path / "x")])
     assert r.exit_code == 2 and "expected comma-separated integers, got 'a,b'" in r.output, r.output
+    r = runner.invoke(app, ["train", "--model", "mann8", "--grid-smoothness", "5", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "needs the gfnn model" in " ".join(r.output.replace("│", " ").split()), r.output
 
 
 def test_features_command_prints_the_layout():

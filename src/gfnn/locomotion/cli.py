@@ -53,6 +53,8 @@ def train(
     batch_size: int = typer.Option(32),
     lr: float = typer.Option(1e-4),
     l2: float = typer.Option(1.0, help="L2 lambda (mean reading: lambda * mean(theta^2))"),
+    grid_smoothness: float = typer.Option(0.0, help="GFNN: lambda_s of the penalty on neighbouring experts' weight "
+                                                    "differences (ours, mean reading; 0: off; docs/training.md)"),
     dropout: float = typer.Option(0.3),
     hidden: str = typer.Option("512,512", help="expert hidden layers"),
     grid: str = typer.Option("3,3", help="GFNN grid (direction, velocity)"),
@@ -84,7 +86,8 @@ def train(
     try:
         cfg = LocomotionTrainConfig(
             model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
-            test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, dropout=dropout,
+            test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, grid_smoothness=grid_smoothness,
+            dropout=dropout,
             hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
             v_max=v_max, a_max=math.pi if a_max_deg == 180.0 else math.radians(a_max_deg), fit_axes=fit_axes, fit_envelope=fit_envelope,
             restructure=restructure, kde_n=kde_n, pooling=pooling, mirror=mirror,

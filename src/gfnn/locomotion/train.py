@@ -99,6 +99,7 @@ class LocomotionTrainConfig:
     lr: float = 1e-4
     l2: float = 1.0
     l2_reading: str = "mean"
+    grid_smoothness: float = 0.0        # ours: lambda_s of gfnn.nn.smooth (GFNN only; entry gfnn_cubic_3x3_smooth)
     loss: str = "sse"
     val_every: int = 5_000
     checkpoint_every: int = 5_000
@@ -121,6 +122,9 @@ class LocomotionTrainConfig:
             raise ValueError(f"a_max must be in (0, pi] radians, got {self.a_max}")
         if self.fit_envelope and (self.fit_axes or float(self.a_max) != math.pi):
             raise ValueError("fit_envelope replaces the direction span: it excludes fit_axes and a_max")
+        if self.grid_smoothness < 0 or (self.grid_smoothness and self.model != "gfnn"):
+            raise ValueError(f"grid_smoothness must be >= 0 and needs the gfnn model (a grid of experts), "
+                             f"got {self.grid_smoothness} for {self.model!r}")
         if len(self.grid) != 2 or min(self.grid) < 1:
             raise ValueError(f"grid must be two positive sizes (direction, velocity), got {self.grid}")
 
