@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from gfnn.behaviour.cli import app
 
-runner = CliRunner()
+runner = CliRunner(env={"COLUMNS": "200"})  # errors unwrapped, whatever the terminal
 
 
 @pytest.mark.parametrize("preset, lam", [("A", 1.0), ("D", 0.3)])

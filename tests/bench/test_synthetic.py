@@ -220,11 +220,11 @@ def test_cli_smoke(tmp_path):
 
     from gfnn.bench.cli import app
 
-    r = CliRunner().invoke(app, ["synthetic", "--problem", "ackley_small", "--steps", "5", "--seeds", "0",
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["synthetic", "--problem", "ackley_small", "--steps", "5", "--seeds", "0",
                                  "--minmax-seeds", "none", "--grids", "1,2", "--out", str(tmp_path), "--data", str(tmp_path / "d")])
     assert r.exit_code == 0, r.output
     out = json.loads((tmp_path / "synthetic.json").read_text())
     assert [m["grid"] for m in out["problems"]["ackley_small"]["models"]] == [[1, 1], [2, 2]]
     assert out["problems"]["ackley_small"]["models"][1]["steps"] == 5
-    bad = CliRunner().invoke(app, ["synthetic", "--problem", "nope", "--out", str(tmp_path)])
+    bad = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["synthetic", "--problem", "nope", "--out", str(tmp_path)])
     assert bad.exit_code != 0

@@ -8,7 +8,7 @@ from gfnn.cli import app
 
 
 def test_demo_smoke(tmp_path):
-    r = CliRunner().invoke(app, ["demo", "--out", str(tmp_path), "--steps", "300"])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["demo", "--out", str(tmp_path), "--steps", "300"])
     assert r.exit_code == 0, r.output
     s = json.loads((tmp_path / "demo_summary.json").read_text())
     assert [m["params"] for m in s["models"]] == [10501, 10375]

@@ -11,7 +11,7 @@ from gfnn.io import load_model, save_model
 from gfnn.io.examples import example_predictor
 from gfnn.nn.cli import app
 
-runner = CliRunner()
+runner = CliRunner(env={"COLUMNS": "200"})  # errors unwrapped, whatever the terminal
 
 
 def test_cli_info_exports_and_bake(tmp_path):

@@ -60,13 +60,39 @@ def test_an_ensemble_step_is_each_members_own_step(kind):
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=n)
 
 
+def test_grid_smoothness_gives_each_member_its_own_step():
+    """With grid smoothness on (the same lambda_s, not scaled by the size), the ensemble moves
+    every GFNN member exactly as training it alone; an ensemble of MANNs refuses it."""
+    from gfnn.train import ConfigError, TrainConfig, train
+
+    x, g, y = _batch(64)
+    cfg = TrainConfig(steps=3, batch_size=8, lr=1e-2, l2=1.0, grid_smoothness=500.0, loss="sse", seed=5,
+                      progress=False, log_every=0, val_every=0, checkpoint_every=0)
+    ens = SeedEnsemble(_models("gfnn", (0, 1)))
+    with torch.no_grad():   # the value is the members' sum
+        torch.testing.assert_close(ens.grid_smoothness(), sum(m.grid_smoothness() for m in _models("gfnn", (0, 1))))
+    train(ens, {"x": x, "y": y, "gamma": g}, cfg.replace(l2=2.0), loss=ensemble_loss("sse"))
+    moved = False
+    for i, m in enumerate(_models("gfnn", (0, 1))):
+        plain = _models("gfnn", (i,))[0]
+        train(m, {"x": x, "y": y, "gamma": g}, cfg)
+        train(plain, {"x": x, "y": y, "gamma": g}, cfg.replace(grid_smoothness=0.0))
+        for (n, p), (_, q), (_, r) in zip(ens.member(i).named_parameters(), m.named_parameters(),
+                                          plain.named_parameters()):
+            torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=n)
+            moved |= not torch.allclose(q, r, rtol=1e-4, atol=1e-5)
+    assert moved   # the penalty changed the steps (so the equality above is not the plain steps')
+    with pytest.raises(ConfigError, match="grid smoothness needs GFNN members"):
+        train(SeedEnsemble(_models("mann8", (0, 1))), {"x": x, "y": y}, cfg, loss=ensemble_loss("sse"))
+
+
 def test_train_seeds_cli_writes_one_model_per_seed(tmp_path):
     from typer.testing import CliRunner
 
     from gfnn.locomotion.cli import app
     from gfnn.runtime import load_runtime
 
-    r = CliRunner().invoke(app, ["train", "--model", "gfnn", "--seeds", "0,3", "--steps", "4", "--out",
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["train", "--model", "gfnn", "--seeds", "0,3", "--steps", "4", "--out",
                                  str(tmp_path), "--minutes", "0.4", "--test-minutes", "0.2", "--hidden", "8,8",
                                  "--kde-n", "300", "--no-progress", "--val-every", "2", "--checkpoint-every", "2"])
     assert r.exit_code == 0, r.output + repr(r.exception)

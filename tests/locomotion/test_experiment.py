@@ -841,23 +841,23 @@ def test_experiment_dry_run_prints_states_and_skip_recorded_drops_the_ledgers_ru
     _fake_run(tmp_path / "root/dog/mann8/seed1", steps=3, settings=("eval",))   # here, partly evaluated
     base = ["experiment", "--root", str(tmp_path / "root"), "--datasets", "dog", "--entries", "mann8",
             "--seeds", "0,1,2", "--steps", "3", "--ledger", str(ledger)]
-    r = CliRunner().invoke(app, [*base, "--dry-run"])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*base, "--dry-run"])
     assert r.exit_code == 0, r.output
     lines = r.output.splitlines()
     assert len(lines) == 3 and "[recorded: in the run ledger]" in lines[0]
     assert "[to do: evaluate idle, limited]" in lines[1] and "[to do: train mann8 seed 2 from step 0" in lines[2]
-    r = CliRunner().invoke(app, [*base, "--dry-run", "--skip-recorded"])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*base, "--dry-run", "--skip-recorded"])
     assert r.exit_code == 0 and [ln.split()[3] for ln in r.output.splitlines()] == ["1", "2"]
-    r = CliRunner().invoke(app, [*base[:-1], str(tmp_path / "none.json"), "--skip-recorded", "--dry-run"])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*base[:-1], str(tmp_path / "none.json"), "--skip-recorded", "--dry-run"])
     assert r.exit_code == 2 and "no such file" in " ".join(r.output.replace("│", " ").split())
     f = _hold(tmp_path / "root/dog/mann8/seed2/.train.lock")   # another worker trains seed 2
     try:
-        r = CliRunner().invoke(app, [*base, "--skip-recorded", "--skip-busy", "--seeds", "2"])
+        r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*base, "--skip-recorded", "--skip-busy", "--seeds", "2"])
     finally:
         f.close()
     assert r.exit_code == 0 and "skipped:" in r.output and "another process holds .train.lock" in r.output
     (tmp_path / "bad.json").write_text("{")
-    r = CliRunner().invoke(app, [*base[:-1], str(tmp_path / "bad.json"), "--dry-run"])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*base[:-1], str(tmp_path / "bad.json"), "--dry-run"])
     assert r.exit_code == 2 and "not JSON" in " ".join(r.output.replace("│", " ").split())
 
 

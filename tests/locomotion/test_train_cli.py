@@ -14,7 +14,7 @@ from gfnn.locomotion.cli import app
 from gfnn.locomotion.train import (MODEL_KINDS, THESIS_PARAMS, LocomotionTrainConfig, build_model,
                                    mann_gating_features)
 
-runner = CliRunner()
+runner = CliRunner(env={"COLUMNS": "200"})  # errors unwrapped, whatever the terminal
 
 
 def test_thesis_parameter_counts_and_the_17_gating_features():
@@ -155,7 +155,8 @@ def test_bad_options_are_reported(tmp_path):
     r = runner.invoke(app, ["train", "--model", "pfnn", "--out", str(tmp_path / "x")])
     assert r.exit_code != 0 and "model must be one of" in r.output
     r = runner.invoke(app, ["train", "--hidden", "a,b", "--out", str(tmp_path / "x")])
-    assert r.exit_code == 2 and "expected comma-separated integers, got 'a,b'" in r.output, r.output
+    flat = " ".join(r.output.replace("│", " ").split())   # rich wraps the message to the terminal's width
+    assert r.exit_code == 2 and "expected comma-separated integers, got 'a,b'" in flat, r.output
     r = runner.invoke(app, ["train", "--model", "mann8", "--grid-smoothness", "5", "--out", str(tmp_path / "x")])
     assert r.exit_code == 2 and "needs the gfnn model" in " ".join(r.output.replace("│", " ").split()), r.output
 

@@ -208,7 +208,7 @@ def test_cli_generate(tmp_path):
 
     from gfnn.motion.procedural.cli import app
 
-    r = CliRunner().invoke(app, ["generate", "--out", str(tmp_path), "--minutes", "0.1", "--seed", "3"])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["generate", "--out", str(tmp_path), "--minutes", "0.1", "--seed", "3"])
     assert r.exit_code == 0, r.output
     for name in ("procedural_dog.bvh", "procedural_dog_labels.npz", "procedural_dog.json"):
         assert (tmp_path / name).exists()

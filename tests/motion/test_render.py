@@ -96,15 +96,15 @@ def test_cli_render_and_contacts(tmp_path):
     from gfnn.motion.cli import app, guess_feet
     m = random_motion(T=12, seed=0)
     p = save_bvh(m, tmp_path / "x.bvh")
-    r = CliRunner().invoke(app, ["contacts", str(p), "--out", str(tmp_path / "c.png"),
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["contacts", str(p), "--out", str(tmp_path / "c.png"),
                                  "--feet", "LeftFoot,RightFoot"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "c.png").exists() and "contact fraction" in r.output
-    r = CliRunner().invoke(app, ["render", str(p), "--out", str(tmp_path / "x.gif"),
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["render", str(p), "--out", str(tmp_path / "x.gif"),
                                  "--size", "2", "--dpi", "30"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "x.gif").exists()
-    r = CliRunner().invoke(app, ["contacts", str(p), "--out", str(tmp_path / "d.png"),
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["contacts", str(p), "--out", str(tmp_path / "d.png"),
                                  "--feet", "Nope"])
     assert r.exit_code != 0
     assert guess_feet(["Hips", "Foot_L", "Toes_L", "Foot_R", "Toes_R"]) == ["Toes_L", "Toes_R"]
@@ -113,7 +113,7 @@ def test_cli_render_and_contacts(tmp_path):
 
 def test_cli_convert_dog_without_data(tmp_path):
     from gfnn.motion.cli import app
-    r = CliRunner().invoke(app, ["convert-dog", "--out", str(tmp_path / "o"),
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["convert-dog", "--out", str(tmp_path / "o"),
                                  "--data", str(tmp_path / "nothing" / "dog")])
     assert r.exit_code == 1 and "not found" in r.output
 
@@ -123,5 +123,5 @@ def test_render_cli_rejects_bad_output_cleanly(tmp_path):
 
     from gfnn.motion.cli import app
 
-    r = CliRunner().invoke(app, ["render", str(tmp_path / "missing.bvh"), "--out", str(tmp_path / "x.xyz")])
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["render", str(tmp_path / "missing.bvh"), "--out", str(tmp_path / "x.xyz")])
     assert r.exit_code == 2 and "must end in .gif or .mp4" in r.output

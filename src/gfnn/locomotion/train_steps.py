@@ -52,7 +52,7 @@ def measure(model_name: str, retain: bool, steps: int, threads: int = 1, warmup:
     g = torch.Generator().manual_seed(0)
     data = {"x": torch.randn(examples, 210, generator=g), "y": torch.randn(examples, 351, generator=g)}
     if model_name == "gfnn_cubic_3x3":
-        model = GFNN(210, 351, (512, 512), (3, 3), periodic=(True, False), activation="relu", dropout=0.3)
+        model = GFNN(210, 351, (512, 512), (3, 3), periodic=(False, False), activation="relu", dropout=0.3)
         data["gamma"] = torch.rand(examples, 2, generator=g)
     else:
         model = MANN(210, 351, (512, 512), 8, gating_features=mann_gating_features(), activation="relu",

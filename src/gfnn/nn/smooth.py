@@ -74,50 +74,69 @@ def grid_laplacian(sizes: Sequence[int], periodic: Sequence[bool]) -> np.ndarray
     return lap
 
 
-def _scale(weights: Sequence[torch.Tensor], lap: torch.Tensor) -> float:
-    """``1 / (P N)``, 0 for a grid without pairs."""
-    pairs = float(torch.trace(lap)) / 2.0
-    n = sum(w[0].numel() for w in weights)
-    return 0.0 if pairs == 0 else 1.0 / (pairs * n)
+def _expert_axis(members: bool) -> int:
+    return 1 if members else 0
 
 
-def _as_laplacian(laplacian, like: torch.Tensor) -> torch.Tensor:
-    lap = torch.as_tensor(np.asarray(laplacian), dtype=like.dtype, device=like.device)
-    if lap.ndim != 2 or lap.shape[0] != lap.shape[1] or lap.shape[0] != like.shape[0]:
-        raise ValueError(f"a Laplacian of shape {tuple(lap.shape)} does not fit {like.shape[0]} experts")
+def _scale(weights: Sequence[torch.Tensor], laplacian, members: bool) -> float:
+    """``1 / (P N)`` (``N``: one expert's weights over the layers), 0 for a grid without pairs."""
+    lap = laplacian if isinstance(laplacian, np.ndarray) else laplacian.detach().cpu().numpy()
+    pairs = float(np.trace(lap)) / 2.0
+    ax = _expert_axis(members)
+    n = sum(int(np.prod(w.shape[ax + 1:])) for w in weights)
+    return 0.0 if pairs == 0 or n == 0 else 1.0 / (pairs * n)
+
+
+def _as_laplacian(laplacian, like: torch.Tensor, members: bool) -> torch.Tensor:
+    lap = torch.as_tensor(np.asarray(laplacian) if isinstance(laplacian, np.ndarray) else laplacian,
+                          dtype=like.dtype, device=like.device)
+    E = like.shape[_expert_axis(members)]
+    if lap.ndim != 2 or lap.shape[0] != lap.shape[1] or lap.shape[0] != E:
+        raise ValueError(f"a Laplacian of shape {tuple(lap.shape)} does not fit {E} experts")
     return lap
 
 
-def grid_smoothness(weights: Sequence[torch.Tensor], laplacian) -> torch.Tensor:
+def grid_smoothness(weights: Sequence[torch.Tensor], laplacian, members: bool = False) -> torch.Tensor:
     """``S`` of the module docstring for expert weight tensors ``(E, ...)`` (one per layer, the
     same ``E``) and their grid's :func:`grid_laplacian`, summed over its pairs' differences (exact
     and never negative, where ``trace(W^T L W)`` would cancel; differentiable, for values and
     tests: training adds the gradient with :func:`add_grid_smoothness_grad_`); 0 for a grid
-    without pairs."""
+    without pairs. ``members=True``: the tensors are ``(S, E, ...)``, S models' experts stacked
+    (a seed ensemble), and the result is the sum of the S models' own ``S`` (so each model's
+    gradient is its own)."""
     if not weights:
         raise ValueError("grid_smoothness needs at least one weight tensor")
-    lap = _as_laplacian(laplacian, weights[0])
+    lap = _as_laplacian(laplacian, weights[0], members)
     a, b = torch.nonzero(torch.triu(lap, diagonal=1) < 0, as_tuple=True)
     if a.numel() == 0:
         return weights[0].sum() * 0.0
     coupling = -lap[a, b]
-    total = sum((coupling * ((w[a] - w[b]) ** 2).reshape(a.numel(), -1).sum(1)).sum() for w in weights)
-    return total * _scale(weights, lap)
+    if members:
+        total = sum((coupling * ((w[:, a] - w[:, b]) ** 2).reshape(w.shape[0], a.numel(), -1).sum(2)).sum()
+                    for w in weights)
+    else:
+        total = sum((coupling * ((w[a] - w[b]) ** 2).reshape(a.numel(), -1).sum(1)).sum() for w in weights)
+    return total * _scale(weights, laplacian, members)
 
 
-def add_grid_smoothness_grad_(weights: Sequence[torch.Tensor], laplacian, lam: float) -> None:
+def add_grid_smoothness_grad_(weights: Sequence[torch.Tensor], laplacian, lam: float, members: bool = False) -> None:
     """Add the gradient of ``lam * S``, ``2 lam / (P N) * L W``, to every weight's ``.grad``
     in place (a missing ``.grad`` starts at zero): what differentiating the penalty gives,
     without a graph, in one matrix product per layer (~2.5 ms a step for the locomotion GFNN
-    on one CPU thread, against ~120 ms through autograd's indexing)."""
+    on one CPU thread, against ~120 ms through autograd's indexing). ``members=True``: as
+    :func:`grid_smoothness`, each stacked model gets its own gradient."""
     if not weights or not lam:
         return
-    lap = _as_laplacian(laplacian, weights[0])
-    alpha = 2.0 * float(lam) * _scale(weights, lap)
+    alpha = 2.0 * float(lam) * _scale(weights, laplacian, members)
     if alpha == 0.0:
         return
+    lap = _as_laplacian(laplacian, weights[0], members)
     with torch.no_grad():
         for w in weights:
             if w.grad is None:
                 w.grad = torch.zeros_like(w)
-            w.grad.view(w.shape[0], -1).addmm_(lap, w.detach().reshape(w.shape[0], -1), alpha=alpha)
+            if members:
+                S, E = w.shape[:2]
+                w.grad.view(S, E, -1).add_(torch.matmul(lap, w.detach().reshape(S, E, -1)), alpha=alpha)
+            else:
+                w.grad.view(w.shape[0], -1).addmm_(lap, w.detach().reshape(w.shape[0], -1), alpha=alpha)

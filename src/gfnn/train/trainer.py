@@ -67,6 +67,9 @@ LOG_CSV = "train_log.csv"
 # Fields that change the optimisation trajectory: a resume must not change them.
 TRAJECTORY_FIELDS = ("batch_size", "lr", "betas", "eps", "fused", "l2", "l2_reading",
                      "l2_biases", "grid_smoothness", "loss", "grad_clip", "sampling", "seed")
+# trajectory fields newer than the first checkpoints (2026-12-20): a checkpoint without one
+# trained as its default does (off)
+ADDED_TRAJECTORY_FIELDS = ("grid_smoothness",)
 
 
 class Callback:
@@ -546,6 +549,10 @@ def _smoothness_term(model: nn.Module, cfg: TrainConfig) -> Callable[[], torch.T
     if not callable(fn) or not callable(getattr(model, "add_grid_smoothness_grad_", None)):
         raise ConfigError(f"TrainConfig.grid_smoothness: needs a model with a grid of experts (GFNN, PFNN); "
                           f"{type(model).__name__} has none (set it to 0)")
+    try:   # a container of models (a seed ensemble) may hold models without a grid
+        fn()
+    except TypeError as exc:
+        raise ConfigError(f"TrainConfig.grid_smoothness: {exc} (set it to 0)") from None
     return fn
 
 
@@ -559,7 +566,8 @@ def _smooth_value(smooth: Callable[[], torch.Tensor] | None, cfg: TrainConfig) -
 def _check_resume(meta: Mapping[str, Any], cfg: TrainConfig, names: list[str], world: int) -> None:
     saved = meta.get("config", {})
     now = cfg.to_dict()
-    default = TrainConfig().to_dict()   # a field newer than the checkpoint: it trained with the default
+    # a field added after a checkpoint was written: that run trained as the field's value below
+    default = {k: v for k, v in TrainConfig().to_dict().items() if k in ADDED_TRAJECTORY_FIELDS}
     diff = [k for k in TRAJECTORY_FIELDS if saved.get(k, default.get(k)) != now.get(k)]
     if diff:
         detail = ", ".join(f"{k}: checkpoint {saved.get(k, default.get(k))!r} vs now {now.get(k)!r}" for k in diff)
