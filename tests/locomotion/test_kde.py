@@ -63,6 +63,8 @@ def test_seeded_and_deterministic():
 def test_zero_density_points_and_degenerate_data():
     p = inverse_density_probabilities(np.array([1.0, 0.0, 2.0]))
     assert np.isfinite(p).all() and p.sum() == pytest.approx(1.0)
+    # eq. 4.5 with the zero density floored at the smallest positive one (1.0): weights 1, 1, 1/2
+    np.testing.assert_allclose(p, np.array([1.0, 1.0, 0.5]) / 2.5)
     flat = np.column_stack([np.linspace(0, 1, 50), np.zeros(50)])    # singular covariance
     r = restructure(flat, 100)
     assert np.isfinite(r.probabilities).all()
@@ -70,6 +72,12 @@ def test_zero_density_points_and_degenerate_data():
         restructure(np.array([[0.1, np.nan], [0.2, 0.3], [0.3, 0.3]]))
 
 
-def test_density_grid_shape():
+def test_density_grid_is_indexed_by_velocity_then_direction():
     a, b, d = density_on_grid(_toy(400), resolution=16)
     assert d.shape == (16, 16) and (d > 0).all()
+    np.testing.assert_allclose(a, (np.arange(16) + 0.5) / 16)
+    # the toy's cluster sits at direction 0.5, velocity 0.15: rows are velocity, columns direction
+    i, j = np.unravel_index(np.argmax(d), d.shape)
+    assert abs(b[i] - 0.15) < 0.07 and abs(a[j] - 0.5) < 0.07
+    # a density: about 1 when summed over the unit square (a little mass lies outside it)
+    assert 0.8 < d.sum() / 16 ** 2 < 1.05

@@ -124,4 +124,6 @@ def test_mann_and_mlp_default_forward():
     assert any(n.startswith("gating.") for n, _ in regularised_parameters(mann))
     torch.manual_seed(0)
     mlp = gfnn.MLP(2, 1, (16,))
-    assert train(mlp, data_x, TrainConfig(steps=20, **FAST)).step == 20
+    before = evaluate(mlp, data_x)
+    res = train(mlp, data_x, TrainConfig(steps=150, lr=3e-3, **FAST), val_data=data_x)
+    assert res.step == 150 and res.val_loss < before
