@@ -113,25 +113,18 @@ class SeedEnsemble(nn.Module):
         the same lambda (no scaling by the size, unlike the L2 term's mean)."""
         from gfnn.nn.smooth import grid_smoothness
 
-        return grid_smoothness(self._grid_weights(), self._laplacian(), members=True)
+        return grid_smoothness(self._grid_weights(), self.template.grid_laplacian(), members=True)
 
     def add_grid_smoothness_grad_(self, lam: float) -> None:
         """Each GFNN member's gradient of ``lam * grid_smoothness`` added to its stacked weights."""
         from gfnn.nn.smooth import add_grid_smoothness_grad_
 
-        add_grid_smoothness_grad_(self._grid_weights(), self._laplacian(), lam, members=True)
+        add_grid_smoothness_grad_(self._grid_weights(), self.template.grid_laplacian(), lam, members=True)
 
     def _grid_weights(self) -> list[torch.Tensor]:
         if self.kind != "gfnn":
             raise TypeError(f"grid smoothness needs GFNN members, these are {self.kind.upper()}")
         return [self._p(f"layers.{i}.weight") for i in range(len(self.template.layers))]
-
-    def _laplacian(self):
-        from gfnn.nn.smooth import grid_laplacian
-
-        if getattr(self, "_lap", None) is None:
-            self._lap = grid_laplacian(self.template.grid_sizes, self.template.periodic)
-        return self._lap
 
     def member(self, i: int) -> nn.Module:
         """Member ``i`` as an ordinary model (a copy; eval mode)."""

@@ -146,17 +146,23 @@ class GFNN(_ExpertStack):
     def grid_smoothness(self) -> torch.Tensor:
         """Mean squared difference of neighbouring experts' weights (:mod:`gfnn.nn.smooth`; ours),
         the penalty ``TrainConfig.grid_smoothness`` weights."""
-        from gfnn.nn.smooth import grid_laplacian, grid_smoothness
+        from gfnn.nn.smooth import grid_smoothness
 
-        return grid_smoothness([layer.weight for layer in self.layers], grid_laplacian(self.grid_sizes, self.periodic))
+        return grid_smoothness([layer.weight for layer in self.layers], self.grid_laplacian())
 
     def add_grid_smoothness_grad_(self, lam: float) -> None:
         """Add the gradient of ``lam * grid_smoothness()`` to the weights' ``.grad`` in place."""
-        from gfnn.nn.smooth import add_grid_smoothness_grad_, grid_laplacian
+        from gfnn.nn.smooth import add_grid_smoothness_grad_
 
-        if getattr(self, "_laplacian", None) is None:   # the grid does not change: made once
+        add_grid_smoothness_grad_([layer.weight for layer in self.layers], self.grid_laplacian(), lam)
+
+    def grid_laplacian(self):
+        """The grid's neighbour Laplacian (:func:`gfnn.nn.smooth.grid_laplacian`), made once."""
+        from gfnn.nn.smooth import grid_laplacian
+
+        if getattr(self, "_laplacian", None) is None:   # the grid does not change
             self._laplacian = grid_laplacian(self.grid_sizes, self.periodic)
-        add_grid_smoothness_grad_([layer.weight for layer in self.layers], self._laplacian, lam)
+        return self._laplacian
 
     def mixture(self, gamma: torch.Tensor) -> Mixture:
         idx, w = sparse_grid_weights(gamma, self.grid_sizes, self.periodic, self.mode)
