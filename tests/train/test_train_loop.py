@@ -265,8 +265,12 @@ def test_tensorboard_optional(tmp_path, caplog):
 
 
 def test_non_fused_fallback_path():
-    res = train(make_model(0), make_data(64), TrainConfig(steps=3, fused=False, **FAST))
+    a, b = make_model(0), make_model(0)
+    res = train(a, make_data(64), TrainConfig(steps=3, fused=False, **FAST))
     assert res.optimizer == "adam"
+    assert train(b, make_data(64), TrainConfig(steps=3, **FAST)).optimizer == "adam-fused"
+    for p, q in zip(a.parameters(), b.parameters()):   # the same Adam, up to the kernels' rounding
+        torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
 
 
 def test_permutation_sampler_covers_each_epoch():
@@ -275,7 +279,11 @@ def test_permutation_sampler_covers_each_epoch():
     assert sorted(drawn[:10].tolist()) == list(range(10))
     assert sorted(drawn[10:].tolist()) == list(range(10))
     r = BatchSampler(10, 4, "replacement", seed=1)
-    assert r.next().shape == (4,)
+    draws = torch.stack([r.next() for _ in range(50)])
+    assert draws.shape == (50, 4) and draws.min() >= 0 and draws.max() <= 9
+    assert any(len(set(b.tolist())) < 4 for b in draws)        # with replacement: repeats within a batch
+    again = BatchSampler(10, 4, "replacement", seed=1)
+    assert torch.equal(torch.stack([again.next() for _ in range(50)]), draws)   # seeded
 
 
 def test_csv_log_columns(tmp_path):
