@@ -54,6 +54,20 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     # resume continues from the checkpoint to a longer schedule
     _, s2 = _train(tmp_path, model, 8, "--resume")
     assert s2["steps"] == 8
+    # every checkpoint logged every expert's weight norm per layer, the resumed ones too
+    from gfnn.io import load_model
+    from gfnn.locomotion.experts import expert_norms, read_expert_norms
+
+    rows = read_expert_norms(out)
+    assert [r["step"] for r in rows] == [4, 6, 8]
+    final = expert_norms(load_model(out / "model.json").model)
+    n_experts = 9 if model == "gfnn" else 8
+    assert [len(layer) for layer in rows[-1]["layers"]] == [n_experts] * 3
+    np.testing.assert_allclose(np.concatenate(rows[-1]["layers"]), np.concatenate(final), rtol=1e-5)
+    assert not np.allclose(np.concatenate(rows[0]["layers"]), np.concatenate(final))   # it trained
+    with open(out / "expert_norms.jsonl", "a") as f:
+        f.write('{"step": 9, "layers": [[1.0')                 # a torn line from a killed process
+    assert [r["step"] for r in read_expert_norms(out)] == [4, 6, 8]
     assert h["meta"]["locomotion"]["turn_envelope"]["max_turn_rad_s"]
     assert h["meta"]["locomotion"]["acceleration_limit_cm_s2"] > 0
     sup = h["meta"]["locomotion"]["gamma_support"]

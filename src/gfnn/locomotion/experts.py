@@ -5,6 +5,9 @@
   gating softmax of eq. 3.2; the KDE draw of eq. 4.4-4.5 where the run restructured).
 * :func:`expert_usage`: those weights against how large each expert grew and how much the
   L2 term can hold it (the results page's "Expert usage and weight growth" table).
+* :class:`ExpertNormLog`, :func:`read_expert_norms`: every expert's weight norm per layer at
+  each checkpoint of a training (``<out>/expert_norms.jsonl``): how fast the rarely weighted
+  experts grow, or are held (the L2 and grid-smoothness entries).
 * :func:`prune_model_file`: entry ``gfnn_cubic_3x3_pruned`` (protocol amendment of
   2026-12-14 03:45): every expert whose mean |blend weight| is below
   :data:`SUPPORT_THRESHOLD` takes the parameters of the nearest supported expert along the
@@ -21,8 +24,53 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.train import Callback
+
 __all__ = ["SUPPORT_THRESHOLD", "trained_draw", "blend_weights", "expert_usage", "cached_expert_usage", "unsupported_experts",
-           "prune_model_file"]
+           "prune_model_file", "EXPERT_NORMS", "ExpertNormLog", "read_expert_norms", "expert_norms"]
+
+#: the per-checkpoint expert-norm log of a training folder (:class:`ExpertNormLog`)
+EXPERT_NORMS = "expert_norms.jsonl"
+
+
+def expert_norms(model) -> list[list[float]]:
+    """Frobenius norm of every expert's weight matrix, per layer (``[layer][expert]``), of a
+    model whose ``layers`` hold expert weights ``(E, in, out)`` (GFNN, MANN's experts, MLP)."""
+    import torch
+
+    with torch.no_grad():
+        return [layer.weight.detach().reshape(layer.weight.shape[0], -1).norm(dim=1).cpu().tolist()
+                for layer in model.layers]
+
+
+class ExpertNormLog(Callback):
+    """Appends ``{"step", "layers": expert_norms(model)}`` to ``<out>/expert_norms.jsonl``
+    after every checkpoint (rank 0). A resumed training goes on appending from its next
+    checkpoint; :func:`read_expert_norms` keeps one row per step."""
+
+    def __init__(self, model, out_dir: str | os.PathLike):
+        self.model, self.path = model, Path(out_dir) / EXPERT_NORMS
+
+    def on_checkpoint(self, step: int, path) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps({"step": int(step), "layers": expert_norms(self.model)}) + "\n")
+            f.flush()
+
+
+def read_expert_norms(folder: str | os.PathLike) -> list[dict]:
+    """The rows of a training folder's ``expert_norms.jsonl`` by step (the last row of a step
+    wins; a torn or malformed line, e.g. from a killed process, is skipped); [] without one."""
+    path = Path(folder) / EXPERT_NORMS
+    if not path.is_file():
+        return []
+    rows: dict[int, dict] = {}
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            r = json.loads(line)
+            rows[int(r["step"])] = {"step": int(r["step"]), "layers": [[float(v) for v in layer] for layer in r["layers"]]}
+        except (ValueError, KeyError, TypeError):
+            continue
+    return [rows[s] for s in sorted(rows)]
 
 #: an expert whose mean |blend weight| over the trained-on draw is below this is unsupported
 #: (amendment 2026-12-14 03:45; the fast outer experts of the thesis's axes get 0.003-0.006 on
