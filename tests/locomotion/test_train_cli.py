@@ -51,7 +51,10 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     assert (h["gamma"] or {}).get("name") == ("locomotion" if model == "gfnn" else None)
     x = np.asarray(h["meta"]["locomotion"]["initial_input"], np.float32)
     assert rt.predict(x).shape == (351,)
-    # resume continues from the checkpoint to a longer schedule
+    # resume continues from the checkpoint to a longer schedule; a row the killed run had logged
+    # past the checkpoint (here step 12) is dropped as the CSV's rows are
+    with open(out / "expert_norms.jsonl", "a") as f:
+        f.write('{"step": 12, "layers": [[1.0]]}\n')
     _, s2 = _train(tmp_path, model, 8, "--resume")
     assert s2["steps"] == 8
     # every checkpoint logged every expert's weight norm per layer, the resumed ones too
@@ -68,6 +71,8 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     with open(out / "expert_norms.jsonl", "a") as f:
         f.write('{"step": 9, "layers": [[1.0')                 # a torn line from a killed process
     assert [r["step"] for r in read_expert_norms(out)] == [4, 6, 8]
+    _train(tmp_path, model, 4)                                # a fresh start: the earlier log goes
+    assert [r["step"] for r in read_expert_norms(out)] == [4]
     assert h["meta"]["locomotion"]["turn_envelope"]["max_turn_rad_s"]
     assert h["meta"]["locomotion"]["acceleration_limit_cm_s2"] > 0
     sup = h["meta"]["locomotion"]["gamma_support"]

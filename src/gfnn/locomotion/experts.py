@@ -24,34 +24,44 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_write_text
 from gfnn.train import Callback
 
 __all__ = ["SUPPORT_THRESHOLD", "trained_draw", "blend_weights", "expert_usage", "cached_expert_usage", "unsupported_experts",
-           "prune_model_file", "EXPERT_NORMS", "ExpertNormLog", "read_expert_norms", "expert_norms"]
+           "prune_model_file", "EXPERT_NORMS", "ExpertNormLog", "read_expert_norms", "expert_norms", "weight_norms"]
 
 #: the per-checkpoint expert-norm log of a training folder (:class:`ExpertNormLog`)
 EXPERT_NORMS = "expert_norms.jsonl"
 
 
-def expert_norms(model) -> list[list[float]]:
-    """Frobenius norm of every expert's weight matrix, per layer (``[layer][expert]``), of a
-    model whose ``layers`` hold expert weights ``(E, in, out)`` (GFNN, MANN's experts, MLP)."""
-    import torch
+def weight_norms(W: np.ndarray) -> np.ndarray:
+    """Frobenius norm of each expert's matrix of one layer's weights ``(E, in, out)``."""
+    W = np.asarray(W)
+    return np.linalg.norm(W.reshape(W.shape[0], -1).astype(np.float64), axis=1)
 
-    with torch.no_grad():
-        return [layer.weight.detach().reshape(layer.weight.shape[0], -1).norm(dim=1).cpu().tolist()
-                for layer in model.layers]
+
+def expert_norms(model) -> list[list[float]]:
+    """:func:`weight_norms` of every layer (``[layer][expert]``) of a model whose ``layers``
+    hold expert weights ``(E, in, out)`` (GFNN, MANN's experts, MLP)."""
+    return [weight_norms(layer.weight.detach().cpu().numpy()).tolist() for layer in model.layers]
 
 
 class ExpertNormLog(Callback):
     """Appends ``{"step", "layers": expert_norms(model)}`` to ``<out>/expert_norms.jsonl``
-    after every checkpoint (rank 0). A resumed training goes on appending from its next
-    checkpoint; :func:`read_expert_norms` keeps one row per step."""
+    after every checkpoint (rank 0). ``fresh=True`` (a training that starts from step 0)
+    removes an earlier training's log; otherwise the first checkpoint of this session drops
+    the rows at or after its step (steps redone after a resume), as the CSV log is cut back."""
 
-    def __init__(self, model, out_dir: str | os.PathLike):
-        self.model, self.path = model, Path(out_dir) / EXPERT_NORMS
+    def __init__(self, model, out_dir: str | os.PathLike, fresh: bool = False):
+        self.model, self.path, self._first = model, Path(out_dir) / EXPERT_NORMS, True
+        if fresh:
+            self.path.unlink(missing_ok=True)
 
     def on_checkpoint(self, step: int, path) -> None:
+        if self._first and self.path.is_file():
+            keep = [r for r in read_expert_norms(self.path.parent) if r["step"] < step]
+            atomic_write_text(self.path, "".join(json.dumps(r) + "\n" for r in keep))
+        self._first = False
         with open(self.path, "a", encoding="utf-8") as f:
             f.write(json.dumps({"step": int(step), "layers": expert_norms(self.model)}) + "\n")
             f.flush()
@@ -215,7 +225,7 @@ def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
     layers = {}
     for k in sorted(k for k in arrays if k.startswith("model.layers.") and k.endswith(".weight")):
         W = arrays[k]
-        norms = np.linalg.norm(W.reshape(W.shape[0], -1).astype(np.float64), axis=1)
+        norms = weight_norms(W)
         layers[k] = {"norms": norms.tolist(), "init_norm": float(np.sqrt(2.0 * W.shape[1] * W.shape[2]
                                                                           / (W.shape[1] + W.shape[2]))),
                      "spearman": float(spearmanr(mass, norms)[0])}

@@ -368,9 +368,11 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
     train_data = tensors(prep["x"], prep["y"], prep["gamma"])
     val = tensors(prep["x_val"], prep["y_val"], prep["gamma_val"]) if len(prep["x_val"]) else None
     from gfnn.locomotion.experts import ExpertNormLog
+    from gfnn.train.checkpoint import latest_checkpoint
 
+    fresh = not resume or latest_checkpoint(out) is None   # as the trainer decides
     result = train(model, train_data, cfg.train_config(), val_data=val, out_dir=out, resume=resume,
-                   callbacks=(*callbacks, ExpertNormLog(model, out)))
+                   callbacks=(*callbacks, ExpertNormLog(model, out, fresh=fresh)))
     model = model.cpu()
     data_ = prep["data"]
     meta = _model_meta(cfg, cfg.to_dict(), prep)
