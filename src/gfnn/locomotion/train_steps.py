@@ -25,8 +25,9 @@ MODELS = ("gfnn_cubic_3x3", "mann8")
 
 
 def measure(model_name: str, retain: bool, steps: int, threads: int = 1, warmup: int = 20,
-            examples: int = 4096) -> dict:
-    """Train ``model_name`` for ``warmup + steps`` steps in this process; see the module."""
+            examples: int = 4096, grid_smoothness: float = 0.0) -> dict:
+    """Train ``model_name`` for ``warmup + steps`` steps in this process; see the module.
+    ``grid_smoothness``: the trainer's lambda_s (GFNN only; ``benchmarks/grid_smoothness_cost.py``)."""
     import torch
 
     from gfnn.locomotion.train import mann_gating_features
@@ -59,7 +60,8 @@ def measure(model_name: str, retain: bool, steps: int, threads: int = 1, warmup:
                      dropout=0.3)
     clock = Clock()
     train(model, data, TrainConfig(steps=marks[1], lr=1e-4, l2=1.0, loss="sse", progress=False, log_every=0,
-                                   val_every=0, checkpoint_every=0, retain_memory=retain), callbacks=[clock])
+                                   val_every=0, checkpoint_every=0, retain_memory=retain,
+                                   grid_smoothness=grid_smoothness), callbacks=[clock])
     (t0, f0), (t1, f1) = clock.at[marks[0]], clock.at[marks[1]]
     return {"ms_per_step": (t1 - t0) / steps * 1e3, "faults_per_step": (f1 - f0) / steps,
             "applied": memory._applied}
