@@ -27,6 +27,17 @@ from gfnn.fsutil import write_json as _write_json
 
 app = typer.Typer(no_args_is_help=True, help="Quadruped locomotion controller (thesis ch. 4).")
 
+# the controller options that `rollout` and `stream` share (ControllerConfig fields, gfnn.locomotion.controller)
+LIMIT_TURN = typer.Option(False, help="turn at most at the data's rate (model file envelope)")
+LIMIT_ACCEL = typer.Option(False, help="change speed at most at the data's acceleration")
+CLAMP_GAMMA = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
+                                       "(model file's gamma_support; recommended for live use)")
+START_ASSIST = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is asked to move "
+                            "slower than this (0: off; 150 started the dog models and the synthetic GFNNs tried, "
+                            "not the synthetic MANN 8: docs/results/locomotion_start_assist.md)")
+BLAS_THREADS = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest frame by "
+                                           "frame; 0: leave the library's default)")
+
 
 def _ints(text: str, what: str) -> tuple[int, ...]:
     try:
@@ -151,15 +162,11 @@ def rollout(
     random_seed: Optional[int] = typer.Option(None, help="random stick control with this seed instead"),
     bvh: Optional[Path] = typer.Option(None, help="write the rollout as BVH"),
     json_out: bool = typer.Option(False, "--json", help="print the report as JSON"),
-    limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
-    limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
-    clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
-                                                 "(model file's gamma_support; recommended for live use)"),
-    start_assist: float = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is "
-                                       "asked to move slower than this (0: off; 150 started the dog models and the synthetic GFNNs "
-                                       "tried, not the synthetic MANN 8: docs/results/locomotion_start_assist.md)"),
-    blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
-                                                    "frame by frame; 0: leave the library's default)"),
+    limit_turn: bool = LIMIT_TURN,
+    limit_accel: bool = LIMIT_ACCEL,
+    clamp_gamma: bool = CLAMP_GAMMA,
+    start_assist: float = START_ASSIST,
+    blas_threads: int = BLAS_THREADS,
 ):
     """Run the controller with a constant stick (or random control) and report."""
     import numpy as np
@@ -491,15 +498,11 @@ def stream(
     frames: int = typer.Option(0, help="frames to emit (0: one per control line / until stdin closes)"),
     realtime: bool = typer.Option(False, help="live mode: emit at the model's frame rate, control read as it comes"),
     precision: int = typer.Option(2, help="decimals of the positions (cm)"),
-    limit_turn: bool = typer.Option(False, help="turn at most at the data's rate (model file envelope)"),
-    limit_accel: bool = typer.Option(False, help="change speed at most at the data's acceleration"),
-    clamp_gamma: bool = typer.Option(False, help="GFNN: clamp the grid coordinate into the data's support "
-                                                 "(model file's gamma_support; recommended for live use)"),
-    start_assist: float = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a still character is "
-                                       "asked to move slower than this (0: off; 150 started the dog models and the synthetic GFNNs "
-                                       "tried, not the synthetic MANN 8: docs/results/locomotion_start_assist.md)"),
-    blas_threads: int = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest "
-                                                    "frame by frame; 0: leave the library's default)"),
+    limit_turn: bool = LIMIT_TURN,
+    limit_accel: bool = LIMIT_ACCEL,
+    clamp_gamma: bool = CLAMP_GAMMA,
+    start_assist: float = START_ASSIST,
+    blas_threads: int = BLAS_THREADS,
 ):
     """Pose stream as JSON lines: control ``{"direction": rad, "speed": cm/s}`` lines on stdin,
     one frame per line on stdout (index, root, yaw, joint positions and rotations, diverged).
