@@ -175,6 +175,14 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     assert u["examples"] == 300 and len(u["mean_weight"]) == 9
     assert sum(u["mean_weight"]) >= 1.0 - 1e-6                  # partition of unity, negative lobes add
     assert sum(u["dominant_share"]) == pytest.approx(1.0)
+    # signed weights: a partition of unity again (the |w| above sum to more), lobes below zero
+    assert sum(u["signed_mean_weight"]) == pytest.approx(1.0)
+    assert all(abs(m) <= a + 1e-12 for m, a in zip(u["signed_mean_weight"], u["mean_weight"]))
+    assert max(u["negative_share"]) > 0 and all(0 <= q <= 1 for q in u["negative_share"])
+    assert all(x <= 1 + 1e-9 for x in u["max_weight"]) and max(u["max_weight"]) > 0.5
+    assert min(um["negative_share"]) == 0 == max(um["negative_share"])           # a softmax is never negative
+    assert um["signed_mean_weight"] == pytest.approx(um["mean_weight"])
+    assert "*GFNN grids, signed weights*" in page
     from gfnn.io.modelfile import read_model_file
 
     _, arrs = read_model_file(tmp_path / "synthetic/gfnn_cubic_3x3/seed0/model.json")

@@ -196,7 +196,9 @@ def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
     """How much of the training data each expert sees, against how large its weights grew
     (descriptive, for the discussion of the GFNN grid's empty corners; MANN for comparison):
     per expert, the mean |blend weight| it gets over the examples the run trained on
-    (:func:`blend_weights`), the share of examples in which it has the largest weight, and
+    (:func:`blend_weights`), its signed mean, the share of examples that give it a negative
+    weight (Catmull-Rom's negative lobes, eq. 3.4) and the largest weight any example gives it,
+    the share of examples in which it has the largest weight, and
     the Frobenius norm of its weights per layer beside the Glorot-uniform initial norm
     (``sqrt(2 I O / (I + O))`` in expectation); ``spearman`` per layer ranks norm against
     mean weight over the experts, and ``data_over_l2_gradient`` compares, per expert, the
@@ -234,6 +236,8 @@ def expert_usage(folder: Path, gradient_batches: int = 200) -> dict | None:
     grid = draw["header"].get("grid") or {}
     return {"kind": draw["kind"], "grid_sizes": list(grid["sizes"]) if draw["kind"] == "gfnn" else None,
             "experts": int(w.shape[1]), "examples": int(len(w)), "mean_weight": mass.tolist(),
+            "signed_mean_weight": w.mean(0).tolist(), "negative_share": (w < 0).mean(0).tolist(),
+            "max_weight": w.max(0).tolist(),
             "dominant_share": dominant.tolist(), "layers": layers, "l2_coefficient": c,
             "gradient_batches": int(gradient_batches) if grads else 0}
 

@@ -471,6 +471,18 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                     L += [f"*{title}* (initial output-layer norm {init:.1f}):", "",
                           "| model | rho (layers) | data/L2 | " + " | ".join(heads) + " |",
                           "|---|---|---|" + "---|" * len(heads), *[row(n, u) for n, u in group.items()], ""]
+            signed = {n: u for n, u in grids.items() if "signed_mean_weight" in u}
+            if signed:
+                heads = [f"{c}/{r}" for c in ("right", "centre", "left") for r in ("slow", "mid", "fast")]
+                L += ["*GFNN grids, signed weights*: per expert the mean signed Catmull-Rom weight over the "
+                      "trained-on examples / the share of them that give it a negative weight (the spline's "
+                      "negative lobes, eq. 3.4) / the largest weight any of them gives it. A property of the data's "
+                      "grid coordinates and the axes, not of the training (runs measured before 2026-12-20 did "
+                      "not record it).", "",
+                      "| model | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads),
+                      *[f"| {n} | " + " | ".join(f"{m:+.4f} / {q:.2f} / {x:.3f}" for m, q, x in zip(
+                          u["signed_mean_weight"], u["negative_share"], u["max_weight"])) + " |"
+                        for n, u in signed.items()], ""]
         lag = d.get("speed_lag") or {}
         if lag:
             L += ["", "### Speed response lag on the lap (descriptive, not a pre-registered claim)", "",
