@@ -101,6 +101,9 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     assert m["mann8"]["speed_mean_sd_across_seeds"] == pytest.approx(np.std([80, 60], ddof=1))
     r0 = m["gfnn_linear_5"]["runs"][0]                            # its one free rollout's rejected frames
     assert r0["free_rejected"]["n"] == 1 and r0["free_rejected"]["mean"] >= 0
+    assert r0["free_rejected"]["per_rollout"] == [r0["free_rejected"]["mean"]]
+    assert isinstance(r0["lap_rejected"], int) and r0["lap_rejected"] >= 0   # the lap's own count
+    assert m["mann8"]["runs"][1]["lap_rejected"] is None          # the fabricated lap report has none
     assert m["mann8"]["runs"][1]["free_rejected"] is None         # a fabricated evaluation has none
     c = res["datasets"]["synthetic"]["claims"]["speed_mean_ratio_gfnn_over_mann8"]
     assert c["ratio"] == pytest.approx(32.0 / 70.0) and c["thesis"] == pytest.approx(32.2 / 67.6)
@@ -128,6 +131,10 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
                        datasets=("synthetic",), lap_seconds=1.0)
     page = (tmp_path / "docs" / "results" / "loc.md").read_text()
     assert "gfnn_cubic_3x3" in page and "lower mean speed error than MANN 8" in page
+    # the motion-quality row names the lap's rejected frames and each free rollout's
+    row = next(r for r in page.splitlines() if r.startswith("| gfnn_linear_5 | 0 | ") and "%" in r)
+    lin = m["gfnn_linear_5"]["runs"][0]
+    assert row.endswith(f" ({lin['lap_rejected']}) | {lin['free_rejected']['per_rollout'][0]} |")
     d = out["datasets"]["synthetic"]
     # two seeds each: a real verdict; ratio CI entirely below 1 here
     assert d["claims"]["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == "reproduced"

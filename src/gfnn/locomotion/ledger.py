@@ -51,7 +51,8 @@ def run_key(dataset: str, entry: str, seed: int) -> str:
 
 def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
     """One evaluation setting's run record from ``<run_dir>/<eval_dir>/eval.json`` (None if
-    not evaluated): lap errors, the lost-path share, free-rollout rejections and divergence,
+    not evaluated): lap errors, the lost-path share, the lap's and each free rollout's rejected
+    frames (the controller's row guard) and divergence,
     motion quality (gliding and contacts re-measured from the lap BVH,
     :func:`gfnn.locomotion.experiment.lap_quality`)."""
     from gfnn.locomotion.experiment import lap_quality, path_lost_fraction
@@ -70,9 +71,11 @@ def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
     rej = [f["report"]["rejected"] for f in free if "report" in f]
     return {"seed": int(run_dir.name[4:]), "steps": run.get("steps"), "path": e["path"],
             "path_lost_fraction": path_lost_fraction(ev.parent / "evaluation_lap.npz"),
-            "free_rejected": {"mean": float(np.mean(rej)), "n": len(rej)} if rej else None,
+            "free_rejected": {"mean": float(np.mean(rej)), "n": len(rej), "per_rollout": [int(r) for r in rej]}
+            if rej else None,
             "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
-            "diverged": e["report"]["diverged"], "free_rollouts_diverged": [f["diverged"] for f in free],
+            "diverged": e["report"]["diverged"], "lap_rejected": e["report"].get("rejected"),
+            "free_rollouts_diverged": [f["diverged"] for f in free],
             "quality": quality, "val_loss": run.get("val_loss")}
 
 

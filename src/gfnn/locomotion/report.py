@@ -420,14 +420,20 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "relative to the root at under a tenth of the root's speed, i.e. a frozen pose sliding along "
                   "(`gfnn.locomotion.evaluate.glide_fraction` on the lap's BVH; real gaits score 0).", "",
                   "| model | seed | foot sliding in contact (cm/s) | gliding | bone length error mean / max | jerk mean (m/s^3) "
-                  "| diverged frames |", "|---|---|---|---|---|---|---|"]
+                  "| diverged frames (rejected on the lap) | free rollouts: rejected frames each (or mean) |",
+                  "|---|---|---|---|---|---|---|---|"]
             for n, r in q:
                 qq = r["quality"]
                 gl = qq.get("glide_fraction")
+                lap_rej = "" if r.get("lap_rejected") is None else f" ({r['lap_rejected']})"
+                fr = r.get("free_rejected") or {}
+                free = (", ".join(str(v) for v in fr["per_rollout"]) if "per_rollout" in fr
+                        else f"mean {fr['mean']:.0f}" if fr else "-")
                 L.append(f"| {n} | {r['seed']} | {_f(qq.get('foot_sliding_mean_cm_s'))} | "
                          f"{'-' if gl is None else f'{100 * gl:.1f} %'} | "
                          f"{_f(qq.get('bone_length_rel_error_mean'), 3)} / {_f(qq.get('bone_length_rel_error_max'), 3)}"
-                         f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'} |")
+                         f" | {_f((qq.get('jerk_mean_cm_s3') or 0) / 100)} | {'yes' if r['diverged'] else 'no'}{lap_rej}"
+                         f" | {free} |")
         te = d.get("test_error_by_speed") or {}
         if te:
             keys = list(next(iter(te.values())))
