@@ -131,6 +131,11 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
                        datasets=("synthetic",), lap_seconds=1.0)
     page = (tmp_path / "docs" / "results" / "loc.md").read_text()
     assert "gfnn_cubic_3x3" in page and "lower mean speed error than MANN 8" in page
+    # the thesis's claims side by side at the top, before the dataset sections, ours left out
+    glance = page.split("## The thesis's claims at a glance")[1].split("## Dataset")[0]
+    assert "| a: GFNN cubic lower mean speed error than MANN 8 | 0.476 | " in glance
+    assert "**reproduced**, size" in glance and "ours:" not in glance and "descriptive" not in glance
+    assert "| d: restructuring helps GFNN and hurts MANN 8 | | no runs yet" in glance
     # the motion-quality row names the lap's rejected frames and each free rollout's
     row = next(r for r in page.splitlines() if r.startswith("| gfnn_linear_5 | 0 | ") and "%" in r)
     lin = m["gfnn_linear_5"]["runs"][0]

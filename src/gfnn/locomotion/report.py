@@ -296,6 +296,46 @@ def settings_summary(root: Path, datasets: Sequence[str], aggregates: dict | Non
     return out
 
 
+def _claims_at_a_glance(res: dict) -> list[str]:
+    """The thesis's claims (a)-(e), one row each, with every dataset's ratio, interval, seeds and
+    verdict side by side (the per-dataset claims tables below hold the rest, ours included)."""
+    rows: dict[str, dict] = {}
+    for ds, d in res["datasets"].items():
+        for k, c in (d.get("claims") or {}).items():
+            if c.get("claim", "")[:2] in ("a:", "b:", "c:", "d:", "e:", "e ") and "descriptive" not in c["verdict"]:
+                rows.setdefault(k, {})[ds] = c
+    if not rows:
+        return []
+    dss = list(res["datasets"])
+
+    def cell(c):
+        if c is None:
+            return "-"
+        if c.get("ratio") is None:
+            return c["verdict"]
+        extra = ""
+        if "size_matched" in c:
+            extra = ", size matched" if c["size_matched"] else ", size not matched"
+        if c.get("lost_runs"):
+            extra += f", {c['lost_runs']} runs lost the path"
+        return (f"{_f(c['ratio'], 3)} [{_f(c['ci95'][0], 3)}, {_f(c['ci95'][1], 3)}] ({c['n_a']}, {c['n_b']} seeds): "
+                f"**{c['verdict']}**{extra}")
+
+    L = ["## The thesis's claims at a glance", "",
+         "Each thesis claim on each dataset: ratio, 95 % bootstrap interval over seeds, seeds a side and the verdict "
+         "by the pre-registered rules (protocol §7 and its amendments); the dataset sections below have the details and "
+         "our own entries' claims.", "",
+         "| claim | thesis ratio | " + " | ".join(f"`{ds}`" for ds in dss) + " |", "|---|---|" + "---|" * len(dss)]
+    for k, per in rows.items():
+        first = next(iter(per.values()))
+        L.append(f"| {first['claim']} | {_f(first.get('thesis'), 3)} | "
+                 + " | ".join(cell(per.get(ds)) for ds in dss) + " |")
+    if not any(c["claim"].startswith("d:") for per in rows.values() for c in per.values()):
+        L.append("| d: restructuring helps GFNN and hurts MANN 8 | | " + " | ".join(
+            "no runs yet (`gfnn_cubic_3x3_norestruct`, `mann8_restruct`)" for _ in dss) + " |")
+    return L + [""]
+
+
 def report_markdown(res: dict, page_dir: Path) -> str:
     L = ["# Locomotion results (thesis ch. 4)", "",
          f"Protocol: [`locomotion_protocol.md`](locomotion_protocol.md) (pre-registered; verdict rules and the "
@@ -316,6 +356,7 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   for ds, secs in items.items() for sec, v in secs.items() if c in v.values())
                   for c in sorted({ck for secs in items.values() for v in secs.values() for ck in v.values()},
                                   key=str)) + ".", ""]
+    L += _claims_at_a_glance(res)
     for ds, d in res["datasets"].items():
         L += [f"## Dataset `{ds}`", ""]
         if d.get("generator_config_hashes"):
