@@ -37,6 +37,8 @@ step dog mann8_l2x100 0
 # the grid-smoothness entry (amendment 2026-12-20 08:39): dog seed 0 first, then synthetic
 step dog gfnn_cubic_3x3_smooth 0
 step synthetic gfnn_cubic_3x3_l2x100 0
+# the stronger smoothness entry (amendment 2026-12-20 11:34): dog seed 0 after the L2 entries'
+step dog gfnn_cubic_3x3_smooth1e4 0
 step synthetic mann8_l2x100 0
 # 2. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds
 for s in 3 4 5; do
@@ -44,10 +46,10 @@ for s in 3 4 5; do
     step dog mann8 $s
 done
 # 3. the L2 and smoothness entries' second and third seeds
-step synthetic gfnn_cubic_3x3_smooth 0
+step synthetic gfnn_cubic_3x3_smooth,gfnn_cubic_3x3_smooth1e4 0
 for s in 1 2; do
-    step dog gfnn_cubic_3x3_l2x100,mann8_l2x100,gfnn_cubic_3x3_smooth $s
-    step synthetic gfnn_cubic_3x3_l2x100,mann8_l2x100,gfnn_cubic_3x3_smooth $s
+    step dog gfnn_cubic_3x3_l2x100,mann8_l2x100,gfnn_cubic_3x3_smooth,gfnn_cubic_3x3_smooth1e4 $s
+    step synthetic gfnn_cubic_3x3_l2x100,mann8_l2x100,gfnn_cubic_3x3_smooth,gfnn_cubic_3x3_smooth1e4 $s
 done
 for s in 3 4 5; do
     step synthetic gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s

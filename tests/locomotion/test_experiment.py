@@ -19,7 +19,7 @@ def test_plan_puts_the_headline_runs_first_and_counts_the_protocol_seeds():
         ("mann8", 0, "synthetic"), ("mann8", 0, "dog")]
     per = {e: len({j.seed for j in jobs if j.entry == e}) for e in ENTRIES}
     assert per["gfnn_cubic_3x3"] == per["mann8"] == 6 and per["mann9"] == 3
-    assert len(jobs) == 2 * (6 + 6 + 5 + 3 * 14) + 2 * 3  # 14 three-seed entries on both, 2 on `dog` only
+    assert len(jobs) == 2 * (6 + 6 + 5 + 3 * 15) + 2 * 3  # 15 three-seed entries on both, 2 on `dog` only
     assert {j.dataset for j in jobs if j.entry in ("gfnn_cubic_3x3_env_mirror", "mann8_mirror")} == {"dog"}
     assert Job("dog", "mann8_mirror", 0, 10).config().mirror and not Job("dog", "mann8", 0, 10).config().mirror
     with pytest.raises(ValueError):
@@ -493,6 +493,8 @@ def test_the_smoothness_entry_trains_the_thesis_gfnn_with_lambda_s_and_is_judged
     assert {**smooth.to_dict(), "grid_smoothness": 0.0} == plain.to_dict()      # the only difference
     assert smooth.train_config().grid_smoothness == 100.0 and smooth.train_config().l2 == 1.0
     assert set(ENTRY_CONFIG["gfnn_cubic_3x3_smooth"]) == {"grid_smoothness"}
+    strong = Job("dog", "gfnn_cubic_3x3_smooth1e4", 0, 10).config()     # amendment 11:34: 100 times lambda_s
+    assert {**strong.to_dict(), "grid_smoothness": 100.0} == smooth.to_dict() and strong.grid_smoothness == 1e4
     with pytest.raises(ValueError, match="grid_smoothness .* needs the gfnn model"):
         LocomotionTrainConfig(model="mann8", grid_smoothness=1.0)
 
@@ -501,9 +503,12 @@ def test_the_smoothness_entry_trains_the_thesis_gfnn_with_lambda_s_and_is_judged
                          for v, r in zip(speeds, rejected)]}
 
     models = {"gfnn_cubic_3x3": runs((30, 31), (1700, 1800)), "mann8": runs((60, 70), (0, 0)),
-              "gfnn_cubic_3x3_smooth": runs((29, 30), (100, 200))}
+              "gfnn_cubic_3x3_smooth": runs((29, 30), (100, 200)),
+              "gfnn_cubic_3x3_smooth1e4": runs((40, 41), (2000, 1900))}
     c = judge(extra_claims(models))
     assert c["free_rejected_ratio_smooth_over_cubic"]["verdict"] == "reproduced"
+    assert c["free_rejected_ratio_smooth1e4_over_cubic"]["verdict"] == "not reproduced"   # judged on its own
+    assert c["speed_mean_ratio_smooth1e4_over_mann8"]["verdict"] == "reproduced"
     assert c["speed_mean_ratio_smooth_over_mann8"]["verdict"] == "reproduced"
     assert c["path_mean_ratio_smooth_over_cubic"]["verdict"] == "not reproduced"   # equal paths: not lower
 

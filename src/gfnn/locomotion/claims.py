@@ -167,7 +167,8 @@ def headline_claims(gfnn_models: dict, mann_models: dict, bootstrap_seed: int = 
 #: one: (claim tag, entry, label, (MANN entry, tag, label), (GFNN entry, tag, label)). The
 #: fitted-axes GFNN (amendment 2026-12-13 18:38), the speed-dependent direction envelope
 #: (21:11) and the envelope on mirrored `dog` takes against MANN 8 on the same takes (21:57);
-#: the L2 entries (2026-12-14 03:20), the pruned grid (03:45), grid smoothness (2026-12-20 08:39).
+#: the L2 entries (2026-12-14 03:20), the pruned grid (03:45), grid smoothness (2026-12-20 08:39;
+#: 100 times stronger: 11:34).
 OUR_ENTRIES = (
     ("fit", "gfnn_cubic_3x3_fit", "GFNN fitted axes",
      ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "the thesis's axes")),
@@ -182,14 +183,18 @@ OUR_ENTRIES = (
      ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "unpruned (same seeds)")),
     ("smooth", "gfnn_cubic_3x3_smooth", "GFNN grid smoothness",
      ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "no smoothness (the thesis's)")),
+    ("smooth1e4", "gfnn_cubic_3x3_smooth1e4", "GFNN grid smoothness 1e4",
+     ("mann8", "mann8", "MANN 8"), ("gfnn_cubic_3x3", "cubic", "no smoothness (the thesis's)")),
 )
 #: our entries whose pre-registered prediction is about free control (amendments 2026-12-14
-#: 03:20, 03:45, 2026-12-20 08:39): (claim tag, entry, label, (GFNN reference entry, tag, label)); judged on the mean
+#: 03:20, 03:45, 2026-12-20 08:39, 11:34): (claim tag, entry, label, (GFNN reference entry, tag, label)); judged on the mean
 #: rejected frames per 10-minute free rollout, ratio below 1
 FREE_CONTROL_CLAIMS = (
     ("l2x100", "gfnn_cubic_3x3_l2x100", "GFNN L2 100", ("gfnn_cubic_3x3", "cubic", "L2 1 (the thesis's)")),
     ("pruned", "gfnn_cubic_3x3_pruned", "GFNN pruned", ("gfnn_cubic_3x3", "cubic", "unpruned (same seeds)")),
     ("smooth", "gfnn_cubic_3x3_smooth", "GFNN grid smoothness",
+     ("gfnn_cubic_3x3", "cubic", "no smoothness (the thesis's)")),
+    ("smooth1e4", "gfnn_cubic_3x3_smooth1e4", "GFNN grid smoothness 1e4",
      ("gfnn_cubic_3x3", "cubic", "no smoothness (the thesis's)")),
 )
 

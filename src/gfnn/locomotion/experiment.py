@@ -52,6 +52,7 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
     "gfnn_cubic_3x3_l2x100": ("gfnn", True, None),
     "gfnn_cubic_3x3_pruned": ("gfnn", True, None),
     "gfnn_cubic_3x3_smooth": ("gfnn", True, None),
+    "gfnn_cubic_3x3_smooth1e4": ("gfnn", True, None),
     "mann8": ("mann8", False, None),
     "mann8_mirror": ("mann8", False, None),
     "mann8_restruct": ("mann8", True, None),
@@ -61,14 +62,15 @@ ENTRIES: dict[str, tuple[str, bool, int | None]] = {
 }
 
 #: training-config overrides of an entry (amendments 2026-12-13 18:38, 21:11, 21:57, 2026-12-14
-#: 03:20, 2026-12-20 08:39): ours, not the thesis's
+#: 03:20, 2026-12-20 08:39 and 11:34): ours, not the thesis's
 ENTRY_CONFIG: dict[str, dict[str, Any]] = {"gfnn_cubic_3x3_fit": {"fit_axes": True},
                                            "gfnn_cubic_3x3_env": {"fit_envelope": True},
                                            "gfnn_cubic_3x3_env_mirror": {"fit_envelope": True, "mirror": True},
                                            "mann8_mirror": {"mirror": True},
                                            "gfnn_cubic_3x3_l2x100": {"l2": 100.0},
                                            "mann8_l2x100": {"l2": 100.0},
-                                           "gfnn_cubic_3x3_smooth": {"grid_smoothness": 100.0}}
+                                           "gfnn_cubic_3x3_smooth": {"grid_smoothness": 100.0},
+                                           "gfnn_cubic_3x3_smooth1e4": {"grid_smoothness": 10_000.0}}
 #: entries derived from the cubic GFNN of the same dataset, seed and schedule without training,
 #: besides the linear bakes: entry -> how (amendment 2026-12-14 03:45:
 #: :func:`gfnn.locomotion.experts.prune_model_file`)
