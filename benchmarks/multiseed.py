@@ -1,0 +1,205 @@
+"""Several seeds in one process: S models stepped one after another vs one ``torch.func.vmap`` step.
+
+    .venv/bin/python benchmarks/multiseed.py [--rounds 9] [--inner 3] [--seeds 3 6] [--threads 1]
+
+Issue 5's compute plan suggests training several seeds of a locomotion entry in one process
+(e.g. with ``torch.func``). This measures what that buys on the CPU before anything is built on
+it. Quadruped-size models (Table 4-1: 210 -> 512 -> 512 -> 351, batch 32 per seed, dropout 0.3,
+the locomotion trainer's defaults): GFNN cubic 3x3 and MANN 8. One *seed-step* is forward + MSE
+backward + fused Adam step of one model on its own batch.
+
+* ``sequential``: S independent models, each with its own fused Adam, stepped in turn (what
+  S queue jobs do, minus the data sampling and logging both variants would share);
+* ``vmap``: the S models' parameters stacked (``torch.func.stack_module_state``), one
+  ``vmap(functional_call)`` forward over (S, 32, ...) inputs with dropout drawn per seed
+  (``randomness="different"``), the sum of the S losses backpropagated once, one fused Adam
+  over the stacked tensors. Each seed's gradient is exactly its own loss's (the losses share
+  no parameters). GFNN's expert weights are computed for all S x 32 rows in one call outside
+  the vmap (the input checks of :func:`gfnn.grid.sparse_grid_weights` are data-dependent control
+  flow, which vmap refuses; the weights depend only on the data, not on the parameters).
+
+Both variants run on the trainer's memory setting (:func:`gfnn.train.memory.retain_freed_memory`).
+Rounds alternate the variants; the reported number is the median of per-round ratios
+(sequential / vmap time per seed-step, > 1 means vmap is faster) with a bootstrap 95 % CI.
+Writes benchmarks/results/multiseed.json and docs/results/multiseed.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+
+import numpy as np
+import torch
+from torch.func import functional_call, stack_module_state, vmap
+
+from _common import ROOT, RESULTS, interleaved, metadata, ratio_ci, write_json
+from gfnn.nn import GFNN, MANN
+from gfnn.nn.blend import Mixture
+from gfnn.train.memory import retain_freed_memory
+
+DIMS = (210, 351, (512, 512))
+BATCH = 32
+DROPOUT = 0.3
+MODELS = {
+    "gfnn_cubic_3x3": lambda dropout=DROPOUT: GFNN(DIMS[0], DIMS[1], DIMS[2], (3, 3), dropout=dropout),
+    "mann8": lambda dropout=DROPOUT: MANN(DIMS[0], DIMS[1], DIMS[2], 8, list(range(17)), dropout=dropout),
+}
+
+
+class _DenseMixtureRun(torch.nn.Module):
+    """A GFNN's layers on precomputed dense expert weights (vmap-able: no data checks)."""
+
+    def __init__(self, model: GFNN):
+        super().__init__()
+        self.model = model
+
+    def forward(self, x, wd):
+        return self.model.run(x, Mixture(self.model.num_experts, wd, None), "outputs_dense")
+
+
+def _data(S: int, K: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(S, BATCH, DIMS[0], generator=g)
+    y = torch.randn(S, BATCH, DIMS[1], generator=g)
+    gam = torch.rand(S, BATCH, K, generator=g) if K else None
+    return x, y, gam
+
+
+def sequential_step(models, x, y, gam):
+    opts = [torch.optim.Adam(m.parameters(), lr=1e-4, fused=True) for m in models]
+
+    def step():
+        for i, (m, opt) in enumerate(zip(models, opts)):
+            opt.zero_grad(set_to_none=True)
+            out = m(x[i], gam[i]) if gam is not None else m(x[i])
+            torch.nn.functional.mse_loss(out, y[i]).backward()
+            opt.step()
+
+    return step
+
+
+def vmap_step(models, x, y, gam):
+    S = len(models)
+    if gam is not None:
+        wrapped = [_DenseMixtureRun(copy.deepcopy(m)) for m in models]
+        first = models[0]
+    else:
+        wrapped = [copy.deepcopy(m) for m in models]
+        first = None
+    params, buffers = stack_module_state(wrapped)
+    params = {k: torch.nn.Parameter(v.detach().clone()) for k, v in params.items()}
+    base = copy.deepcopy(wrapped[0]).to("meta")
+    fn = vmap(lambda p, b, *a: functional_call(base, (p, b), a), randomness="different")
+    opt = torch.optim.Adam(params.values(), lr=1e-4, fused=True)
+
+    def step():
+        opt.zero_grad(set_to_none=True)
+        if first is not None:
+            wd = first.mixture(gam.reshape(S * BATCH, -1)).dense().reshape(S, BATCH, -1)
+            out = fn(params, buffers, x, wd)
+        else:
+            out = fn(params, buffers, x)
+        ((out - y) ** 2).mean(dim=(1, 2)).sum().backward()
+        opt.step()
+
+    step.params, step.opt = params, opt
+    return step
+
+
+def check_same_gradients(name: str, S: int = 2) -> float:
+    """vmap's gradients == the S separate models' gradients (dropout off, same inputs and
+    initial weights): the largest absolute difference over every parameter of every seed,
+    relative to that tensor's largest gradient."""
+    torch.manual_seed(1)
+    models = [MODELS[name](dropout=0.0) for _ in range(S)]
+    K = 2 if name.startswith("gfnn") else 0
+    x, y, gam = _data(S, K, seed=1)
+    vstep = vmap_step(models, x, y, gam)
+    vstep.opt.step = lambda: None          # keep the gradients, skip the update
+    vstep()
+    for i, m in enumerate(models):
+        out = m(x[i], gam[i]) if K else m(x[i])
+        torch.nn.functional.mse_loss(out, y[i]).backward()
+    prefix = "model." if K else ""
+    worst = 0.0
+    for k, stacked in vstep.params.items():
+        ref = torch.stack([dict(m.named_parameters())[k[len(prefix):]].grad for m in models])
+        worst = max(worst, float((stacked.grad - ref).abs().max() / ref.abs().max()))
+    return worst
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rounds", type=int, default=9)
+    ap.add_argument("--inner", type=int, default=3)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[3, 6])
+    ap.add_argument("--threads", type=int, default=1)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    retain_freed_memory()
+    rows = []
+    for name, make in MODELS.items():
+        K = 2 if name.startswith("gfnn") else 0
+        diff = check_same_gradients(name)
+        for S in a.seeds:
+            torch.manual_seed(0)
+            models = [make() for _ in range(S)]
+            x, y, gam = _data(S, K)
+            fns = {"sequential": sequential_step(models, x, y, gam), "vmap": vmap_step(models, x, y, gam)}
+            t = interleaved(fns, rounds=a.rounds, inner=a.inner, warmup=2)
+            r = ratio_ci(t["sequential"], t["vmap"])
+            rows.append({
+                "model": name, "seeds": S, "batch_per_seed": BATCH,
+                "ms_per_seed_step": {k: float(1e3 * np.median(v) / S) for k, v in t.items()},
+                "speedup_vmap": r, "gradient_max_rel_diff": diff,
+            })
+            print(f"{name:15s} S={S}: sequential {rows[-1]['ms_per_seed_step']['sequential']:.1f} ms, "
+                  f"vmap {rows[-1]['ms_per_seed_step']['vmap']:.1f} ms per seed-step; "
+                  f"speed-up {r['ratio']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]", flush=True)
+    meta = metadata(seeds=[0])
+    meta["machine"]["load_avg_at_end"] = __import__("os").getloadavg()
+    out = {"meta": meta, "rows": rows}
+    write_json(RESULTS / "multiseed.json", out)
+    write_page(out)
+
+
+def write_page(out: dict) -> None:
+    m = out["meta"]
+    mc = m["machine"]
+    lines = [
+        "# Several seeds in one process (`torch.func.vmap`) vs one after another",
+        "",
+        f"Made by `{m['command']}` at commit `{m['git_commit'][:7]}`{' (dirty tree)' if m['git_dirty'] else ''}, "
+        f"{m['date']}, on {mc['cpu']} ({mc['cores']} cores; load average {mc['load_avg_at_start'][0]:.1f} at the "
+        f"start, {mc['load_avg_at_end'][0]:.1f} at the end), torch {mc['torch']}, {mc['torch_threads']} torch thread(s).",
+        "",
+        "Issue 5's compute plan suggests training several seeds in one process. Quadruped-size models "
+        "(210 -> 512 -> 512 -> 351, batch 32 per seed, dropout 0.3, fused Adam, the trainer's memory setting); "
+        "a seed-step is one model's forward + MSE backward + Adam step. `sequential`: S models stepped in turn; "
+        "`vmap`: the S models stacked and stepped as one (`torch.func.stack_module_state` + `vmap`, dropout per seed). "
+        "Speed-up = sequential / vmap time per seed-step, median of per-round ratios with a bootstrap 95 % CI. "
+        "`gradient diff`: vmap's gradients vs each separate model's on the same inputs and initial weights, dropout off: largest absolute difference over every parameter tensor of every seed, relative to that tensor's largest gradient (float32 rounding if the two compute the same thing). "
+        "No thesis number: the thesis reports no training speed. Method: `benchmarks/multiseed.py` docstring.",
+        "",
+        "| model | seeds in one step | ms/seed-step sequential | ms/seed-step vmap | speed-up, 95 % CI | gradient diff |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in out["rows"]:
+        s = r["speedup_vmap"]
+        lines.append(
+            f"| {r['model']} | {r['seeds']} | {r['ms_per_seed_step']['sequential']:.1f} | "
+            f"{r['ms_per_seed_step']['vmap']:.1f} | {s['ratio']:.2f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] "
+            f"({s['rounds']} rounds) | {r['gradient_max_rel_diff']:.1e} |")
+    lines += ["", "## Reading", "", "(see benchmarks/multiseed_discussion.md)", ""]
+    disc = ROOT / "benchmarks" / "multiseed_discussion.md"
+    if disc.exists():
+        lines[-2:] = [disc.read_text().strip(), ""]
+    page = ROOT / "docs" / "results" / "multiseed.md"
+    tmp = page.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(page)
+
+
+if __name__ == "__main__":
+    main()
