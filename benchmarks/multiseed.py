@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
 
 import numpy as np
 import torch
@@ -45,6 +46,8 @@ MODELS = {
     "gfnn_cubic_3x3": lambda dropout=DROPOUT: GFNN(DIMS[0], DIMS[1], DIMS[2], (3, 3), dropout=dropout),
     "mann8": lambda dropout=DROPOUT: MANN(DIMS[0], DIMS[1], DIMS[2], 8, list(range(17)), dropout=dropout),
 }
+#: grid coordinates per row a model reads besides x (0: none, MANN gates on x itself)
+GRID_DIMS = {"gfnn_cubic_3x3": 2, "mann8": 0}
 
 
 class _DenseMixtureRun(torch.nn.Module):
@@ -66,14 +69,19 @@ def _data(S: int, K: int, seed: int = 0):
     return x, y, gam
 
 
+def _seed_loss(m, x, y, gam, i: int) -> torch.Tensor:
+    """Seed i's MSE on its own model (GFNN reads its grid coordinates, MANN gates on x)."""
+    out = m(x[i], gam[i]) if gam is not None else m(x[i])
+    return torch.nn.functional.mse_loss(out, y[i])
+
+
 def sequential_step(models, x, y, gam):
     opts = [torch.optim.Adam(m.parameters(), lr=1e-4, fused=True) for m in models]
 
     def step():
         for i, (m, opt) in enumerate(zip(models, opts)):
             opt.zero_grad(set_to_none=True)
-            out = m(x[i], gam[i]) if gam is not None else m(x[i])
-            torch.nn.functional.mse_loss(out, y[i]).backward()
+            _seed_loss(m, x, y, gam, i).backward()
             opt.step()
 
     return step
@@ -81,14 +89,9 @@ def sequential_step(models, x, y, gam):
 
 def vmap_step(models, x, y, gam):
     S = len(models)
-    if gam is not None:
-        wrapped = [_DenseMixtureRun(copy.deepcopy(m)) for m in models]
-        first = models[0]
-    else:
-        wrapped = [copy.deepcopy(m) for m in models]
-        first = None
-    params, buffers = stack_module_state(wrapped)
-    params = {k: torch.nn.Parameter(v.detach().clone()) for k, v in params.items()}
+    first = models[0] if gam is not None else None
+    wrapped = [_DenseMixtureRun(m) for m in models] if gam is not None else list(models)
+    params, buffers = stack_module_state(wrapped)   # new stacked leaf tensors: the models stay as they are
     base = copy.deepcopy(wrapped[0]).to("meta")
     fn = vmap(lambda p, b, *a: functional_call(base, (p, b), a), randomness="different")
     opt = torch.optim.Adam(params.values(), lr=1e-4, fused=True)
@@ -113,15 +116,13 @@ def check_same_gradients(name: str, S: int = 2) -> float:
     relative to that tensor's largest gradient."""
     torch.manual_seed(1)
     models = [MODELS[name](dropout=0.0) for _ in range(S)]
-    K = 2 if name.startswith("gfnn") else 0
-    x, y, gam = _data(S, K, seed=1)
+    x, y, gam = _data(S, GRID_DIMS[name], seed=1)
     vstep = vmap_step(models, x, y, gam)
     vstep.opt.step = lambda: None          # keep the gradients, skip the update
     vstep()
     for i, m in enumerate(models):
-        out = m(x[i], gam[i]) if K else m(x[i])
-        torch.nn.functional.mse_loss(out, y[i]).backward()
-    prefix = "model." if K else ""
+        _seed_loss(m, x, y, gam, i).backward()
+    prefix = "model." if gam is not None else ""
     worst = 0.0
     for k, stacked in vstep.params.items():
         ref = torch.stack([dict(m.named_parameters())[k[len(prefix):]].grad for m in models])
@@ -140,12 +141,11 @@ def main(argv=None) -> None:
     retain_freed_memory()
     rows = []
     for name, make in MODELS.items():
-        K = 2 if name.startswith("gfnn") else 0
         diff = check_same_gradients(name)
         for S in a.seeds:
             torch.manual_seed(0)
             models = [make() for _ in range(S)]
-            x, y, gam = _data(S, K)
+            x, y, gam = _data(S, GRID_DIMS[name])
             fns = {"sequential": sequential_step(models, x, y, gam), "vmap": vmap_step(models, x, y, gam)}
             t = interleaved(fns, rounds=a.rounds, inner=a.inner, warmup=2)
             r = ratio_ci(t["sequential"], t["vmap"])
@@ -158,7 +158,7 @@ def main(argv=None) -> None:
                   f"vmap {rows[-1]['ms_per_seed_step']['vmap']:.1f} ms per seed-step; "
                   f"speed-up {r['ratio']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]", flush=True)
     meta = metadata(seeds=[0])
-    meta["machine"]["load_avg_at_end"] = __import__("os").getloadavg()
+    meta["machine"]["load_avg_at_end"] = os.getloadavg()
     out = {"meta": meta, "rows": rows}
     write_json(RESULTS / "multiseed.json", out)
     write_page(out)
@@ -191,10 +191,8 @@ def write_page(out: dict) -> None:
             f"| {r['model']} | {r['seeds']} | {r['ms_per_seed_step']['sequential']:.1f} | "
             f"{r['ms_per_seed_step']['vmap']:.1f} | {s['ratio']:.2f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] "
             f"({s['rounds']} rounds) | {r['gradient_max_rel_diff']:.1e} |")
-    lines += ["", "## Reading", "", "(see benchmarks/multiseed_discussion.md)", ""]
     disc = ROOT / "benchmarks" / "multiseed_discussion.md"
-    if disc.exists():
-        lines[-2:] = [disc.read_text().strip(), ""]
+    lines += ["", "## Reading", "", disc.read_text().strip() if disc.exists() else "(no discussion yet)", ""]
     page = ROOT / "docs" / "results" / "multiseed.md"
     tmp = page.with_suffix(".md.tmp")
     tmp.write_text("\n".join(lines))
