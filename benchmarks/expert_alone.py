@@ -92,12 +92,15 @@ def _grid_table(vals: np.ndarray, sizes, fmt: str) -> list[str]:
 
 def page(res: dict) -> str:
     out = ["# Each expert alone: weights' and biases' shares of its output", "",
-           "Made by `.venv/bin/python benchmarks/expert_alone.py RUN_DIR ...` (module docstring:",
-           "method). Per run: every expert fed the run's training inputs (every "
-           f"{res['every']}-th) with the grid coordinate at its knot. Output layer in normalised",
-           "output units (the data's std is 1 per feature). Grids are 3x3 locomotion grids:",
-           "axis 0 is the direction (0 = A -pi, 1 = straight ahead, 2 = A +pi), axis 1 the",
-           "speed (0 = standing, 2 = VMax). No thesis number: the analysis is ours.", ""]
+           "Made by `.venv/bin/python benchmarks/expert_alone.py RUN_DIR ...` (method: the",
+           "script's docstring). Per run, every expert is fed the run's training inputs (every",
+           f"{res['every']}-th) with the grid coordinate at its knot, where the blend is that expert",
+           "alone. The output layer is in normalised output units (the data's std is 1 per",
+           "feature). The grids are 3x3 locomotion grids: axis 0 is the direction (0: A = -pi,",
+           "1: straight ahead, 2: A = +pi), axis 1 the speed (0: standing, 1: VMax / 2, 2: VMax).",
+           "No thesis number: the analysis is ours. Reading: the results page for locomotion,",
+           "[\"What drives the corner experts' outputs\"](locomotion.md) (from",
+           "`benchmarks/locomotion_discussion.md`).", ""]
     for label, r in sorted(res["runs"].items()):
         sizes = tuple(r["grid_sizes"])
         if len(sizes) != 2:

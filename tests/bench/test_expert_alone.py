@@ -1,0 +1,67 @@
+"""benchmarks/expert_alone.py: gamma at a knot is its expert alone, and the shares are the model's."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from gfnn import GFNN, grid_weights
+from gfnn.io.modelfile import read_model_file, save_model
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def ea():
+    sys.path.insert(0, str(BENCH))
+    try:
+        spec = importlib.util.spec_from_file_location("expert_alone_bench", BENCH / "expert_alone.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(BENCH))
+    return mod
+
+
+@pytest.mark.parametrize("sizes,periodic", [((3, 3), (False, False)), ((4,), (True,)), ((2, 3), (True, False))])
+@pytest.mark.parametrize("mode", ["cubic", "linear"])
+def test_knots_are_one_hot_in_expert_order(ea, sizes, periodic, mode):
+    w = grid_weights(ea.knot_gammas(sizes, periodic), sizes, periodic, mode=mode)
+    np.testing.assert_allclose(w, np.eye(int(np.prod(sizes))), atol=1e-7)
+
+
+def test_shares_match_the_torch_model_at_each_knot(ea, tmp_path):
+    torch.manual_seed(0)
+    model = GFNN(5, 4, (6, 7), (3, 3), periodic=(False, False), activation="relu", dropout=0.0).eval()
+    with torch.no_grad():   # distinct, non-zero biases per expert
+        for layer in model.layers:
+            layer.bias.normal_()
+    save_model(tmp_path / "m", model)
+    header, arrays = read_model_file(tmp_path / "m.json")
+    x = np.random.default_rng(1).normal(size=(50, 5)).astype(np.float32)
+    r = ea.expert_alone(header, arrays, x)
+    assert r["frames"] == 50 and r["knot_weight_max_off"] < 1e-6
+    knots = torch.as_tensor(ea.knot_gammas((3, 3), (False, False)), dtype=torch.float32)
+    b_last = arrays["model.layers.2.bias"]
+    for e in range(9):
+        with torch.no_grad():
+            y = model(torch.from_numpy(x), knots[e].expand(50, 2)).numpy()
+        wh = y - b_last[e]     # the output layer's weight part alone
+        assert r["rms_wh"][2][e] == pytest.approx(float(np.sqrt(np.mean(wh.astype(np.float64) ** 2))), rel=1e-4)
+        assert r["rms_b"][2][e] == pytest.approx(float(np.sqrt(np.mean(b_last[e].astype(np.float64) ** 2))), rel=1e-6)
+    # every expert differs, so the per-expert numbers must too (a loop over one expert would not)
+    assert len({round(v, 6) for v in r["rms_wh"][2]}) == 9
+
+
+def test_rejects_a_model_without_a_grid(ea, tmp_path):
+    from gfnn import MLP
+
+    save_model(tmp_path / "mlp", MLP(3, 2, (4,)))
+    header, arrays = read_model_file(tmp_path / "mlp.json")
+    with pytest.raises(ValueError, match="needs a GFNN"):
+        ea.expert_alone(header, arrays, np.zeros((2, 3), np.float32))
