@@ -27,18 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from _common import RESULTS, ROOT, metadata, write_json
-from gfnn.grid import grid_weights
+from gfnn.grid import grid_weights, knots as grid_knots
 from gfnn.io.modelfile import read_model_file
 from gfnn.runtime.kernel import activate
 from gfnn.runtime.normalize import NormStats
 
 PAGE = ROOT / "docs" / "results" / "expert_alone.md"
-
-
-def knot_gammas(sizes, periodic) -> np.ndarray:
-    """(E, K) grid coordinates of every knot, experts in C order (``gfnn.grid_weights``)."""
-    axes = [np.arange(n) / (n if p else max(n - 1, 1)) for n, p in zip(sizes, periodic)]
-    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(sizes))
 
 
 def expert_alone(header: dict, arrays: dict, x: np.ndarray) -> dict:
@@ -51,7 +45,7 @@ def expert_alone(header: dict, arrays: dict, x: np.ndarray) -> dict:
     sizes, periodic = tuple(cfg["grid_sizes"]), tuple(cfg["periodic"])
     n_layers = len(cfg["hidden"]) + 1
     h0 = NormStats(arrays["input_norm.mean"], arrays["input_norm.std"]).apply(x.astype(np.float32))
-    knots = knot_gammas(sizes, periodic)
+    knots = grid_knots(sizes, periodic)
     wk = grid_weights(knots, sizes, periodic, mode=cfg.get("mode", "cubic"))
     E = wk.shape[1]
     off = float(np.max(np.abs(wk - np.eye(E))))

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from gfnn import GFNN, grid_weights
+from gfnn import GFNN
+from gfnn.grid import knots as grid_knots
 from gfnn.io.modelfile import read_model_file, save_model
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
@@ -28,13 +29,6 @@ def ea():
     return mod
 
 
-@pytest.mark.parametrize("sizes,periodic", [((3, 3), (False, False)), ((4,), (True,)), ((2, 3), (True, False))])
-@pytest.mark.parametrize("mode", ["cubic", "linear"])
-def test_knots_are_one_hot_in_expert_order(ea, sizes, periodic, mode):
-    w = grid_weights(ea.knot_gammas(sizes, periodic), sizes, periodic, mode=mode)
-    np.testing.assert_allclose(w, np.eye(int(np.prod(sizes))), atol=1e-7)
-
-
 def test_shares_match_the_torch_model_at_each_knot(ea, tmp_path):
     torch.manual_seed(0)
     model = GFNN(5, 4, (6, 7), (3, 3), periodic=(False, False), activation="relu", dropout=0.0).eval()
@@ -46,7 +40,7 @@ def test_shares_match_the_torch_model_at_each_knot(ea, tmp_path):
     x = np.random.default_rng(1).normal(size=(50, 5)).astype(np.float32)
     r = ea.expert_alone(header, arrays, x)
     assert r["frames"] == 50 and r["knot_weight_max_off"] < 1e-6
-    knots = torch.as_tensor(ea.knot_gammas((3, 3), (False, False)), dtype=torch.float32)
+    knots = torch.as_tensor(grid_knots((3, 3), (False, False)), dtype=torch.float32)
     b_last = arrays["model.layers.2.bias"]
     for e in range(9):
         with torch.no_grad():
