@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
@@ -14,19 +10,9 @@ from gfnn import GFNN
 from gfnn.grid import knots as grid_knots
 from gfnn.io.modelfile import read_model_file, save_model
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
-
-
 @pytest.fixture(scope="module")
-def ea():
-    sys.path.insert(0, str(BENCH))
-    try:
-        spec = importlib.util.spec_from_file_location("expert_alone_bench", BENCH / "expert_alone.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(BENCH))
-    return mod
+def ea(bench_script):
+    return bench_script("expert_alone")
 
 
 def test_shares_match_the_torch_model_at_each_knot(ea, tmp_path):
