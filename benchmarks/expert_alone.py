@@ -63,7 +63,7 @@ def expert_alone(header: dict, arrays: dict, x: np.ndarray) -> dict:
             h = wh + b
             if i < n_layers - 1:
                 h = activate(h, cfg.get("activation", "relu"))
-    return {"grid_sizes": list(sizes), "periodic": list(periodic), "knots": knots.tolist(),
+    return {"grid_sizes": list(sizes), "periodic": list(periodic),
             "knot_weight_max_off": off,
             "rms_wh": rms_wh.tolist(), "rms_b": rms_b.tolist(),
             "frames": int(len(x))}
