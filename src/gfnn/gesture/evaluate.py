@@ -1,0 +1,176 @@
+"""Evaluation of a gesture recogniser as in thesis §5.4.6 (Table 5-1, fig. 5-4), and more.
+
+Per class (lines 3335-3342): **precision**, frames of the class correctly classified over all
+frames predicted as that class; **recall**, over all frames of the class; **most correct**,
+the fraction of *examples* (a complete gesture, or a continuous No-gesture stretch) whose
+frames are mostly (more than half) classified correctly (Table 5-1's last column).
+
+Progress (fig. 5-4): predicted vs true progress over the gesture, in bins of the true value
+(mean, 50 % and 95 % bands, classification accuracy per bin); ``progress_mae_mid`` is the mean
+absolute progress error on gesture frames whose true progress lies in the middle half
+``[0.25, 0.75]``, where the thesis says the prediction "becomes close to the actual progress".
+
+Ours, beyond the thesis: ``false_triggers_per_idle_min`` on takes with no gesture at all (a
+trigger is a run of at least ``min_trigger_frames`` consecutive frames predicted as one
+strike; a game reacting to the recogniser sees each as a phantom attack), the confusion
+matrix, and 95 % bootstrap intervals over takes (players) for every per-class figure.
+All figures are computed from per-frame predictions of the numpy runtime.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gfnn.gesture.features import recording_features
+from gfnn.gesture.recording import NONE, Recording
+from gfnn.gesture.runtime import GestureModel, predict_logits, scores
+
+
+def predict_take(model: GestureModel, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(predicted class (T,), scores (T, S + 1), progress (T,))`` for a take."""
+    tau = float(model.config.get("body", {}).get("tau", 0.1055))
+    rotation = str(model.config.get("body", {}).get("rotation", "yaw"))
+    sc, prog = scores(predict_logits(model, recording_features(rec, tau, rotation)))
+    return sc.argmax(-1), sc, prog
+
+
+def confusion(y_true: np.ndarray, y_pred: np.ndarray, n: int) -> np.ndarray:
+    """``C[i, j]``: frames of true class i predicted as j."""
+    return np.bincount(y_true * n + y_pred, minlength=n * n).reshape(n, n)
+
+
+def precision_recall(conf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    tp = np.diag(conf).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return tp / conf.sum(0), tp / conf.sum(1)
+
+
+def _segments(labels: np.ndarray, progress: np.ndarray) -> list[tuple[int, int, int]]:
+    brk = np.flatnonzero((labels[1:] != labels[:-1]) | ((labels[1:] != NONE) & (progress[1:] < progress[:-1]))) + 1
+    a = np.concatenate([[0], brk])
+    b = np.concatenate([brk, [len(labels)]])
+    return [(int(labels[i]), int(i), int(j)) for i, j in zip(a, b)]
+
+
+def take_stats(rec: Recording, pred: np.ndarray, prog: np.ndarray, n: int) -> dict:
+    """Counts of one take, to be summed (or bootstrapped) over takes."""
+    conf = confusion(rec.labels, pred, n)
+    seg_total = np.zeros(n, int)
+    seg_mostly = np.zeros(n, int)
+    for c, a, b in _segments(rec.labels, rec.progress):  # per example, not per frame
+        seg_total[c] += 1
+        seg_mostly[c] += int(np.mean(pred[a:b] == c) > 0.5)
+    g = rec.labels != NONE
+    mid = g & (rec.progress >= 0.25) & (rec.progress <= 0.75)
+    return {"conf": conf, "seg_total": seg_total, "seg_mostly": seg_mostly,
+            "mid_abs_err": float(np.abs(prog[mid] - rec.progress[mid]).sum()), "mid_frames": int(mid.sum())}
+
+
+def trigger_runs(pred: np.ndarray, min_frames: int) -> int:
+    """Number of runs of one strike class lasting at least ``min_frames`` frames."""
+    strike = pred != NONE
+    edges = np.flatnonzero(np.diff(np.concatenate([[NONE], pred, [NONE]])) != 0)
+    count = 0
+    for a, b in zip(edges[:-1], edges[1:]):  # per run, not per frame
+        if strike[a] and b - a >= min_frames:
+            count += 1
+    return count
+
+
+def progress_curve(recs, progs, preds, bins: int = 20) -> dict:
+    """Fig. 5-4: per bin of true progress, prediction mean and 50 % / 95 % bands, accuracy."""
+    t = np.concatenate([r.progress[r.labels != NONE] for r in recs])
+    p = np.concatenate([q[r.labels != NONE] for r, q in zip(recs, progs)])
+    ok = np.concatenate([(c == r.labels)[r.labels != NONE] for r, c in zip(recs, preds)])
+    idx = np.minimum((t * bins).astype(int), bins - 1)
+    out = {"bin_centres": ((np.arange(bins) + 0.5) / bins).tolist(), "mean": [], "q025": [], "q25": [],
+           "q75": [], "q975": [], "accuracy": [], "frames": []}
+    for k in range(bins):
+        s = idx == k
+        v = p[s]
+        out["frames"].append(int(s.sum()))
+        if not s.any():
+            for key in ("mean", "q025", "q25", "q75", "q975", "accuracy"):
+                out[key].append(None)
+            continue
+        out["mean"].append(float(v.mean()))
+        for key, q in (("q025", 2.5), ("q25", 25), ("q75", 75), ("q975", 97.5)):
+            out[key].append(float(np.percentile(v, q)))
+        out["accuracy"].append(float(ok[s].mean()))
+    return out
+
+
+def summarise(stats: list[dict], labels: tuple[str, ...]) -> dict:
+    conf = sum(s["conf"] for s in stats)
+    prec, rec = precision_recall(conf)
+    tot = sum(s["seg_total"] for s in stats)
+    mostly = sum(s["seg_mostly"] for s in stats)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        most = mostly / tot
+    mid = sum(s["mid_frames"] for s in stats)
+    return {"precision": prec, "recall": rec, "most_correct": most, "examples": tot, "frames": conf.sum(1),
+            "confusion": conf, "progress_mae_mid": sum(s["mid_abs_err"] for s in stats) / max(mid, 1)}
+
+
+def _f(x):
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] = (), *,
+             min_trigger_frames: int = 5, bootstrap: int = 1000, seed: int = 0, bins: int = 20) -> dict:
+    """Everything above for ``test`` takes (and ``idle`` takes for false triggers).
+
+    Returns a JSON-ready dict with the keys of SPEC's ``gesture.json`` (``classes``,
+    ``progress_mae_mid``, ``false_triggers_per_idle_min``) plus intervals and curves.
+    """
+    labels = model.labels
+    n = len(labels)
+    preds = [predict_take(model, r) for r in test]
+    stats = [take_stats(r, p, q, n) for r, (p, _, q) in zip(test, preds)]
+    s = summarise(stats, labels)
+    rng = np.random.default_rng(seed)
+    boot = {"precision": [], "recall": [], "most_correct": [], "progress_mae_mid": []}
+    for _ in range(bootstrap):  # resampling takes (players), not frames
+        pick = rng.integers(0, len(stats), len(stats))
+        b = summarise([stats[i] for i in pick], labels)
+        for k in boot:
+            boot[k].append(b[k])
+
+    def ci(key, i=None):
+        v = np.asarray(boot[key], dtype=float)
+        v = v[:, i] if i is not None else v
+        v = v[np.isfinite(v)]
+        return [float(np.percentile(v, 2.5)), float(np.percentile(v, 97.5))] if len(v) else None
+
+    classes = {}
+    for i, name in enumerate(labels):
+        classes[name] = {"precision": _f(s["precision"][i]), "recall": _f(s["recall"][i]),
+                         "most_correct": _f(s["most_correct"][i]), "examples": int(s["examples"][i]),
+                         "frames": int(s["frames"][i]), "precision_ci95": ci("precision", i),
+                         "recall_ci95": ci("recall", i), "most_correct_ci95": ci("most_correct", i)}
+    idle_frames = sum(len(r) for r in idle)
+    idle_trig = 0
+    idle_strike_frames = 0
+    for r in idle:
+        p, _, _ = predict_take(model, r)
+        idle_trig += trigger_runs(p, min_trigger_frames)
+        idle_strike_frames += int((p != NONE).sum())
+    fps = test[0].fps if test else 90.0
+    minutes = idle_frames / fps / 60.0
+    gesture = np.array([lab != "none" for lab in labels])
+    conf = s["confusion"]
+    return {
+        "classes": classes,
+        "progress_mae_mid": float(s["progress_mae_mid"]),
+        "progress_mae_mid_ci95": ci("progress_mae_mid"),
+        "false_triggers_per_idle_min": (idle_trig / minutes) if minutes > 0 else None,
+        "idle": {"takes": len(idle), "minutes": minutes, "triggers": idle_trig,
+                 "strike_frame_fraction": idle_strike_frames / idle_frames if idle_frames else None,
+                 "min_trigger_frames": min_trigger_frames},
+        "frame_accuracy": float(np.trace(conf) / conf.sum()),
+        "strike_direction_accuracy": float(np.trace(conf[:-1, :-1]) / max(conf[gesture][:, gesture].sum(), 1)),
+        "confusion": {"labels": list(labels), "counts": conf.tolist()},
+        "progress_curve": progress_curve(test, [q for _, _, q in preds], [p for p, _, _ in preds], bins),
+        "test": {"takes": len(test), "frames": int(conf.sum()), "minutes": conf.sum() / fps / 60.0},
+        "bootstrap": {"resamples": bootstrap, "unit": "take (one player each)", "seed": seed},
+    }

@@ -1,0 +1,90 @@
+"""Engine export of a gesture recogniser: ONNX with normalisation and output heads inside.
+
+The graph takes a window of raw features ``x (batch, frames, 12)`` (the :data:`LAYOUT`
+columns, computed by the engine as in :mod:`gfnn.gesture.features`) and returns
+``y (batch, frames - R + 1, S + 2)``: the S strike scores, the No-gesture score
+``1 - max``, and progress, for every frame with a full receptive field ``R`` (64). An engine
+keeps the last 64 feature frames and reads the last row; the numpy runtime's
+:class:`~gfnn.gesture.runtime.GestureRecognizer` is the reference (tested equal).
+Ops: Conv (dilated), Tanh, Sigmoid, ReduceMax, Sub, Div, Clip, Concat, Transpose.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from gfnn.gesture.runtime import GestureModel, load_gesture_model
+
+
+def to_torch(model: GestureModel):
+    """A :class:`~gfnn.gesture.model.GestureNet` (eval mode) holding ``model``'s weights."""
+    import torch
+
+    from gfnn.gesture.model import GestureNet, GestureNetConfig
+
+    c = model.config
+    net = GestureNet(GestureNetConfig(in_features=c["in_features"], hidden=tuple(c["hidden"]), kernel=c["kernel"],
+                                      dropout=float(c.get("dropout", 0.0)), clip=float(c["clip"]),
+                                      labels=tuple(c["labels"])))
+    with torch.no_grad():
+        for p, w in zip(net.weights, model.weights):
+            p.copy_(torch.as_tensor(w, dtype=torch.float32))
+        for p, b in zip(net.biases, model.biases):
+            p.copy_(torch.as_tensor(b, dtype=torch.float32))
+        net.mean.copy_(torch.as_tensor(model.mean, dtype=torch.float32))
+        net.std.copy_(torch.as_tensor(model.std, dtype=torch.float32))
+    return net.eval()
+
+
+def export_gesture_onnx(model: GestureModel | str | os.PathLike, path: str | os.PathLike, opset: int = 15) -> Path:
+    """Write the recogniser as ONNX (dynamic batch and frames) to ``path``."""
+    import onnx
+    import torch
+
+    from gfnn.fsutil import atomic_write_bytes
+    from gfnn.gesture.model import probabilities
+
+    if not isinstance(model, GestureModel):
+        model = load_gesture_model(model)
+    if not 11 <= int(opset) <= 20:
+        raise ValueError(f"opset must be in 11..20, got {opset}")
+    net = to_torch(model)
+
+    class Head(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
+
+        def forward(self, x):
+            sc, prog = probabilities(self.net(x))
+            return torch.cat([sc, prog.unsqueeze(-1)], -1)
+
+    r = model.receptive_field
+    x = torch.as_tensor(np.zeros((1, r + 2, model.config["in_features"]), np.float32))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(Head().eval(), (x,), tmp, input_names=["x"], output_names=["y"],
+                              dynamic_axes={"x": {0: "batch", 1: "frames"}, "y": {0: "batch", 1: "out_frames"}},
+                              opset_version=int(opset), dynamo=False, do_constant_folding=True)
+        m = onnx.load(tmp)
+    finally:
+        os.unlink(tmp)
+    for k, v in {"gfnn.gesture.model": json.dumps(model.config), "gfnn.gesture.receptive_field": str(r),
+                 "gfnn.gesture.outputs": json.dumps([*model.labels, "progress"])}.items():
+        p = m.metadata_props.add()
+        p.key, p.value = k, v
+    m.producer_name = "gfnn"
+    onnx.checker.check_model(m)
+    atomic_write_bytes(path, m.SerializeToString())
+    return path

@@ -1,0 +1,188 @@
+"""The dilated-convolution recogniser (eq. 5.4-5.8): torch == numpy == streaming == ONNX."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gfnn.gesture.features import recording_features
+from gfnn.gesture.model import GestureNet, GestureNetConfig, class_weights, gesture_loss, probabilities
+from gfnn.gesture.runtime import (GestureRecognizer, load_gesture_model, predict_logits, scores)
+from gfnn.gesture.train import GestureTrainConfig, sequences, train_gesture
+from gfnn.io.modelfile import ModelFileError
+
+from test_body_features import wander  # noqa: E402  (sibling module on sys.path under pytest)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    d = tmp_path_factory.mktemp("gesture_model")
+    recs = [wander(700, s) for s in range(3)]
+    net, result, path = train_gesture(recs, [wander(500, 9)], GestureNetConfig(hidden=(12, 10)),
+                                      GestureTrainConfig(epochs=4, sequence_frames=250, progress=False,
+                                                         val_every_epochs=2, checkpoint_every_epochs=2),
+                                      out_dir=d)
+    return net, result, path
+
+
+def test_receptive_field_is_k_to_the_h_plus_1():
+    cfg = GestureNetConfig()
+    assert cfg.dilations == (1, 4, 16) and cfg.receptive_field == 64  # thesis line 3231
+    net = GestureNet(cfg).eval()
+    x = torch.randn(1, 63 + 40, 12)
+    with torch.no_grad():
+        y = net(x)
+        assert y.shape == (1, 40, 9)
+        x2 = x.clone()
+        x2[0, 0] += 5.0  # the oldest frame of output 0's window
+        assert not torch.allclose(net(x2)[0, 0], y[0, 0])
+        assert torch.allclose(net(x2)[0, 1:], y[0, 1:])  # later outputs do not see it
+        x3 = x.clone()
+        x3[0, 70] += 5.0  # causality: the past does not see the future
+        assert torch.allclose(net(x3)[0, : 70 - 63], y[0, : 70 - 63])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(1, 10_000), min_size=9, max_size=9))
+def test_class_weights_eq_5_7(counts):
+    n = np.array(counts, float)
+    np.testing.assert_allclose(class_weights(n, 0.0), 1.0)
+    w1 = class_weights(n, 1.0)
+    np.testing.assert_allclose(n * w1, n.sum() / len(n))  # beta = 1: inversely proportional
+    w = class_weights(n, 0.7)
+    assert np.all(np.diff(w[np.argsort(n)]) <= 1e-12)  # rarer classes weigh more
+    assert class_weights(np.array([0, 5, 5.0]), 0.7)[0] == 0
+
+
+def test_loss_matches_the_equations():
+    torch.manual_seed(0)
+    logits = torch.randn(2, 7, 9)
+    labels = torch.randint(0, 9, (2, 7))
+    prog = torch.rand(2, 7)
+    mask = torch.ones(2, 7, dtype=torch.bool)
+    mask[1, 5:] = False
+    w = torch.rand(9) + 0.5
+    got = gesture_loss(logits, labels, prog, mask, w, eta_q=50.0)
+    y_hat, q_hat = probabilities(logits)
+    y = F.one_hot(labels, 9).float()
+    ce = -(y * torch.log(y_hat) + (1 - y) * torch.log(1 - y_hat)).sum(-1)  # eq. 5.6, literally
+    g = (labels != 8).float()
+    lg = ce + g * 50.0 * (prog - q_hat) ** 2
+    ww = w[labels] * mask
+    assert torch.allclose(got, (ww * lg).sum() / ww.sum(), rtol=1e-5)  # eq. 5.8
+
+
+def test_no_gesture_wins_only_below_one_half():
+    logits = torch.tensor([[-0.1] * 8 + [0.0], [0.1] + [-3.0] * 7 + [0.0]])
+    sc, _ = probabilities(logits)
+    assert sc.argmax(-1).tolist() == [8, 0]
+
+
+def test_sequences_cover_every_frame_once():
+    f = np.random.default_rng(0).normal(size=(530, 12)).astype(np.float32)
+    lab = np.arange(530) % 9
+    d = sequences([(f, lab, np.zeros(530))], 200, 63)
+    assert d["x"].shape == (3, 263, 12)
+    assert d["mask"].sum() == 530
+    np.testing.assert_array_equal(d["labels"][d["mask"]], lab)
+    np.testing.assert_array_equal(d["x"][1, 63], f[200])  # scored frame 0 of row 1
+    np.testing.assert_array_equal(d["x"][0, :63], np.repeat(f[:1], 63, 0))
+
+
+def test_training_lowers_the_loss_and_writes_a_model(trained):
+    net, result, path = trained
+    vals = [r["val_loss"] for r in result.history if r.get("val_loss") is not None]
+    assert len(vals) >= 2 and vals[-1] < vals[0]
+    assert path.exists() and path.with_suffix(".safetensors").exists()
+    header = json.loads(path.read_text())
+    assert header["format"] == "gfnn-gesture" and header["meta"]["train"]["epochs"] == 4
+    assert header["model"]["body"]["rotation"] == "yaw"
+    assert (path.parent / "checkpoints").exists()
+
+
+def test_torch_numpy_streaming_agree(trained):
+    net, _, path = trained
+    m = load_gesture_model(path)
+    rec = wander(300, 11)
+    f = recording_features(rec)
+    lg = predict_logits(m, f)
+    with torch.no_grad():
+        lt = net(torch.as_tensor(np.concatenate([np.repeat(f[:1], 63, 0), f])[None])).numpy()[0]
+    np.testing.assert_allclose(lg, lt, atol=1e-4)
+    g = GestureRecognizer(m)
+    sc_b, prog_b = scores(lg)
+    for t in range(len(rec)):
+        p = g.step(rec.positions[t], rec.rotations[t], rec.valid[t])
+        np.testing.assert_allclose(p.scores, sc_b[t], atol=1e-6)  # offline features are float32
+        assert p.index == sc_b[t].argmax()
+        assert p.progress == (pytest.approx(prog_b[t], abs=1e-6) if p.index != 8 else 0.0)
+
+
+def test_streaming_survives_garbage_input(trained):
+    _, _, path = trained
+    g = GestureRecognizer(path)
+    rec = wander(120, 12)
+    first = g.step(np.full((3, 3), np.nan), np.full((3, 4), np.nan))  # nothing tracked yet
+    assert first.label == "none" and not first.valid_input
+    for t in range(len(rec)):
+        pos, rot = rec.positions[t].copy(), rec.rotations[t].copy()
+        if t % 7 == 0:
+            pos[2] = np.nan
+        if t % 11 == 0:
+            rot[0] = [0, 0, 0, 0]
+        if t % 13 == 0:
+            pos[2] = 1e12  # an absurd sample: features are clipped inside the model
+        p = g.step(pos, rot, [True, True, t % 5 != 0])
+        assert np.isfinite(p.scores).all() and 0 <= p.progress <= 1
+    assert g.missing_samples > 0
+
+
+def test_onnx_equals_numpy(trained, tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    from gfnn.gesture.export import export_gesture_onnx
+
+    _, _, path = trained
+    m = load_gesture_model(path)
+    out = export_gesture_onnx(m, tmp_path / "g.onnx")
+    f = recording_features(wander(200, 13))
+    x = np.concatenate([np.repeat(f[:1], 63, 0), f])[None].astype(np.float32)
+    y = ort.InferenceSession(str(out)).run(None, {"x": x})[0][0]
+    sc, prog = scores(predict_logits(m, f))
+    np.testing.assert_allclose(y[:, :9], sc, atol=1e-5)
+    np.testing.assert_allclose(y[:, 9], prog, atol=1e-5)
+
+
+def test_model_file_errors_name_the_field(trained, tmp_path):
+    _, _, path = trained
+    import shutil
+
+    d = tmp_path / "copy"
+    shutil.copytree(path.parent, d, ignore=shutil.ignore_patterns("checkpoints"))
+    p = d / "model.json"
+    st_path = d / "model.safetensors"
+    data = bytearray(st_path.read_bytes())
+    data[-1] ^= 1
+    st_path.write_bytes(bytes(data))
+    with pytest.raises(ModelFileError, match="sha256"):
+        load_gesture_model(p)
+    h = json.loads(p.read_text())
+    h["model"]["kernel"] = "four"
+    p.write_text(json.dumps(h))
+    with pytest.raises(ModelFileError, match="model.kernel"):
+        load_gesture_model(p, verify=False)
+    with pytest.raises(ModelFileError, match="not found"):
+        load_gesture_model(tmp_path / "nothing")
+
+
+def test_runtime_imports_no_torch():
+    code = "import sys, gfnn.gesture.runtime, gfnn.gesture.evaluate; print(any(m == 'torch' for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
