@@ -26,6 +26,7 @@ _SUBAPPS: list[tuple[str, str]] = [
     ("motion", "gfnn.motion.cli"),
     ("behaviour", "gfnn.behaviour.cli"),
     ("locomotion", "gfnn.locomotion.cli"),
+    ("gesture", "gfnn.gesture.cli"),
 ]
 
 # (command, module, function) mounted as top-level commands

@@ -13,6 +13,7 @@ import torch.nn.functional as F
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from gfnn.gesture.evaluate import body_settings
 from gfnn.gesture.features import recording_features
 from gfnn.gesture.model import GestureNet, GestureNetConfig, class_weights, gesture_loss, probabilities
 from gfnn.gesture.runtime import (GestureRecognizer, load_gesture_model, predict_logits, scores)
@@ -112,7 +113,7 @@ def test_torch_numpy_streaming_agree(trained):
     net, _, path = trained
     m = load_gesture_model(path)
     rec = wander(300, 11)
-    f = recording_features(rec)
+    f = recording_features(rec, **body_settings(m))
     lg = predict_logits(m, f)
     with torch.no_grad():
         lt = net(torch.as_tensor(np.concatenate([np.repeat(f[:1], 63, 0), f])[None])).numpy()[0]
@@ -152,7 +153,7 @@ def test_onnx_equals_numpy(trained, tmp_path):
     _, _, path = trained
     m = load_gesture_model(path)
     out = export_gesture_onnx(m, tmp_path / "g.onnx")
-    f = recording_features(wander(200, 13))
+    f = recording_features(wander(200, 13), **body_settings(m))
     x = np.concatenate([np.repeat(f[:1], 63, 0), f])[None].astype(np.float32)
     y = ort.InferenceSession(str(out)).run(None, {"x": x})[0][0]
     sc, prog = scores(predict_logits(m, f))

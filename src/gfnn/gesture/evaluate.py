@@ -21,16 +21,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from gfnn.gesture.features import recording_features
+from gfnn.gesture.body import TAU_THESIS
+from gfnn.gesture.features import IDENTITY, recording_features
 from gfnn.gesture.recording import NONE, Recording
 from gfnn.gesture.runtime import GestureModel, predict_logits, scores
 
 
+def body_settings(model: GestureModel) -> dict:
+    """The feature settings a model was trained with (``tau``, ``rotation``, ``q_ref``)."""
+    b = model.config.get("body", {})
+    return {"tau": float(b.get("tau", TAU_THESIS)), "rotation": str(b.get("rotation", "yaw")),
+            "q_ref": np.asarray(b.get("q_ref", IDENTITY), dtype=np.float64)}
+
+
 def predict_take(model: GestureModel, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(predicted class (T,), scores (T, S + 1), progress (T,))`` for a take."""
-    tau = float(model.config.get("body", {}).get("tau", 0.1055))
-    rotation = str(model.config.get("body", {}).get("rotation", "yaw"))
-    sc, prog = scores(predict_logits(model, recording_features(rec, tau, rotation)))
+    sc, prog = scores(predict_logits(model, recording_features(rec, **body_settings(model))))
     return sc.argmax(-1), sc, prog
 
 

@@ -9,9 +9,14 @@ body-frame spherical coordinates (app. B, y-up reading with ``phi = atan2``, doc
 
 Choices the thesis leaves open:
 
-* The hand's rotation quaternion is put on the ``w >= 0`` hemisphere (q and -q are the same
-  rotation; a network must not see two codes for one pose). A hand would have to turn by
-  more than 180 degrees from the body's rest orientation to cross the seam.
+* The hand's rotation is expressed relative to a **reference hand rotation** ``q_ref`` (in
+  the body frame) and put on the ``w >= 0`` hemisphere (q and -q are the same rotation; a
+  network must not see two codes for one pose). The code jumps from q to -q where the
+  rotation from ``q_ref`` reaches 180 degrees, so ``q_ref`` is the training data's mean
+  hand rotation (:func:`reference_rotation`, Markley's mean via scipy): the seam then lies
+  as far from the poses players use as it can, whatever axes the controller reports. The
+  model file stores ``q_ref``; :func:`seam_fraction` measures how often frames come near
+  the seam.
 * ``phi`` wraps at +-pi straight *behind* the player, where a sword hand does not go.
 * Speed and acceleration of the first frames use the first sample repeated (zero), like the
   streaming runtime's warm-up; a missing hand sample holds the last valid one (speed 0).
@@ -27,7 +32,9 @@ import numpy as np
 from gfnn.data.layout import FeatureLayout
 from gfnn.gesture.body import TAU_THESIS, body_frame, fill_missing
 from gfnn.gesture.recording import DEVICES, Recording
-from gfnn.motion.quat import q_from_matrix, qmul, qconj, to_spherical
+from gfnn.motion.quat import q_from_matrix, qconj, qmul, to_spherical
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 #: x_t of §5.4.3, in the thesis's order.
 LAYOUT = FeatureLayout([
@@ -38,10 +45,11 @@ HAND = DEVICES.index("right")
 HEAD = DEVICES.index("head")
 
 
-def hand_in_body(hand_pos, hand_rot, origin, frame) -> tuple[np.ndarray, np.ndarray]:
-    """Hand position (cm) and rotation (xyzw, ``w >= 0``) in the body frame (batched)."""
+def hand_in_body(hand_pos, hand_rot, origin, frame, q_ref=IDENTITY) -> tuple[np.ndarray, np.ndarray]:
+    """Hand position (cm) and rotation (xyzw, ``w >= 0``, relative to ``q_ref``) in the body
+    frame (batched): ``R_F^T (p - p_F)`` and ``q_ref^-1 q_F^-1 q``."""
     rel = np.einsum("...ji,...j->...i", frame, np.asarray(hand_pos) - origin)  # R^T (p - o)
-    q = qmul(qconj(q_from_matrix(frame)), hand_rot)
+    q = qmul(qconj(np.asarray(q_ref, dtype=np.float64)), qmul(qconj(q_from_matrix(frame)), hand_rot))
     q = np.where(q[..., 3:4] < 0, -q, q)
     return rel, q
 
@@ -56,7 +64,8 @@ def features_from_body(rel: np.ndarray, q: np.ndarray, fps: float) -> np.ndarray
     return np.concatenate([rel, q, speed[:, None], accel[:, None], sph], axis=-1)
 
 
-def recording_features(rec: Recording, tau: float = TAU_THESIS, rotation: str = "yaw") -> np.ndarray:
+def recording_features(rec: Recording, tau: float = TAU_THESIS, rotation: str = "yaw",
+                       q_ref=IDENTITY) -> np.ndarray:
     """(T, 12) float32 features of a whole take (offline twin of the streaming runtime)."""
     origin, frame = body_frame(rec.positions[:, HEAD], rec.rotations[:, HEAD], rec.valid[:, HEAD],
                                fps=rec.fps, tau=tau, rotation=rotation)
@@ -65,5 +74,22 @@ def recording_features(rec: Recording, tau: float = TAU_THESIS, rotation: str = 
     rot = fill_missing(rec.rotations[:, HAND], ok)
     if not ok.any():
         rot[:, 3] = 1.0
-    rel, q = hand_in_body(pos, rot, origin, frame)
+    rel, q = hand_in_body(pos, rot, origin, frame, q_ref)
     return features_from_body(rel, q, rec.fps).astype(np.float32)
+
+
+def reference_rotation(recs: list[Recording], tau: float = TAU_THESIS, rotation: str = "yaw",
+                       max_frames: int = 200_000) -> np.ndarray:
+    """Mean right-hand rotation in the body frame over ``recs`` (xyzw, ``w >= 0``)."""
+    from scipy.spatial.transform import Rotation
+
+    qs = np.concatenate([recording_features(r, tau, rotation)[:, LAYOUT.slice("hand_rot")] for r in recs])
+    step = max(1, len(qs) // max_frames)
+    q = Rotation.from_quat(qs[::step].astype(np.float64)).mean().as_quat()
+    return q if q[3] >= 0 else -q
+
+
+def seam_fraction(feats: np.ndarray, margin: float = 0.1) -> float:
+    """Share of frames whose hand quaternion has ``w < margin`` (within ~``2 asin(margin)``
+    of the 180-degree seam where the ``w >= 0`` code jumps)."""
+    return float(np.mean(feats[:, LAYOUT.slice("hand_rot")][:, 3] < margin))

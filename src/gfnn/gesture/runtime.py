@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 
 from gfnn.fsutil import atomic_write_bytes
-from gfnn.gesture.body import BodyFilter
-from gfnn.gesture.features import HAND, HEAD, LAYOUT, hand_in_body
+from gfnn.gesture.body import TAU_THESIS, BodyFilter
+from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, hand_in_body
 from gfnn.io.modelfile import ModelFileError, model_paths, sha256_file
 from gfnn.motion.quat import to_spherical
 
@@ -135,6 +135,15 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
             raise ModelFileError(jpath, f"model.{k}", f"missing or of the wrong type ({cfg.get(k)!r})")
     if cfg["in_features"] != LAYOUT.size:
         raise ModelFileError(jpath, "model.in_features", f"this runtime computes {LAYOUT.size} features, got {cfg['in_features']}")
+    body = cfg.get("body", {})
+    if not isinstance(body, dict):
+        raise ModelFileError(jpath, "model.body", "not an object")
+    q_ref = body.get("q_ref", [0.0, 0.0, 0.0, 1.0])
+    if (not isinstance(q_ref, list) or len(q_ref) != 4 or not all(isinstance(v, (int, float)) for v in q_ref)
+            or abs(float(np.linalg.norm(q_ref)) - 1.0) > 1e-3):
+        raise ModelFileError(jpath, "model.body.q_ref", f"must be a unit quaternion [x, y, z, w], got {q_ref!r}")
+    if body.get("rotation", "yaw") not in ("yaw", "full"):
+        raise ModelFileError(jpath, "model.body.rotation", f"must be 'yaw' or 'full', got {body.get('rotation')!r}")
     if not spath.exists():
         raise ModelFileError(spath, None, "tensor file not found")
     if verify:
@@ -218,8 +227,9 @@ class GestureRecognizer:
         self.model = model if isinstance(model, GestureModel) else load_gesture_model(model)
         body = self.model.config.get("body", {})
         self.fps = float(body.get("fps", 90.0))
-        self.body = BodyFilter(fps=self.fps, tau=float(body.get("tau", 0.1055)),
+        self.body = BodyFilter(fps=self.fps, tau=float(body.get("tau", TAU_THESIS)),
                                rotation=str(body.get("rotation", "yaw")))
+        self.q_ref = np.asarray(body.get("q_ref", IDENTITY), dtype=np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -241,7 +251,7 @@ class GestureRecognizer:
             self._hand = (pos[HAND], rot[HAND] / np.linalg.norm(rot[HAND]))
         if self._hand is None:
             return None, False
-        rel, q = hand_in_body(self._hand[0], self._hand[1], origin, frame)
+        rel, q = hand_in_body(self._hand[0], self._hand[1], origin, frame, self.q_ref)
         p1 = self._prev[-1] if self._prev else rel
         p2 = self._prev[-2] if len(self._prev) > 1 else p1
         self._prev = [p1, rel]

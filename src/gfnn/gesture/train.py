@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from gfnn.gesture.body import TAU_THESIS
-from gfnn.gesture.features import recording_features
+from gfnn.gesture.features import IDENTITY, recording_features, reference_rotation, seam_fraction
 from gfnn.gesture.model import GestureNet, GestureNetConfig, class_weights, gesture_loss
 from gfnn.gesture.recording import NONE, Recording
 from gfnn.gesture.runtime import save_gesture_model
@@ -55,10 +55,10 @@ class GestureTrainConfig:
             raise ValueError("GestureTrainConfig: lr must be > 0, eta_q and beta >= 0")
 
 
-def take_arrays(recs: list[Recording], tau: float = TAU_THESIS, rotation: str = "yaw"
+def take_arrays(recs: list[Recording], tau: float = TAU_THESIS, rotation: str = "yaw", q_ref=IDENTITY
                 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """``(features (T, 12), labels (T,), progress (T,))`` per take."""
-    return [(recording_features(r, tau, rotation), r.labels, r.progress) for r in recs]
+    return [(recording_features(r, tau, rotation, q_ref), r.labels, r.progress) for r in recs]
 
 
 def sequences(takes, length: int, context: int) -> dict[str, np.ndarray]:
@@ -106,14 +106,15 @@ def train_gesture(train_recs: list[Recording], val_recs: list[Recording] | None 
     torch.manual_seed(cfg.seed)
     net = GestureNet(net_cfg)
     ctx = net_cfg.receptive_field - 1
-    takes = take_arrays(train_recs, cfg.tau, cfg.rotation)
+    q_ref = reference_rotation(train_recs, cfg.tau, cfg.rotation)
+    takes = take_arrays(train_recs, cfg.tau, cfg.rotation, q_ref)
     frames = np.concatenate([f for f, _, _ in takes])
     net.set_normalisation(frames.mean(0), frames.std(0))
     counts = np.bincount(np.concatenate([lab for _, lab, _ in takes]), minlength=len(net_cfg.labels))
     weights = class_weights(counts, cfg.beta)
     net.class_weights.copy_(torch.as_tensor(weights, dtype=torch.float32))
     data = sequences(takes, cfg.sequence_frames, ctx)
-    val = sequences(take_arrays(val_recs, cfg.tau, cfg.rotation), cfg.sequence_frames, ctx) if val_recs else None
+    val = sequences(take_arrays(val_recs, cfg.tau, cfg.rotation, q_ref), cfg.sequence_frames, ctx) if val_recs else None
     n = len(data["x"])
     per_epoch = math.ceil(n / cfg.batch_sequences)
     tcfg = TrainConfig(steps=cfg.epochs * per_epoch, batch_size=cfg.batch_sequences, lr=cfg.lr, l2=0.0,
@@ -132,8 +133,10 @@ def train_gesture(train_recs: list[Recording], val_recs: list[Recording] | None 
     net.eval()
     path = None
     if out_dir is not None:
-        config = {**net_cfg.to_dict(), "body": {"fps": float(fps.pop()), "tau": cfg.tau, "rotation": cfg.rotation}}
+        config = {**net_cfg.to_dict(), "body": {"fps": float(fps.pop()), "tau": cfg.tau, "rotation": cfg.rotation,
+                                                "q_ref": [float(v) for v in q_ref]}}
         info = {"train": asdict(cfg), "steps": tcfg.steps, "steps_per_epoch": per_epoch, "sequences": n,
+                "seam_fraction": seam_fraction(frames),
                 "train_frames": int(len(frames)), "class_counts": counts.tolist(),
                 "class_weights": weights.tolist(), **(meta or {})}
         path = save_gesture_model(Path(out_dir) / "model", config, net_tensors(net), info)

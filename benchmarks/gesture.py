@@ -1,0 +1,269 @@
+"""Gesture recognition (thesis §5.4.5-5.4.6, Table 5-1, fig. 5-4): train, evaluate, report.
+
+    .venv/bin/python benchmarks/gesture.py [--epochs 100] [--seeds 0,1,2] [--runs runs/gesture_bench]
+    .venv/bin/python benchmarks/gesture.py --report-only      # rebuild JSON + page from finished runs
+
+The pre-registered protocol is docs/results/gesture_protocol.md. Each training seed is one
+resumable run (``RUNS/seed{N}``: checkpoints every 10 epochs; a killed run continues where it
+stopped when the command is repeated); a finished run's evaluation is cached in its folder
+(``eval.json``). Data: the procedural protocol (:class:`gfnn.gesture.dataset.GestureDataConfig`
+defaults, data seed 0) for every training seed. Writes benchmarks/results/gesture.json (SPEC
+keys: ``classes`` with ``precision``/``recall``/``most_correct``, ``progress_mae_mid``,
+``false_triggers_per_idle_min``: means over the finished seeds) and docs/results/gesture.md
+with the thesis's Table 5-1 beside ours and figures under docs/results/gesture/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from _common import RESULTS, ROOT, metadata, write_json
+from gfnn.behaviour.directions import DISPLAY, LABELS
+
+PAGE = ROOT / "docs" / "results" / "gesture.md"
+FIGS = ROOT / "docs" / "results" / "gesture"
+DISCUSSION = ROOT / "benchmarks" / "gesture_discussion.md"
+
+#: Table 5-1 of the thesis (lines 3282-3296): examples, precision, recall, most correct (%).
+THESIS_TABLE_5_1 = {
+    "none": (125, 0.928, 0.747, 90.4), "up": (23, 0.688, 0.819, 100.0), "up_right": (15, 0.576, 0.918, 100.0),
+    "right": (12, 0.676, 0.939, 100.0), "down_right": (17, 0.760, 0.912, 100.0), "down": (13, 0.676, 0.833, 100.0),
+    "down_left": (8, 0.645, 0.862, 100.0), "left": (16, 0.831, 0.899, 100.0), "up_left": (12, 0.557, 0.842, 100.0),
+}
+
+
+def run_seed(seed: int, epochs: int, runs: Path, threads: int, data) -> dict:
+    """Train (or resume) one seed, evaluate it once, return its evaluation."""
+    from gfnn.gesture.evaluate import evaluate
+    from gfnn.gesture.runtime import load_gesture_model
+    from gfnn.gesture.train import GestureTrainConfig, train_gesture
+
+    out = runs / f"seed{seed}"
+    cache = out / "eval.json"
+    if cache.exists():
+        ev = json.loads(cache.read_text())
+        if ev.get("epochs") == epochs:
+            return ev
+    cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
+    train_gesture(data["train"], data["val"], cfg=cfg, out_dir=out, resume=True,
+                  meta={"data": data["info"]})
+    model = load_gesture_model(out / "model.json")
+    ev = evaluate(model, data["test"], data["idle"])
+    ev["epochs"] = epochs
+    ev["seed"] = seed
+    ev["model_meta"] = {k: model.meta[k] for k in ("steps", "steps_per_epoch", "train_frames", "seam_fraction",
+                                                   "class_counts") if k in model.meta}
+    log = (out / "train_log.csv").read_text().splitlines()
+    ev["train_log_tail"] = log[-1]
+    write_json(cache, ev)
+    return ev
+
+
+def _mean_ci(values) -> dict:
+    v = np.asarray([x for x in values if x is not None], float)
+    if len(v) == 0:
+        return {"mean": None, "sd": None, "ci95": None, "n": 0}
+    if len(v) == 1:
+        return {"mean": float(v[0]), "sd": None, "ci95": None, "n": 1}
+    from scipy import stats
+
+    sd = float(v.std(ddof=1))
+    h = float(stats.t.ppf(0.975, len(v) - 1) * sd / np.sqrt(len(v)))
+    return {"mean": float(v.mean()), "sd": sd, "ci95": [float(v.mean() - h), float(v.mean() + h)], "n": len(v)}
+
+
+def aggregate(evals: list[dict]) -> dict:
+    classes = {}
+    for k in LABELS:
+        row = {}
+        for m in ("precision", "recall", "most_correct"):
+            agg = _mean_ci([e["classes"][k][m] for e in evals])
+            row[m] = agg["mean"]
+            row[f"{m}_across_seeds"] = agg
+        row["examples"] = evals[0]["classes"][k]["examples"]
+        row["frames"] = evals[0]["classes"][k]["frames"]
+        row["thesis"] = dict(zip(("examples", "precision", "recall", "most_correct"),
+                                 (THESIS_TABLE_5_1[k][0], THESIS_TABLE_5_1[k][1], THESIS_TABLE_5_1[k][2],
+                                  THESIS_TABLE_5_1[k][3] / 100)))
+        classes[k] = row
+    out = {"classes": classes}
+    for key in ("progress_mae_mid", "false_triggers_per_idle_min", "frame_accuracy", "strike_direction_accuracy"):
+        agg = _mean_ci([e[key] for e in evals])
+        out[key] = agg["mean"]
+        out[f"{key}_across_seeds"] = agg
+    return out
+
+
+def claims(agg: dict) -> list[dict]:
+    """The thesis's Table 5-1 statements, each checked on our numbers (means over seeds)."""
+    c = agg["classes"]
+    strikes = [k for k in LABELS if k != "none"]
+    rec = [c[k]["recall"] for k in strikes]
+    out = [
+        {"claim": "every strike class reaches a recall of at least 0.82 (thesis 0.82-0.94)",
+         "ours": f"{min(rec):.3f}-{max(rec):.3f}", "holds": bool(min(rec) >= 0.82)},
+        {"claim": "every strike example is mostly classified correctly (thesis 100 % per class)",
+         "ours": f"{min(c[k]['most_correct'] for k in strikes) * 100:.1f} % (worst class)",
+         "holds": bool(min(c[k]["most_correct"] for k in strikes) >= 0.995)},
+        {"claim": "strikes favour recall over precision (thesis: precision < recall in every strike class)",
+         "ours": f"{sum(c[k]['precision'] < c[k]['recall'] for k in strikes)} of 8 classes",
+         "holds": bool(all(c[k]["precision"] < c[k]["recall"] for k in strikes))},
+        {"claim": "No gesture: high precision, lower recall (thesis 0.928 / 0.747)",
+         "ours": f"{c['none']['precision']:.3f} / {c['none']['recall']:.3f}",
+         "holds": bool(c["none"]["precision"] > c["none"]["recall"])},
+        {"claim": "most No-gesture stretches mostly correct (thesis 90.4 %)",
+         "ours": f"{c['none']['most_correct'] * 100:.1f} %", "holds": bool(c["none"]["most_correct"] >= 0.85)},
+    ]
+    return out
+
+
+def figures(evals: list[dict], data, runs: Path) -> dict:
+    from gfnn.gesture.evaluate import predict_take
+    from gfnn.gesture.plots import plot_confusion, plot_progress_curve, plot_take
+    from gfnn.gesture.runtime import load_gesture_model
+
+    FIGS.mkdir(parents=True, exist_ok=True)
+    e0 = evals[0]
+    figs = {"progress": plot_progress_curve(e0["progress_curve"], FIGS / "progress.png",
+                                            f"Test players, training seed {e0['seed']} (cf. thesis fig. 5-4)"),
+            "confusion": plot_confusion(e0["confusion"]["counts"], e0["confusion"]["labels"], FIGS / "confusion.png",
+                                        f"Per-frame confusion, test players, seed {e0['seed']}")}
+    m = load_gesture_model(runs / f"seed{e0['seed']}" / "model.json")
+    rec = data["test"][0]
+    pred, _, prog = predict_take(m, rec)
+    figs["timeline"] = plot_take(rec, pred, prog, FIGS / "timeline.png", seconds=20)
+    return {k: str(v.relative_to(ROOT)) for k, v in figs.items()}
+
+
+def _fmt(x, nd=3):
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def page(res: dict) -> str:
+    a = res
+    lines = [
+        "# Gesture recognition (thesis §5.4, Table 5-1, fig. 5-4)",
+        "",
+        f"Made by `{res['meta']['command']}` at commit `{res['meta']['git_commit'][:10]}` on "
+        f"{res['meta']['date']} ({res['meta']['machine']['cpu']}). Protocol (fixed before the runs): "
+        "[gesture_protocol.md](gesture_protocol.md). Code: `gfnn.gesture` ([docs/gesture.md](../gesture.md)).",
+        "",
+        f"Training seeds finished: {', '.join(str(s) for s in res['seeds_finished'])} "
+        f"(schedule {res['schedule']['epochs']} epochs = {res['schedule']['steps']} steps of "
+        f"{res['schedule']['batch_sequences']} sequences x {res['schedule']['sequence_frames']} frames; "
+        "the thesis trained 10 000 epochs). Data: procedural takes, test players never seen in training "
+        f"({res['data']['test_takes']} takes, {res['data']['test_minutes']:.1f} min; idle-only takes "
+        f"{res['data']['idle_minutes']:.1f} min). The thesis's data are ~12 min of real VR recordings of "
+        "its own players: **the two columns measure the same method on different data**, so agreement "
+        "or disagreement says how our procedural players compare with the thesis's, not whether the "
+        "thesis's numbers reproduce on its own data (which are not available).",
+        "",
+        "## Table 5-1 side by side",
+        "",
+        "Per-frame precision and recall, and the share of examples (a whole gesture, or a continuous "
+        "No-gesture stretch) whose frames are mostly classified correctly. Ours: mean over training "
+        "seeds (± sd across seeds where there are several); 95 % bootstrap interval over test players "
+        "for the first seed in brackets.",
+        "",
+        "| class | examples (thesis / ours) | precision thesis | precision ours | recall thesis | recall ours "
+        "| most correct thesis | most correct ours |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    e0 = res["per_seed"][0]
+    for k in LABELS:
+        c = a["classes"][k]
+        t = c["thesis"]
+
+        def cell(m):
+            agg = c[f"{m}_across_seeds"]
+            s = _fmt(agg["mean"]) + (f" ± {agg['sd']:.3f}" if agg["sd"] is not None else "")
+            ci = e0["classes"][k].get(f"{m}_ci95")
+            return s + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "")
+
+        lines.append(f"| {DISPLAY[k]} | {t['examples']} / {c['examples']} | {t['precision']:.3f} | {cell('precision')} "
+                     f"| {t['recall']:.3f} | {cell('recall')} | {t['most_correct'] * 100:.1f} % | "
+                     f"{_fmt(c['most_correct'] * 100 if c['most_correct'] is not None else None, 1)} % |")
+    lines += ["", "## The thesis's statements, checked", "", "| statement | ours | holds here |", "|---|---|---|"]
+    for c in res["claims"]:
+        lines.append(f"| {c['claim']} | {c['ours']} | {'yes' if c['holds'] else 'no'} |")
+    lines += [
+        "",
+        "## Progress and beyond the thesis",
+        "",
+        f"* Progress, mean absolute error on gesture frames in the middle half (true progress 0.25-0.75): "
+        f"**{_fmt(a['progress_mae_mid'])}** (the thesis shows fig. 5-4 without a number).",
+        f"* False triggers (runs of >= {e0['idle']['min_trigger_frames']} frames recognised as one strike) on "
+        f"idle-only takes: **{_fmt(a['false_triggers_per_idle_min'], 2)} per minute**; share of idle frames "
+        f"recognised as a strike {_fmt(e0['idle']['strike_frame_fraction'])} (seed {e0['seed']}).",
+        f"* Frame accuracy {_fmt(a['frame_accuracy'])}; direction accuracy on frames where both label and "
+        f"recognition are strikes {_fmt(a['strike_direction_accuracy'])}.",
+        "",
+        f"![progress]({Path(res['figures']['progress']).relative_to('docs/results')})",
+        f"![confusion]({Path(res['figures']['confusion']).relative_to('docs/results')})",
+        "",
+        f"One test take, first 20 s: ![timeline]({Path(res['figures']['timeline']).relative_to('docs/results')})",
+        "",
+    ]
+    if DISCUSSION.exists():
+        lines += [DISCUSSION.read_text().rstrip(), ""]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--epochs", type=int, default=100)
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "gesture_bench")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--report-only", action="store_true", help="only seeds already evaluated")
+    ap.add_argument("--no-page", action="store_true", help="skip the JSON and page (tests)")
+    args = ap.parse_args(argv)
+    from gfnn.gesture.dataset import GestureDataConfig, procedural_data
+
+    cfg = GestureDataConfig(seed=0)
+    data = procedural_data(cfg)
+    data["info"] = {"source": "procedural", "protocol": cfg.to_dict(), "protocol_hash": cfg.hash()}
+    evals = []
+    for s in [int(x) for x in args.seeds.split(",") if x.strip()]:
+        cache = args.runs / f"seed{s}" / "eval.json"
+        if args.report_only:
+            if cache.exists():
+                evals.append(json.loads(cache.read_text()))
+            continue
+        evals.append(run_seed(s, args.epochs, args.runs, args.threads, data))
+        print(f"seed {s}: strike recall {min(evals[-1]['classes'][k]['recall'] for k in LABELS[:-1]):.3f}-"
+              f"{max(evals[-1]['classes'][k]['recall'] for k in LABELS[:-1]):.3f}, progress MAE mid "
+              f"{evals[-1]['progress_mae_mid']:.3f}", flush=True)
+    if not evals:
+        print("no finished seeds", file=sys.stderr)
+        return 1
+    if args.no_page:
+        return 0
+    res = aggregate(evals)
+    first = evals[0]
+    res.update({
+        "meta": metadata([e["seed"] for e in evals]),
+        "seeds_finished": [e["seed"] for e in evals],
+        "schedule": {"epochs": first["epochs"], "steps": first["model_meta"].get("steps"),
+                     "batch_sequences": 25, "sequence_frames": 2000, "lr": 1e-3, "thesis_epochs": 10_000},
+        "data": {"protocol": data["info"]["protocol"], "protocol_hash": data["info"]["protocol_hash"],
+                 "test_takes": first["test"]["takes"], "test_minutes": first["test"]["minutes"],
+                 "idle_minutes": first["idle"]["minutes"], "train_frames": first["model_meta"].get("train_frames")},
+        "claims": None,
+        "per_seed": evals,
+    })
+    res["claims"] = claims(res)
+    res["figures"] = figures(evals, data, args.runs)
+    write_json(RESULTS / "gesture.json", res)
+    PAGE.write_text(page(res))
+    print(f"wrote {RESULTS / 'gesture.json'} and {PAGE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

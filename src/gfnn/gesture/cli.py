@@ -1,0 +1,174 @@
+"""``gfnn gesture``: generate takes, train, evaluate, export and inspect recognisers (§5.4).
+
+    gfnn gesture generate OUT --takes 8 --seconds 60 [--idle]      procedural VR takes (.npz)
+    gfnn gesture train --out runs/gesture [--data DIR] [--epochs N] [--resume]
+    gfnn gesture evaluate runs/gesture/model.json [--test DIR --idle DIR] [--json]
+    gfnn gesture export runs/gesture/model.json --onnx gesture.onnx
+    gfnn gesture plot runs/gesture/model.json TAKE --out take.png
+
+Without ``--data``/``--test`` the commands use the procedural protocol of
+:mod:`gfnn.gesture.dataset` (the same takes for every command given the same ``--seed``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from gfnn.fsutil import json_clean, write_json
+
+app = typer.Typer(no_args_is_help=True, help="Gesture recognition of VR sword strikes (thesis §5.4).")
+
+
+def _fail(msg: str) -> None:
+    typer.echo(msg, err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def generate(
+    out: Path = typer.Argument(..., help="folder for the takes (.npz)"),
+    takes: int = typer.Option(8, min=1, help="takes, one player each"),
+    seconds: float = typer.Option(60.0, min=1.0, help="length of each take"),
+    seed: int = typer.Option(0),
+    idle: bool = typer.Option(False, help="idle-only takes (no strikes), for false-trigger tests"),
+) -> None:
+    """Write procedural VR sword-fighting takes (head and hands at 90 Hz, labelled)."""
+    from gfnn.gesture.procedural import generate_dataset
+    from gfnn.gesture.recording import save_npz
+
+    out.mkdir(parents=True, exist_ok=True)
+    recs = generate_dataset(seed, takes, seconds, idle_only=idle, prefix="idle" if idle else "take")
+    for r in recs:
+        save_npz(r, out / f"{r.name}.npz")
+    n = sum(len([s for s in r.segments() if s[0] != 8]) for r in recs)
+    typer.echo(f"wrote {len(recs)} takes ({sum(r.seconds for r in recs):.0f} s, {n} strikes) to {out}")
+
+
+def _data(data: Optional[Path], seed: int, val_fraction: float):
+    from gfnn.gesture.augment import augment_all
+    from gfnn.gesture.dataset import GestureDataConfig, load_takes, procedural_split, split_takes
+
+    if data is None:
+        cfg = GestureDataConfig(seed=seed)
+        return (augment_all(procedural_split(cfg, "train"), seed, cfg.augment), procedural_split(cfg, "val"),
+                {"source": "procedural", "protocol": cfg.to_dict(), "protocol_hash": cfg.hash()})
+    train, val = split_takes(load_takes(data), val_fraction)
+    return augment_all(train, seed), val, {"source": str(data), "takes": len(train) + len(val)}
+
+
+@app.command()
+def train(
+    out: Path = typer.Option(Path("runs/gesture"), help="run folder: checkpoints, log, model.json"),
+    data: Optional[Path] = typer.Option(None, help="folder of .npz/.csv takes (default: procedural protocol)"),
+    epochs: int = typer.Option(200, min=1, help="passes over the training sequences (thesis: 10 000)"),
+    seed: int = typer.Option(0),
+    resume: bool = typer.Option(False, help="continue from the run folder's latest checkpoint"),
+    threads: int = typer.Option(0, min=0, help="torch threads (0 = torch default)"),
+    val_fraction: float = typer.Option(0.1, help="with --data: share of takes held out for validation"),
+    hidden: str = typer.Option("100,100", help="hidden channels per layer (thesis: 100,100)"),
+) -> None:
+    """Train a recogniser with the thesis's architecture and loss (eq. 5.4-5.8)."""
+    from gfnn.gesture.model import GestureNetConfig
+    from gfnn.gesture.recording import RecordingError
+    from gfnn.gesture.train import GestureTrainConfig, train_gesture
+
+    try:
+        tr, val, info = _data(data, seed, val_fraction)
+        sizes = tuple(int(h) for h in hidden.split(","))
+        net_cfg = GestureNetConfig(hidden=sizes)
+        cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
+    except (RecordingError, ValueError) as exc:
+        _fail(str(exc))
+    _, result, path = train_gesture(tr, val, net_cfg, cfg, out_dir=out, resume=resume, meta={"data": info})
+    typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {result.val_loss}); model: {path}")
+
+
+def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int):
+    from gfnn.gesture.dataset import GestureDataConfig, load_takes, procedural_split
+
+    cfg = GestureDataConfig(seed=seed)
+    t = load_takes(test) if test else procedural_split(cfg, "test")
+    i = load_takes(idle) if idle else ([] if test else procedural_split(cfg, "idle"))
+    return t, i
+
+
+@app.command()
+def evaluate(
+    model: Path = typer.Argument(..., help="model.json of a trained recogniser"),
+    test: Optional[Path] = typer.Option(None, help="folder of labelled test takes (default: protocol)"),
+    idle: Optional[Path] = typer.Option(None, help="folder of idle-only takes for false triggers"),
+    seed: int = typer.Option(0, help="protocol seed (procedural test takes)"),
+    as_json: bool = typer.Option(False, "--json", help="print the full JSON"),
+    out: Optional[Path] = typer.Option(None, help="also write the JSON here"),
+) -> None:
+    """Table 5-1 (precision, recall, most correct per class), progress error, false triggers."""
+    from gfnn.gesture.evaluate import evaluate as run
+    from gfnn.gesture.recording import RecordingError
+    from gfnn.gesture.runtime import load_gesture_model
+    from gfnn.io.modelfile import ModelFileError
+
+    try:
+        m = load_gesture_model(model)
+        t, i = _eval_sets(test, idle, seed)
+    except (RecordingError, ModelFileError) as exc:
+        _fail(str(exc))
+    res = run(m, t, i)
+    if out:
+        write_json(out, res)
+    if as_json:
+        typer.echo(json.dumps(json_clean(res), indent=1))
+        return
+    from gfnn.behaviour.directions import DISPLAY
+
+    typer.echo(f"{'class':<12}{'examples':>9}{'precision':>11}{'recall':>8}{'most correct':>14}")
+    for k, v in res["classes"].items():
+        f = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
+        typer.echo(f"{DISPLAY[k]:<12}{v['examples']:>9}{f(v['precision']):>11}{f(v['recall']):>8}"
+                   f"{f(v['most_correct']):>14}")
+    typer.echo(f"progress MAE (middle half) {res['progress_mae_mid']:.3f}; "
+               f"false triggers per idle minute {res['false_triggers_per_idle_min']}")
+
+
+@app.command()
+def export(
+    model: Path = typer.Argument(..., help="model.json of a trained recogniser"),
+    onnx: Path = typer.Option(..., help="output .onnx file"),
+    opset: int = typer.Option(15),
+) -> None:
+    """ONNX with normalisation and output heads inside (input: raw feature window)."""
+    from gfnn.gesture.export import export_gesture_onnx
+    from gfnn.io.modelfile import ModelFileError
+
+    try:
+        p = export_gesture_onnx(model, onnx, opset)
+    except (ModelFileError, ValueError) as exc:
+        _fail(str(exc))
+    typer.echo(f"wrote {p}")
+
+
+@app.command()
+def plot(
+    model: Path = typer.Argument(..., help="model.json of a trained recogniser"),
+    take: Path = typer.Argument(..., help="a take (.npz or .csv)"),
+    out: Path = typer.Option(Path("gesture_take.png"), help="output PNG"),
+    seconds: float = typer.Option(20.0, help="plot the first this many seconds"),
+) -> None:
+    """Timeline of true vs recognised gestures and progress for one take."""
+    from gfnn.gesture.evaluate import predict_take
+    from gfnn.gesture.plots import plot_take
+    from gfnn.gesture.recording import RecordingError, load_csv, load_npz
+    from gfnn.gesture.runtime import load_gesture_model
+    from gfnn.io.modelfile import ModelFileError
+
+    try:
+        m = load_gesture_model(model)
+        rec = load_npz(take) if take.suffix == ".npz" else load_csv(take)
+    except (RecordingError, ModelFileError) as exc:
+        _fail(str(exc))
+    pred, _, prog = predict_take(m, rec)
+    plot_take(rec, pred, prog, out, seconds=seconds)
+    typer.echo(f"wrote {out}")

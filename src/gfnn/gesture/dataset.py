@@ -1,0 +1,95 @@
+"""Datasets of the gesture experiment: the procedural protocol, or a folder of the user's takes.
+
+Thesis §5.4.5 (lines 3218-3225): ~12 minutes at 90 Hz (over 64 000 frames), split 80 / 20 at
+random "uniformly sampled from all gestures", the training part augmented with six copies per
+frame (~365 000 examples). Our protocol (:class:`GestureDataConfig`) keeps the sizes and
+changes the split: the test takes come from **players never seen in training** (the thesis's
+split may put one player's strikes on both sides, which flatters the recogniser); a separate
+set of validation players gives the logged validation loss (nothing is tuned on the test
+takes), and idle-only takes measure false triggers. All takes come from
+:mod:`gfnn.gesture.procedural` with seeds fixed here, each take one player.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from gfnn.gesture.augment import AugmentConfig, augment_all
+from gfnn.gesture.recording import Recording, RecordingError, load_csv, load_npz
+
+
+@dataclass(frozen=True)
+class GestureDataConfig:
+    """Sizes and seeds of the procedural protocol (defaults: the thesis's sizes)."""
+
+    seed: int = 0
+    train_takes: int = 16
+    val_takes: int = 3
+    test_takes: int = 12
+    idle_takes: int = 4
+    take_seconds: float = 36.0  # 16 x 36 s = 9.6 min of training data: the thesis's 80 % of 12 min
+    idle_seconds: float = 60.0
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def __post_init__(self) -> None:
+        if self.train_takes < 1 or self.val_takes < 0 or self.test_takes < 0 or self.idle_takes < 0:
+            raise ValueError("GestureDataConfig: need train_takes >= 1 and non-negative other counts")
+        if self.take_seconds <= 1 or self.idle_seconds <= 1:
+            raise ValueError("GestureDataConfig: takes must last more than a second")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def hash(self, generator_cfg=None) -> str:
+        from gfnn.gesture.procedural import StrikeGeneratorConfig, config_json
+
+        text = json.dumps({"data": self.to_dict(), "generator": json.loads(config_json(
+            generator_cfg or StrikeGeneratorConfig()))}, sort_keys=True, default=list)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+#: Seed streams of the four splits: distinct players in each.
+SPLITS = {"train": 0, "val": 1, "test": 2, "idle": 3}
+
+
+def procedural_split(cfg: GestureDataConfig, split: str, generator_cfg=None) -> list[Recording]:
+    """One split's takes (unaugmented), deterministic in ``cfg.seed``."""
+    from gfnn.gesture.procedural import StrikeGeneratorConfig, generate_dataset
+
+    gcfg = generator_cfg or StrikeGeneratorConfig()
+    n = {"train": cfg.train_takes, "val": cfg.val_takes, "test": cfg.test_takes, "idle": cfg.idle_takes}[split]
+    seconds = cfg.idle_seconds if split == "idle" else cfg.take_seconds
+    seed = 1000 * cfg.seed + SPLITS[split]
+    return generate_dataset(seed, n, seconds, gcfg, idle_only=split == "idle", prefix=split) if n else []
+
+
+def procedural_data(cfg: GestureDataConfig = GestureDataConfig(), generator_cfg=None) -> dict[str, list[Recording]]:
+    """``{"train": augmented takes, "val", "test", "idle"}`` of the protocol."""
+    out = {s: procedural_split(cfg, s, generator_cfg) for s in SPLITS}
+    out["train"] = augment_all(out["train"], cfg.seed, cfg.augment)
+    return out
+
+
+def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
+    """Every ``*.npz`` and ``*.csv`` take in ``folder`` (sorted by name)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RecordingError(f"{folder}: not a folder of takes (*.npz, *.csv)")
+    files = sorted([*folder.glob("*.npz"), *folder.glob("*.csv")])
+    if not files:
+        raise RecordingError(f"{folder}: no *.npz or *.csv takes found")
+    return [load_npz(f) if f.suffix == ".npz" else load_csv(f, units=units) for f in files]
+
+
+def split_takes(takes: list[Recording], val_fraction: float = 0.1) -> tuple[list[Recording], list[Recording]]:
+    """Whole takes to training and validation (every ``round(1 / val_fraction)``-th take)."""
+    if not 0 <= val_fraction < 1:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    if val_fraction == 0 or len(takes) < 2:
+        return list(takes), []
+    every = max(2, round(1 / val_fraction))
+    val = [t for i, t in enumerate(takes) if i % every == every - 1]
+    return [t for i, t in enumerate(takes) if i % every != every - 1], val
