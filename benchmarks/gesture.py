@@ -100,26 +100,31 @@ def aggregate(evals: list[dict]) -> dict:
 
 
 def claims(agg: dict) -> list[dict]:
-    """The thesis's Table 5-1 statements, each checked on our numbers (means over seeds)."""
+    """The thesis's Table 5-1 statements, each checked on our numbers (means over seeds).
+    A class with no prediction at all has no precision: it counts as not holding."""
     c = agg["classes"]
     strikes = [k for k in LABELS if k != "none"]
-    rec = [c[k]["recall"] for k in strikes]
-    out = [
+
+    def v(k, m):
+        x = c[k][m]
+        return float("nan") if x is None else x
+
+    rec = [v(k, "recall") for k in strikes]
+    most = [v(k, "most_correct") for k in strikes]
+    pr = [v(k, "precision") < v(k, "recall") for k in strikes]
+    return [
         {"claim": "every strike class reaches a recall of at least 0.82 (thesis 0.82-0.94)",
-         "ours": f"{min(rec):.3f}-{max(rec):.3f}", "holds": bool(min(rec) >= 0.82)},
+         "ours": f"{np.nanmin(rec):.3f}-{np.nanmax(rec):.3f}", "holds": bool(all(r >= 0.82 for r in rec))},
         {"claim": "every strike example is mostly classified correctly (thesis 100 % per class)",
-         "ours": f"{min(c[k]['most_correct'] for k in strikes) * 100:.1f} % (worst class)",
-         "holds": bool(min(c[k]["most_correct"] for k in strikes) >= 0.995)},
+         "ours": f"{np.nanmin(most) * 100:.1f} % (worst class)", "holds": bool(all(m >= 0.995 for m in most))},
         {"claim": "strikes favour recall over precision (thesis: precision < recall in every strike class)",
-         "ours": f"{sum(c[k]['precision'] < c[k]['recall'] for k in strikes)} of 8 classes",
-         "holds": bool(all(c[k]["precision"] < c[k]["recall"] for k in strikes))},
+         "ours": f"{sum(pr)} of 8 classes", "holds": bool(all(pr))},
         {"claim": "No gesture: high precision, lower recall (thesis 0.928 / 0.747)",
-         "ours": f"{c['none']['precision']:.3f} / {c['none']['recall']:.3f}",
-         "holds": bool(c["none"]["precision"] > c["none"]["recall"])},
+         "ours": f"{_fmt(c['none']['precision'])} / {_fmt(c['none']['recall'])}",
+         "holds": bool(v("none", "precision") > v("none", "recall"))},
         {"claim": "most No-gesture stretches mostly correct (thesis 90.4 %)",
-         "ours": f"{c['none']['most_correct'] * 100:.1f} %", "holds": bool(c["none"]["most_correct"] >= 0.85)},
+         "ours": f"{v('none', 'most_correct') * 100:.1f} %", "holds": bool(v("none", "most_correct") >= 0.85)},
     ]
-    return out
 
 
 def figures(evals: list[dict], data, runs: Path) -> dict:

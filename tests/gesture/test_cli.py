@@ -1,0 +1,81 @@
+"""``gfnn gesture`` end to end on tiny takes: generate, train, evaluate, export, plot, errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from gfnn.cli import app
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory):
+    d = tmp_path_factory.mktemp("gesture_cli")
+    r = runner.invoke(app, ["gesture", "generate", str(d / "takes"), "--takes", "3", "--seconds", "8", "--seed", "1"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["gesture", "generate", str(d / "idle"), "--takes", "1", "--seconds", "10", "--idle"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["gesture", "train", "--out", str(d / "run"), "--data", str(d / "takes"),
+                            "--epochs", "2", "--hidden", "8,8", "--val-fraction", "0.34"])
+    assert r.exit_code == 0, r.output
+    return d
+
+
+def test_generate_writes_takes(workspace):
+    assert len(list((workspace / "takes").glob("*.npz"))) == 3
+    assert len(list((workspace / "idle").glob("*.npz"))) == 1
+
+
+def test_train_writes_a_model_with_provenance(workspace):
+    h = json.loads((workspace / "run" / "model.json").read_text())
+    assert h["model"]["hidden"] == [8, 8]
+    assert h["meta"]["data"]["takes"] == 3 and h["meta"]["train"]["epochs"] == 2
+    r = runner.invoke(app, ["gesture", "train", "--out", str(workspace / "run"), "--data", str(workspace / "takes"),
+                            "--epochs", "2", "--hidden", "8,8", "--val-fraction", "0.34", "--resume"])
+    assert r.exit_code == 0, r.output  # nothing left to do: resumes at the end
+
+
+def test_evaluate_json_has_the_spec_keys(workspace):
+    r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--test",
+                            str(workspace / "takes"), "--idle", str(workspace / "idle"), "--json"])
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.output)
+    assert set(res["classes"]) == {"up", "up_right", "right", "down_right", "down", "down_left", "left",
+                                   "up_left", "none"}
+    for v in res["classes"].values():
+        assert set(v) >= {"precision", "recall", "most_correct"}
+        for k in ("precision", "recall", "most_correct"):
+            assert v[k] is None or 0 <= v[k] <= 1
+    assert 0 <= res["progress_mae_mid"] <= 1
+    assert res["false_triggers_per_idle_min"] >= 0
+    r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--test",
+                            str(workspace / "takes")])
+    assert r.exit_code == 0 and "No gesture" in r.output
+
+
+def test_export_and_plot(workspace):
+    pytest.importorskip("onnx")
+    r = runner.invoke(app, ["gesture", "export", str(workspace / "run" / "model.json"), "--onnx",
+                            str(workspace / "g.onnx")])
+    assert r.exit_code == 0, r.output
+    assert (workspace / "g.onnx").stat().st_size > 1000
+    take = sorted((workspace / "takes").glob("*.npz"))[0]
+    r = runner.invoke(app, ["gesture", "plot", str(workspace / "run" / "model.json"), str(take), "--out",
+                            str(workspace / "t.png")])
+    assert r.exit_code == 0, r.output
+    assert (workspace / "t.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_errors_are_clear(workspace, tmp_path):
+    r = runner.invoke(app, ["gesture", "train", "--out", str(tmp_path / "x"), "--data", str(tmp_path / "none")])
+    assert r.exit_code == 2 and "not a folder of takes" in r.output
+    (tmp_path / "empty").mkdir()
+    r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--test",
+                            str(tmp_path / "empty")])
+    assert r.exit_code == 2 and "no *.npz or *.csv" in r.output
+    r = runner.invoke(app, ["gesture", "evaluate", str(tmp_path / "missing.json")])
+    assert r.exit_code == 2 and "not found" in r.output
