@@ -83,6 +83,29 @@ def json_clean(x):
     return x
 
 
+def canonical_json(x) -> str:
+    """Canonical JSON of a config: dataclasses as dicts, numpy scalars as Python numbers,
+    sorted keys, no spaces; a non-finite float becomes its string. Hash this for identities
+    (e.g. the procedural generators' ``config_hash``)."""
+    return json.dumps(_jsonable(x), sort_keys=True, separators=(",", ":"))
+
+
+def _jsonable(x):
+    import dataclasses
+
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {k: _jsonable(v) for k, v in dataclasses.asdict(x).items()}
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if type(x).__module__ == "numpy" and hasattr(x, "item"):
+        x = x.item()
+    if isinstance(x, float):
+        return float(repr(x)) if math.isfinite(x) else str(x)
+    return x
+
+
 def write_json(path: str | os.PathLike, obj, indent: int | None = 1) -> Path:
     """Atomically write ``obj`` (cleaned by :func:`json_clean`) as JSON; returns the path."""
     atomic_write_text(path, json.dumps(json_clean(obj), indent=indent) + "\n")

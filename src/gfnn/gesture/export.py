@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +42,10 @@ def to_torch(model: GestureModel):
 
 def export_gesture_onnx(model: GestureModel | str | os.PathLike, path: str | os.PathLike, opset: int = 15) -> Path:
     """Write the recogniser as ONNX (dynamic batch and frames) to ``path``."""
-    import onnx
     import torch
 
-    from gfnn.fsutil import atomic_write_bytes
     from gfnn.gesture.model import probabilities
+    from gfnn.io.onnx_export import trace_onnx, write_onnx
 
     if not isinstance(model, GestureModel):
         model = load_gesture_model(model)
@@ -67,24 +64,8 @@ def export_gesture_onnx(model: GestureModel | str | os.PathLike, path: str | os.
 
     r = model.receptive_field
     x = torch.as_tensor(np.zeros((1, r + 2, model.config["in_features"]), np.float32))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            torch.onnx.export(Head().eval(), (x,), tmp, input_names=["x"], output_names=["y"],
-                              dynamic_axes={"x": {0: "batch", 1: "frames"}, "y": {0: "batch", 1: "out_frames"}},
-                              opset_version=int(opset), dynamo=False, do_constant_folding=True)
-        m = onnx.load(tmp)
-    finally:
-        os.unlink(tmp)
-    for k, v in {"gfnn.gesture.model": json.dumps(model.config), "gfnn.gesture.receptive_field": str(r),
-                 "gfnn.gesture.outputs": json.dumps([*model.labels, "progress"])}.items():
-        p = m.metadata_props.add()
-        p.key, p.value = k, v
-    m.producer_name = "gfnn"
-    onnx.checker.check_model(m)
-    atomic_write_bytes(path, m.SerializeToString())
-    return path
+    m = trace_onnx(Head().eval(), (x,), ["x"], ["y"], {"x": {0: "batch", 1: "frames"}, "y": {0: "batch", 1: "out_frames"}},
+                   opset, Path(path).parent)
+    return write_onnx(m, path, {"gfnn.gesture.model": json.dumps(model.config),
+                                "gfnn.gesture.receptive_field": str(r),
+                                "gfnn.gesture.outputs": json.dumps([*model.labels, "progress"])})

@@ -56,13 +56,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, is_dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from gfnn.behaviour.directions import ANGLES_DEG, LABELS, STRIKES
 from gfnn.gesture.recording import FPS, NONE, Recording, progress_from_button
+from gfnn.fsutil import canonical_json
 from gfnn.motion import quat as Q
 
 __all__ = ["StrikeGeneratorConfig", "Player", "TakeTruth", "config_json", "config_hash",
@@ -212,26 +213,10 @@ class StrikeGeneratorConfig:
             raise ValueError(f"StrikeGeneratorConfig: invalid field(s) {sorted(set(bad))}")
 
 
-def _to_jsonable(x):
-    if is_dataclass(x):
-        return {k: _to_jsonable(v) for k, v in asdict(x).items()}
-    if isinstance(x, dict):
-        return {str(k): _to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_to_jsonable(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(repr(float(x))) if np.isfinite(x) else str(x)
-    return x
-
-
 def config_json(cfg: StrikeGeneratorConfig | None = None) -> str:
     """Canonical JSON of a config (sorted keys, no spaces)."""
     cfg = StrikeGeneratorConfig() if cfg is None else cfg
-    return json.dumps(_to_jsonable(cfg), sort_keys=True, separators=(",", ":"))
+    return canonical_json(cfg)
 
 
 def config_hash(cfg: StrikeGeneratorConfig | None = None) -> str:
@@ -284,7 +269,7 @@ class Player:
     breath_cm: float
 
     def to_dict(self) -> dict:
-        return _to_jsonable(self)
+        return json.loads(canonical_json(self))
 
 
 def _u(rng: np.random.Generator, r: tuple[float, float]) -> float:

@@ -48,10 +48,9 @@ def export_onnx(predictor, path: str | os.PathLike, opset: int = 15, strategy: s
     ``opset`` 11-20 (default 15); ``strategy``: blending strategy traced into the graph
     (default :meth:`Predictor.export_strategy`).
     """
-    import onnx
     import torch
 
-    from gfnn.io.modelfile import atomic_write_bytes, load_model
+    from gfnn.io.modelfile import load_model
     from gfnn.nn.predictor import Predictor
 
     if not isinstance(predictor, Predictor):
@@ -74,21 +73,10 @@ def export_onnx(predictor, path: str | os.PathLike, opset: int = 15, strategy: s
     dyn = {n: {0: "batch"} for n in names}
     dyn["y"] = {0: "batch"}
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            torch.onnx.export(module, args, tmp, input_names=names, output_names=["y"], dynamic_axes=dyn,
-                              opset_version=int(opset), dynamo=False, do_constant_folding=True)
-        m = onnx.load(tmp)
+        m = trace_onnx(module, args, names, ["y"], dyn, opset, path.parent)
     finally:
         predictor.train(was)
-        os.unlink(tmp)
-    bad = sorted({n.op_type for n in m.graph.node if n.op_type in FORBIDDEN_OPS})
-    if bad:
-        raise RuntimeError(f"exported graph contains {bad}; not loadable by every engine")
     meta = {
         "gfnn.model": json.dumps(predictor.model.config()),
         "gfnn.gamma": json.dumps(predictor.gamma_spec()),
@@ -96,13 +84,49 @@ def export_onnx(predictor, path: str | os.PathLike, opset: int = 15, strategy: s
         "gfnn.output_layout": json.dumps(predictor.output_layout.to_dict()),
         "gfnn.strategy": strategy,
     }
+    write_onnx(m, path, meta)
+    return path
+
+
+def trace_onnx(module, args: tuple, input_names: list[str], output_names: list[str], dynamic_axes: dict,
+               opset: int, folder: str | os.PathLike):
+    """Trace ``module`` (TorchScript exporter, constant folding) to an ``onnx.ModelProto``;
+    the temporary file lives in ``folder`` (created) and is removed."""
+    import onnx
+    import torch
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".export.", suffix=".onnx.tmp", dir=folder)
+    os.close(fd)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(module, args, tmp, input_names=input_names, output_names=output_names,
+                              dynamic_axes=dynamic_axes, opset_version=int(opset), dynamo=False,
+                              do_constant_folding=True)
+        return onnx.load(tmp)
+    finally:
+        os.unlink(tmp)
+
+
+def write_onnx(m, path: str | os.PathLike, meta: dict[str, str]) -> Path:
+    """Refuse ops some engines cannot load (:data:`FORBIDDEN_OPS`), add ``meta`` as metadata
+    properties, set the producer, check and write atomically."""
+    import onnx
+
+    from gfnn.fsutil import atomic_write_bytes
+
+    bad = sorted({n.op_type for n in m.graph.node if n.op_type in FORBIDDEN_OPS})
+    if bad:
+        raise RuntimeError(f"exported graph contains {bad}; not loadable by every engine")
     for k, v in meta.items():
         p = m.metadata_props.add()
         p.key, p.value = k, v
     m.producer_name = "gfnn"
     onnx.checker.check_model(m)
     atomic_write_bytes(path, m.SerializeToString())
-    return path
+    return Path(path)
 
 
 def onnx_ops(path: str | os.PathLike) -> set[str]:

@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, uniform_filter1d
 
+from gfnn.fsutil import canonical_json
 from gfnn.motion import quat as Q
 from gfnn.motion.procedural import ik
 from gfnn.motion.procedural.gaits import (GAITS, LABEL_NAMES, Gait, gait_duty, gait_frequency,
@@ -84,21 +85,9 @@ class GeneratorConfig:
                              f"{ {k: getattr(self, k) for k in bad} }")
 
 
-def _to_jsonable(x):
-    if is_dataclass(x):
-        return {k: _to_jsonable(v) for k, v in asdict(x).items()}
-    if isinstance(x, dict):
-        return {str(k): _to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_to_jsonable(v) for v in x]
-    if isinstance(x, float):
-        return float(repr(x)) if np.isfinite(x) else str(x)
-    return x
-
-
 def config_json(cfg: GeneratorConfig) -> str:
     """Canonical JSON of a config (sorted keys, no spaces)."""
-    return json.dumps(_to_jsonable(cfg), sort_keys=True, separators=(",", ":"))
+    return canonical_json(cfg)
 
 
 def config_hash(cfg: GeneratorConfig | None = None) -> str:
