@@ -187,3 +187,28 @@ def test_runtime_imports_no_torch():
     code = "import sys, gfnn.gesture.runtime, gfnn.gesture.evaluate; print(any(m == 'torch' for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_event_stats_match_strikes_to_behaviour_events():
+    from gfnn.gesture.evaluate import event_stats, summarise_events
+    from gfnn.gesture.recording import NONE
+
+    rec = wander(120, 14, gestures=False)
+    rec.labels[10:41] = 0  # one "up" strike, frames 10-40
+    rec.progress[10:41] = np.linspace(0, 1, 31)
+    pred = np.full(120, NONE)
+    prog = np.zeros(120)
+    pred[12:41] = 0
+    prog[12:41] = np.linspace(0, 1, 29)  # reaches 0.5 at frame 26
+    pred[80:84] = 3  # a flicker in No-gesture time, late progress: a phantom "attacked"
+    prog[80:84] = 0.7
+    labels = ("up", "up_right", "right", "down_right", "down", "down_left", "left", "up_left", "none")
+    s = event_stats(rec, pred, prog, labels)
+    assert s["strikes"] == 1 and s["detected"] == 1 and s["early_correct"] == 1
+    assert s["latency_frames"] == [26 - 10]
+    assert s["spurious"] == 1 and s["spurious_attacking"] == 0 and s["wrong_direction"] == 0
+    pred[12:41] = 4  # the wrong direction
+    s = event_stats(rec, pred, prog, labels)
+    assert s["detected"] == 0 and s["wrong_direction"] == 1
+    summ = summarise_events([s], 90.0)
+    assert summ["detected_fraction"] == 0 and summ["wrong_direction_fraction"] == 1

@@ -14,6 +14,12 @@ Ours, beyond the thesis: ``false_triggers_per_idle_min`` on takes with no gestur
 trigger is a run of at least ``min_trigger_frames`` consecutive frames predicted as one
 strike; a game reacting to the recogniser sees each as a phantom attack), the confusion
 matrix, and 95 % bootstrap intervals over takes (players) for every per-class figure.
+What the behaviour layer sees (:func:`event_stats`): the per-frame stream through
+:class:`gfnn.behaviour.events.GestureEvents` (*player attacking* below progress 0.5, *player
+attacked* from 0.5), matched to the labelled strikes: the share of strikes that produce an
+*attacked* event with the right direction during the gesture (or within 100 ms after the
+button's release), its latency from the press, and *attacked* events with no strike under
+them (per minute of No-gesture time, and on the idle-only takes).
 All figures are computed from per-frame predictions of the numpy runtime.
 """
 
@@ -106,6 +112,50 @@ def progress_curve(recs, progs, preds, bins: int = 20) -> dict:
     return out
 
 
+def event_stats(rec: Recording, pred: np.ndarray, prog: np.ndarray, labels: tuple[str, ...],
+                grace_frames: int = 9) -> dict:
+    """Behaviour events of one take (see the module docstring), as counts to be summed."""
+    from gfnn.behaviour.events import GestureEvents
+
+    ev = GestureEvents()
+    fired = []  # (frame, name, direction)
+    for t in range(len(pred)):  # the bridge is a per-frame state machine
+        for e in ev.update(labels[pred[t]], float(prog[t])):
+            fired.append((t, e.name, e.payload["direction"]))
+    attacked = [(t, d) for t, n, d in fired if n == "player_attacked"]
+    covered = np.zeros(len(pred), bool)
+    out = {"strikes": 0, "detected": 0, "wrong_direction": 0, "latency_frames": [], "early_correct": 0}
+    for c, a, b in _segments(rec.labels, rec.progress):
+        if c == NONE:
+            continue
+        out["strikes"] += 1
+        covered[a: min(b + grace_frames, len(pred))] = True
+        hits = [t for t, d in attacked if a <= t < b + grace_frames and d == labels[c]]
+        wrong = [t for t, d in attacked if a <= t < b + grace_frames and d != labels[c]]
+        out["wrong_direction"] += int(bool(wrong) and not hits)
+        if hits:
+            out["detected"] += 1
+            out["latency_frames"].append(hits[0] - a)
+        out["early_correct"] += int(any(n == "player_attacking" and a <= t < b and d == labels[c] for t, n, d in fired))
+    out["spurious"] = sum(1 for t, _ in attacked if not covered[t])
+    out["spurious_attacking"] = sum(1 for t, n, _ in fired if n == "player_attacking" and not covered[t])
+    out["uncovered_frames"] = int((~covered).sum())
+    return out
+
+
+def summarise_events(stats: list[dict], fps: float) -> dict:
+    n = sum(s["strikes"] for s in stats)
+    lat = np.concatenate([np.asarray(s["latency_frames"], float) for s in stats]) if stats else np.zeros(0)
+    free = sum(s["uncovered_frames"] for s in stats) / fps / 60.0
+    return {"strikes": n, "detected_fraction": sum(s["detected"] for s in stats) / n if n else None,
+            "attacking_correct_fraction": sum(s["early_correct"] for s in stats) / n if n else None,
+            "wrong_direction_fraction": sum(s["wrong_direction"] for s in stats) / n if n else None,
+            "latency_ms_median": float(np.median(lat) / fps * 1000) if len(lat) else None,
+            "latency_ms_p90": float(np.percentile(lat, 90) / fps * 1000) if len(lat) else None,
+            "spurious_attacked_per_min": sum(s["spurious"] for s in stats) / free if free > 0 else None,
+            "spurious_attacking_per_min": sum(s["spurious_attacking"] for s in stats) / free if free > 0 else None}
+
+
 def summarise(stats: list[dict], labels: tuple[str, ...]) -> dict:
     conf = sum(s["conf"] for s in stats)
     prec, rec = precision_recall(conf)
@@ -157,10 +207,12 @@ def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] =
     idle_frames = sum(len(r) for r in idle)
     idle_trig = 0
     idle_strike_frames = 0
+    idle_events = []
     for r in idle:
-        p, _, _ = predict_take(model, r)
+        p, _, q = predict_take(model, r)
         idle_trig += trigger_runs(p, min_trigger_frames)
         idle_strike_frames += int((p != NONE).sum())
+        idle_events.append(event_stats(r, p, q, labels))
     fps = test[0].fps if test else 90.0
     minutes = idle_frames / fps / 60.0
     gesture = np.array([lab != "none" for lab in labels])
@@ -173,6 +225,12 @@ def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] =
         "idle": {"takes": len(idle), "minutes": minutes, "triggers": idle_trig,
                  "strike_frame_fraction": idle_strike_frames / idle_frames if idle_frames else None,
                  "min_trigger_frames": min_trigger_frames},
+        "events": {**summarise_events([event_stats(r, p, q, labels) for r, (p, _, q) in zip(test, preds)],
+                                      test[0].fps if test else 90.0),
+                   "idle_attacked_per_min": (sum(e["spurious"] for e in idle_events) / minutes) if minutes > 0 else None,
+                   "idle_attacking_per_min": (sum(e["spurious_attacking"] for e in idle_events) / minutes)
+                   if minutes > 0 else None,
+                   "bridge": "gfnn.behaviour.events.GestureEvents (split 0.5)", "grace_ms": 100},
         "frame_accuracy": float(np.trace(conf) / conf.sum()),
         "strike_direction_accuracy": float(np.trace(conf[:-1, :-1]) / max(conf[gesture][:, gesture].sum(), 1)),
         "confusion": {"labels": list(labels), "counts": conf.tolist()},
