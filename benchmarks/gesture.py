@@ -149,11 +149,11 @@ def _fmt(x, nd=3):
     return "-" if x is None else f"{x:.{nd}f}"
 
 
-def _events_row(ev) -> str:
+def _events_row(ev, name: str) -> str:
     if not ev:
-        return "| (not measured for this run) | | | | | | | |"
+        return f"| {name} | (not measured for this run) | | | | | | | |"
     pc = lambda x: "-" if x is None else f"{100 * x:.1f} %"  # noqa: E731
-    return (f"| {ev['strikes']} | {pc(ev['detected_fraction'])} | {pc(ev['attacking_correct_fraction'])} | "
+    return (f"| {name} | {ev['strikes']} | {pc(ev['detected_fraction'])} | {pc(ev['attacking_correct_fraction'])} | "
             f"{pc(ev['wrong_direction_fraction'])} | {_fmt(ev['latency_ms_median'], 0)} / {_fmt(ev['latency_ms_p90'], 0)} ms "
             f"| {_fmt(ev['spurious_attacked_per_min'], 2)} | {_fmt(ev.get('spurious_attacking_per_min'), 2)} | "
             f"{_fmt(ev['idle_attacked_per_min'], 2)} / {_fmt(ev.get('idle_attacking_per_min'), 2)} |")
@@ -222,11 +222,12 @@ def page(res: dict) -> str:
         "(*player attacking* below progress 0.5, *player attacked* from 0.5; §5.5.2), matched to the "
         "labelled strikes (seed " + str(e0["seed"]) + "):",
         "",
-        "| strikes | *attacked* with the right direction | *attacking* with the right direction | "
+        "| bridge | strikes | *attacked* with the right direction | *attacking* with the right direction | "
         "wrong direction only | latency press -> *attacked*, median / p90 | phantom *attacked* per No-gesture min "
         "| phantom *attacking* per No-gesture min | on idle-only takes, *attacked* / *attacking* per min |",
-        "|---|---|---|---|---|---|---|---|",
-        _events_row(e0.get("events")),
+        "|---|---|---|---|---|---|---|---|---|",
+        _events_row(e0.get("events"), "direct (thesis)"),
+        _events_row(e0.get("events_debounced"), "5-frame debounce (ours)"),
         "",
         f"![progress]({Path(res['figures']['progress']).relative_to('docs/results')})",
         f"![confusion]({Path(res['figures']['confusion']).relative_to('docs/results')})",

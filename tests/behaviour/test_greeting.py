@@ -83,3 +83,17 @@ def test_gesture_events_drive_the_greeting_machine(greeting):
         states.append(b.state)
     first = states.index("WavingBack")
     assert 29 <= first <= 31
+
+
+def test_gesture_events_min_frames_ignores_flickers():
+    import pytest
+
+    g = GestureEvents(min_frames=3)
+    stream = [("up", 0.1), ("No gesture", 0.0), ("left", 0.2), ("left", 0.6), ("No gesture", 0.0),
+              ("down", 0.1), ("down", 0.2), ("down", 0.3), ("down", 0.6)]
+    out = [(e.name, e.payload["direction"]) for lab, p in stream for e in g.update(lab, p)]
+    assert out == [("player_attacking", "down"), ("player_attacked", "down")]  # flickers of 1-2 frames: nothing
+    plain = GestureEvents()
+    assert [e.name for lab, p in stream for e in plain.update(lab, p)].count("player_attacking") == 3
+    with pytest.raises(ValueError):
+        GestureEvents(min_frames=0)

@@ -68,4 +68,5 @@ def test_page_has_the_thesis_table_beside_ours(gb, one_eval):
     text = gb.page(res)
     assert "| No gesture | 125 /" in text and "0.928" in text and "0.747" in text
     assert "(gesture/progress.png)" in text and "holds here" in text
-    assert f"| {one_eval['events']['strikes']} |" in text  # the behaviour-event row
+    assert f"| direct (thesis) | {one_eval['events']['strikes']} |" in text  # the behaviour-event rows
+    assert "| 5-frame debounce (ours) |" in text

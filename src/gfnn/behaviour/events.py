@@ -10,6 +10,11 @@ A gesture occurrence ends when the label changes (to another label or to No gest
 when progress falls back by more than ``restart_drop`` (the same strike performed twice in
 a row). A strike first seen at progress >= split yields only the *attacked* event (the
 thesis defines no *attacking* event for it).
+
+``min_frames`` (ours; default 1, the thesis's direct reading) holds every event back until the
+same label has been recognised on that many consecutive frames: a recogniser's one-frame
+flickers in idle time then raise no event. The measured cost and benefit on the procedural
+players are in docs/results/gesture.md (what the behaviour layer sees).
 """
 
 from __future__ import annotations
@@ -36,13 +41,20 @@ class GestureEvents:
     split: float = 0.5
     restart_drop: float = 0.3
     directions: bool = True
+    min_frames: int = 1
     _label: str = NO_GESTURE
+    _frames: int = 0
     _progress: float = 0.0
     _sent_early: bool = False
     _sent_late: bool = False
 
+    def __post_init__(self) -> None:
+        if int(self.min_frames) < 1:
+            raise ValueError(f"GestureEvents.min_frames must be >= 1, got {self.min_frames}")
+
     def reset(self) -> None:
         self._label, self._progress = NO_GESTURE, 0.0
+        self._frames = 0
         self._sent_early = self._sent_late = False
 
     def update(self, label: str, progress: float) -> list[Event]:
@@ -52,8 +64,12 @@ class GestureEvents:
             return []
         if lab != self._label or progress < self._progress - self.restart_drop:
             self._label = lab
+            self._frames = 0
             self._sent_early = self._sent_late = False
         self._progress = float(progress)
+        self._frames += 1
+        if self._frames < self.min_frames:
+            return []
         key = "direction" if self.directions else "label"
         payload = {key: lab, "progress": float(progress)}
         out: list[Event] = []

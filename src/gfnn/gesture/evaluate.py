@@ -19,7 +19,8 @@ What the behaviour layer sees (:func:`event_stats`): the per-frame stream throug
 attacked* from 0.5), matched to the labelled strikes: the share of strikes that produce an
 *attacked* event with the right direction during the gesture (or within 100 ms after the
 button's release), its latency from the press, and *attacked* events with no strike under
-them (per minute of No-gesture time, and on the idle-only takes).
+them (per minute of No-gesture time, and on the idle-only takes); ``events`` for the direct
+bridge, ``events_debounced`` with the bridge's ``min_frames`` set to ``min_trigger_frames``.
 All figures are computed from per-frame predictions of the numpy runtime.
 """
 
@@ -113,11 +114,12 @@ def progress_curve(recs, progs, preds, bins: int = 20) -> dict:
 
 
 def event_stats(rec: Recording, pred: np.ndarray, prog: np.ndarray, labels: tuple[str, ...],
-                grace_frames: int = 9) -> dict:
-    """Behaviour events of one take (see the module docstring), as counts to be summed."""
+                grace_frames: int = 9, min_frames: int = 1) -> dict:
+    """Behaviour events of one take (see the module docstring), as counts to be summed.
+    ``min_frames``: the bridge's debounce (:class:`~gfnn.behaviour.events.GestureEvents`)."""
     from gfnn.behaviour.events import GestureEvents
 
-    ev = GestureEvents()
+    ev = GestureEvents(min_frames=min_frames)
     fired = []  # (frame, name, direction)
     for t in range(len(pred)):  # the bridge is a per-frame state machine
         for e in ev.update(labels[pred[t]], float(prog[t])):
@@ -154,6 +156,16 @@ def summarise_events(stats: list[dict], fps: float) -> dict:
             "latency_ms_p90": float(np.percentile(lat, 90) / fps * 1000) if len(lat) else None,
             "spurious_attacked_per_min": sum(s["spurious"] for s in stats) / free if free > 0 else None,
             "spurious_attacking_per_min": sum(s["spurious_attacking"] for s in stats) / free if free > 0 else None}
+
+
+def _events(test, preds, idle_preds, labels, minutes: float, min_frames: int) -> dict:
+    idle_ev = [event_stats(r, p, q, labels, min_frames=min_frames) for r, p, q in idle_preds]
+    return {**summarise_events([event_stats(r, p, q, labels, min_frames=min_frames)
+                                for r, (p, _, q) in zip(test, preds)], test[0].fps if test else 90.0),
+            "idle_attacked_per_min": (sum(e["spurious"] for e in idle_ev) / minutes) if minutes > 0 else None,
+            "idle_attacking_per_min": (sum(e["spurious_attacking"] for e in idle_ev) / minutes) if minutes > 0 else None,
+            "bridge": f"gfnn.behaviour.events.GestureEvents(split=0.5, min_frames={min_frames})", "grace_ms": 100,
+            "min_frames": min_frames}
 
 
 def summarise(stats: list[dict], labels: tuple[str, ...]) -> dict:
@@ -207,12 +219,12 @@ def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] =
     idle_frames = sum(len(r) for r in idle)
     idle_trig = 0
     idle_strike_frames = 0
-    idle_events = []
+    idle_preds = []
     for r in idle:
         p, _, q = predict_take(model, r)
         idle_trig += trigger_runs(p, min_trigger_frames)
         idle_strike_frames += int((p != NONE).sum())
-        idle_events.append(event_stats(r, p, q, labels))
+        idle_preds.append((r, p, q))
     fps = test[0].fps if test else 90.0
     minutes = idle_frames / fps / 60.0
     gesture = np.array([lab != "none" for lab in labels])
@@ -225,12 +237,8 @@ def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] =
         "idle": {"takes": len(idle), "minutes": minutes, "triggers": idle_trig,
                  "strike_frame_fraction": idle_strike_frames / idle_frames if idle_frames else None,
                  "min_trigger_frames": min_trigger_frames},
-        "events": {**summarise_events([event_stats(r, p, q, labels) for r, (p, _, q) in zip(test, preds)],
-                                      test[0].fps if test else 90.0),
-                   "idle_attacked_per_min": (sum(e["spurious"] for e in idle_events) / minutes) if minutes > 0 else None,
-                   "idle_attacking_per_min": (sum(e["spurious_attacking"] for e in idle_events) / minutes)
-                   if minutes > 0 else None,
-                   "bridge": "gfnn.behaviour.events.GestureEvents (split 0.5)", "grace_ms": 100},
+        **{key: _events(test, preds, idle_preds, labels, minutes, mf)
+           for key, mf in (("events", 1), ("events_debounced", min_trigger_frames))},
         "frame_accuracy": float(np.trace(conf) / conf.sum()),
         "strike_direction_accuracy": float(np.trace(conf[:-1, :-1]) / max(conf[gesture][:, gesture].sum(), 1)),
         "confusion": {"labels": list(labels), "counts": conf.tolist()},
