@@ -37,15 +37,17 @@ THESIS_TABLE_5_1 = {
 }
 
 
-def run_seed(seed: int, epochs: int, runs: Path, threads: int, data) -> dict:
-    """Train (or resume) one seed, evaluate it once, return its evaluation."""
+def run_seed(seed: int, epochs: int, runs: Path, threads: int, data, reevaluate: bool = False) -> dict:
+    """Train (or resume) one seed, evaluate it once (or again with ``reevaluate``: after a
+    change to the evaluation code), return its evaluation. The cached evaluation records the
+    commit it was made at."""
     from gfnn.gesture.evaluate import evaluate
     from gfnn.gesture.runtime import load_gesture_model
     from gfnn.gesture.train import GestureTrainConfig, train_gesture
 
     out = runs / f"seed{seed}"
     cache = out / "eval.json"
-    if cache.exists():
+    if cache.exists() and not reevaluate:
         ev = json.loads(cache.read_text())
         if ev.get("epochs") == epochs:
             return ev
@@ -56,6 +58,7 @@ def run_seed(seed: int, epochs: int, runs: Path, threads: int, data) -> dict:
     ev = evaluate(model, data["test"], data["idle"])
     ev["epochs"] = epochs
     ev["seed"] = seed
+    ev["evaluated_at_commit"] = metadata()["git_commit"]
     ev["model_meta"] = {k: model.meta[k] for k in ("steps", "steps_per_epoch", "train_frames", "seam_fraction",
                                                    "class_counts") if k in model.meta}
     log = (out / "train_log.csv").read_text().splitlines()
@@ -80,17 +83,18 @@ def _mean_ci(values) -> dict:
 def aggregate(evals: list[dict]) -> dict:
     classes = {}
     for k in LABELS:
-        row = {}
+        name = DISPLAY[k]
+        row = {"id": k}
         for m in ("precision", "recall", "most_correct"):
-            agg = _mean_ci([e["classes"][k][m] for e in evals])
+            agg = _mean_ci([e["classes"][name][m] for e in evals])
             row[m] = agg["mean"]
             row[f"{m}_across_seeds"] = agg
-        row["examples"] = evals[0]["classes"][k]["examples"]
-        row["frames"] = evals[0]["classes"][k]["frames"]
+        row["examples"] = evals[0]["classes"][name]["examples"]
+        row["frames"] = evals[0]["classes"][name]["frames"]
         row["thesis"] = dict(zip(("examples", "precision", "recall", "most_correct"),
                                  (THESIS_TABLE_5_1[k][0], THESIS_TABLE_5_1[k][1], THESIS_TABLE_5_1[k][2],
                                   THESIS_TABLE_5_1[k][3] / 100)))
-        classes[k] = row
+        classes[name] = row
     out = {"classes": classes}
     for key in ("progress_mae_mid", "false_triggers_per_idle_min", "frame_accuracy", "strike_direction_accuracy"):
         agg = _mean_ci([e[key] for e in evals])
@@ -103,7 +107,7 @@ def claims(agg: dict) -> list[dict]:
     """The thesis's Table 5-1 statements, each checked on our numbers (means over seeds).
     A class with no prediction at all has no precision: it counts as not holding."""
     c = agg["classes"]
-    strikes = [k for k in LABELS if k != "none"]
+    strikes = [DISPLAY[k] for k in LABELS if k != "none"]
 
     def v(k, m):
         x = c[k][m]
@@ -120,10 +124,11 @@ def claims(agg: dict) -> list[dict]:
         {"claim": "strikes favour recall over precision (thesis: precision < recall in every strike class)",
          "ours": f"{sum(pr)} of 8 classes", "holds": bool(all(pr))},
         {"claim": "No gesture: high precision, lower recall (thesis 0.928 / 0.747)",
-         "ours": f"{_fmt(c['none']['precision'])} / {_fmt(c['none']['recall'])}",
-         "holds": bool(v("none", "precision") > v("none", "recall"))},
+         "ours": f"{_fmt(c['No gesture']['precision'])} / {_fmt(c['No gesture']['recall'])}",
+         "holds": bool(v("No gesture", "precision") > v("No gesture", "recall"))},
         {"claim": "most No-gesture stretches mostly correct (thesis 90.4 %)",
-         "ours": f"{v('none', 'most_correct') * 100:.1f} %", "holds": bool(v("none", "most_correct") >= 0.85)},
+         "ours": f"{v('No gesture', 'most_correct') * 100:.1f} %",
+         "holds": bool(v("No gesture", "most_correct") >= 0.85)},
     ]
 
 
@@ -168,7 +173,8 @@ def page(res: dict) -> str:
         f"{res['meta']['date']} ({res['meta']['machine']['cpu']}). Protocol (fixed before the runs): "
         "[gesture_protocol.md](gesture_protocol.md). Code: `gfnn.gesture` ([docs/gesture.md](../gesture.md)).",
         "",
-        f"Training seeds finished: {', '.join(str(s) for s in res['seeds_finished'])} "
+        f"Training seeds finished: {', '.join(str(s) for s in res['seeds_finished'])} (evaluated at commit "
+        f"{', '.join(sorted({str(e.get('evaluated_at_commit', '?'))[:10] for e in res['per_seed']}))}) "
         f"(schedule {res['schedule']['epochs']} epochs = {res['schedule']['steps']} steps of "
         f"{res['schedule']['batch_sequences']} sequences x {res['schedule']['sequence_frames']} frames; "
         "the thesis trained 10 000 epochs). Data: procedural takes, test players never seen in training "
@@ -191,13 +197,13 @@ def page(res: dict) -> str:
     ]
     e0 = res["per_seed"][0]
     for k in LABELS:
-        c = a["classes"][k]
+        c = a["classes"][DISPLAY[k]]
         t = c["thesis"]
 
         def cell(m):
             agg = c[f"{m}_across_seeds"]
             s = _fmt(agg["mean"]) + (f" ± {agg['sd']:.3f}" if agg["sd"] is not None else "")
-            ci = e0["classes"][k].get(f"{m}_ci95")
+            ci = e0["classes"][DISPLAY[k]].get(f"{m}_ci95")
             return s + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "")
 
         lines.append(f"| {DISPLAY[k]} | {t['examples']} / {c['examples']} | {t['precision']:.3f} | {cell('precision')} "
@@ -247,6 +253,7 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "gesture_bench")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--report-only", action="store_true", help="only seeds already evaluated")
+    ap.add_argument("--reevaluate", action="store_true", help="evaluate finished runs again (new evaluation code)")
     ap.add_argument("--no-page", action="store_true", help="skip the JSON and page (tests)")
     args = ap.parse_args(argv)
     from gfnn.gesture.dataset import GestureDataConfig, procedural_data
@@ -261,9 +268,9 @@ def main(argv=None) -> int:
             if cache.exists():
                 evals.append(json.loads(cache.read_text()))
             continue
-        evals.append(run_seed(s, args.epochs, args.runs, args.threads, data))
-        print(f"seed {s}: strike recall {min(evals[-1]['classes'][k]['recall'] for k in LABELS[:-1]):.3f}-"
-              f"{max(evals[-1]['classes'][k]['recall'] for k in LABELS[:-1]):.3f}, progress MAE mid "
+        evals.append(run_seed(s, args.epochs, args.runs, args.threads, data, args.reevaluate))
+        rec = [evals[-1]["classes"][DISPLAY[k]]["recall"] for k in LABELS[:-1]]
+        print(f"seed {s}: strike recall {min(rec):.3f}-{max(rec):.3f}, progress MAE mid "
               f"{evals[-1]['progress_mae_mid']:.3f}", flush=True)
     if not evals:
         print("no finished seeds", file=sys.stderr)

@@ -38,21 +38,21 @@ def test_aggregate_means_and_intervals_over_seeds(gb, one_eval):
         b["classes"][k]["recall"] = 0.5
         a["classes"][k]["recall"] = 0.7
     agg = gb.aggregate([a, b])
-    r = agg["classes"]["up"]["recall_across_seeds"]
+    r = agg["classes"]["Up"]["recall_across_seeds"]
     assert r["n"] == 2 and r["mean"] == pytest.approx(0.6) and r["sd"] == pytest.approx(np.sqrt(0.02))
     assert r["ci95"][0] < 0.6 < r["ci95"][1]
-    assert agg["classes"]["none"]["thesis"]["precision"] == 0.928
+    assert agg["classes"]["No gesture"]["thesis"]["precision"] == 0.928
     single = gb.aggregate([one_eval])
-    assert single["classes"]["up"]["recall_across_seeds"]["ci95"] is None  # no interval from one seed
+    assert single["classes"]["Up"]["recall_across_seeds"]["ci95"] is None  # no interval from one seed
 
 
 def test_claims_follow_the_numbers(gb, one_eval):
     agg = gb.aggregate([one_eval])
     for k in agg["classes"]:
         agg["classes"][k].update(recall=0.9, precision=0.7, most_correct=1.0)
-    agg["classes"]["none"].update(precision=0.95, recall=0.75, most_correct=0.9)
+    agg["classes"]["No gesture"].update(precision=0.95, recall=0.75, most_correct=0.9)
     assert all(c["holds"] for c in gb.claims(agg))
-    agg["classes"]["left"]["recall"] = 0.5
+    agg["classes"]["Left"]["recall"] = 0.5
     held = {c["claim"][:20]: c["holds"] for c in gb.claims(agg)}
     assert held["every strike class r"] is False
 

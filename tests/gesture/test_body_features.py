@@ -12,7 +12,7 @@ from gfnn.gesture.body import TAU_THESIS, BodyFilter, alpha_from_tau, body_frame
 from gfnn.gesture.features import LAYOUT, recording_features
 from gfnn.gesture.recording import (NONE, Recording, RecordingError, load_csv, load_npz,
                                     progress_from_button, save_npz, CSV_POSE_COLUMNS)
-from gfnn.motion.quat import q_from_axis_angle, qmul, qrot
+from gfnn.motion.quat import q_from_axis_angle, qconj, qmul, qrot
 
 
 def wander(T: int, seed: int, gestures: bool = True) -> Recording:
@@ -94,6 +94,7 @@ def test_missing_head_samples_hold_the_last_valid():
     for t in range(120):
         so, sf = flt.step(pos[t], rot[t], valid[t])
         np.testing.assert_allclose(so, o[t], atol=1e-9)
+        np.testing.assert_allclose(sf, f[t], atol=1e-9)
     assert np.array_equal(fill_missing(np.array([[np.nan], [1.0], [np.nan], [3.0]]),
                                        np.array([False, True, False, True])), [[1.0], [1.0], [1.0], [3.0]])
 
@@ -178,7 +179,17 @@ def test_augment_all_is_deterministic_and_perturbs_within_range():
     assert len(a) == 2 * 7
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x.positions, y.positions)
-    # both hands receive the same position perturbation: the grip stays rigid in size
+    # both hands receive the same position and rotation perturbation: the grip stays rigid
+    rigid = AugmentConfig(scale=(1, 1), time_scale=(1, 1), copies=1)
+    r0 = recs[0]
+    y = augment(r0, np.random.default_rng(3), rigid)
+    np.testing.assert_allclose(y.positions[:, 2] - y.positions[:, 1], r0.positions[:, 2] - r0.positions[:, 1],
+                               atol=1e-9)
+    assert not np.allclose(y.positions[:, 2], r0.positions[:, 2])
+    rel0 = qmul(qconj(r0.rotations[:, 1]), r0.rotations[:, 2])
+    rel1 = qmul(qconj(y.rotations[:, 1]), y.rotations[:, 2])
+    # one rotation in both hands' local frames conjugates their relative rotation: same angle
+    np.testing.assert_allclose(np.abs(rel1[:, 3]), np.abs(rel0[:, 3]), atol=1e-6)
     for x in a[2:]:
         orig = recs[0] if x.name == recs[0].name else recs[1]
         assert 0.85 <= x.meta["augmented"]["scale"] <= 1.15

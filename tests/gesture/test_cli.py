@@ -44,8 +44,8 @@ def test_evaluate_json_has_the_spec_keys(workspace):
                             str(workspace / "takes"), "--idle", str(workspace / "idle"), "--json"])
     assert r.exit_code == 0, r.output
     res = json.loads(r.output)
-    assert set(res["classes"]) == {"up", "up_right", "right", "down_right", "down", "down_left", "left",
-                                   "up_left", "none"}
+    assert set(res["classes"]) == {"Up", "Up-right", "Right", "Down-right", "Down", "Down-left", "Left",
+                                   "Up-left", "No gesture"}  # Table 5-1's names (SPEC)
     for v in res["classes"].values():
         assert set(v) >= {"precision", "recall", "most_correct"}
         for k in ("precision", "recall", "most_correct"):

@@ -212,3 +212,46 @@ def test_event_stats_match_strikes_to_behaviour_events():
     assert s["detected"] == 0 and s["wrong_direction"] == 1
     summ = summarise_events([s], 90.0)
     assert summ["detected_fraction"] == 0 and summ["wrong_direction_fraction"] == 1
+
+
+def test_streaming_equals_batch_when_the_take_starts_untracked(trained):
+    from gfnn.gesture.runtime import predict_recording, start_frame
+    from gfnn.gesture.recording import Recording
+
+    _, _, path = trained
+    m = load_gesture_model(path)
+    rec = wander(200, 15)
+    pos, rot = rec.positions.copy(), rec.rotations.copy()
+    pos[:3, 0] = np.nan  # head missing first
+    pos[:7, 2] = np.nan  # the hand longer
+    pos[50:55, 2] = np.nan  # and a gap later
+    gap = Recording(pos, rot, rec.labels, rec.progress)
+    assert start_frame(gap) == 7
+    sc_b, prog_b = scores(predict_recording(m, gap, **body_settings(m)))
+    g = GestureRecognizer(m)
+    for t in range(len(gap)):
+        p = g.step(gap.positions[t], gap.rotations[t], gap.valid[t])
+        np.testing.assert_allclose(p.scores, sc_b[t], atol=1e-6)
+    assert sc_b[:7].argmax(-1).tolist() == [8] * 7
+
+
+def test_model_file_rejects_bad_fields(trained, tmp_path):
+    import shutil
+
+    _, _, path = trained
+    d = tmp_path / "m"
+    shutil.copytree(path.parent, d, ignore=shutil.ignore_patterns("checkpoints"))
+    p = d / "model.json"
+    good = json.loads(p.read_text())
+    for field, value, match in (("labels", ["a", "b"], "model.labels"), ("hidden", [8, "x"], "model.hidden"),
+                                ("clip", -1, "model.clip"), ("kernel", 1, "model.kernel")):
+        h = json.loads(json.dumps(good))
+        h["model"][field] = value
+        p.write_text(json.dumps(h))
+        with pytest.raises(ModelFileError, match=match):
+            load_gesture_model(p, verify=False)
+    h = json.loads(json.dumps(good))
+    h["model"]["body"]["fps"] = 0
+    p.write_text(json.dumps(h))
+    with pytest.raises(ModelFileError, match="model.body.fps"):
+        load_gesture_model(p, verify=False)

@@ -122,12 +122,10 @@ def evaluate(
     if as_json:
         typer.echo(json.dumps(json_clean(res), indent=1))
         return
-    from gfnn.behaviour.directions import DISPLAY
-
     typer.echo(f"{'class':<12}{'examples':>9}{'precision':>11}{'recall':>8}{'most correct':>14}")
     for k, v in res["classes"].items():
         f = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
-        typer.echo(f"{DISPLAY[k]:<12}{v['examples']:>9}{f(v['precision']):>11}{f(v['recall']):>8}"
+        typer.echo(f"{k:<12}{v['examples']:>9}{f(v['precision']):>11}{f(v['recall']):>8}"
                    f"{f(v['most_correct']):>14}")
     typer.echo(f"progress MAE (middle half) {res['progress_mae_mid']:.3f}; "
                f"false triggers per idle minute {res['false_triggers_per_idle_min']}")

@@ -12,7 +12,8 @@ absolute progress error on gesture frames whose true progress lies in the middle
 
 Ours, beyond the thesis: ``false_triggers_per_idle_min`` on takes with no gesture at all (a
 trigger is a run of at least ``min_trigger_frames`` consecutive frames predicted as one
-strike; a game reacting to the recogniser sees each as a phantom attack), the confusion
+strike, the protocol's definition; ``false_trigger_runs_any_strike_per_idle_min`` counts runs
+of strike frames of any class, so a flicker between two strikes is one run), the confusion
 matrix, and 95 % bootstrap intervals over takes (players) for every per-class figure.
 What the behaviour layer sees (:func:`event_stats`): the per-frame stream through
 :class:`gfnn.behaviour.events.GestureEvents` (*player attacking* below progress 0.5, *player
@@ -21,17 +22,21 @@ attacked* from 0.5), matched to the labelled strikes: the share of strikes that 
 button's release), its latency from the press, and *attacked* events with no strike under
 them (per minute of No-gesture time, and on the idle-only takes); ``events`` for the direct
 bridge, ``events_debounced`` with the bridge's ``min_frames`` set to ``min_trigger_frames``.
-All figures are computed from per-frame predictions of the numpy runtime.
+All figures are computed from per-frame predictions of the numpy runtime
+(:func:`~gfnn.gesture.runtime.predict_recording`, equal to the streaming recogniser); the
+progress figures use the progress output on every gesture frame, whatever class was
+recognised there (the streaming recogniser reports 0 while it recognises No gesture).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from gfnn.behaviour.directions import DISPLAY
 from gfnn.gesture.body import TAU_THESIS
-from gfnn.gesture.features import IDENTITY, recording_features
+from gfnn.gesture.features import IDENTITY
 from gfnn.gesture.recording import NONE, Recording
-from gfnn.gesture.runtime import GestureModel, predict_logits, scores
+from gfnn.gesture.runtime import GestureModel, predict_recording, scores
 
 
 def body_settings(model: GestureModel) -> dict:
@@ -43,7 +48,11 @@ def body_settings(model: GestureModel) -> dict:
 
 def predict_take(model: GestureModel, rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(predicted class (T,), scores (T, S + 1), progress (T,))`` for a take."""
-    sc, prog = scores(predict_logits(model, recording_features(rec, **body_settings(model))))
+    fps = float(model.config.get("body", {}).get("fps", rec.fps))
+    if abs(rec.fps - fps) > 0.01 * fps:
+        raise ValueError(f"take {rec.name!r} is at {rec.fps:.2f} Hz but the model was trained at {fps:.2f} Hz; "
+                         "resample the take first")
+    sc, prog = scores(predict_recording(model, rec, **body_settings(model)))
     return sc.argmax(-1), sc, prog
 
 
@@ -79,8 +88,12 @@ def take_stats(rec: Recording, pred: np.ndarray, prog: np.ndarray, n: int) -> di
             "mid_abs_err": float(np.abs(prog[mid] - rec.progress[mid]).sum()), "mid_frames": int(mid.sum())}
 
 
-def trigger_runs(pred: np.ndarray, min_frames: int) -> int:
-    """Number of runs of one strike class lasting at least ``min_frames`` frames."""
+def trigger_runs(pred: np.ndarray, min_frames: int, any_strike: bool = False) -> int:
+    """Number of runs of one strike class (``any_strike``: of strike frames of any class)
+    lasting at least ``min_frames`` frames."""
+    pred = np.asarray(pred)
+    if any_strike:
+        pred = np.where(pred != NONE, 0, NONE)
     strike = pred != NONE
     edges = np.flatnonzero(np.diff(np.concatenate([[NONE], pred, [NONE]])) != 0)
     count = 0
@@ -211,18 +224,20 @@ def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] =
         return [float(np.percentile(v, 2.5)), float(np.percentile(v, 97.5))] if len(v) else None
 
     classes = {}
-    for i, name in enumerate(labels):
-        classes[name] = {"precision": _f(s["precision"][i]), "recall": _f(s["recall"][i]),
+    for i, name in enumerate(labels):  # keyed by the thesis's names (Table 5-1, SPEC: "No gesture")
+        classes[DISPLAY.get(name, name)] = {"id": name, "precision": _f(s["precision"][i]), "recall": _f(s["recall"][i]),
                          "most_correct": _f(s["most_correct"][i]), "examples": int(s["examples"][i]),
                          "frames": int(s["frames"][i]), "precision_ci95": ci("precision", i),
                          "recall_ci95": ci("recall", i), "most_correct_ci95": ci("most_correct", i)}
     idle_frames = sum(len(r) for r in idle)
     idle_trig = 0
+    idle_trig_any = 0
     idle_strike_frames = 0
     idle_preds = []
     for r in idle:
         p, _, q = predict_take(model, r)
         idle_trig += trigger_runs(p, min_trigger_frames)
+        idle_trig_any += trigger_runs(p, min_trigger_frames, any_strike=True)
         idle_strike_frames += int((p != NONE).sum())
         idle_preds.append((r, p, q))
     fps = test[0].fps if test else 90.0
@@ -234,7 +249,8 @@ def evaluate(model: GestureModel, test: list[Recording], idle: list[Recording] =
         "progress_mae_mid": float(s["progress_mae_mid"]),
         "progress_mae_mid_ci95": ci("progress_mae_mid"),
         "false_triggers_per_idle_min": (idle_trig / minutes) if minutes > 0 else None,
-        "idle": {"takes": len(idle), "minutes": minutes, "triggers": idle_trig,
+        "false_trigger_runs_any_strike_per_idle_min": (idle_trig_any / minutes) if minutes > 0 else None,
+        "idle": {"takes": len(idle), "minutes": minutes, "triggers": idle_trig, "triggers_any_strike": idle_trig_any,
                  "strike_frame_fraction": idle_strike_frames / idle_frames if idle_frames else None,
                  "min_trigger_frames": min_trigger_frames},
         **{key: _events(test, preds, idle_preds, labels, minutes, mf)

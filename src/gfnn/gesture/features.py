@@ -19,7 +19,8 @@ Choices the thesis leaves open:
   the seam.
 * ``phi`` wraps at +-pi straight *behind* the player, where a sword hand does not go.
 * Speed and acceleration of the first frames use the first sample repeated (zero), like the
-  streaming runtime's warm-up; a missing hand sample holds the last valid one (speed 0).
+  streaming runtime's warm-up; a missing hand sample holds the last valid one in the scene
+  frame (its body-frame speed is then only the body frame's own drift).
 
 The layout is declared once, :data:`LAYOUT`; the model's normalisation, plots and exports use
 its block names.

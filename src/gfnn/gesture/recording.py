@@ -130,6 +130,12 @@ class Recording:
         stops = np.concatenate([brk + 1, [len(lab)]])
         return [(int(lab[a]), int(a), int(b)) for a, b in zip(starts, stops)]
 
+    def slice(self, start: int, stop: int) -> "Recording":
+        """Frames ``[start, stop)`` as a new recording (labels and progress as they are)."""
+        sl = slice(start, stop)
+        return Recording(self.positions[sl], self.rotations[sl], self.labels[sl], self.progress[sl],
+                         fps=self.fps, valid=self.valid[sl], name=self.name, meta=dict(self.meta))
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {
             "positions": self.positions.astype(np.float32),
@@ -256,6 +262,8 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
         raise RecordingError(f"{path}: line {i + 3}: uneven time step ({dt[i]:.5f} s, median {step:.5f} s); "
                              "resample the recording to a fixed rate first")
     rate = float(fps) if fps is not None else 1.0 / step
+    if fps is None and abs(rate - round(rate)) < 1e-3 * rate:
+        rate = float(round(rate))  # 90 Hz, not 90.00000000004 from the timestamps' rounding
     p = np.asarray(pose).reshape(len(t), 3, 7)
     lab = np.asarray(labels, dtype=np.int64)
     if has_button:

@@ -6,7 +6,8 @@ No torch here (a test checks it): a game or a VR client loads ``<name>.json`` +
 
 * :func:`predict_logits` evaluates a whole take at once; frames before the first are taken as
   the first frame repeated (the training convention), so frame ``t``'s result equals the
-  streaming result after ``t + 1`` steps.
+  streaming result after ``t + 1`` steps. :func:`predict_recording` runs it on a take the way
+  the streaming recogniser sees it (nothing starts before head and hand are both tracked).
 * :class:`GestureRecognizer` is the per-frame module of §5.4 (lines 2897-2926): each
   ``step`` takes one tracked sample of head and hands and returns the current gesture label
   and its progress. It keeps the body-frame filter state (eq. 5.1) and, per layer, a ring of
@@ -133,6 +134,16 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
     for k, typ in need.items():
         if not isinstance(cfg.get(k), typ):
             raise ModelFileError(jpath, f"model.{k}", f"missing or of the wrong type ({cfg.get(k)!r})")
+    from gfnn.behaviour.directions import LABELS
+
+    if cfg["labels"] != list(LABELS):
+        raise ModelFileError(jpath, "model.labels", f"must be {list(LABELS)} (this runtime's vocabulary), got {cfg['labels']!r}")
+    if not cfg["hidden"] or not all(isinstance(h, int) and h > 0 for h in cfg["hidden"]):
+        raise ModelFileError(jpath, "model.hidden", f"must be positive integers, got {cfg['hidden']!r}")
+    if cfg["kernel"] < 2:
+        raise ModelFileError(jpath, "model.kernel", f"must be >= 2, got {cfg['kernel']}")
+    if not (np.isfinite(cfg["clip"]) and cfg["clip"] > 0):
+        raise ModelFileError(jpath, "model.clip", f"must be a positive number, got {cfg['clip']!r}")
     if cfg["in_features"] != LAYOUT.size:
         raise ModelFileError(jpath, "model.in_features", f"this runtime computes {LAYOUT.size} features, got {cfg['in_features']}")
     body = cfg.get("body", {})
@@ -142,6 +153,10 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
     if (not isinstance(q_ref, list) or len(q_ref) != 4 or not all(isinstance(v, (int, float)) for v in q_ref)
             or abs(float(np.linalg.norm(q_ref)) - 1.0) > 1e-3):
         raise ModelFileError(jpath, "model.body.q_ref", f"must be a unit quaternion [x, y, z, w], got {q_ref!r}")
+    for key, lo in (("fps", 0.0), ("tau", -1e-12)):
+        v = body.get(key, 1.0)
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= lo:
+            raise ModelFileError(jpath, f"model.body.{key}", f"must be a {'positive' if lo == 0 else 'non-negative'} number, got {v!r}")
     if body.get("rotation", "yaw") not in ("yaw", "full"):
         raise ModelFileError(jpath, "model.body.rotation", f"must be 'yaw' or 'full', got {body.get('rotation')!r}")
     if not spath.exists():
@@ -163,6 +178,11 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
     extra = set(t) - set(expect)
     if extra:
         raise ModelFileError(spath, sorted(extra)[0], "unexpected tensor")
+    for k, v in t.items():
+        if not np.isfinite(v).all():
+            raise ModelFileError(spath, k, "contains NaN or Inf")
+    if not (t["input.std"] > 0).all():
+        raise ModelFileError(spath, "input.std", "must be positive (a zero std makes 0/0)")
     n = len(cfg["hidden"]) + 1
     f64 = {k: v.astype(np.float64) for k, v in t.items()}
     return GestureModel([f64[f"layer{i}.weight"] for i in range(n)], [f64[f"layer{i}.bias"] for i in range(n)],
@@ -192,6 +212,26 @@ def predict_logits(model: GestureModel, feats: np.ndarray) -> np.ndarray:
         if i < n - 1:
             h = np.tanh(h)
     return h
+
+
+def start_frame(rec) -> int | None:
+    """First frame with both head and hand tracked (where a recogniser starts), or None."""
+    both = rec.valid[:, HEAD] & rec.valid[:, HAND]
+    return int(np.argmax(both)) if both.any() else None
+
+
+def predict_recording(model: GestureModel, rec, **feature_kw) -> np.ndarray:
+    """Logits ``(T, S + 1)`` of a :class:`~gfnn.gesture.recording.Recording`, equal to the
+    streaming recogniser's frame by frame: frames before :func:`start_frame` get the
+    No-gesture logits (all strikes at -inf-like -30, progress -30); the features from there on
+    are those of the take cut at that frame. ``feature_kw``: ``tau``, ``rotation``, ``q_ref``."""
+    from gfnn.gesture.features import recording_features
+
+    out = np.full((len(rec), len(model.labels)), -30.0)
+    t0 = start_frame(rec)
+    if t0 is not None:
+        out[t0:] = predict_logits(model, recording_features(rec.slice(t0, len(rec)), **feature_kw))
+    return out
 
 
 def _sigmoid(x):
@@ -246,11 +286,11 @@ class GestureRecognizer:
         ok = np.ones(3, bool) if valid is None else np.asarray(valid, bool).reshape(3)
         ok = ok & np.isfinite(pos).all(-1) & np.isfinite(rot).all(-1) & (np.abs(np.linalg.norm(rot, axis=-1) - 1) < 0.05)
         self.missing_samples += int((~ok[[HEAD, HAND]]).sum())
+        if self._hand is None and not (ok[HEAD] and ok[HAND]):
+            return None, False  # nothing starts before head and hand are seen together
         origin, frame = self.body.step(pos[HEAD], rot[HEAD], ok[HEAD])
         if ok[HAND]:
             self._hand = (pos[HAND], rot[HAND] / np.linalg.norm(rot[HAND]))
-        if self._hand is None:
-            return None, False
         rel, q = hand_in_body(self._hand[0], self._hand[1], origin, frame, self.q_ref)
         p1 = self._prev[-1] if self._prev else rel
         p2 = self._prev[-2] if len(self._prev) > 1 else p1

@@ -100,9 +100,10 @@ def train_gesture(train_recs: list[Recording], val_recs: list[Recording] | None 
     """
     if not train_recs:
         raise ValueError("train_gesture: no training takes")
-    fps = {r.fps for r in train_recs + list(val_recs or [])}
-    if len(fps) != 1:
-        raise ValueError(f"train_gesture: all takes need one frame rate, got {sorted(fps)}")
+    rates = [r.fps for r in train_recs + list(val_recs or [])]
+    if max(rates) - min(rates) > 1e-3 * min(rates):
+        raise ValueError(f"train_gesture: all takes need one frame rate, got {sorted(set(rates))}")
+    fps = {rates[0]}
     torch.manual_seed(cfg.seed)
     net = GestureNet(net_cfg)
     ctx = net_cfg.receptive_field - 1
