@@ -170,7 +170,9 @@ def page(res: dict) -> str:
         "# Gesture recognition (thesis §5.4, Table 5-1, fig. 5-4)",
         "",
         f"Made by `{res['meta']['command']}` at commit `{res['meta']['git_commit'][:10]}` on "
-        f"{res['meta']['date']} ({res['meta']['machine']['cpu']}). Protocol (fixed before the runs): "
+        f"{res['meta']['date']} ({res['meta']['machine']['cpu']}); each seed's run was made by "
+        f"`python benchmarks/gesture.py --epochs {res['schedule']['epochs']} --seeds N` (resumable; one torch thread, "
+        "two seeds at a time beside each other). Protocol (fixed before the runs): "
         "[gesture_protocol.md](gesture_protocol.md). Code: `gfnn.gesture` ([docs/gesture.md](../gesture.md)).",
         "",
         f"Training seeds finished: {', '.join(str(s) for s in res['seeds_finished'])} (evaluated at commit "
