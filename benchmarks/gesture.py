@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/gesture.py [--epochs 100] [--seeds 0,1,2] [--runs runs/gesture_bench]
     .venv/bin/python benchmarks/gesture.py --report-only      # rebuild JSON + page from finished runs
+    .venv/bin/python benchmarks/gesture.py --label-onset cut --seeds 0   # the label-onset amendment
 
 The pre-registered protocol is docs/results/gesture_protocol.md. Each training seed is one
 resumable run (``RUNS/seed{N}``: checkpoints every 10 epochs; a killed run continues where it
@@ -28,6 +29,18 @@ from gfnn.behaviour.directions import DISPLAY, LABELS
 PAGE = ROOT / "docs" / "results" / "gesture.md"
 FIGS = ROOT / "docs" / "results" / "gesture"
 DISCUSSION = ROOT / "benchmarks" / "gesture_discussion.md"
+
+
+def outputs(label_onset: str) -> dict:
+    """Where a variant's results go: the protocol (``windup``) writes gesture.json / gesture.md,
+    the label-onset amendment (``cut``) gesture_onset_cut.json / .md and its own runs folder."""
+    if label_onset == "windup":
+        return {"json": RESULTS / "gesture.json", "page": PAGE, "figs": FIGS, "discussion": DISCUSSION,
+                "runs": ROOT / "runs" / "gesture_bench", "name": "gesture"}
+    n = f"gesture_onset_{label_onset}"
+    return {"json": RESULTS / f"{n}.json", "page": ROOT / "docs" / "results" / f"{n}.md",
+            "figs": ROOT / "docs" / "results" / n, "discussion": ROOT / "benchmarks" / f"{n}_discussion.md",
+            "runs": ROOT / "runs" / f"gesture_bench_onset_{label_onset}", "name": n}
 
 #: Table 5-1 of the thesis (lines 3282-3296): examples, precision, recall, most correct (%).
 THESIS_TABLE_5_1 = {
@@ -132,22 +145,23 @@ def claims(agg: dict) -> list[dict]:
     ]
 
 
-def figures(evals: list[dict], data, runs: Path) -> dict:
+def figures(evals: list[dict], data, runs: Path, out: dict | None = None) -> dict:
     from gfnn.gesture.evaluate import predict_take
     from gfnn.gesture.plots import plot_confusion, plot_progress_curve, plot_take
     from gfnn.gesture.runtime import load_gesture_model
 
-    FIGS.mkdir(parents=True, exist_ok=True)
+    figs_dir = (out or outputs("windup"))["figs"]
+    figs_dir.mkdir(parents=True, exist_ok=True)
     e0 = evals[0]
-    figs = {"progress": plot_progress_curve(e0["progress_curve"], FIGS / "progress.png",
+    figs = {"progress": plot_progress_curve(e0["progress_curve"], figs_dir / "progress.png",
                                             f"Test players, training seed {e0['seed']} (cf. thesis fig. 5-4)"),
-            "confusion": plot_confusion(e0["confusion"]["counts"], e0["confusion"]["labels"], FIGS / "confusion.png",
+            "confusion": plot_confusion(e0["confusion"]["counts"], e0["confusion"]["labels"], figs_dir / "confusion.png",
                                         f"Per-frame confusion, test players, seed {e0['seed']}")}
     m = load_gesture_model(runs / f"seed{e0['seed']}" / "model.json")
     rec = data["test"][0]
     pred, _, prog = predict_take(m, rec)
-    figs["timeline"] = plot_take(rec, pred, prog, FIGS / "timeline.png", seconds=20)
-    return {k: str(v.relative_to(ROOT)) for k, v in figs.items()}
+    figs["timeline"] = plot_take(rec, pred, prog, figs_dir / "timeline.png", seconds=20)
+    return {k: str(Path(v).resolve().relative_to(ROOT)) for k, v in figs.items()}
 
 
 def _fmt(x, nd=3):
@@ -164,10 +178,12 @@ def _events_row(ev, name: str) -> str:
             f"{_fmt(ev['idle_attacked_per_min'], 2)} / {_fmt(ev.get('idle_attacking_per_min'), 2)} |")
 
 
-def page(res: dict) -> str:
+def page(res: dict, discussion: Path = DISCUSSION) -> str:
     a = res
     lines = [
-        "# Gesture recognition (thesis §5.4, Table 5-1, fig. 5-4)",
+        "# Gesture recognition (thesis §5.4, Table 5-1, fig. 5-4)" + (
+            "" if res.get("label_onset", "windup") == "windup" else
+            f": label-onset amendment (button pressed at the {res['label_onset']})"),
         "",
         f"Made by `{res['meta']['command']}` at commit `{res['meta']['git_commit'][:10]}` on "
         f"{res['meta']['date']} ({res['meta']['machine']['cpu']}); each seed's run was made by "
@@ -243,8 +259,8 @@ def page(res: dict) -> str:
         f"One test take, first 20 s: ![timeline]({Path(res['figures']['timeline']).relative_to('docs/results')})",
         "",
     ]
-    if DISCUSSION.exists():
-        lines += [DISCUSSION.read_text().rstrip(), ""]
+    if discussion.exists():
+        lines += [discussion.read_text().rstrip(), ""]
     return "\n".join(lines) + "\n"
 
 
@@ -252,7 +268,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--epochs", type=int, default=100)
     ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "gesture_bench")
+    ap.add_argument("--runs", type=Path, default=None, help="runs folder (default: runs/gesture_bench[_onset_cut])")
+    ap.add_argument("--label-onset", choices=("windup", "cut"), default="windup",
+                    help="button press at the wind-up (protocol) or at the cut (amendment, own result files)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--report-only", action="store_true", help="only seeds already evaluated")
     ap.add_argument("--reevaluate", action="store_true", help="evaluate finished runs again (new evaluation code)")
@@ -260,17 +278,19 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from gfnn.gesture.dataset import GestureDataConfig, procedural_data
 
-    cfg = GestureDataConfig(seed=0)
+    out = outputs(args.label_onset)
+    runs = args.runs or out["runs"]
+    cfg = GestureDataConfig(seed=0, label_onset=args.label_onset)
     data = procedural_data(cfg)
     data["info"] = {"source": "procedural", "protocol": cfg.to_dict(), "protocol_hash": cfg.hash()}
     evals = []
     for s in [int(x) for x in args.seeds.split(",") if x.strip()]:
-        cache = args.runs / f"seed{s}" / "eval.json"
+        cache = runs / f"seed{s}" / "eval.json"
         if args.report_only:
             if cache.exists():
                 evals.append(json.loads(cache.read_text()))
             continue
-        evals.append(run_seed(s, args.epochs, args.runs, args.threads, data, args.reevaluate))
+        evals.append(run_seed(s, args.epochs, runs, args.threads, data, args.reevaluate))
         rec = [evals[-1]["classes"][DISPLAY[k]]["recall"] for k in LABELS[:-1]]
         print(f"seed {s}: strike recall {min(rec):.3f}-{max(rec):.3f}, progress MAE mid "
               f"{evals[-1]['progress_mae_mid']:.3f}", flush=True)
@@ -293,10 +313,11 @@ def main(argv=None) -> int:
         "per_seed": evals,
     })
     res["claims"] = claims(res)
-    res["figures"] = figures(evals, data, args.runs)
-    write_json(RESULTS / "gesture.json", res)
-    PAGE.write_text(page(res))
-    print(f"wrote {RESULTS / 'gesture.json'} and {PAGE}")
+    res["label_onset"] = args.label_onset
+    res["figures"] = figures(evals, data, runs, out)
+    write_json(out["json"], res)
+    out["page"].write_text(page(res, out["discussion"]))
+    print(f"wrote {out['json']} and {out['page']}")
     return 0
 
 

@@ -18,7 +18,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from gfnn.gesture.augment import AugmentConfig, augment_all
-from gfnn.gesture.recording import Recording, RecordingError, load_csv, load_npz
+import numpy as np
+
+from gfnn.gesture.recording import NONE, Recording, RecordingError, load_csv, load_npz
 
 
 @dataclass(frozen=True)
@@ -33,8 +35,13 @@ class GestureDataConfig:
     take_seconds: float = 36.0  # 16 x 36 s = 9.6 min of training data: the thesis's 80 % of 12 min
     idle_seconds: float = 60.0
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    #: when the simulated button is pressed: at the wind-up (the protocol) or at the cut
+    #: (the amendment of 2026-12-20 20:30, docs/results/gesture_protocol.md §5)
+    label_onset: str = "windup"
 
     def __post_init__(self) -> None:
+        if self.label_onset not in LABEL_ONSETS:
+            raise ValueError(f"GestureDataConfig.label_onset must be one of {LABEL_ONSETS}, got {self.label_onset!r}")
         if self.train_takes < 1 or self.val_takes < 0 or self.test_takes < 0 or self.idle_takes < 0:
             raise ValueError("GestureDataConfig: need train_takes >= 1 and non-negative other counts")
         if self.take_seconds <= 1 or self.idle_seconds <= 1:
@@ -44,11 +51,45 @@ class GestureDataConfig:
         return asdict(self)
 
     def hash(self, generator_cfg=None) -> str:
+        """Identity of the protocol's data. ``label_onset`` enters only when it is not the
+        default, so the hash of the first registered runs still names the same data."""
         from gfnn.gesture.procedural import StrikeGeneratorConfig, config_json
 
-        text = json.dumps({"data": self.to_dict(), "generator": json.loads(config_json(
+        d = self.to_dict()
+        if d["label_onset"] == "windup":
+            del d["label_onset"]
+        text = json.dumps({"data": d, "generator": json.loads(config_json(
             generator_cfg or StrikeGeneratorConfig()))}, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+LABEL_ONSETS = ("windup", "cut")
+
+
+def relabel_onset(rec: Recording, onset: str) -> Recording:
+    """A procedural take with its button presses moved to ``onset`` (``"windup"``: as
+    generated; ``"cut"``: each press moved from the wind-up's start to the cut's start, keeping
+    its timing error, the release unchanged; the wind-up becomes No gesture). Progress is again
+    linear from press to release. Needs the generator's ``meta["strikes"]``."""
+    if onset not in LABEL_ONSETS:
+        raise ValueError(f"onset must be one of {LABEL_ONSETS}, got {onset!r}")
+    if onset == "windup":
+        return rec
+    strikes = rec.meta.get("strikes")
+    if strikes is None:
+        raise RecordingError(f"recording {rec.name!r}: relabelling needs the generator's meta['strikes']")
+    labels = rec.labels.copy()
+    prog = rec.progress.copy()
+    for s in strikes:  # one entry per gesture
+        a, b = s["start"], s["stop"]
+        new = min(max(s["cut_start"] + (a - s["motion_start"]), a), b - 4)
+        k = labels[a] if b > a else NONE
+        labels[a:b], prog[a:b] = NONE, 0.0
+        labels[new:b] = k
+        prog[new:b] = np.linspace(0.0, 1.0, b - new) if b - new > 1 else 1.0
+    out = Recording(rec.positions, rec.rotations, labels, prog, fps=rec.fps, valid=rec.valid, name=rec.name,
+                    meta={**rec.meta, "label_onset": onset})
+    return out
 
 
 #: Seed streams of the four splits: distinct players in each.
@@ -63,7 +104,8 @@ def procedural_split(cfg: GestureDataConfig, split: str, generator_cfg=None) -> 
     n = {"train": cfg.train_takes, "val": cfg.val_takes, "test": cfg.test_takes, "idle": cfg.idle_takes}[split]
     seconds = cfg.idle_seconds if split == "idle" else cfg.take_seconds
     seed = 1000 * cfg.seed + SPLITS[split]
-    return generate_dataset(seed, n, seconds, gcfg, idle_only=split == "idle", prefix=split) if n else []
+    recs = generate_dataset(seed, n, seconds, gcfg, idle_only=split == "idle", prefix=split) if n else []
+    return [relabel_onset(r, cfg.label_onset) for r in recs]
 
 
 def procedural_data(cfg: GestureDataConfig = GestureDataConfig(), generator_cfg=None) -> dict[str, list[Recording]]:
