@@ -79,3 +79,16 @@ def test_errors_are_clear(workspace, tmp_path):
     assert r.exit_code == 2 and "no *.npz or *.csv" in r.output
     r = runner.invoke(app, ["gesture", "evaluate", str(tmp_path / "missing.json")])
     assert r.exit_code == 2 and "not found" in r.output
+
+
+def test_from_bvh(tmp_path, arms):
+    from gfnn.motion import save_bvh
+
+    save_bvh(arms(), tmp_path / "a.bvh")
+    (tmp_path / "s.csv").write_text("start_s,end_s,label\n0.2,0.5,up\n")
+    r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "a.npz"), "--segments",
+                            str(tmp_path / "s.csv")])
+    assert r.exit_code == 0, r.output
+    assert "1 gestures" in r.output and (tmp_path / "a.npz").exists()
+    r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "b.npz"), "--head", "Nope"])
+    assert r.exit_code == 2

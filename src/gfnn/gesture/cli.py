@@ -5,6 +5,7 @@
     gfnn gesture evaluate runs/gesture/model.json [--test DIR --idle DIR] [--json]
     gfnn gesture export runs/gesture/model.json --onnx gesture.onnx
     gfnn gesture plot runs/gesture/model.json TAKE --out take.png
+    gfnn gesture from-bvh clip.bvh take.npz [--segments strikes.csv]   mocap -> tracked take
 
 Without ``--data``/``--test`` the commands use the procedural protocol of
 :mod:`gfnn.gesture.dataset` (the same takes for every command given the same ``--seed``).
@@ -46,6 +47,31 @@ def generate(
         save_npz(r, out / f"{r.name}.npz")
     n = sum(len([s for s in r.segments() if s[0] != 8]) for r in recs)
     typer.echo(f"wrote {len(recs)} takes ({sum(r.seconds for r in recs):.0f} s, {n} strikes) to {out}")
+
+
+@app.command("from-bvh")
+def from_bvh(
+    bvh: Path = typer.Argument(..., help="a BVH clip"),
+    out: Path = typer.Argument(..., help="output take (.npz)"),
+    segments: Optional[Path] = typer.Option(None, help="CSV start_s,end_s,label of the strikes in the clip"),
+    units: str = typer.Option("cm", help="the BVH's length unit: cm or m"),
+    head: Optional[str] = typer.Option(None, help="head joint (default: found by name)"),
+    left: Optional[str] = typer.Option(None, help="left hand joint"),
+    right: Optional[str] = typer.Option(None, help="right hand joint"),
+) -> None:
+    """Make a tracked take (head and hands at 90 Hz) from a mocap clip, for training on your mocap."""
+    from gfnn.gesture.mocap import recording_from_motion
+    from gfnn.gesture.recording import RecordingError, save_npz
+    from gfnn.motion import load_bvh
+    from gfnn.motion.bvh import BVHError
+
+    try:
+        rec = recording_from_motion(load_bvh(bvh), head, left, right, units=units, segments=segments)
+    except (RecordingError, BVHError, KeyError, ValueError, OSError) as exc:
+        _fail(str(exc))
+    save_npz(rec, out)
+    n = len([s for s in rec.segments() if s[0] != 8])
+    typer.echo(f"wrote {out}: {rec.seconds:.1f} s at {rec.fps:.0f} Hz, joints {', '.join(rec.meta['joints'])}, {n} gestures")
 
 
 def _data(data: Optional[Path], seed: int, val_fraction: float):

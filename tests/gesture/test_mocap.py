@@ -1,0 +1,67 @@
+"""Mocap clips as tracked takes (gfnn.gesture.mocap)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gfnn.gesture.features import recording_features
+from gfnn.gesture.mocap import read_segments, recording_from_motion
+from gfnn.gesture.recording import NONE, RecordingError
+from gfnn.motion import Motion
+from gfnn.motion.skeleton import Skeleton
+
+BANDAI = Path(os.environ.get("GFNN_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data")) / "bvh" / "bandai"
+
+
+def test_joints_units_rate_and_facing(arms):
+    rec = recording_from_motion(arms(), units="cm")
+    assert rec.meta["joints"] == ["Head", "Hand_L", "Hand_R"]
+    assert rec.fps == 90.0 and len(rec) == 29 * 3 + 1
+    np.testing.assert_allclose(rec.positions[0, 0], [0, 210, 0], atol=1e-6)
+    # facing from the arms: left (+x) minus right gives +z forward, so rest devices are identity
+    np.testing.assert_allclose(np.abs(rec.rotations[:, :, 3]), 1.0, atol=1e-9)
+    m = recording_from_motion(arms(), units="m")
+    np.testing.assert_allclose(m.positions, 100 * rec.positions)
+    assert np.isfinite(recording_features(rec)).all()
+
+
+def test_segments_label_with_linear_progress(tmp_path, arms):
+    p = tmp_path / "seg.csv"
+    p.write_text("start_s,end_s,label\n0.1,0.4,Down-left\n")
+    rec = recording_from_motion(arms(), segments=p)
+    lab = rec.labels
+    assert (lab[9:37] == 5).all() and lab[8] == NONE and lab[37] == NONE
+    np.testing.assert_allclose(rec.progress[9:37], np.linspace(0, 1, 28))
+    p.write_text("start_s,end_s,label\n0.1,0.4,sideways\n")
+    with pytest.raises(RecordingError, match="line 2: column 'label'"):
+        read_segments(p)
+    p.write_text("start_s,end_s,label\n0.1,0.4,up\n0.3,0.5,up\n")
+    with pytest.raises(RecordingError, match="overlap"):
+        read_segments(p)
+
+
+def test_missing_joint_is_named(arms):
+    m = arms()
+    sk = Skeleton(["Hips", "Spine"], np.array([-1, 0]), np.zeros((2, 3)))
+    bare = Motion.rest(sk, 5, 30.0)
+    with pytest.raises(RecordingError, match="no head joint"):
+        recording_from_motion(bare)
+    assert recording_from_motion(m, head="Spine").meta["joints"][0] == "Spine"
+
+
+@pytest.mark.realdata
+@pytest.mark.skipif(not BANDAI.exists(), reason=f"real mocap not found at {BANDAI} (set GFNN_DATA)")
+def test_real_slash_clip():
+    from gfnn.motion import load_bvh
+
+    rec = recording_from_motion(load_bvh(BANDAI / "dataset-1_slash_normal_001.bvh"))
+    assert rec.meta["joints"] == ["Head", "Hand_L", "Hand_R"]
+    feats = recording_features(rec)
+    assert np.isfinite(feats).all()
+    speed = feats[:, 7]
+    assert 150 < np.percentile(speed, 99) < 2000  # a slash: hands at metres per second
+    assert 100 < np.median(rec.positions[:, 0, 1]) < 200  # head height in cm
