@@ -178,6 +178,11 @@ def _events_row(ev, name: str) -> str:
             f"{_fmt(ev['idle_attacked_per_min'], 2)} / {_fmt(ev.get('idle_attacking_per_min'), 2)} |")
 
 
+def _onset_flag(res: dict) -> str:
+    onset = res.get("label_onset", "windup")
+    return "" if onset == "windup" else f" --label-onset {onset}"
+
+
 def page(res: dict, discussion: Path = DISCUSSION) -> str:
     a = res
     lines = [
@@ -187,8 +192,8 @@ def page(res: dict, discussion: Path = DISCUSSION) -> str:
         "",
         f"Made by `{res['meta']['command']}` at commit `{res['meta']['git_commit'][:10]}` on "
         f"{res['meta']['date']} ({res['meta']['machine']['cpu']}); each seed's run was made by "
-        f"`python benchmarks/gesture.py --epochs {res['schedule']['epochs']} --seeds N` (resumable; one torch thread, "
-        "two seeds at a time beside each other). Protocol (fixed before the runs): "
+        f"`python benchmarks/gesture.py{_onset_flag(res)} --epochs {res['schedule']['epochs']} --seeds N` "
+        "(resumable; one torch thread each, beside other jobs). Protocol (fixed before the runs): "
         "[gesture_protocol.md](gesture_protocol.md). Code: `gfnn.gesture` ([docs/gesture.md](../gesture.md)).",
         "",
         f"Training seeds finished: {', '.join(str(s) for s in res['seeds_finished'])} (evaluated at commit "
