@@ -79,6 +79,8 @@ def test_errors_are_clear(workspace, tmp_path):
     assert r.exit_code == 2 and "no *.npz or *.csv" in r.output
     r = runner.invoke(app, ["gesture", "evaluate", str(tmp_path / "missing.json")])
     assert r.exit_code == 2 and "not found" in r.output
+    r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--label-onset", "later"])
+    assert r.exit_code == 2 and "label_onset" in r.output
 
 
 def test_from_bvh(tmp_path, arms):

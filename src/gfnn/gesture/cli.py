@@ -74,12 +74,12 @@ def from_bvh(
     typer.echo(f"wrote {out}: {rec.seconds:.1f} s at {rec.fps:.0f} Hz, joints {', '.join(rec.meta['joints'])}, {n} gestures")
 
 
-def _data(data: Optional[Path], seed: int, val_fraction: float):
+def _data(data: Optional[Path], seed: int, val_fraction: float, label_onset: str = "windup"):
     from gfnn.gesture.augment import augment_all
     from gfnn.gesture.dataset import GestureDataConfig, load_takes, procedural_split, split_takes
 
     if data is None:
-        cfg = GestureDataConfig(seed=seed)
+        cfg = GestureDataConfig(seed=seed, label_onset=label_onset)
         return (augment_all(procedural_split(cfg, "train"), seed, cfg.augment), procedural_split(cfg, "val"),
                 {"source": "procedural", "protocol": cfg.to_dict(), "protocol_hash": cfg.hash()})
     train, val = split_takes(load_takes(data), val_fraction)
@@ -96,6 +96,7 @@ def train(
     threads: int = typer.Option(0, min=0, help="torch threads (0 = torch default)"),
     val_fraction: float = typer.Option(0.1, help="with --data: share of takes held out for validation"),
     hidden: str = typer.Option("100,100", help="hidden channels per layer (thesis: 100,100)"),
+    label_onset: str = typer.Option("windup", help="procedural data: button pressed at the 'windup' (protocol) or the 'cut'"),
 ) -> None:
     """Train a recogniser with the thesis's architecture and loss (eq. 5.4-5.8)."""
     from gfnn.gesture.model import GestureNetConfig
@@ -103,7 +104,7 @@ def train(
     from gfnn.gesture.train import GestureTrainConfig, train_gesture
 
     try:
-        tr, val, info = _data(data, seed, val_fraction)
+        tr, val, info = _data(data, seed, val_fraction, label_onset)
         sizes = tuple(int(h) for h in hidden.split(","))
         net_cfg = GestureNetConfig(hidden=sizes)
         cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
@@ -113,10 +114,10 @@ def train(
     typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {result.val_loss}); model: {path}")
 
 
-def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int):
+def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int, label_onset: str = "windup"):
     from gfnn.gesture.dataset import GestureDataConfig, load_takes, procedural_split
 
-    cfg = GestureDataConfig(seed=seed)
+    cfg = GestureDataConfig(seed=seed, label_onset=label_onset)
     t = load_takes(test) if test else procedural_split(cfg, "test")
     i = load_takes(idle) if idle else ([] if test else procedural_split(cfg, "idle"))
     return t, i
@@ -130,6 +131,7 @@ def evaluate(
     seed: int = typer.Option(0, help="protocol seed (procedural test takes)"),
     as_json: bool = typer.Option(False, "--json", help="print the full JSON"),
     out: Optional[Path] = typer.Option(None, help="also write the JSON here"),
+    label_onset: str = typer.Option("windup", help="procedural data: button pressed at the 'windup' (protocol) or the 'cut'"),
 ) -> None:
     """Table 5-1 (precision, recall, most correct per class), progress error, false triggers."""
     from gfnn.gesture.evaluate import evaluate as run
@@ -139,8 +141,8 @@ def evaluate(
 
     try:
         m = load_gesture_model(model)
-        t, i = _eval_sets(test, idle, seed)
-    except (RecordingError, ModelFileError) as exc:
+        t, i = _eval_sets(test, idle, seed, label_onset)
+    except (RecordingError, ModelFileError, ValueError) as exc:
         _fail(str(exc))
     res = run(m, t, i)
     if out:
