@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gfnn.gesture.body import body_frame
-from gfnn.gesture.recording import DEVICES, NONE, Recording
+from gfnn.gesture.recording import DEVICES, Recording, ramps
 from gfnn.motion.quat import q_from_axis_angle, qmul, qnormalize, qslerp
 
 HEAD = DEVICES.index("head")
@@ -115,12 +115,7 @@ def time_scale(rec: Recording, k: float) -> Recording:
     q = np.where(valid[..., None], qslerp(q0, q1, np.broadcast_to(w[:, None], valid.shape)), np.nan)
     labels = rec.labels[near]
     # progress: a fresh linear ramp over each resampled gesture (runs split where progress restarts)
-    src_prog = rec.progress[near]
-    brk = np.flatnonzero((labels[1:] != labels[:-1]) | (src_prog[1:] < src_prog[:-1])) + 1
-    prog = np.zeros(m)
-    for a, b in zip(np.concatenate([[0], brk]), np.concatenate([brk, [m]])):  # per gesture
-        if labels[a] != NONE:
-            prog[a:b] = np.linspace(0.0, 1.0, b - a) if b - a > 1 else 1.0
+    prog = ramps(labels, rec.progress[near])
     return Recording(p, q, labels, prog, fps=rec.fps, valid=valid, name=rec.name, meta=dict(rec.meta))
 
 

@@ -18,9 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from gfnn.gesture.augment import AugmentConfig, augment_all
-import numpy as np
-
-from gfnn.gesture.recording import NONE, Recording, RecordingError, load_csv, load_npz
+from gfnn.gesture.recording import NONE, Recording, RecordingError, load_csv, load_npz, ramp
 
 
 @dataclass(frozen=True)
@@ -86,7 +84,7 @@ def relabel_onset(rec: Recording, onset: str) -> Recording:
         k = labels[a] if b > a else NONE
         labels[a:b], prog[a:b] = NONE, 0.0
         labels[new:b] = k
-        prog[new:b] = np.linspace(0.0, 1.0, b - new) if b - new > 1 else 1.0
+        prog[new:b] = ramp(b - new)
     out = Recording(rec.positions, rec.rotations, labels, prog, fps=rec.fps, valid=rec.valid, name=rec.name,
                     meta={**rec.meta, "label_onset": onset})
     return out

@@ -67,19 +67,12 @@ def precision_recall(conf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return tp / conf.sum(0), tp / conf.sum(1)
 
 
-def _segments(labels: np.ndarray, progress: np.ndarray) -> list[tuple[int, int, int]]:
-    brk = np.flatnonzero((labels[1:] != labels[:-1]) | ((labels[1:] != NONE) & (progress[1:] < progress[:-1]))) + 1
-    a = np.concatenate([[0], brk])
-    b = np.concatenate([brk, [len(labels)]])
-    return [(int(labels[i]), int(i), int(j)) for i, j in zip(a, b)]
-
-
 def take_stats(rec: Recording, pred: np.ndarray, prog: np.ndarray, n: int) -> dict:
     """Counts of one take, to be summed (or bootstrapped) over takes."""
     conf = confusion(rec.labels, pred, n)
     seg_total = np.zeros(n, int)
     seg_mostly = np.zeros(n, int)
-    for c, a, b in _segments(rec.labels, rec.progress):  # per example, not per frame
+    for c, a, b in rec.segments():  # per example, not per frame
         seg_total[c] += 1
         seg_mostly[c] += int(np.mean(pred[a:b] == c) > 0.5)
     g = rec.labels != NONE
@@ -140,7 +133,7 @@ def event_stats(rec: Recording, pred: np.ndarray, prog: np.ndarray, labels: tupl
     attacked = [(t, d) for t, n, d in fired if n == "player_attacked"]
     covered = np.zeros(len(pred), bool)
     out = {"strikes": 0, "detected": 0, "wrong_direction": 0, "latency_frames": [], "early_correct": 0}
-    for c, a, b in _segments(rec.labels, rec.progress):
+    for c, a, b in rec.segments():
         if c == NONE:
             continue
         out["strikes"] += 1

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS, parse_direction
-from gfnn.gesture.recording import FPS, NONE, Recording, RecordingError
+from gfnn.gesture.recording import FPS, NONE, Recording, RecordingError, ramp
 from gfnn.motion import quat as Q
 
 _HEAD = ("head",)
@@ -122,7 +122,7 @@ def recording_from_motion(motion, head: str | None = None, left: str | None = No
         if i1 - i0 < 2:
             continue
         labels[i0:i1] = k
-        prog[i0:i1] = np.linspace(0.0, 1.0, i1 - i0)
+        prog[i0:i1] = ramp(i1 - i0)
     return Recording(pos, rot, labels, prog, fps=fps, name=name or motion.name or "mocap",
                      meta={"source": "mocap", "joints": [names[i] for i in sel], "source_fps": motion.fps,
                            "units": units, "segments": len(segs)})

@@ -120,15 +120,8 @@ class Recording:
         return len(self) / self.fps
 
     def segments(self) -> list[tuple[int, int, int]]:
-        """Maximal runs of one label as ``(label, start, stop)`` (stop exclusive).
-
-        Two gestures of the same class back to back are split where progress restarts.
-        """
-        lab = self.labels
-        brk = np.flatnonzero((lab[1:] != lab[:-1]) | ((lab[1:] != NONE) & (self.progress[1:] < self.progress[:-1])))
-        starts = np.concatenate([[0], brk + 1])
-        stops = np.concatenate([brk + 1, [len(lab)]])
-        return [(int(lab[a]), int(a), int(b)) for a, b in zip(starts, stops)]
+        """Maximal runs of one label as ``(label, start, stop)``: :func:`label_runs`."""
+        return label_runs(self.labels, self.progress)
 
     def slice(self, start: int, stop: int) -> "Recording":
         """Frames ``[start, stop)`` as a new recording (labels and progress as they are)."""
@@ -146,6 +139,35 @@ class Recording:
         }
 
 
+def label_runs(labels, progress=None) -> list[tuple[int, int, int]]:
+    """Maximal runs of one label as ``(label, start, stop)`` (stop exclusive). With
+    ``progress``, two gestures of one class back to back are split where progress restarts."""
+    lab = np.asarray(labels)
+    cut = lab[1:] != lab[:-1]
+    if progress is not None:
+        prog = np.asarray(progress)
+        cut |= (lab[1:] != NONE) & (prog[1:] < prog[:-1])
+    brk = np.flatnonzero(cut) + 1
+    starts = np.concatenate([[0], brk])
+    stops = np.concatenate([brk, [len(lab)]])
+    return [(int(lab[a]), int(a), int(b)) for a, b in zip(starts, stops)]
+
+
+def ramp(n: int) -> np.ndarray:
+    """Linear progress over a gesture of ``n`` frames: 0 at the first, 1 at the last (§5.4.2);
+    a one-frame gesture gets 1."""
+    return np.linspace(0.0, 1.0, n) if n > 1 else np.ones(max(n, 0))
+
+
+def ramps(labels, progress=None) -> np.ndarray:
+    """Progress of a label track: :func:`ramp` over every gesture run, 0 in No gesture."""
+    out = np.zeros(len(labels))
+    for lab, a, b in label_runs(labels, progress):  # per gesture, not per frame
+        if lab != NONE:
+            out[a:b] = ramp(b - a)
+    return out
+
+
 def progress_from_button(pressed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gesture runs and linear progress from a per-frame button state (§5.4.2).
 
@@ -160,7 +182,7 @@ def progress_from_button(pressed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     for k, (a, b) in enumerate(zip(starts, stops)):  # one entry per gesture, not per frame
         run[a:b] = k
-        prog[a:b] = np.linspace(0.0, 1.0, b - a) if b - a > 1 else 1.0
+        prog[a:b] = ramp(b - a)
     return run, prog
 
 
@@ -273,11 +295,7 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     elif has_prog:
         q = np.where(lab == NONE, 0.0, np.asarray(prog))
     else:
-        edges = np.flatnonzero(np.diff(lab) != 0) + 1
-        q = np.zeros(len(lab))
-        for a, b in zip(np.concatenate([[0], edges]), np.concatenate([edges, [len(lab)]])):
-            if lab[a] != NONE:
-                q[a:b] = np.linspace(0.0, 1.0, b - a) if b - a > 1 else 1.0
+        q = ramps(lab)
     rot = p[..., 3:]
     n = np.linalg.norm(rot, axis=-1, keepdims=True)
     ok = np.isfinite(p).all(-1) & (np.abs(n[..., 0] - 1.0) < 0.05)  # renormalise small drift, drop junk

@@ -35,9 +35,8 @@ import numpy as np
 
 from gfnn.fsutil import atomic_write_bytes
 from gfnn.gesture.body import TAU_THESIS, BodyFilter
-from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, hand_in_body
+from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, features_from_body, hand_in_body
 from gfnn.io.modelfile import ModelFileError, model_paths, sha256_file
-from gfnn.motion.quat import to_spherical
 
 FORMAT = "gfnn-gesture"
 FORMAT_VERSION = 1
@@ -295,10 +294,9 @@ class GestureRecognizer:
         p1 = self._prev[-1] if self._prev else rel
         p2 = self._prev[-2] if len(self._prev) > 1 else p1
         self._prev = [p1, rel]
-        fps = self.fps
-        speed = np.linalg.norm(rel - p1) * fps
-        accel = np.linalg.norm(rel - 2 * p1 + p2) * fps * fps
-        return np.concatenate([rel, q, [speed, accel], to_spherical(rel)]), bool(ok[HEAD] and ok[HAND])
+        # the offline formulas on the last three positions (eq. 5.2): one definition for both paths
+        x = features_from_body(np.stack([p2, p1, rel]), np.broadcast_to(q, (3, 4)), self.fps)[-1]
+        return x, bool(ok[HEAD] and ok[HAND])
 
     def step(self, positions, rotations, valid=None) -> GesturePrediction:
         self.frames += 1
