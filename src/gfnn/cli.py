@@ -27,6 +27,7 @@ _SUBAPPS: list[tuple[str, str]] = [
     ("behaviour", "gfnn.behaviour.cli"),
     ("locomotion", "gfnn.locomotion.cli"),
     ("gesture", "gfnn.gesture.cli"),
+    ("sword", "gfnn.sword.cli"),
 ]
 
 # (command, module, function) mounted as top-level commands
