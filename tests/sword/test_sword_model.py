@@ -201,3 +201,21 @@ def test_evaluation_of_the_recorded_motion_itself(toy_takes):
     assert res["pose_difference_mean"] < 1e-6 and res["one_step_mean"] < 1e-6
     assert res["block_rate"] == res["block_rate_recorded"] or res["threatening_strikes"] == 0
     assert set(res["bones"]) == {"Sword tip", "Left wrist", "Right wrist", "Left elbow", "Right elbow"}
+
+
+def test_the_animation_side_does_not_import_gesture_recognition():
+    """STYLE: gesture and sword animation meet only in the interaction runtime. Only the data
+    generator (procedural.py) borrows the gesture package's simulated VR player."""
+    import ast
+    from pathlib import Path
+
+    import gfnn.sword as pkg
+
+    folder = Path(pkg.__path__[0])
+    for f in sorted(folder.glob("*.py")):
+        if f.name == "procedural.py":
+            continue
+        tree = ast.parse(f.read_text())
+        mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module} | \
+            {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert not any(m.startswith("gfnn.gesture") for m in mods), f.name

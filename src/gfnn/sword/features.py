@@ -56,7 +56,7 @@ class SwordSpec:
     step: int = 3
     joints: int = 25
     box_size_cm: tuple[float, float, float] = (120.0, 200.0, 70.0)   # width, height, depth
-    box_near_cm: float = 20.0        # z of the box's near face, in front of the character
+    box_near_cm: float = 5.0         # z of the box's near face (protocol: 5th percentile rule)
     grid: tuple[int, int, int] = (4, 4, 2)
 
     def __post_init__(self) -> None:
