@@ -27,8 +27,14 @@ from gfnn.locomotion.claims import verdict  # noqa: E402
 from gfnn.locomotion.evaluate import bootstrap_ratio  # noqa: E402
 from gfnn.sword.evaluate import TABLE_5_2, THESIS  # noqa: E402
 
-MODELS = ("gfnn", "mlp", "mann")
-NAMES = {"gfnn": "GFNN 4x4x2 (thesis)", "mlp": "MLP 774x2", "mann": "MANN 32 experts"}
+MODELS = ("gfnn", "mlp", "mann", "gfnn_smooth")
+#: the models of the registered matrix; ``gfnn_smooth`` is the amendment of 2026-12-20 22:50
+MATRIX = ("gfnn", "mlp", "mann")
+NAMES = {"gfnn": "GFNN 4x4x2 (thesis)", "mlp": "MLP 774x2", "mann": "MANN 32 experts",
+         "gfnn_smooth": "GFNN 4x4x2 + grid smoothness 1e4 (amendment)"}
+#: (trainer model, extra SwordTrainConfig fields) per entry
+ENTRIES = {"gfnn": ("gfnn", {}), "mlp": ("mlp", {}), "mann": ("mann", {}),
+           "gfnn_smooth": ("gfnn", {"grid_smoothness": 10_000.0})}
 RUNS = ROOT / "runs" / "sword_bench"
 JSON = RESULTS / "sword_animation.json"
 PAGE = ROOT / "docs" / "results" / "sword_animation.md"
@@ -63,7 +69,8 @@ def run_one(model: str, seed: int, steps: int, runs: Path, threads: int, data, r
     run_path = out / "run.json"
     done = run_path.exists() and json.loads(run_path.read_text()).get("steps") == steps
     if not done:
-        cfg = SwordTrainConfig(model=model, steps=steps, seed=seed, num_threads=threads)
+        kind, extra = ENTRIES[model]
+        cfg = SwordTrainConfig(model=kind, steps=steps, seed=seed, num_threads=threads, **extra)
         train_sword(cfg, sets["train"], out, sets["val"], resume=True,
                     meta={"data": {"protocol": cfg_data.to_dict(), "protocol_hash": cfg_data.hash()},
                           "command": metadata()["command"]})
@@ -118,14 +125,16 @@ def aggregate(evals: list[dict]) -> dict:
 def claims(evals: list[dict], models: dict) -> list[dict]:
     out = []
     by = {m: {e["seed"]: e for e in evals if e["model"] == m} for m in MODELS}
-    for other in ("mlp", "mann"):
-        seeds = sorted(set(by["gfnn"]) & set(by[other]))
+    pairs = [("gfnn", "mlp", ""), ("gfnn", "mann", ""),
+             ("gfnn_smooth", "gfnn", " (amendment)"), ("gfnn_smooth", "mlp", " (amendment)")]
+    for one, other, tag in pairs:
+        seeds = sorted(set(by[one]) & set(by[other]))
         if not seeds:
             continue
-        a = [by["gfnn"][s]["pose_difference_mean"] for s in seeds]
+        a = [by[one][s]["pose_difference_mean"] for s in seeds]
         b = [by[other][s]["pose_difference_mean"] for s in seeds]
         r = bootstrap_ratio(a, b, paired=True)
-        out.append({"claim": f"GFNN's mean pose difference is lower than the {NAMES[other]}'s (ratio < 1)",
+        out.append({"claim": f"{NAMES[one]}: mean pose difference lower than the {NAMES[other]}'s (ratio < 1){tag}",
                     "rule": "below1", **r, "seeds": seeds,
                     "verdict": verdict(r["ci95"], "below1", len(a), len(b))})
     if "gfnn" in models:
@@ -150,7 +159,7 @@ def figures(evals: list[dict], data, runs: Path) -> dict:
 
     FIGS.mkdir(parents=True, exist_ok=True)
     figs = {}
-    colors = {"gfnn": "tab:orange", "mlp": "tab:blue", "mann": "tab:green"}
+    colors = {"gfnn": "tab:orange", "mlp": "tab:blue", "mann": "tab:green", "gfnn_smooth": "tab:purple"}
     # fig. 5-7: histogram of the pose difference (first seed of each model)
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for m in MODELS:
@@ -301,7 +310,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=60_000)
     ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--models", default=",".join(MODELS))
+    ap.add_argument("--models", default=",".join(MODELS), help=f"entries: {', '.join(MODELS)}")
     ap.add_argument("--runs", type=Path, default=RUNS)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--worker", default="0/1", help="i/n: run every n-th job starting at the i-th")

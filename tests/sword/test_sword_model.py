@@ -219,3 +219,15 @@ def test_the_animation_side_does_not_import_gesture_recognition():
         mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module} | \
             {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         assert not any(m.startswith("gfnn.gesture") for m in mods), f.name
+
+
+def test_grid_smoothness_is_a_gfnn_option(tmp_path, toy_takes):
+    import csv
+
+    with pytest.raises(ValueError, match="gfnn"):
+        SwordTrainConfig(model="mlp", grid_smoothness=1.0)
+    cfg = SwordTrainConfig(model="gfnn", hidden=(8, 8), grid=(2, 2, 2), steps=20, batch_size=8, log_every=10,
+                           val_every=0, checkpoint_every=0, progress=False, grid_smoothness=1e4)
+    train_sword(cfg, toy_takes[:2], tmp_path / "s")
+    rows = list(csv.DictReader(open(tmp_path / "s" / "train_log.csv")))
+    assert float(rows[-1]["smooth"]) > 0

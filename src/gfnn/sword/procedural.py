@@ -69,7 +69,7 @@ from gfnn.sword.take import FPS, SWORD_HILT, SWORD_TIP, Strike, SwordTake
 __all__ = ["SwordGeneratorConfig", "Fighter", "config_json", "config_hash", "sample_fighter",
            "guard_pose", "generate_defence_take", "generate_attack_clip",
            "generate_attack_library", "generate_dataset", "render_check_figure", "GUARD_STYLES",
-           "FOREARM_CONE_DEG"]
+           "FOREARM_CONE_DEG", "PlayerSwordTrack", "player_sword_track"]
 
 #: The blade never runs closer than this to a forearm (degrees): the fist's limit, grip tilt
 #: (:data:`gfnn.sword.skeleton.GRIP_TILT_DEG`) plus ulnar deviation.
@@ -460,6 +460,77 @@ def _direction3(label: int, jitter_deg: float = 0.0) -> np.ndarray:
 # ------------------------------------------------------------------------------ the player
 
 @dataclass
+class PlayerSwordTrack:
+    """A simulated VR player's sword (and head) in the character frame, resampled.
+
+    ``hilt``/``tip``/``head`` ``(T, 3)`` cm, NaN where the top hand (head) was untracked;
+    ``valid`` ``(T,)`` the sword's samples that are finite; ``fps`` the output rate.
+    """
+
+    hilt: np.ndarray
+    tip: np.ndarray
+    head: np.ndarray
+    valid: np.ndarray
+    fps: float
+
+
+def player_sword_track(recording, truth, distance_cm: float, sword_cm: float, fps_out: float = FPS, *,
+                       drift_cm: np.ndarray | None = None, steps_keep: float = 1.0, return_s: float = 2.0,
+                       offset_max_cm: float = 35.0, frames: int | None = None) -> PlayerSwordTrack:
+    """The player of ``recording`` (:func:`gfnn.gesture.procedural.generate_take_with_truth`,
+    with its ``truth``) as a sword in the character frame at ``fps_out``.
+
+    Devices are expressed in the player's true body frame (``TakeTruth.to_body``: x left,
+    y up, z forward) and that frame is put at ``distance_cm`` in front of the character,
+    facing it: ``p_char = (-x_b, y_b, D + drift - z_b)``. The sword runs ``sword_cm`` from the
+    top hand (the hilt) along the hand's blade axis (grip offset undone). The player's own
+    translation (steps, lunges) is kept (times ``steps_keep``), high-passed with time constant
+    ``return_s`` and limited to ``offset_max_cm``. ``drift_cm`` ``(T_rec,)``: a slow
+    variation of the distance (default none). ``frames``: output length (default: the
+    recording's duration at ``fps_out``). The raw track: nothing stops the blade.
+    """
+    rec = recording
+    pm = rec.meta["player"]
+    fps_p = float(rec.fps)
+    T_p = rec.positions.shape[0]
+    lefty = bool(pm["left_handed"])
+    top = 1 if lefty else 2                                        # DEVICES = head, left, right
+    grip_off = pm["grip_offset_left_deg"] if lefty else pm["grip_offset_right_deg"]
+    pos_b = truth.to_body(rec.positions[:, top])                   # (Tp, 3)
+    head_b = truth.to_body(rec.positions[:, 0])
+    q_yaw_inv = _q_axis(_Y, -truth.body_yaw)
+    q_hand = Q.qmul(q_yaw_inv, rec.rotations[:, top])
+    q_sword = Q.qmul(q_hand, Q.qinv(_rotvec_q(grip_off)))          # undo the grip offset
+    axis_b = Q.qrot(q_sword, np.broadcast_to(_Z, pos_b.shape))
+    # the player's own translation, high-passed, in its body frame
+    alpha = 1.0 - math.exp(-1.0 / (fps_p * return_s))
+    o = truth.body_origin
+    off = Q.qrot(q_yaw_inv, o - _ema(o, alpha)) * steps_keep
+    off[:, 1] = 0.0
+    n = np.linalg.norm(off, axis=-1, keepdims=True)
+    off = off * np.minimum(1.0, offset_max_cm / np.maximum(n, _EPS))
+    pos_b = pos_b + off
+    head_b = head_b + off
+    D = float(distance_cm)
+    drift = np.zeros(T_p) if drift_cm is None else np.asarray(drift_cm, dtype=np.float64).reshape(T_p)
+    hilt_c = np.stack([-pos_b[:, 0], pos_b[:, 1], D + drift - pos_b[:, 2]], axis=-1)
+    head_c = np.stack([-head_b[:, 0], head_b[:, 1], D + drift - head_b[:, 2]], axis=-1)
+    axis_c = np.stack([-axis_b[:, 0], axis_b[:, 1], -axis_b[:, 2]], axis=-1)
+    # resample to the output rate
+    fps = float(fps_out)
+    T = max(2, int(round((T_p / fps_p) * fps))) if frames is None else int(frames)
+    f = np.arange(T) * (fps_p / fps)
+    hilt = _interp(hilt_c, f)
+    axis = _unit(_interp(axis_c, f))
+    tip = hilt + float(sword_cm) * axis
+    head = _interp(head_c, f)
+    valid = np.isfinite(hilt).all(-1) & np.isfinite(tip).all(-1)
+    hilt[~valid] = np.nan
+    tip[~valid] = np.nan
+    return PlayerSwordTrack(hilt, tip, head, valid, fps)
+
+
+@dataclass
 class _PlayerTrack:
     hilt: np.ndarray          # (T, 3) character frame, NaN where untracked
     tip: np.ndarray
@@ -484,40 +555,17 @@ def _player_track(rng: np.random.Generator, seconds: float, cfg: SwordGeneratorC
         pcfg = dataclasses.replace(pcfg, distractor_prob=0.0, step_rate_hz=0.0, turn_rate_hz=0.0,
                                    lunge_prob=0.0, glance_rate_hz=0.0)
     rec, truth = generate_take_with_truth(rng, seconds, pcfg, player=player, idle_only=idle, name="player")
-    pm = rec.meta["player"]
-    fps_p = float(pcfg.fps)
-    T_p = rec.positions.shape[0]
-    lefty = bool(pm["left_handed"])
-    top = 1 if lefty else 2                                        # DEVICES = head, left, right
-    grip_off = pm["grip_offset_left_deg"] if lefty else pm["grip_offset_right_deg"]
-    pos_b = truth.to_body(rec.positions[:, top])                   # (Tp, 3)
-    q_yaw_inv = _q_axis(_Y, -truth.body_yaw)
-    q_hand = Q.qmul(q_yaw_inv, rec.rotations[:, top])
-    q_sword = Q.qmul(q_hand, Q.qinv(_rotvec_q(grip_off)))          # undo the grip offset
-    axis_b = Q.qrot(q_sword, np.broadcast_to(_Z, pos_b.shape))
-    # the player's own translation, high-passed, in its body frame
-    alpha = 1.0 - math.exp(-1.0 / (fps_p * cfg.player_return_s))
-    o = truth.body_origin
-    off = Q.qrot(q_yaw_inv, o - _ema(o, alpha)) * cfg.player_steps_keep
-    off[:, 1] = 0.0
-    n = np.linalg.norm(off, axis=-1, keepdims=True)
-    off = off * np.minimum(1.0, cfg.player_offset_max_cm / np.maximum(n, _EPS))
-    pos_b = pos_b + off
     D = float(_u(rng, cfg.distance_cm) if distance_cm is None else distance_cm)
     L = _u(rng, cfg.player_sword_cm)
-    drift = _lowpass(rng, T_p, 1, 1.5 * fps_p, cfg.distance_drift_cm)[:, 0]
-    hilt_c = np.stack([-pos_b[:, 0], pos_b[:, 1], D + drift - pos_b[:, 2]], axis=-1)
-    axis_c = np.stack([-axis_b[:, 0], axis_b[:, 1], -axis_b[:, 2]], axis=-1)
-    # resample to the character's rate
+    drift = _lowpass(rng, rec.positions.shape[0], 1, 1.5 * float(pcfg.fps), cfg.distance_drift_cm)[:, 0]
+    trk = player_sword_track(rec, truth, D, L, cfg.fps, drift_cm=drift, steps_keep=cfg.player_steps_keep,
+                             return_s=cfg.player_return_s, offset_max_cm=cfg.player_offset_max_cm,
+                             frames=max(2, int(round(seconds * float(cfg.fps)))))
+    pm = rec.meta["player"]
+    fps_p = float(pcfg.fps)
     fps = float(cfg.fps)
-    T = max(2, int(round(seconds * fps)))
-    f = np.arange(T) * (fps_p / fps)
-    hilt = _interp(hilt_c, f)
-    axis = _unit(_interp(axis_c, f))
-    tip = hilt + L * axis
-    valid = np.isfinite(hilt).all(-1) & np.isfinite(tip).all(-1)
-    hilt[~valid] = np.nan
-    tip[~valid] = np.nan
+    T = len(trk.hilt)
+    hilt, tip, valid = trk.hilt, trk.tip, trk.valid
     r = fps / fps_p
 
     def fr(x: int) -> int:

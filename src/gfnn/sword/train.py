@@ -16,6 +16,8 @@ Defaults are §5.6.5's: 300 000 steps of batches of 32, Adam lr 1e-4, dropout 0.
 read as ``lambda * mean(theta^2)`` over the expert (and gating) weights (the trainer's
 ``l2_reading = "mean"``, docs/training.md; SPEC notes that a sum cannot be meant), loss eq.
 5.11 (squared error summed over the output vector, ``loss = "sse"``) in normalised space.
+``grid_smoothness`` (ours, GFNN only, default off) adds the trainer's penalty on neighbouring
+experts' weight differences (:mod:`gfnn.nn.smooth`; ch. 4's ``smooth1e4`` entry).
 Inputs and outputs are normalised per component by the training data's mean and std ("each
 component", §5.6.5: no pooling within blocks, unlike ch. 4).
 """
@@ -56,6 +58,7 @@ class SwordTrainConfig:
     dropout: float = 0.3
     l2: float = 100.0
     l2_reading: str = "mean"
+    grid_smoothness: float = 0.0
     loss: str = "sse"
     seed: int = 0
     log_every: int = 1000
@@ -69,6 +72,8 @@ class SwordTrainConfig:
             raise ValueError(f"SwordTrainConfig.model must be one of {MODEL_KINDS}, got {self.model!r}")
         if self.steps < 1 or self.batch_size < 1:
             raise ValueError("SwordTrainConfig: steps and batch_size must be >= 1")
+        if self.grid_smoothness and self.model != "gfnn":
+            raise ValueError("SwordTrainConfig.grid_smoothness applies to model 'gfnn' only")
         if len(self.grid) != 3 or min(self.grid) < 2:
             raise ValueError(f"SwordTrainConfig.grid needs three sizes >= 2, got {self.grid}")
 
