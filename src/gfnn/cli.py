@@ -33,6 +33,7 @@ _SUBAPPS: list[tuple[str, str]] = [
 # (command, module, function) mounted as top-level commands
 _COMMANDS: list[tuple[str, str, str]] = [
     ("demo", "gfnn.demo", "demo"),
+    ("fight", "gfnn.interaction.cli", "fight"),
 ]
 
 for _name, _mod in _SUBAPPS:

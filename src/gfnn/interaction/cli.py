@@ -1,0 +1,128 @@
+"""``gfnn fight``: a headless bot fight through the whole framework (thesis §5.2, §5.7).
+
+    gfnn fight --condition {C,A,D} --bot NAME --seconds S --seed N --json
+               [--gesture-model M.json] [--sword-model M.json] [--bvh OUT.bvh] [--trace OUT.csv|.json]
+
+Contract (SPEC.md): the JSON has at least ``player_strikes`` (recognised), ``blocked_fraction``,
+``character_attacks``, ``hits_taken``, ``hits_landed``. Models default to the files shipped in
+``gfnn/interaction/models/``. Errors exit with code 2 and say what to fix.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from gfnn.fsutil import atomic_write_text, json_clean
+
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+DEFAULT_GESTURE = MODELS_DIR / "gesture.json"
+DEFAULT_SWORD = MODELS_DIR / "sword.json"
+
+
+def _fail(msg: str) -> None:
+    typer.echo(msg, err=True)
+    raise typer.Exit(2)
+
+
+def _write_trace(path: Path, rows: list[dict]) -> None:
+    if path.suffix.lower() == ".json":
+        atomic_write_text(path, json.dumps(json_clean(rows)) + "\n")
+        return
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: "" if v is None else v for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def _summary_text(s: dict) -> str:
+    bf = s["blocked_fraction"]
+    lines = [
+        f"fight: condition {s['condition']}, bot {s['bot']}, seed {s['seed']}, {s['seconds']:g} s",
+        f"  player strikes: {s['player_strikes_performed']} performed, {s['player_strikes']} recognised "
+        f"({s['player_strikes_recognised_any_direction']} with any direction), "
+        f"{s['player_strikes_threatening']} threatening",
+        f"  blocked fraction {('-' if bf is None else f'{bf:.2f}')} "
+        f"(blocked {s['threatening_outcomes']['blocked']}, hit {s['threatening_outcomes']['hit']}); "
+        f"hits taken {s['hits_taken']}",
+        f"  character attacks {s['character_attacks']} {s['character_attacks_by_reason']}, "
+        f"landed {s['hits_landed']}, cancelled {s['character_attacks_cancelled']}",
+        f"  compute {s['timings']['compute_s_per_simulated_s']:.3f} s per simulated s",
+    ]
+    return "\n".join(lines)
+
+
+def fight(
+    condition: str = typer.Option("A", help="evaluation condition (thesis §5.7): C control, A aggressive & "
+                                            "unskilled, D defensive & skilled"),
+    bot: str = typer.Option("steady", help="scripted player: steady, aggressive, cautious, feinter"),
+    seconds: float = typer.Option(60.0, help="simulated seconds"),
+    seed: int = typer.Option(0, help="seed of the bot, the behaviour and the clip choice"),
+    as_json: bool = typer.Option(False, "--json", help="print the full JSON"),
+    gesture_model: Optional[Path] = typer.Option(None, "--gesture-model",
+                                                 help="gesture recogniser (.json); default: the shipped model"),
+    sword_model: Optional[Path] = typer.Option(None, "--sword-model",
+                                               help="defence animation model (.json); default: the shipped model"),
+    bvh: Optional[Path] = typer.Option(None, "--bvh", help="write the character's animation (30 fps) as BVH"),
+    trace: Optional[Path] = typer.Option(None, "--trace", help="write a per-tick (90 Hz) trace: .json or .csv"),
+    out: Optional[Path] = typer.Option(None, "--out", help="also write the JSON here"),
+) -> None:
+    """Run a headless sword fight of a scripted bot against the character and report it."""
+    from gfnn.interaction.bots import BOTS
+    from gfnn.interaction.fight import CONDITIONS, FightConfig, simulate_fight
+    from gfnn.io.modelfile import ModelFileError
+
+    cond = condition.strip().upper()
+    if cond not in CONDITIONS:
+        _fail(f"--condition must be one of {', '.join(CONDITIONS)} (thesis §5.7), got {condition!r}")
+    if bot not in BOTS:
+        _fail(f"--bot: unknown bot {bot!r}; choose one of: {', '.join(BOTS)}")
+    if not seconds > 0:
+        _fail(f"--seconds must be > 0, got {seconds}")
+    gm = sm = None
+    if cond != "C":
+        from gfnn.gesture.runtime import load_gesture_model
+        from gfnn.runtime import load_runtime
+
+        for opt, given, default, train in (
+                ("--gesture-model", gesture_model, DEFAULT_GESTURE, "gfnn gesture train"),
+                ("--sword-model", sword_model, DEFAULT_SWORD, "gfnn sword train")):
+            path = given if given is not None else default
+            if given is None and not path.exists():
+                _fail(f"condition {cond} needs a trained model, and no default model is installed at {path}; "
+                      f"pass {opt} PATH/model.json (train one with `{train}`)")
+            try:
+                m = load_gesture_model(path) if opt == "--gesture-model" else load_runtime(path)
+            except (ModelFileError, OSError, ValueError) as exc:
+                _fail(f"{opt}: cannot load {path}: {exc}\n(pass a model written by `{train}`)")
+            if opt == "--gesture-model":
+                gm = m
+            else:
+                sm = m
+    try:
+        cfg = FightConfig(condition=cond, bot=bot, seconds=seconds, seed=seed, keep_trace=trace is not None)
+        res = simulate_fight(cfg, gm, sm)
+    except ValueError as exc:
+        _fail(str(exc))
+    s = res.summary
+    s["command"] = (f"gfnn fight --condition {cond} --bot {bot} --seconds {seconds:g} --seed {seed}"
+                    + (" --json" if as_json else ""))
+    if bvh is not None:
+        from gfnn.motion import save_bvh
+        from gfnn.sword.take import to_motion
+
+        save_bvh(to_motion(res.to_take()), bvh)
+    if trace is not None:
+        _write_trace(trace, res.trace)
+    text = json.dumps(json_clean(s), indent=1)
+    if out is not None:
+        atomic_write_text(out, text + "\n")
+    typer.echo(text if as_json else _summary_text(s))

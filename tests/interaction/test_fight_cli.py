@@ -1,0 +1,78 @@
+"""``gfnn fight`` through typer's CliRunner: the SPEC's JSON, outputs and error paths."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from gfnn.cli import app
+
+runner = CliRunner()
+SPEC_KEYS = ("player_strikes", "blocked_fraction", "character_attacks", "hits_taken", "hits_landed")
+
+
+def _run(*args):
+    return runner.invoke(app, ["fight", *map(str, args)])
+
+
+def test_fight_json_bvh_and_trace(fight_models, tmp_path):
+    g, s = fight_models
+    bvh, trace = tmp_path / "fight.bvh", tmp_path / "trace.csv"
+    r = _run("--condition", "D", "--bot", "feinter", "--seconds", 5, "--seed", 3, "--json",
+             "--gesture-model", g, "--sword-model", s, "--bvh", bvh, "--trace", trace)
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    for k in SPEC_KEYS:
+        assert k in out
+    assert out["condition"] == "D" and out["bot"] == "feinter" and out["seed"] == 3
+    assert out["command"].startswith("gfnn fight --condition D")
+    from gfnn.motion import load_bvh
+
+    m = load_bvh(bvh)
+    assert m.fps == pytest.approx(30.0) and len(m.global_positions()) == 150
+    rows = list(csv.DictReader(open(trace)))
+    assert len(rows) == 450 and rows[0]["state"] == "Defending" and "is_close" in rows[0]["events"]
+    n_attacking = sum(r_["events"].count("player_attacking") for r_ in rows)
+    assert n_attacking == out["gesture_events"]["player_attacking"]
+    # writing a trace does not change the fight
+    from gfnn.interaction.fight import FightConfig, run_fight
+
+    plain = run_fight(FightConfig(condition="D", bot="feinter", seconds=5, seed=3), g, s)
+    for k in ("strikes", "attacks", "gesture_events", "hit_by_player_events", *SPEC_KEYS):
+        assert json.loads(json.dumps(plain[k])) == out[k], k
+
+
+def test_fight_control_condition_needs_no_model_and_prints_a_summary(tmp_path):
+    r = _run("--condition", "c", "--bot", "steady", "--seconds", 4, "--seed", 1, "--trace", tmp_path / "t.json")
+    assert r.exit_code == 0, r.output
+    assert "condition C" in r.stdout and "blocked fraction" in r.stdout
+    rows = json.loads((tmp_path / "t.json").read_text())
+    assert len(rows) == 360 and all(r_["label"] == "none" for r_ in rows)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--condition", "B"], "--condition must be one of C, A, D"),
+    (["--condition", "C", "--bot", "robot"], "steady, aggressive, cautious, feinter"),
+    (["--condition", "C", "--seconds", "0"], "--seconds"),
+])
+def test_fight_bad_arguments_exit_2(args, needle):
+    r = _run(*args)
+    assert r.exit_code == 2 and needle in r.output
+
+
+def test_fight_model_errors_exit_2(fight_models, tmp_path, monkeypatch):
+    import gfnn.interaction.cli as icli
+
+    g, s = fight_models
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    r = _run("--condition", "A", "--seconds", 2, "--gesture-model", bad, "--sword-model", s)
+    assert r.exit_code == 2 and "--gesture-model" in r.output and "gfnn gesture train" in r.output
+    r = _run("--condition", "A", "--seconds", 2, "--gesture-model", g, "--sword-model", g)
+    assert r.exit_code == 2 and "--sword-model" in r.output and "gfnn sword train" in r.output
+    monkeypatch.setattr(icli, "DEFAULT_GESTURE", tmp_path / "missing" / "gesture.json")
+    r = _run("--condition", "D", "--seconds", 2)
+    assert r.exit_code == 2 and "--gesture-model" in r.output and "gfnn gesture train" in r.output
