@@ -71,3 +71,17 @@ def ratio_ci(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) ->
     rng = np.random.default_rng(seed)
     boots = np.median(rng.choice(r, size=(n_boot, len(r)), replace=True), axis=1)
     return {"ratio": float(np.median(r)), "ci95": [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))], "rounds": len(r)}
+
+
+def mean_ci(values) -> dict:
+    """Mean, sample sd and a 95 % t-interval of the non-None ``values`` (across seeds)."""
+    v = np.asarray([x for x in values if x is not None], float)
+    if len(v) == 0:
+        return {"mean": None, "sd": None, "ci95": None, "n": 0}
+    if len(v) == 1:
+        return {"mean": float(v[0]), "sd": None, "ci95": None, "n": 1}
+    from scipy import stats
+
+    sd = float(v.std(ddof=1))
+    h = float(stats.t.ppf(0.975, len(v) - 1) * sd / np.sqrt(len(v)))
+    return {"mean": float(v.mean()), "sd": sd, "ci95": [float(v.mean() - h), float(v.mean() + h)], "n": len(v)}

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import RESULTS, ROOT, metadata, write_json
+from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, write_json
 from gfnn.behaviour.directions import DISPLAY, LABELS
 
 PAGE = ROOT / "docs" / "results" / "gesture.md"
@@ -78,19 +78,6 @@ def run_seed(seed: int, epochs: int, runs: Path, threads: int, data, reevaluate:
     ev["train_log_tail"] = log[-1]
     write_json(cache, ev)
     return ev
-
-
-def _mean_ci(values) -> dict:
-    v = np.asarray([x for x in values if x is not None], float)
-    if len(v) == 0:
-        return {"mean": None, "sd": None, "ci95": None, "n": 0}
-    if len(v) == 1:
-        return {"mean": float(v[0]), "sd": None, "ci95": None, "n": 1}
-    from scipy import stats
-
-    sd = float(v.std(ddof=1))
-    h = float(stats.t.ppf(0.975, len(v) - 1) * sd / np.sqrt(len(v)))
-    return {"mean": float(v.mean()), "sd": sd, "ci95": [float(v.mean() - h), float(v.mean() + h)], "n": len(v)}
 
 
 def aggregate(evals: list[dict]) -> dict:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, ROOT, metadata, write_json  # noqa: E402
+from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, write_json  # noqa: E402
 
 from gfnn.locomotion.claims import verdict  # noqa: E402
 from gfnn.locomotion.evaluate import bootstrap_ratio  # noqa: E402
@@ -83,19 +83,6 @@ def run_one(model: str, seed: int, steps: int, runs: Path, threads: int, data, r
                "evaluated_at_commit": metadata()["git_commit"]})
     write_json(cache, ev)
     return ev
-
-
-def _mean_ci(values) -> dict:
-    v = np.asarray([x for x in values if x is not None], float)
-    if len(v) == 0:
-        return {"mean": None, "sd": None, "ci95": None, "n": 0}
-    if len(v) == 1:
-        return {"mean": float(v[0]), "sd": None, "ci95": None, "n": 1}
-    from scipy import stats
-
-    sd = float(v.std(ddof=1))
-    h = float(stats.t.ppf(0.975, len(v) - 1) * sd / np.sqrt(len(v)))
-    return {"mean": float(v.mean()), "sd": sd, "ci95": [float(v.mean() - h), float(v.mean() + h)], "n": len(v)}
 
 
 KEYS = ("pose_difference_mean", "pose_difference_sd", "pose_difference_median", "one_step_mean", "block_rate",

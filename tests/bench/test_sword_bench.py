@@ -1,0 +1,50 @@
+"""benchmarks/sword_animation.py: aggregation over seeds, the registered statements and the page."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gfnn.sword.evaluate import TABLE_5_2
+
+
+@pytest.fixture(scope="module")
+def sb(bench_script):
+    return bench_script("sword_animation")
+
+
+def _eval(model, seed, pd, tip_share=30.0, block=0.5):
+    shares = {"Sword tip": tip_share, "Left wrist": 9.0, "Right wrist": 8.0, "Left elbow": 6.0, "Right elbow": 5.5}
+    return {"model": model, "seed": seed, "pose_difference_mean": pd, "pose_difference_sd": 0.2,
+            "pose_difference_median": pd * 0.9, "one_step_mean": pd / 3, "block_rate": block, "rejected_frames": 0,
+            "bones": {b: {"mean": s / 100 * pd, "ratio_pct": s, "joint": j} for (b, s), j in
+                      zip(shares.items(), TABLE_5_2.values())},
+            "rest_of_bones_max": {"mean": 0.01, "ratio_pct": 4.0}, "parameters": 1, "steps": 10}
+
+
+def test_aggregate_and_statements(sb):
+    rng = np.random.default_rng(0)
+    evals = [_eval("gfnn", s, 0.40 + 0.01 * rng.normal()) for s in range(3)]
+    evals += [_eval("mlp", s, 0.60 + 0.01 * rng.normal()) for s in range(3)]
+    evals += [_eval("mann", s, v) for s, v in enumerate((0.35, 0.45, 0.50))]
+    models = sb.aggregate(evals)
+    assert set(models) == {"gfnn", "mlp", "mann"}
+    assert np.isclose(models["gfnn"]["pose_difference_mean"], np.mean([e["pose_difference_mean"] for e in evals[:3]]))
+    assert models["mlp"]["across_seeds"]["pose_difference_mean"]["n"] == 3
+    cl = {c["claim"]: c for c in sb.claims(evals, models)}
+    vs_mlp = next(c for k, c in cl.items() if "MLP" in k and k.startswith("GFNN 4x4x2 (thesis)"))
+    vs_mann = next(c for k, c in cl.items() if "MANN" in k)
+    assert vs_mlp["verdict"] == "reproduced" and vs_mlp["ci95"][1] < 1
+    assert vs_mann["verdict"] == "inconclusive"            # seeds straddle the GFNN's
+    order = next(c for c in cl.values() if c["rule"] == "order")
+    assert order["verdict"] == "reproduced"
+    # the sword tip no longer first: the order statement fails
+    bad = [_eval("gfnn", s, 0.4, tip_share=7.0) for s in range(3)]
+    cl2 = sb.claims(bad, sb.aggregate(bad))
+    assert next(c for c in cl2 if c["rule"] == "order")["verdict"] == "not reproduced"
+
+
+def test_smoothness_entry_uses_the_gfnn_with_the_penalty(sb):
+    kind, extra = sb.ENTRIES["gfnn_smooth"]
+    assert kind == "gfnn" and extra == {"grid_smoothness": 10_000.0}
+    assert set(sb.MATRIX) == {"gfnn", "mlp", "mann"}
