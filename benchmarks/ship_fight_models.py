@@ -6,7 +6,7 @@
 The gesture model is re-saved as is (float32, ~0.2 MB); the sword model with float16 expert
 weights (half the size; the numpy runtime computes in float32). Each copy records where it came
 from (``info.shipped_from``: source file, its sha256, the command that trained it if the run
-recorded one) and ``src/gfnn/interaction/models/README.md`` is rewritten to say so.
+recorded one); ``src/gfnn/interaction/models/README.md`` says in words what is shipped (by hand).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ROOT, metadata  # noqa: E402
+from _common import ROOT  # noqa: E402
 
 from gfnn.io.modelfile import model_paths, sha256_file  # noqa: E402
 
@@ -60,26 +60,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sword", type=Path)
     a = ap.parse_args(argv)
     DEST.mkdir(parents=True, exist_ok=True)
-    lines = ["# Default models of `gfnn fight`", "",
-             "Conditions A and D need a gesture recogniser and a sword (defence) model; these are the",
-             "defaults (`--gesture-model` / `--sword-model` override them). Trained by the benchmarks on",
-             "our own procedural data (no third-party data), copied here by",
-             f"`{metadata()['command']}`.", ""]
     if a.gesture:
-        p = ship_gesture(a.gesture)
-        lines += [f"- `gesture.json` + `.safetensors`: from `{_source(a.gesture)['file']}` "
-                  "(benchmarks/gesture.py; results in docs/results/)", ""]
-        print(f"wrote {p}")
+        print(f"wrote {ship_gesture(a.gesture)}")
     if a.sword:
-        p = ship_sword(a.sword)
-        lines += [f"- `sword.json` + `.safetensors` (float16 expert weights): from `{_source(a.sword)['file']}` "
-                  "(benchmarks/sword_animation.py; results in docs/results/sword_animation.md)", ""]
-        print(f"wrote {p}")
-    old = (DEST / "README.md").read_text() if (DEST / "README.md").exists() else ""
-    keep = [ln for ln in old.splitlines() if ln.startswith("- `") and
-            not any(ln.startswith(f"- `{n}.json`") for n, v in (("gesture", a.gesture), ("sword", a.sword)) if v)]
-    body = [ln for ln in lines if not ln.startswith("- `")] + keep + [ln for ln in lines if ln.startswith("- `")]
-    (DEST / "README.md").write_text("\n".join(body).rstrip() + "\n")
+        print(f"wrote {ship_sword(a.sword)}")
+    print(f"now say in {(DEST / 'README.md').relative_to(ROOT)} what was shipped and the command that trained it")
     return 0
 
 
