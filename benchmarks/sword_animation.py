@@ -121,7 +121,7 @@ def claims(evals: list[dict], models: dict) -> list[dict]:
         a = [by[one][s]["pose_difference_mean"] for s in seeds]
         b = [by[other][s]["pose_difference_mean"] for s in seeds]
         r = bootstrap_ratio(a, b, paired=True)
-        out.append({"claim": f"{NAMES[one]}: mean pose difference lower than the {NAMES[other]}'s (ratio < 1){tag}",
+        out.append({"claim": f"{NAMES[one]}: mean pose difference lower than that of the {NAMES[other]} (ratio < 1){tag}",
                     "rule": "below1", **r, "seeds": seeds,
                     "verdict": verdict(r["ci95"], "below1", len(a), len(b))})
     if "gfnn" in models:
@@ -161,9 +161,10 @@ def figures(evals: list[dict], data, runs: Path) -> dict:
             ax.axvspan(ev[0]["pose_difference_q25"], ev[0]["pose_difference_q75"], color=colors[m], alpha=0.15,
                        label="GFNN: 50 % of frames around the median")
     ax.axvline(THESIS["pose_difference_median"], color="k", ls="--", lw=1, label="thesis median 0.361")
-    ax.set_xlabel("pose difference (m$^2$, eq. 5.12)")
+    ax.set_xlabel("pose difference (m$^2$, eq. 5.12; the last bin holds every frame at 2 or more)")
     ax.set_ylabel("share of frames")
     ax.legend(fontsize=7)
+    fig.tight_layout()
     figs["histogram"] = str(save_figure(fig, FIGS / "histogram.png", dpi=110).relative_to(ROOT))
     # validation curves
     fig, ax = plt.subplots(figsize=(7, 3.4))
@@ -176,20 +177,22 @@ def figures(evals: list[dict], data, runs: Path) -> dict:
     ax.set_ylabel("validation loss (eq. 5.11, normalised)")
     ax.set_yscale("log")
     ax.legend(fontsize=8)
+    fig.tight_layout()
     figs["val_curves"] = str(save_figure(fig, FIGS / "val_curves.png", dpi=110).relative_to(ROOT))
     # a block, synthesised vs recorded (GFNN, first seed, first threatening strike of test take 0)
-    ev = sorted([e for e in evals if e["model"] == "gfnn"], key=lambda e: e["seed"])
-    if ev:
-        figs["block"] = block_figure(runs / "gfnn" / f"seed{ev[0]['seed']}", data[1]["test"][0], plt, save_figure)
+    shown = [(m, colors[m]) for m in ("gfnn", "gfnn_smooth") if any(e["model"] == m and e["seed"] == 0 for e in evals)]
+    if shown:
+        figs["block"] = block_figure([(runs / m / "seed0", c, NAMES[m]) for m, c in shown], data[1]["test"][0],
+                                     plt, save_figure)
     return figs
 
 
-def block_figure(run: Path, take, plt, save_figure) -> str:
+def block_figure(runs: list, take, plt, save_figure) -> str:
+    """Three strikes of ``take``: the recording and each run's rollout (seed 0), front and side."""
     from gfnn.runtime import load_runtime
     from gfnn.sword.runtime import rollout
 
-    res = rollout(load_runtime(run / "model.json"), [take])
-    pred = res.positions[0]
+    preds = [(rollout(load_runtime(r / "model.json"), [take]).positions[0], c, n) for r, c, n in runs]
     par = take.skeleton.parents
     ih, it = take.joint("SwordHilt"), take.joint("SwordTip")
     st = [s for s in take.strikes if s.cut > 10][:3]
@@ -198,16 +201,19 @@ def block_figure(run: Path, take, plt, save_figure) -> str:
         f = (s.cut + s.end) // 2
         for row, (u, v, lab) in enumerate(((0, 1, "front (x-y)"), (2, 1, "side (z-y)"))):
             ax = axes[row, k]
-            for P, c, name in ((take.positions[f], "0.55", "recorded"), (pred[f], "tab:orange", "GFNN")):
+            for P, c, name in [(take.positions[f], "0.55", "recorded")] + [(p[f], c, n) for p, c, n in preds]:
                 for j in range(1, len(par)):
                     ax.plot(P[[par[j], j], u], P[[par[j], j], v], color=c, lw=1.5)
                 ax.plot(P[[ih, it], u], P[[ih, it], v], color=c, lw=3, label=name)
             ax.plot([take.player_hilt[f, u], take.player_tip[f, u]], [take.player_hilt[f, v], take.player_tip[f, v]],
                     color="tab:red", lw=3, label="player's sword")
             ax.set_aspect("equal")
+            ax.set_xlim(-100, 150)
+            ax.set_ylim(-5, 230)
             ax.set_title(f"strike {k + 1}, frame {f}: {lab}", fontsize=9)
             if row == 0 and k == 0:
-                ax.legend(fontsize=7)
+                ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
     return str(save_figure(fig, FIGS / "block.png", dpi=100).relative_to(ROOT))
 
 
@@ -286,8 +292,10 @@ def page(res: dict) -> str:
         lines.append(f"| {c['claim']} | {ours} | {c['verdict']} |")
     lines += ["", f"![validation]({Path(res['figures']['val_curves']).relative_to('docs/results')})", ""]
     if res["figures"].get("block"):
-        lines += ["Three blocks of test take 0, recorded (grey) and synthesised by GFNN (orange), with the player's "
-                  f"sword (red): ![block]({Path(res['figures']['block']).relative_to('docs/results')})", ""]
+        lines += ["Three strikes of test take 0 (seed 0 of each GFNN entry), recorded (grey) and synthesised by the "
+                  "plain GFNN (orange) and the GFNN with grid smoothness (purple), with the player's sword (red); "
+                  "axes clipped to the fighting space (a diverged pose leaves it): "
+                  f"![block]({Path(res['figures']['block']).relative_to('docs/results')})", ""]
     if DISCUSSION.exists():
         lines += [DISCUSSION.read_text().rstrip(), ""]
     return "\n".join(lines) + "\n"
