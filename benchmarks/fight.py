@@ -95,7 +95,9 @@ def page(res: dict) -> str:
     lines = ["# Headless fights: conditions C, A, D of thesis §5.7 against scripted bots", "",
              f"Made by `{res['meta']['command']}` at commit `{res['meta']['git_commit'][:10]}` on {res['meta']['date']} "
              f"({res['meta']['machine']['cpu']}). Each fight: `gfnn fight --condition X --bot B --seconds "
-             f"{res['seconds']:g} --seed N` with the package's default models ({res['models']}). Code: "
+             f"{res['seconds']:g} --seed N` with the package's default models "
+             "([src/gfnn/interaction/models/README.md](../../src/gfnn/interaction/models/README.md); their training "
+             "settings are in the JSON). Code: "
              "`gfnn.interaction` ([docs/interaction.md](../interaction.md)).", "",
              "The thesis evaluates C, A and D with people (questionnaires and an interactive study, §5.7); "
              "there is nothing in it a bot fight can reproduce. These numbers say what each condition *does* "
