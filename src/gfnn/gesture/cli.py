@@ -19,14 +19,10 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
 app = typer.Typer(no_args_is_help=True, help="Gesture recognition of VR sword strikes (thesis §5.4).")
-
-
-def _fail(msg: str) -> None:
-    typer.echo(msg, err=True)
-    raise typer.Exit(2)
 
 
 @app.command()

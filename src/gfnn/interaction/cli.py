@@ -18,16 +18,12 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import atomic_write_text, json_clean
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_GESTURE = MODELS_DIR / "gesture.json"
 DEFAULT_SWORD = MODELS_DIR / "sword.json"
-
-
-def _fail(msg: str) -> None:
-    typer.echo(msg, err=True)
-    raise typer.Exit(2)
 
 
 def _write_trace(path: Path, rows: list[dict]) -> None:

@@ -17,14 +17,10 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
 app = typer.Typer(no_args_is_help=True, help="Sword-fighting defence animation (thesis §5.6).")
-
-
-def _fail(msg: str) -> None:
-    typer.echo(msg, err=True)
-    raise typer.Exit(2)
 
 
 @app.command()
