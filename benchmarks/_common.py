@@ -85,3 +85,14 @@ def mean_ci(values) -> dict:
     sd = float(v.std(ddof=1))
     h = float(stats.t.ppf(0.975, len(v) - 1) * sd / np.sqrt(len(v)))
     return {"mean": float(v.mean()), "sd": sd, "ci95": [float(v.mean() - h), float(v.mean() + h)], "n": len(v)}
+
+
+def worker_share(spec: str) -> tuple[int, int]:
+    """``"i/n"`` -> ``(i, n)``: a worker runs the jobs ``k`` with ``k % n == i``."""
+    try:
+        i, n = (int(v) for v in spec.split("/"))
+    except ValueError:
+        raise SystemExit(f"--worker must be i/n (e.g. 0/2), got {spec!r}") from None
+    if not 0 <= i < n:
+        raise SystemExit(f"--worker {spec}: need 0 <= i < n")
+    return i, n

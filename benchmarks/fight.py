@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, ROOT, metadata, write_json  # noqa: E402
+from _common import RESULTS, ROOT, metadata, worker_share, write_json  # noqa: E402
 
 RUNS = ROOT / "runs" / "fight_bench"
 JSON = RESULTS / "fight.json"
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     seeds = [int(s) for s in a.seeds.split(",") if s]
     bots = [b for b in a.bots.split(",") if b]
-    wi, wn = (int(v) for v in a.worker.split("/"))
+    wi, wn = worker_share(a.worker)
     RUNS.mkdir(parents=True, exist_ok=True)
     jobs = [(c, b, s) for s in seeds for b in bots for c in CONDITIONS]
     fights = []

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, write_json  # noqa: E402
+from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, worker_share, write_json  # noqa: E402
 
 from gfnn.locomotion.claims import verdict  # noqa: E402
 from gfnn.locomotion.evaluate import bootstrap_ratio  # noqa: E402
@@ -318,7 +318,7 @@ def main(argv=None) -> int:
     bad = [m for m in models if m not in MODELS]
     if bad:
         ap.error(f"unknown model(s) {bad}; choose from {MODELS}")
-    wi, wn = (int(v) for v in a.worker.split("/"))
+    wi, wn = worker_share(a.worker)
     data = data_sets()
     jobs = [(m, s) for s in seeds for m in models]
     evals = []

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import toy_take
+from sword_toy import toy_take
 from gfnn.motion import quat as Q
 from gfnn.sword.features import (SwordSpec, gamma_box, gamma_columns, input_layout, output_layout, sword_gamma,
                                  take_examples)

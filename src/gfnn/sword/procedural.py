@@ -1558,27 +1558,21 @@ def render_check_figure(path, seed: int = 0, seconds: float = 40.0,
         ax.grid(alpha=0.3)
 
     phase = ("wind-up starts", "cut starts", "contact", "after the cut")
+    # (row, horizontal axis, x limits, title, x label) of the front and side views
+    views = ((0, 0, (-110, 110), "front (player's view), f{fr}: {phase}", "x (cm, character's left)"),
+             (1, 2, (-60, 200), "side, f{fr}", "z (cm, toward the player)"))
     for k, fr in enumerate(frames):
-        ax = fig.add_subplot(gs[0, k])
-        for back, alpha in ((2, 0.2), (1, 0.4)):
-            q = max(fr - back, 0)
-            ax.plot([tk.player_hilt[q, 0], tk.player_tip[q, 0]], [tk.player_hilt[q, 1], tk.player_tip[q, 1]],
-                    color="m", lw=2, alpha=alpha)
-        draw(ax, P[fr], tk.player_hilt[fr], tk.player_tip[fr], 0, 1)
-        ax.set_xlim(-110, 110)
-        ax.set_ylim(0, 215)
-        ax.set_title(f"front (player's view), f{fr}: {phase[k]}")
-        ax.set_xlabel("x (cm, character's left)")
-        ax = fig.add_subplot(gs[1, k])
-        for back, alpha in ((2, 0.2), (1, 0.4)):
-            q = max(fr - back, 0)
-            ax.plot([tk.player_hilt[q, 2], tk.player_tip[q, 2]], [tk.player_hilt[q, 1], tk.player_tip[q, 1]],
-                    color="m", lw=2, alpha=alpha)
-        draw(ax, P[fr], tk.player_hilt[fr], tk.player_tip[fr], 2, 1)
-        ax.set_xlim(-60, 200)
-        ax.set_ylim(0, 215)
-        ax.set_title(f"side, f{fr}")
-        ax.set_xlabel("z (cm, toward the player)")
+        for row, a, xlim, title, xlabel in views:
+            ax = fig.add_subplot(gs[row, k])
+            for back, alpha in ((2, 0.2), (1, 0.4)):
+                q = max(fr - back, 0)
+                ax.plot([tk.player_hilt[q, a], tk.player_tip[q, a]], [tk.player_hilt[q, 1], tk.player_tip[q, 1]],
+                        color="m", lw=2, alpha=alpha)
+            draw(ax, P[fr], tk.player_hilt[fr], tk.player_tip[fr], a, 1)
+            ax.set_xlim(*xlim)
+            ax.set_ylim(0, 215)
+            ax.set_title(title.format(fr=fr, phase=phase[k]))
+            ax.set_xlabel(xlabel)
     fig.text(0.5, 0.985, f"player strike '{DISPLAY[STRIKES[s.label]]}' (player's frame) -> {o['outcome']}; "
              f"character blue = left, red = right, green = its sword; magenta = the player's sword "
              f"(faded: 1-2 frames earlier)", ha="center", va="top", fontsize=12)

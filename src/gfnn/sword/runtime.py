@@ -32,7 +32,10 @@ from gfnn.motion import quat as Q
 from gfnn.sword.features import CHEST, SwordSpec, input_vector, output_layout
 from gfnn.sword.take import SWORD_HILT, SWORD_TIP, SwordTake
 
-__all__ = ["SwordAnimator", "rollout", "RolloutResult"]
+__all__ = ["SwordAnimator", "rollout", "RolloutResult", "REST_HILT", "REST_TIP"]
+
+#: Where the player's sword rests before its first good sample (far in front, character frame, cm).
+REST_HILT, REST_TIP = (0.0, 100.0, 250.0), (0.0, 160.0, 200.0)
 
 log = logging.getLogger("gfnn.sword")
 
@@ -112,7 +115,7 @@ class SwordAnimator:
     """
 
     def __init__(self, model, skeleton_names, init_positions, spec: SwordSpec = SwordSpec(), blend: float = 0.5,
-                 max_abs_cm: float = 1000.0, rest_hilt=(0.0, 100.0, 250.0), rest_tip=(0.0, 160.0, 200.0)):
+                 max_abs_cm: float = 1000.0, rest_hilt=REST_HILT, rest_tip=REST_TIP):
         self._loop = _Loop(model, skeleton_names, np.asarray(init_positions)[None], spec, blend, max_abs_cm,
                            rest_hilt, rest_tip)
 
@@ -167,7 +170,7 @@ def rollout(model, takes: list[SwordTake], spec: SwordSpec = SwordSpec(), blend:
         raise ValueError(f"rollout: takes of {T} frames are too short (need more than {h})")
     names = takes[0].skeleton.names
     loop = _Loop(model, names, np.stack([t.positions[:h] for t in takes]), spec, blend, max_abs_cm,
-                 (0.0, 100.0, 250.0), (0.0, 160.0, 200.0))
+                 REST_HILT, REST_TIP)
     B, J = len(takes), spec.joints
     pos = np.empty((B, T, J, 3))
     rot = np.empty((B, T, J, 4))

@@ -24,7 +24,6 @@ component", §5.6.5: no pooling within blocks, unlike ch. 4).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -170,7 +169,3 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
            **({"meta": meta} if meta else {})}
     write_json(out / "run.json", run)
     return {**run, "result": result, "predictor": pred}
-
-
-def load_run(out_dir: str | Path) -> dict:
-    return json.loads((Path(out_dir) / "run.json").read_text())
