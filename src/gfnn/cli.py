@@ -34,6 +34,7 @@ _SUBAPPS: list[tuple[str, str]] = [
 _COMMANDS: list[tuple[str, str, str]] = [
     ("demo", "gfnn.demo", "demo"),
     ("fight", "gfnn.interaction.cli", "fight"),
+    ("serve", "gfnn.web.cli", "serve"),
 ]
 
 for _name, _mod in _SUBAPPS:

@@ -262,11 +262,12 @@ class FightSession:
     ``gesture_model`` / ``sword_model``: loaded models or paths (required in conditions A and
     D, unused in C). ``player_height_cm`` sets the hip height of the player's capsule (online
     ``hits_landed``). ``online=True`` keeps :attr:`score` up to date every tick (the batch
-    driver measures outcomes afterwards instead and leaves it off).
+    driver measures outcomes afterwards instead and leaves it off). ``keep_history=False``
+    keeps only the last shown frame (a long live session; :meth:`arrays` then holds one frame).
     """
 
     def __init__(self, cfg: FightConfig, gesture_model=None, sword_model=None, *, online: bool = False,
-                 player_height_cm: float = 175.0):
+                 player_height_cm: float = 175.0, keep_history: bool = True):
         from gfnn.behaviour import Behaviour, GestureEvents, load_machine
         from gfnn.gesture.runtime import GestureRecognizer
         from gfnn.sword.features import SwordSpec
@@ -306,6 +307,9 @@ class FightSession:
         self.score = OnlineScore()
         self.hip_y = HIPS_HEIGHT_RATIO * float(player_height_cm)
         # per-frame and per-tick records
+        self.keep_history = bool(keep_history)
+        self.mode_seconds: dict[str, float] = {}
+        self.nan_poses = 0
         self.pos30: list[np.ndarray] = []
         self.rot30: list[np.ndarray] = []
         self.mode30: list[str] = []
@@ -509,9 +513,13 @@ class FightSession:
         else:
             p, r = self.shown.show(self.gP, self.gR)
             mode = "guard+blend" if self.shown.blending else "guard"
+        if not self.keep_history:
+            del self.pos30[:], self.rot30[:], self.mode30[:]
         self.pos30.append(p)
         self.rot30.append(r)
         self.mode30.append(mode)
+        self.mode_seconds[mode] = self.mode_seconds.get(mode, 0.0) + 1.0 / ANIM_FPS
+        self.nan_poses += int(not np.isfinite(p).all())
         self.timers["animation"] += time.perf_counter() - t0
         return a
 
@@ -562,9 +570,8 @@ class FightSession:
         return np.stack(self.pos30), np.stack(self.rot30), np.array(self.mode30, dtype=object)
 
     def robustness(self) -> dict[str, int]:
-        pos = self.arrays()[0]
         return {"recogniser_missing_samples": int(self.recog.missing_samples) if self.framework else 0,
                 "animator_rejected_frames": int(self.animator.rejected) if self.framework else 0,
                 "animator_held_inputs": int(self.animator.held_inputs) if self.framework else 0,
-                "nan_poses": int((~np.isfinite(pos).all((1, 2))).sum()) if len(pos) else 0}
+                "nan_poses": self.nan_poses}
 

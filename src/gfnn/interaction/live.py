@@ -1,0 +1,223 @@
+"""A fight in real time: a person's tracked devices, or a bot played at its own pace
+(thesis §5.2, §5.7; the protocol is ``docs/live.md``).
+
+:class:`LiveFight` wraps a :class:`~gfnn.interaction.session.FightSession` with its running
+score on and one of two players:
+
+* :class:`HumanPlayer`: the latest tracked sample of head and hands (scene frame) as a
+  client sends it; the player's sword runs ``sword_cm`` from the top hand along that hand's
+  local +z (the convention of ``gfnn.gesture``'s players); a sample older than ``stale_s``
+  counts as untracked;
+* a :class:`~gfnn.interaction.bots.BotStream`: its precomputed stream, one sample per tick.
+
+Scene frame: cm, y up; the player starts near the origin facing -z and the character stands
+at ``(0, 0, -D)`` facing +z, so the character frame of :mod:`gfnn.sword` (x its left, y up,
+z toward the player) is the scene frame translated: ``p_char = p_scene + (0, 0, D)``.
+
+:meth:`LiveFight.tick` advances 1/90 s and returns the ``frame`` message (a dict) when an
+animation frame was shown. Nothing here knows about sockets; :mod:`gfnn.web.server` paces
+the ticks against the clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gfnn.motion import quat as Q
+from gfnn.sword.take import SWORD_HILT, SWORD_TIP  # noqa: F401  (names used in docs/live.md)
+
+from gfnn.interaction.bots import BotStream, make_bot
+from gfnn.interaction.session import ANIM_FPS, VR_FPS, FightConfig, FightSession
+
+__all__ = ["HumanPlayer", "LiveFight", "scene_offset"]
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def scene_offset(distance_cm: float) -> np.ndarray:
+    """``p_char - p_scene``: the character stands at ``(0, 0, -D)``."""
+    return np.array([0.0, 0.0, float(distance_cm)])
+
+
+class HumanPlayer:
+    """A person's latest tracked sample (see the module docstring).
+
+    ``hand``: the sword hand (``right`` or ``left``); ``sword_cm``: blade length from the top
+    hand; ``distance_cm``: the character's distance D; ``stale_s``: older samples count as
+    untracked.
+    """
+
+    def __init__(self, hand: str = "right", sword_cm: float = 90.0, distance_cm: float = 145.0,
+                 height_cm: float = 175.0, stale_s: float = 0.25):
+        if hand not in ("right", "left"):
+            raise ValueError(f"hand must be 'right' or 'left', got {hand!r}")
+        self.top = 2 if hand == "right" else 1          # devices: head, left, right
+        self.sword_cm = float(sword_cm)
+        self.distance_cm = float(distance_cm)
+        self.height_cm = float(height_cm)
+        self.stale_s = float(stale_s)
+        self.positions = np.full((3, 3), np.nan)
+        self.rotations = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (3, 1))
+        self.valid = np.zeros(3, dtype=bool)
+        self.t = -math.inf
+        self.samples = 0
+        self.stale_ticks = 0
+
+    def update(self, positions, rotations, valid, t: float) -> None:
+        """Store a sample received at time ``t`` (seconds, the server's clock)."""
+        self.positions = np.asarray(positions, dtype=np.float64).reshape(3, 3)
+        self.rotations = np.asarray(rotations, dtype=np.float64).reshape(3, 4)
+        self.valid = np.asarray(valid, dtype=bool).reshape(3)
+        self.t = float(t)
+        self.samples += 1
+
+    def sample(self, now: float):
+        """``(positions, rotations, valid, hilt, tip, sword_valid, head)`` at ``now``: the
+        scene-frame devices for the recogniser, the sword and head in the character frame."""
+        valid = self.valid.copy()
+        if now - self.t > self.stale_s:
+            valid[:] = False
+            self.stale_ticks += 1
+        off = scene_offset(self.distance_cm)
+        pos = np.where(valid[:, None], self.positions, np.nan)
+        top = self.top
+        if valid[top]:
+            hilt = pos[top] + off
+            tip = hilt + self.sword_cm * Q.qrot(self.rotations[top], _Z)
+        else:
+            hilt = tip = np.full(3, np.nan)
+        head = pos[0] + off if valid[0] else np.full(3, np.nan)
+        return pos, self.rotations, valid, hilt, tip, bool(valid[top]), head
+
+
+class LiveFight:
+    """One real-time fight (see the module docstring).
+
+    ``player``: a :class:`HumanPlayer`, or ``None`` to play bot ``cfg.bot`` (its take is
+    generated for ``cfg.seconds``). The fight ends after ``cfg.seconds`` (:attr:`finished`).
+    """
+
+    def __init__(self, cfg: FightConfig, gesture_model=None, sword_model=None, player: HumanPlayer | None = None):
+        self.cfg = cfg
+        self.human = player
+        self.bot: BotStream | None = None
+        if player is None:
+            self.bot = make_bot(cfg.bot, cfg.seed, cfg.seconds, distance_cm=cfg.distance_cm,
+                                dropout_rate=cfg.dropout_rate)
+            self.distance_cm = self.bot.distance_cm
+            self.sword_cm = self.bot.sword_cm
+            height = self.bot.height_cm
+            self.total_ticks = min(self.bot.frames, int(round(cfg.seconds * VR_FPS)))
+        else:
+            self.distance_cm, self.sword_cm, height = player.distance_cm, player.sword_cm, player.height_cm
+            self.total_ticks = int(round(cfg.seconds * VR_FPS))
+        self.session = FightSession(cfg, gesture_model, sword_model, online=True, player_height_cm=height,
+                                    keep_history=player is None)
+        self._off = scene_offset(self.distance_cm)
+        self._events: list[str] = []
+        self._flashes: list[dict] = []
+        self._player = (None, None, None)
+
+    @property
+    def ticks(self) -> int:
+        return self.session.k
+
+    @property
+    def finished(self) -> bool:
+        return self.session.k >= self.total_ticks
+
+    def ready_message(self) -> dict:
+        sk = self.session.skeleton
+        return {"type": "ready", "protocol": 1, "player": "bot" if self.bot is not None else "human",
+                "condition": self.cfg.condition, "seed": int(self.cfg.seed), "bot": self.cfg.bot,
+                "seconds": round(self.total_ticks / VR_FPS, 4), "tick_hz": VR_FPS, "fps": ANIM_FPS,
+                "distance_cm": round(self.distance_cm, 2), "sword_cm": round(self.sword_cm, 2),
+                "skeleton": {"names": list(sk.names), "parents": [int(p) for p in sk.parents]},
+                "character_origin": [0.0, 0.0, round(-self.distance_cm, 2)]}
+
+    def tick(self, now: float = 0.0) -> dict | None:
+        """Advance 1/90 s (``now``: the server clock, for a human player's stale samples);
+        returns the ``frame`` message when this tick showed an animation frame."""
+        k = self.session.k
+        if self.bot is not None:
+            b = self.bot
+            rec, sw = b.recording, b.sword
+            args = (rec.positions[k], rec.rotations[k], rec.valid[k], sw.hilt[k], sw.tip[k], bool(sw.valid[k]))
+            head = sw.head[k]
+        else:
+            pos, rot, valid, hilt, tip, sv, head = self.human.sample(now)
+            args = (pos, rot, valid, hilt, tip, sv)
+        self.session.set_player_head(head)
+        out = self.session.tick(*args)
+        hilt, tip, sv = args[3], args[4], args[5]
+        self._player = (head, hilt if sv else None, tip if sv else None)
+        self._events.extend(out.events)
+        for kind, at in out.flashes:
+            if len(self._flashes) < 16:
+                self._flashes.append({"kind": kind, "at": self._scene(at)})
+        if out.frame is None:
+            return None
+        return self._frame_message(out)
+
+    def _scene(self, p) -> list[float] | None:
+        if p is None:
+            return None
+        p = np.asarray(p, dtype=np.float64) - self._off
+        if not np.isfinite(p).all():
+            return None
+        return [round(float(v), 1) for v in p]
+
+    def _frame_message(self, out) -> dict:
+        s = self.session
+        pos = s.pose()[0] - self._off
+        head, hilt, tip = self._player
+        msg = {"type": "frame", "t": round(s.k / VR_FPS, 4),
+               "character": np.round(pos, 1).tolist(),
+               "player": {"head": self._scene(head), "hilt": self._scene(hilt), "tip": self._scene(tip)},
+               "state": s.state, "anim": s.anim,
+               "gesture": (None if out.label is None else
+                           {"label": out.label, "progress": round(float(out.progress), 3)}),
+               "events": self._events[-16:], "score": s.score.counts(), "flashes": self._flashes}
+        self._events, self._flashes = [], []
+        return msg
+
+    def summary(self, reason: str = "time") -> dict:
+        """The ``end`` message's summary: for a bot, the JSON of ``gfnn fight`` for the
+        ticks played; for a person, the online counts and the loop's records."""
+        s = self.session
+        played = s.k
+        if self.bot is not None:
+            from gfnn.interaction.fight import fight_summary
+
+            res = fight_summary(s, self.bot, played)
+            out = dict(res.summary)
+            out["live"] = {"reason": reason, "score": s.score.counts()}
+            return out
+        sc = s.score
+        both = sc.blocks + sc.hits_taken
+        h = self.human
+        return {
+            "player": "human", "condition": self.cfg.condition, "seed": int(self.cfg.seed),
+            "seconds": round(played / VR_FPS, 4), "reason": reason, "score": sc.counts(),
+            "blocked_fraction_online": (sc.blocks / both) if both else None,
+            "gesture_events": {n: sum(1 for e in s.events_log if e[1] == n)
+                               for n in ("player_attacking", "player_attacked")} if s.framework else None,
+            "strike_directions": _count(e[2] for e in s.events_log if e[1] == "player_attacking"),
+            "character_attacks_by_reason": _count(c.reason for c in s.clips if c.kind == "attack"),
+            "character_attacks_cancelled": sum(1 for c in s.clips if c.kind == "attack" and c.cancelled_at is not None),
+            "expressions": dict(s.n_expr),
+            "animation_seconds": {k: round(v, 4) for k, v in sorted(s.mode_seconds.items())},
+            "state_seconds": ({k: round(v, 4) for k, v in s.behaviour.occupancy().items()} if s.framework else None),
+            "robustness": {**s.robustness(), "samples_received": h.samples, "stale_ticks": h.stale_ticks},
+            "distance_cm": round(self.distance_cm, 2), "sword_cm": round(self.sword_cm, 2),
+            "config": self.cfg.to_dict(),
+        }
+
+
+def _count(items) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for x in items:
+        out[str(x)] = out.get(str(x), 0) + 1
+    return out

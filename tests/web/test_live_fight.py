@@ -1,0 +1,183 @@
+"""The live fight without a socket: LiveFight == the benchmark's fight, the human player's
+frames, the protocol's validation (gfnn.interaction.live, gfnn.web.protocol)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD
+from gfnn.interaction.fight import FightConfig, simulate_fight
+from gfnn.interaction.live import HumanPlayer, LiveFight, scene_offset
+from gfnn.interaction.session import load_models
+from gfnn.motion import quat as Q
+from gfnn.web.protocol import (MAX_MESSAGE_BYTES, ProtocolError, RateLimiter, parse_message, parse_start,
+                               parse_track)
+
+BOTS = ("steady", "aggressive", "cautious", "feinter")
+
+
+@pytest.fixture(scope="module")
+def models():
+    return load_models(DEFAULT_GESTURE, DEFAULT_SWORD)
+
+
+def _strip(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("timings", "live")}
+
+
+@pytest.mark.parametrize("cond,bot,seed", [("D", "aggressive", 1), ("C", "steady", 2)])
+def test_live_bot_fight_is_the_benchmark_fight(models, cond, bot, seed):
+    """A bot played tick by tick through LiveFight gives the JSON of `gfnn fight`."""
+    cfg = FightConfig(condition=cond, bot=bot, seconds=8.0, seed=seed)
+    ref = simulate_fight(cfg, *models).summary
+    live = LiveFight(cfg, *models)
+    frames = [m for m in (live.tick() for _ in range(live.total_ticks)) if m is not None]
+    assert live.finished and len(frames) == live.total_ticks // 3 + (live.total_ticks % 3 > 0)
+    out = live.summary("time")
+    assert json.loads(json.dumps(_strip(out))) == json.loads(json.dumps(_strip(ref)))
+    assert out["live"]["score"]["attacks"] == ref["character_attacks"]
+    # frames: the scene frame is the character frame shifted by (0, 0, -D)
+    f = frames[-1]
+    assert len(f["character"]) == 25 and f["type"] == "frame"
+    D = live.distance_cm
+    assert abs(np.mean([p[2] for p in f["character"]]) + D) < 40.0     # the character stands at z = -D
+    json.dumps(f, allow_nan=False)                                     # plain JSON, no NaN
+
+
+def _sword_pose(hilt_scene, blade_dir):
+    """A hand quaternion whose local +z runs along ``blade_dir`` (back +y)."""
+    z = blade_dir / np.linalg.norm(blade_dir)
+    y = np.array([0.0, 1.0, 0.0]) - z[1] * z
+    y /= np.linalg.norm(y)
+    x = np.cross(y, z)
+    return np.asarray(hilt_scene, float), Q.q_from_matrix(np.stack([x, y, z], -1))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-80, 80), st.floats(60, 200), st.floats(-60, 40), st.floats(-1, 1), st.floats(-0.5, 1),
+       st.floats(-1, -0.1), st.floats(130, 160), st.sampled_from(["right", "left"]))
+def test_human_sword_in_character_frame(x, y, z, dx, dy, dz, D, hand):
+    """The top hand's +z, sword_cm long, shifted by (0, 0, D): the sword of the character frame."""
+    p, q = _sword_pose([x, y, z], np.array([dx, dy, dz]))
+    pl = HumanPlayer(hand, sword_cm=90.0, distance_cm=D)
+    pos = np.zeros((3, 3))
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    top = 2 if hand == "right" else 1
+    pos[top], rot[top] = p, q
+    pos[0] = [0.0, 165.0, 0.0]
+    pl.update(pos, rot, np.ones(3, bool), t=10.0)
+    _, _, valid, hilt, tip, sv, head = pl.sample(10.01)
+    assert sv and valid.all()
+    np.testing.assert_allclose(hilt, p + [0, 0, D], atol=1e-9)
+    d = np.array([dx, dy, dz]) / np.linalg.norm([dx, dy, dz])
+    np.testing.assert_allclose(tip, hilt + 90.0 * d, atol=1e-6)
+    np.testing.assert_allclose(head, [0.0, 165.0, D])
+    # a stale sample is untracked
+    _, _, valid, hilt, _, sv, _ = pl.sample(10.5)
+    assert not sv and not valid.any() and np.isnan(hilt).all()
+
+
+def test_human_fight_frames_and_summary(models):
+    """A person standing in guard, then a cut, then lost tracking: frames never carry NaN,
+    the summary counts the stale ticks, the robustness counters stay zero."""
+    cfg = FightConfig(condition="D", seconds=4.0, seed=3)
+    pl = HumanPlayer("right", distance_cm=145.0)
+    live = LiveFight(cfg, *models, player=pl)
+    assert live.ready_message()["character_origin"] == [0.0, 0.0, -145.0]
+    frames = []
+    for k in range(live.total_ticks):
+        t = k / 90.0
+        a = min(max((t - 1.0) / 0.4, 0.0), 1.0)                 # a diagonal cut from 1.0 s to 1.4 s
+        hand = np.array([25.0 - 50 * a, 150.0 - 50 * a, -40.0])
+        blade = np.array([0.3 - 0.9 * a, 1.0 - 1.4 * a, -0.6])
+        p, q = _sword_pose(hand, blade)
+        pos = np.array([[0.0, 165.0, 0.0], p - [0, 0, 10], p])
+        rot = np.stack([[0, 0, 0, 1.0], q, q])
+        if t < 3.0:                                            # tracking lost for the last second
+            pl.update(pos, rot, np.ones(3, bool), t)
+        m = live.tick(now=t)
+        if m is not None:
+            frames.append(m)
+    assert len(frames) == 120
+    text = json.dumps(frames, allow_nan=False)
+    assert "NaN" not in text
+    tracked = [f for f in frames if f["t"] < 2.9]
+    lost = [f for f in frames if f["t"] > 3.4]
+    assert all(f["player"]["hilt"] is not None for f in tracked)
+    assert all(f["player"]["hilt"] is None and f["player"]["tip"] is None for f in lost)
+    assert all(isinstance(f["state"], str) for f in frames)
+    assert any(f["anim"].startswith("defence") for f in frames)
+    s = live.summary("time")
+    assert s["player"] == "human" and s["seconds"] == 4.0
+    assert 60 <= s["robustness"]["stale_ticks"] <= 70     # 90 ticks lost, minus 0.25 s of grace
+    assert s["robustness"]["nan_poses"] == 0
+    assert set(s["score"]) == {"strikes", "blocks", "hits_taken", "attacks", "hits_landed"}
+
+
+def test_long_human_session_keeps_one_frame(models):
+    live = LiveFight(FightConfig(condition="A", seconds=2.0), *models, player=HumanPlayer())
+    for k in range(live.total_ticks):
+        live.tick(now=k / 90.0)                     # no sample at all: untracked throughout
+    assert len(live.session.pos30) == 1 and live.session.frames == 1
+    assert abs(sum(live.session.mode_seconds.values()) - 2.0) < 1e-9
+
+
+# ---------------------------------------------------------------------------- protocol
+
+def test_parse_message_errors():
+    with pytest.raises(ProtocolError, match="JSON"):
+        parse_message("{not json")
+    with pytest.raises(ProtocolError, match="object"):
+        parse_message("[1, 2]")
+    with pytest.raises(ProtocolError, match="type"):
+        parse_message('{"kind": "start"}')
+    with pytest.raises(ProtocolError, match="unknown type"):
+        parse_message('{"type": "jump"}')
+    with pytest.raises(ProtocolError, match="longer"):
+        parse_message(json.dumps({"type": "track", "pad": "x" * MAX_MESSAGE_BYTES}))
+    with pytest.raises(ProtocolError, match="binary"):
+        parse_message(b'{"type": "stop"}')
+    assert parse_message('{"type": "stop", "extra": 1}')["type"] == "stop"
+
+
+def test_parse_start_validates_every_field():
+    s = parse_start({"type": "start"}, BOTS)
+    assert (s.player, s.condition, s.bot, s.seed, s.seconds, s.hand, s.height_cm) == \
+        ("human", "A", "steady", 0, 120.0, "right", 175.0)
+    s = parse_start({"player": "bot", "condition": "d", "bot": "feinter", "seed": 7, "seconds": 30}, BOTS)
+    assert (s.player, s.condition, s.bot, s.seed, s.seconds) == ("bot", "D", "feinter", 7, 30.0)
+    for bad, field in [({"condition": "B"}, "condition"), ({"bot": "ninja"}, "bot"), ({"seed": -1}, "seed"),
+                       ({"seed": 1.5}, "seed"), ({"seed": True}, "seed"), ({"seconds": 0}, "seconds"),
+                       ({"seconds": float("nan")}, "seconds"), ({"player": "bot", "seconds": 601}, "seconds"),
+                       ({"hand": "both"}, "hand"), ({"height_cm": 300}, "height_cm"), ({"player": 3}, "player")]:
+        with pytest.raises(ProtocolError, match=f"start.{field}"):
+            parse_start({"type": "start", **bad}, BOTS)
+
+
+def test_parse_track_marks_bad_devices_untracked():
+    q = [0.0, 0.0, 0.0, 1.0]
+    s = parse_track({"head": [0, 165, 0, *q], "left": None, "right": [10, 120, -30, 0, 0.7071, 0, 0.7071]})
+    assert s.valid.tolist() == [True, False, True] and s.rejected == 0
+    np.testing.assert_allclose(np.linalg.norm(s.rotations, axis=-1), 1.0)
+    s = parse_track({"head": [0, 165, 0, 0, 0, 0, 2.0],            # not a unit quaternion
+                     "left": [float("nan"), 0, 0, *q],            # NaN
+                     "right": [5000, 0, 0, *q]})                  # beyond 10 m
+    assert not s.valid.any() and s.rejected == 3
+    assert parse_track({"head": [0, 165, 0, 0, 0, 0, 1.05]}).valid[0]   # within the 0.1 tolerance
+    for bad in ({"head": [1, 2, 3]}, {"head": "up"}, {"right": [0, 0, 0, "a", 0, 0, 1]},
+                {"left": [0, 0, 0, 0, 0, 0, True]}):
+        with pytest.raises(ProtocolError, match="track"):
+            parse_track(bad)
+
+
+def test_rate_limiter():
+    r = RateLimiter(10)
+    assert sum(r.allow(0.0) for _ in range(25)) == 10 and r.dropped == 15
+    assert sum(r.allow(0.5) for _ in range(10)) == 5                 # refilled at 10/s
+    assert not math.isnan(r.tokens)
