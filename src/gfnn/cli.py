@@ -35,6 +35,7 @@ _COMMANDS: list[tuple[str, str, str]] = [
     ("demo", "gfnn.demo", "demo"),
     ("fight", "gfnn.interaction.cli", "fight"),
     ("serve", "gfnn.web.cli", "serve"),
+    ("view", "gfnn.web.cli", "view"),
 ]
 
 for _name, _mod in _SUBAPPS:

@@ -1,7 +1,9 @@
-"""``gfnn serve``: the live fight in a browser or a VR headset (``docs/live.md``).
+"""``gfnn serve``: the live fight in a browser or a VR headset (``docs/live.md``), and
+``gfnn view``: motion files played in the browser (:mod:`gfnn.web.viewer`).
 
     gfnn serve [--host 127.0.0.1] [--port 8765] [--gesture-model M.json] [--sword-model M.json]
                [--max-fights 4]
+    gfnn view FILE [FILE ...] [--host 127.0.0.1] [--port 8766] [--units auto|cm|m]
 
 Needs the ``[web]`` extra (aiohttp). Models default to the files shipped in
 ``gfnn/interaction/models/`` (as ``gfnn fight``). Errors exit with code 2 and say what to fix.
@@ -58,5 +60,34 @@ def serve(
             _fail(f"{opt}: cannot load {path}: {exc}\n(pass a model written by `{train}`)")
     try:
         run(host, port, models[0], models[1], max_fights=max_fights, print_fn=typer.echo)
+    except OSError as exc:
+        _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
+
+
+def view(
+    files: list[Path] = typer.Argument(..., help="BVH files or sword takes (.npz) to play side by side"),
+    host: str = typer.Option("127.0.0.1", help="address to bind"),
+    port: int = typer.Option(8766, help="TCP port"),
+    units: str = typer.Option("auto", help="auto (metres when the first frame is under 10 units), cm or m"),
+) -> None:
+    """Play motion files in the browser: timeline, speed, frame stepping, several clips side by side."""
+    try:
+        import aiohttp  # noqa: F401
+    except ModuleNotFoundError:
+        _fail("gfnn view needs the web extra: pip install 'gfnn[web]'")
+    from gfnn.web.viewer import load_clip, run_viewer
+
+    if units not in ("auto", "cm", "m"):
+        _fail(f"--units must be auto, cm or m, got {units!r}")
+    if not 0 < port < 65536:
+        _fail(f"--port must be in 1-65535, got {port}")
+    try:
+        clips = [load_clip(f, units) for f in files]
+    except (ValueError, OSError) as exc:
+        _fail(f"cannot view: {exc}")
+    try:
+        run_viewer(clips, host, port, print_fn=typer.echo)
+    except FileNotFoundError as exc:
+        _fail(str(exc))
     except OSError as exc:
         _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
