@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD
 from gfnn.interaction.fight import FightConfig, simulate_fight
-from gfnn.interaction.live import HumanPlayer, LiveFight, scene_offset
+from gfnn.interaction.live import HumanPlayer, LiveFight, scene_offset, scripted_person
 from gfnn.interaction.session import load_models
 from gfnn.motion import quat as Q
 from gfnn.web.protocol import (MAX_MESSAGE_BYTES, ProtocolError, RateLimiter, parse_message, parse_start,
@@ -115,9 +115,41 @@ def test_human_fight_frames_and_summary(models):
     assert any(f["anim"].startswith("defence") for f in frames)
     s = live.summary("time")
     assert s["player"] == "human" and s["seconds"] == 4.0
+    assert scene_offset(145.0).tolist() == [0.0, 0.0, 145.0]
     assert 60 <= s["robustness"]["stale_ticks"] <= 70     # 90 ticks lost, minus 0.25 s of grace
     assert s["robustness"]["nan_poses"] == 0
     assert set(s["score"]) == {"strikes", "blocks", "hits_taken", "attacks", "hits_landed"}
+
+
+def test_scripted_person_is_recognised_as_the_bot(models):
+    """A bot's take sent as a person's devices (scene frame of docs/live.md, hand convention
+    +z along the blade) raises the gesture events of the bot's offline fight, up to the
+    player's steps (removed here, kept there): the live input path feeds the recogniser what
+    it was trained on (hand rotations left out of the turn recognise other directions)."""
+    cfg = FightConfig(condition="D", bot="steady", seconds=20.0, seed=0)
+    ref = simulate_fight(cfg, *models).summary
+    pos, rot, valid, hand, height = scripted_person("steady", 0, 20.0)
+    pl = HumanPlayer(hand, distance_cm=145.0, height_cm=height)
+    live = LiveFight(cfg, *models, player=pl)
+    for k in range(live.total_ticks):
+        pl.update(pos[k], rot[k], valid[k], k / 90.0)
+        live.tick(now=k / 90.0)
+    out = live.summary()
+    for key in ("player_attacking", "player_attacked"):
+        assert abs(out["gesture_events"][key] - ref["gesture_events"][key]) <= 1
+    assert ref["gesture_events"]["player_attacking"] >= 5
+    # the directions: the recognised ones of the offline fight
+    offline = {}
+    for r in ref["strikes"]:
+        for d in r["recognised_labels"]:
+            offline[d] = offline.get(d, 0) + 1
+    live_dirs = out["strike_directions"]
+    common = sum(min(live_dirs.get(d, 0), offline.get(d, 0)) for d in set(live_dirs) | set(offline))
+    assert common >= 0.8 * sum(live_dirs.values())
+    assert out["gesture_events"]["player_attacking"] <= out["score"]["strikes"] <= sum(out["gesture_events"].values())
+    # the online score sees the fight: blocks happen, and fewer than two contacts per strike
+    assert 0 < out["score"]["blocks"] <= 2 * ref["player_strikes_performed"]
+    assert out["score"]["attacks"] > 0 and out["robustness"]["nan_poses"] == 0
 
 
 def test_long_human_session_keeps_one_frame(models):

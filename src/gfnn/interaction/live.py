@@ -31,7 +31,7 @@ from gfnn.sword.take import SWORD_HILT, SWORD_TIP  # noqa: F401  (names used in 
 from gfnn.interaction.bots import BotStream, make_bot
 from gfnn.interaction.session import ANIM_FPS, VR_FPS, FightConfig, FightSession
 
-__all__ = ["HumanPlayer", "LiveFight", "scene_offset"]
+__all__ = ["HumanPlayer", "LiveFight", "scene_offset", "scripted_person"]
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -214,6 +214,28 @@ class LiveFight:
             "distance_cm": round(self.distance_cm, 2), "sword_cm": round(self.sword_cm, 2),
             "config": self.cfg.to_dict(),
         }
+
+
+def scripted_person(bot: str, seed: int, seconds: float):
+    """Bot ``bot``'s take (the same draw as :func:`~gfnn.interaction.bots.make_bot`) as a
+    person would send it: head and hands in the live scene frame (the player at the origin
+    facing -z, steps and turns removed: ``R_y(pi - yaw) (p - body origin)``). Returns
+    ``(positions (T, 3, 3), rotations (T, 3, 4), valid (T, 3), hand, height_cm)`` at 90 Hz,
+    to drive a :class:`HumanPlayer` (tests, and a client without a headset)."""
+    from gfnn.gesture.procedural import generate_take_with_truth
+    from gfnn.interaction.bots import BOTS
+
+    if bot not in BOTS:
+        raise ValueError(f"unknown bot {bot!r}; choose one of: {', '.join(BOTS)}")
+    rng = np.random.default_rng([int(seed), 0xB07])
+    rec, truth = generate_take_with_truth(rng, float(seconds), BOTS[bot].config, name=f"bot_{bot}")
+    T = len(rec)
+    qy = Q.q_from_axis_angle(np.broadcast_to(np.array([0.0, 1.0, 0.0]), (T, 3)), math.pi - truth.body_yaw)
+    qy = np.broadcast_to(qy[:, None], (T, 3, 4))
+    pos = Q.qrot(qy, rec.positions - truth.body_origin[:, None])
+    rot = Q.qmul(qy, rec.rotations)
+    pm = rec.meta["player"]
+    return pos, rot, rec.valid.copy(), ("left" if pm["left_handed"] else "right"), float(pm["height_cm"])
 
 
 def _count(items) -> dict[str, int]:

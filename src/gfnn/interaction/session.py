@@ -215,10 +215,13 @@ def _block_library_cached(seed: int, n_takes: int, take_s: float, lead_s: float,
 class OnlineScore:
     """Running contact counts for a player without ground-truth strikes (``docs/live.md``).
 
-    Each contact is edge-triggered with ``refractory_s``: ``blocks`` (blades within
-    :data:`~gfnn.sword.geometry.BLOCK_CONTACT_CM`), ``hits_taken`` (the player's blade enters
-    the character's body volume, not within ``refractory_s`` after a block), ``strikes`` (the
-    recogniser's *Player attacking* events), ``attacks`` (attack clips started) and
+    Each contact is edge-triggered with ``refractory_s`` and counts only while the player's
+    tip moves faster than ``strike_speed_cm_s`` (a cut, not two guards resting against each
+    other): ``blocks`` (blades within :data:`~gfnn.sword.geometry.BLOCK_CONTACT_CM`),
+    ``hits_taken`` (the player's blade enters the character's body volume, not within
+    ``refractory_s`` after a block), ``strikes`` (the
+    recogniser's gesture runs: each run's first *Player attacking* or *Player attacked*
+    event), ``attacks`` (attack clips started) and
     ``hits_landed`` (attack clips whose blade entered the player's capsule during the cut
     before touching the player's blade, once per clip).
     """
@@ -229,6 +232,7 @@ class OnlineScore:
     attacks: int = 0
     hits_landed: int = 0
     refractory_s: float = 0.3
+    strike_speed_cm_s: float = 150.0
     _last_block: float = -math.inf
     _last_hit: float = -math.inf
     _in_blade: bool = False
@@ -331,6 +335,7 @@ class FightSession:
                                if cfg.control_attack_rate > 0 else math.inf)
         self._clip_landed: dict[int, str] = {}   # online: id(clip) -> "landed" | "parried"
         self._head = np.full(3, np.nan)           # online: the player's head, character frame
+        self._last_event: tuple[str, str] = ("", "")
         self.setup_s = time.perf_counter() - t_setup
 
     # ------------------------------------------------------------------ state
@@ -414,8 +419,11 @@ class FightSession:
                 d = ev.payload.get("direction", "")
                 self.events_log.append((k, ev.name, d))
                 new_events.append(f"{ev.name}:{d}".rstrip(":"))
-                if ev.name == "player_attacking":
+                # one strike per recognised gesture run: its first event (a run seen late
+                # raises only player_attacked)
+                if not (ev.name == "player_attacked" and self._last_event == ("player_attacking", d)):
                     self.score.strikes += 1
+                self._last_event = (ev.name, d)
             self.timers["recogniser"] += time.perf_counter() - t0
             if k == 0:
                 events.insert(0, Event("is_close"))
@@ -528,12 +536,16 @@ class FightSession:
         sc, t, out = self.score, k / VR_FPS, []
         in_blade = blade_cm is not None and blade_cm < BLOCK_CONTACT_CM
         in_body = body_cm is not None and body_cm < 0.0
-        if in_blade and not sc._in_blade and t - sc._last_block >= sc.refractory_s:
+        tip_prev = self._sword_hist[0][1]              # 3 ticks ago (1/30 s)
+        n = len(self._sword_hist) - 1
+        speed = float(np.linalg.norm(tip - tip_prev)) * VR_FPS / n if n else 0.0
+        cutting = np.isfinite(speed) and speed > sc.strike_speed_cm_s
+        if in_blade and cutting and not sc._in_blade and t - sc._last_block >= sc.refractory_s:
             sc.blocks += 1
             sc._last_block = t
             c1, c2, _ = closest_points(cur[self.ih], cur[self.it], hilt, tip)
             out.append(("block", 0.5 * (c1 + c2)))
-        if (in_body and not sc._in_body and t - sc._last_hit >= sc.refractory_s
+        if (in_body and cutting and not sc._in_body and t - sc._last_hit >= sc.refractory_s
                 and t - sc._last_block >= sc.refractory_s):
             sc.hits_taken += 1
             sc._last_hit = t
