@@ -36,6 +36,9 @@ RATES = {"hits_taken": "hits taken / min", "character_attacks": "character attac
 def run_one(cond: str, bot: str, seed: int, seconds: float) -> dict:
     from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD
     from gfnn.interaction.fight import FightConfig, run_fight
+    from gfnn.runtime.threads import set_blas_threads
+
+    set_blas_threads(1)  # as `gfnn fight` (outcomes unchanged; the timings drop)
 
     out = RUNS / f"{cond}_{bot}_s{seed}_{seconds:g}.json"
     if out.exists():

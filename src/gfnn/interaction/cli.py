@@ -72,6 +72,9 @@ def fight(
     out: Optional[Path] = typer.Option(None, "--out", help="also write the JSON here"),
 ) -> None:
     """Run a headless sword fight of a scripted bot against the character and report it."""
+    from gfnn.runtime.threads import set_blas_threads
+
+    set_blas_threads(1)  # per-frame inference: one BLAS thread (gfnn.runtime.threads; results unchanged)
     from gfnn.interaction.bots import BOTS
     from gfnn.interaction.fight import CONDITIONS, FightConfig, simulate_fight
     from gfnn.io.modelfile import ModelFileError
