@@ -83,6 +83,28 @@ def test_human_sword_in_character_frame(x, y, z, dx, dy, dz, D, hand):
     assert not sv and not valid.any() and np.isnan(hilt).all()
 
 
+def test_human_samples_queue_in_order():
+    """Each tick takes the next queued sample; none new: hold; too many: drop the oldest."""
+    pl = HumanPlayer("right", distance_cm=100.0, max_queue=3)  # (default 9)
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+
+    def put(x, t):
+        pos = np.zeros((3, 3))
+        pos[:, 0] = x
+        pl.update(pos, rot, np.ones(3, bool), t)
+
+    for i in range(3):                       # a burst of three samples, then three ticks
+        put(float(i), 0.0)
+    got = [pl.sample(0.01)[3][0] for _ in range(3)]
+    assert got == [0.0, 1.0, 2.0]
+    assert pl.sample(0.02)[3][0] == 2.0      # nothing new: held
+    for i in range(5):
+        put(10.0 + i, 0.03)
+    assert pl.sample(0.03)[3][0] == 12.0 and pl.dropped_samples == 2
+    assert [pl.sample(0.04)[3][0] for _ in range(2)] == [13.0, 14.0]
+    assert not pl.sample(0.5)[5]             # stale
+
+
 def test_human_fight_frames_and_summary(models):
     """A person standing in guard, then a cut, then lost tracking: frames never carry NaN,
     the summary counts the stale ticks, the robustness counters stay zero."""

@@ -4,10 +4,10 @@
 :class:`LiveFight` wraps a :class:`~gfnn.interaction.session.FightSession` with its running
 score on and one of two players:
 
-* :class:`HumanPlayer`: the latest tracked sample of head and hands (scene frame) as a
-  client sends it; the player's sword runs ``sword_cm`` from the top hand along that hand's
-  local +z (the convention of ``gfnn.gesture``'s players); a sample older than ``stale_s``
-  counts as untracked;
+* :class:`HumanPlayer`: the tracked samples of head and hands (scene frame) as a client
+  sends them, one per tick in arrival order (a short queue); the player's sword runs
+  ``sword_cm`` from the top hand along that hand's local +z (the convention of
+  ``gfnn.gesture``'s players); a sample older than ``stale_s`` counts as untracked;
 * a :class:`~gfnn.interaction.bots.BotStream`: its precomputed stream, one sample per tick.
 
 Scene frame: cm, y up; the player starts near the origin facing -z and the character stands
@@ -22,6 +22,7 @@ the ticks against the clock.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -42,15 +43,23 @@ def scene_offset(distance_cm: float) -> np.ndarray:
 
 
 class HumanPlayer:
-    """A person's latest tracked sample (see the module docstring).
+    """A person's tracked samples, one per tick (see the module docstring).
+
+    Samples queue in arrival order and each tick takes the next one, so a server that runs
+    a few ticks in a burst (a busy event loop) still feeds the recogniser every sample in
+    order; when no new sample has arrived the last one is held (a client slower than 90 Hz),
+    and the queue keeps at most ``max_queue`` samples (9: the burst a server runs before it
+    pushes its clock back, so a stall it tolerates drops no sample; a client faster than
+    90 Hz loses the oldest and waits up to ``max_queue`` ticks: clients should send at
+    <= 90 Hz).
 
     ``hand``: the sword hand (``right`` or ``left``); ``sword_cm``: blade length from the top
-    hand; ``distance_cm``: the character's distance D; ``stale_s``: older samples count as
-    untracked.
+    hand; ``distance_cm``: the character's distance D; ``stale_s``: a sample received longer
+    ago than this counts as untracked.
     """
 
     def __init__(self, hand: str = "right", sword_cm: float = 90.0, distance_cm: float = 145.0,
-                 height_cm: float = 175.0, stale_s: float = 0.25):
+                 height_cm: float = 175.0, stale_s: float = 0.25, max_queue: int = 9):
         if hand not in ("right", "left"):
             raise ValueError(f"hand must be 'right' or 'left', got {hand!r}")
         self.top = 2 if hand == "right" else 1          # devices: head, left, right
@@ -64,18 +73,26 @@ class HumanPlayer:
         self.t = -math.inf
         self.samples = 0
         self.stale_ticks = 0
+        self.dropped_samples = 0
+        self.max_queue = int(max_queue)
+        self._queue: deque = deque()
 
     def update(self, positions, rotations, valid, t: float) -> None:
-        """Store a sample received at time ``t`` (seconds, the server's clock)."""
-        self.positions = np.asarray(positions, dtype=np.float64).reshape(3, 3)
-        self.rotations = np.asarray(rotations, dtype=np.float64).reshape(3, 4)
-        self.valid = np.asarray(valid, dtype=bool).reshape(3)
-        self.t = float(t)
+        """Queue a sample received at time ``t`` (seconds, the server's clock)."""
+        self._queue.append((np.asarray(positions, dtype=np.float64).reshape(3, 3),
+                            np.asarray(rotations, dtype=np.float64).reshape(3, 4),
+                            np.asarray(valid, dtype=bool).reshape(3), float(t)))
         self.samples += 1
 
     def sample(self, now: float):
-        """``(positions, rotations, valid, hilt, tip, sword_valid, head)`` at ``now``: the
-        scene-frame devices for the recogniser, the sword and head in the character frame."""
+        """``(positions, rotations, valid, hilt, tip, sword_valid, head)`` for the tick at
+        ``now``: the scene-frame devices for the recogniser, the sword and head in the
+        character frame."""
+        while len(self._queue) > self.max_queue:
+            self._queue.popleft()
+            self.dropped_samples += 1
+        if self._queue:
+            self.positions, self.rotations, self.valid, self.t = self._queue.popleft()
         valid = self.valid.copy()
         if now - self.t > self.stale_s:
             valid[:] = False
@@ -210,7 +227,8 @@ class LiveFight:
             "expressions": dict(s.n_expr),
             "animation_seconds": {k: round(v, 4) for k, v in sorted(s.mode_seconds.items())},
             "state_seconds": ({k: round(v, 4) for k, v in s.behaviour.occupancy().items()} if s.framework else None),
-            "robustness": {**s.robustness(), "samples_received": h.samples, "stale_ticks": h.stale_ticks},
+            "robustness": {**s.robustness(), "samples_received": h.samples, "stale_ticks": h.stale_ticks,
+                           "samples_dropped": h.dropped_samples},
             "distance_cm": round(self.distance_cm, 2), "sword_cm": round(self.sword_cm, 2),
             "config": self.cfg.to_dict(),
         }
