@@ -138,6 +138,28 @@ async def _client(url: str, seconds: float, stream, index: int) -> dict:
             "dropped_messages": s["live"]["dropped_messages"]}
 
 
+def _offline_strikes(stream, seconds: float, n: int) -> list[int]:
+    """The strikes the same scripted person gets when every sample reaches its tick (no
+    clock): the reference for the real-time runs (client ``i`` fights seed ``i``)."""
+    from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD
+    from gfnn.interaction.live import HumanPlayer, LiveFight
+    from gfnn.interaction.session import FightConfig, load_models
+    from gfnn.runtime.threads import set_blas_threads
+
+    set_blas_threads(1)
+    g, s = load_models(DEFAULT_GESTURE, DEFAULT_SWORD)
+    pos, rot, valid, hand, height = stream
+    out = []
+    for seed in range(n):
+        pl = HumanPlayer(hand, height_cm=height)
+        live = LiveFight(FightConfig(condition="D", seconds=seconds, seed=seed), g, s, player=pl)
+        for k in range(live.total_ticks):
+            pl.update(pos[k], rot[k], valid[k], k / 90.0)
+            live.tick(now=k / 90.0)
+        out.append(live.session.score.strikes)
+    return out
+
+
 def realtime(clients, seconds: float) -> dict:
     from gfnn.interaction.live import scripted_person
 
@@ -156,7 +178,8 @@ def realtime(clients, seconds: float) -> dict:
             except OSError:
                 time.sleep(0.2)
         stream = scripted_person("steady", 0, seconds + 1.0)
-        out = {}
+        out = {"offline_strikes": _offline_strikes(stream, seconds, max(clients))}
+        print(f"  offline reference strikes per seed: {out['offline_strikes']}", flush=True)
         for n in clients:
             async def go():
                 return await asyncio.gather(*[_client(f"http://127.0.0.1:{port}/ws", seconds, stream, i)
@@ -201,7 +224,7 @@ def report(res: dict) -> None:
     ax[0].set_xlabel("ms per 90 Hz tick (whole fight loop)")
     ax[0].set_yscale("log")
     ax[0].legend(fontsize=8)
-    ns = sorted(res["realtime"], key=int)
+    ns = sorted((k for k in res["realtime"] if k.isdigit()), key=int)
     ax[1].plot([int(n) for n in ns], [res["realtime"][n]["interval_p99_ms_max"] for n in ns], "o-",
                label="frame interval p99 (worst client)")
     ax[1].plot([int(n) for n in ns], [res["realtime"][n]["interval_p50_ms_median"] for n in ns], "s-",
@@ -238,11 +261,14 @@ def report(res: dict) -> None:
           f"`n` concurrent human fights (condition D) in one server process; each client sends the same scripted "
           f"person's devices at 90 Hz for {res['live_seconds']:g} s and receives frames (30 per second expected).",
           "", "| fights | frames/s (worst) | frame interval p50 ms | p99 ms (worst) | clock lag s (worst) | "
-          "strikes recognised |", "|---|---|---|---|---|---|"]
+          "samples dropped (worst) | strikes recognised (offline reference) |", "|---|---|---|---|---|---|---|"]
     for n in ns:
         r = res["realtime"][n]
+        ref = res["realtime"].get("offline_strikes", [])[:int(n)]
+        drop = max(c.get("samples_dropped", 0) for c in r["clients"])
         L.append(f"| {n} | {r['frames_per_s_min']:.1f} | {r['interval_p50_ms_median']:.1f} | "
-                 f"{r['interval_p99_ms_max']:.1f} | {r['lag_s_max']:.2f} | {', '.join(map(str, r['strikes']))} |")
+                 f"{r['interval_p99_ms_max']:.1f} | {r['lag_s_max']:.2f} | {drop} | "
+                 f"{', '.join(map(str, r['strikes']))} ({', '.join(map(str, ref))}) |")
     L += ["", "![per-tick cost and frame intervals](figures/live_server.png)", ""]
     disc = ROOT / "benchmarks" / "live_server_discussion.md"
     if disc.exists():
