@@ -2,8 +2,8 @@
 Chromium against the real server (gfnn.web.server.create_app on a free port).
 
 Needs the python ``playwright`` package and a system Chromium (``playwright install`` is not
-used: the browser is ``$GFNN_CHROMIUM`` when set, else ``/usr/bin/chromium`` or one on the PATH);
-without either the test is skipped. WebGL runs on SwiftShader (software), so the page is
+used: the browser is ``$GFNN_CHROMIUM`` when set, else ``/usr/bin/chromium`` or one on the PATH;
+see browser_util.py); without either the test is skipped. WebGL runs on SwiftShader (software), so the page is
 opened with ``?quality=low`` (no shadows, no antialiasing) to keep the render loop going.
 
 What it checks: a bot fight (condition A, steady, 5 s) streams frames into the HUD, shows a
@@ -16,69 +16,18 @@ convention and blade length); no console error or page error at any point.
 
 from __future__ import annotations
 
-import asyncio
 import math
 import os
-import shutil
-import socket
-import threading
 import time
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
 sync_api = pytest.importorskip("playwright.sync_api", reason="the python playwright package is not installed")
 
-from aiohttp import web  # noqa: E402
+from browser_util import SKIP_NO_CHROMIUM, BackgroundServer, launch, watch_problems  # noqa: E402
 
-CHROMIUM_ARGS = ["--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--no-sandbox",
-                 "--disable-gpu-sandbox", "--mute-audio"]
-
-
-def _chromium() -> str | None:
-    """``$GFNN_CHROMIUM`` when set (and only it), else a system Chromium, else None."""
-    env = os.environ.get("GFNN_CHROMIUM")
-    cands = [env] if env else ["/usr/bin/chromium", shutil.which("chromium"), shutil.which("chromium-browser"),
-                               shutil.which("google-chrome")]
-    for c in cands:
-        if c and Path(c).is_file() and os.access(c, os.X_OK):
-            return c
-    return None
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class _Server:
-    """The real application in a background thread with its own event loop."""
-
-    def __init__(self, app: web.Application):
-        self.loop = asyncio.new_event_loop()
-        self.runner = web.AppRunner(app)
-        self.port = _free_port()
-        self.loop.run_until_complete(self.runner.setup())
-        self.loop.run_until_complete(web.TCPSite(self.runner, "127.0.0.1", self.port).start())
-        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
-        self.thread.start()
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def close(self) -> None:
-        asyncio.run_coroutine_threadsafe(self.runner.cleanup(), self.loop).result(15)
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(10)
-
-
-CHROMIUM = _chromium()
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(180),
-              pytest.mark.skipif(CHROMIUM is None, reason="no Chromium found (install chromium or set "
-                                 "GFNN_CHROMIUM): browser test skipped")]
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(180), SKIP_NO_CHROMIUM]
 
 
 @pytest.fixture(scope="module")
@@ -87,23 +36,17 @@ def server():
     from gfnn.interaction.session import load_models
     from gfnn.web.server import create_app
 
-    srv = _Server(create_app(*load_models(DEFAULT_GESTURE, DEFAULT_SWORD)))
+    srv = BackgroundServer(create_app(*load_models(DEFAULT_GESTURE, DEFAULT_SWORD)))
     yield srv
     srv.close()
 
 
 @pytest.fixture(scope="module")
 def page(server):
-    exe = CHROMIUM
     with sync_api.sync_playwright() as p:
-        try:
-            browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-        except Exception as exc:  # a browser that cannot start here is an environment problem
-            pytest.skip(f"Chromium at {exe} does not start: {str(exc).splitlines()[0]}")
+        browser = launch(p)
         pg = browser.new_page(viewport={"width": 1200, "height": 700})
-        pg.problems = []
-        pg.on("console", lambda m: pg.problems.append(f"console.{m.type}: {m.text}") if m.type == "error" else None)
-        pg.on("pageerror", lambda e: pg.problems.append(f"page error: {e}"))
+        watch_problems(pg)
         pg.goto(f"{server.url}/static/index.html?quality=low")
         pg.wait_for_function("window.__gfnn && window.__gfnn.connection() === 'open'", timeout=15000)
         yield pg

@@ -201,7 +201,7 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
 
 
 async def _index(request: web.Request) -> web.Response:
-    raise web.HTTPFound("/static/index.html")
+    raise web.HTTPFound("/static/index.html" + (f"?{request.query_string}" if request.query_string else ""))
 
 
 async def _health(request: web.Request) -> web.Response:

@@ -28,7 +28,7 @@ import numpy as np
 __all__ = ["ViewClip", "load_clip", "create_viewer_app", "run_viewer", "MAX_FRAMES"]
 
 MAX_FRAMES = 200_000   # per file (about 55 min at 60 fps)
-_METRE_EXTENT = 10.0   # auto units: a first frame smaller than this (in any axis) is in metres
+_METRE_EXTENT = 10.0   # auto units: a first frame whose largest extent is under this is in metres
 
 
 @dataclass
@@ -88,7 +88,9 @@ def load_clip(path, units: str = "auto") -> ViewClip:
 
         take = load_npz(path)
         motion = to_motion(take)
-        segments.append({"name": "player sword", "a": take.player_hilt, "b": take.player_tip})
+        ok = np.asarray(take.player_valid, bool)[:, None]
+        segments.append({"name": "player sword", "a": np.where(ok, take.player_hilt, np.nan),
+                         "b": np.where(ok, take.player_tip, np.nan)})
     else:
         raise ValueError(f"{path}: cannot view {suffix or 'files without a suffix'}: pass .bvh or a sword "
                          f"take .npz (gfnn sword generate)")
@@ -118,7 +120,7 @@ def create_viewer_app(clips: list[ViewClip]):
     cache: dict[int, bytes] = {}
 
     async def index(request):
-        raise web.HTTPFound("/static/viewer.html")
+        raise web.HTTPFound("/static/viewer.html" + (f"?{request.query_string}" if request.query_string else ""))
 
     async def listing(request):
         return web.json_response([c.meta(i) for i, c in enumerate(clips)])

@@ -6,7 +6,9 @@
 //
 // * CharacterRig: the 25 joints of `ready.skeleton` as joint spheres and cylinder bones (one
 //   mesh each, created once; per frame only their transforms change), the head as a sphere,
-//   the sword bone SwordHilt -> SwordTip as a blade.
+//   the sword bone SwordHilt -> SwordTip as a blade. Any other skeleton works too (the viewer,
+//   viewer.js: a 27-joint dog, CMU or Mixamo names): unknown names get default radii,
+//   `build(skeleton, {radiusScale})` scales every radius, sides come from jointSide().
 // * Sword: a handle, a guard and a blade along local +y; `setSegment(hilt, tip)` places it
 //   (blade roll undefined: a round blade), `setPose(pos, quat)` with a full hand pose (a flat
 //   blade whose cutting edge, local -y of the hand convention, is marked).
@@ -23,7 +25,7 @@ const _b = new THREE.Vector3();
 const _d = new THREE.Vector3();
 
 /** Place a unit cylinder (height 1 along y, centred) between points a and b (metres). */
-function placeBone(mesh, a, b, radius) {
+export function placeBone(mesh, a, b, radius) {
   _d.subVectors(b, a);
   const len = _d.length();
   if (!(len > 1e-5) || !Number.isFinite(len)) {
@@ -75,9 +77,35 @@ const CHAR_COLOURS = {
   joint: 0xe8dccb,
 };
 
-/** Side of a joint name: 'left', 'right' or 'centre'. */
-function side(name) {
-  return name.startsWith('Left') ? 'left' : name.startsWith('Right') ? 'right' : 'centre';
+const SIDE_WORD = { Left: 'Right', left: 'right', LEFT: 'RIGHT', Right: 'Left', right: 'left', RIGHT: 'LEFT' };
+const SIDE_LETTER = { L: 'R', l: 'r', R: 'L', r: 'l' };
+
+/**
+ * Side of a joint name: 'left', 'right' or 'centre'. Names starting with Left / Right (the
+ * fighter, the dog) decide alone; otherwise a side word or letter anywhere (mixamorig:LeftArm,
+ * L_Hip, lfemur, Arm.L) counts only when `names` (all the skeleton's names) holds the mirrored
+ * name, so that lowerback or Leg never pass for a left joint.
+ */
+export function jointSide(name, names = null) {
+  if (name.startsWith('Left')) return 'left';
+  if (name.startsWith('Right')) return 'right';
+  if (!names) return 'centre';
+  const has = names instanceof Set ? (n) => names.has(n) : (n) => names.includes(n);
+  const word = /(Left|left|LEFT|Right|right|RIGHT)/.exec(name);
+  if (word) {
+    const m = name.slice(0, word.index) + SIDE_WORD[word[1]] + name.slice(word.index + word[1].length);
+    if (has(m)) return /^l/i.test(word[1]) ? 'left' : 'right';
+  }
+  // a single letter: at the start or after a separator, before the end, a separator or a capital
+  // (lowercase after it only at the very start: lfemur / rfemur)
+  const re = /(^|[_.:\-\s])([LlRr])(?=$|[_.:\-\s]|[A-Z])|^([LlRr])(?=[a-z])/g;
+  for (let m = re.exec(name); m; m = re.exec(name)) {
+    const letter = m[2] || m[3];
+    const at = m.index + (m[2] ? m[1].length : 0);
+    const mirrored = name.slice(0, at) + SIDE_LETTER[letter] + name.slice(at + 1);
+    if (has(mirrored)) return /l/i.test(letter) ? 'left' : 'right';
+  }
+  return 'centre';
 }
 
 export class CharacterRig {
@@ -98,8 +126,11 @@ export class CharacterRig {
     this.p = [];
   }
 
-  /** Build the meshes for `ready.skeleton` (names and parents); reuses nothing from before. */
-  build(skeleton) {
+  /**
+   * Build the meshes for `ready.skeleton` (names and parents); reuses nothing from before.
+   * `radiusScale` multiplies every bone, joint and head radius (1: the fighter's sizes).
+   */
+  build(skeleton, { radiusScale = 1 } = {}) {
     this.clear();
     const names = Array.isArray(skeleton && skeleton.names) ? skeleton.names.map(String) : [];
     const parents = Array.isArray(skeleton && skeleton.parents) ? skeleton.parents.map(Number) : [];
@@ -111,6 +142,15 @@ export class CharacterRig {
     this.tip = this.names.indexOf('SwordTip');
     this.headJ = this.names.indexOf('Head');
     this.headEnd = this.names.indexOf('HeadEnd');
+    if (this.headEnd < 0 && this.headJ >= 0) {
+      // no HeadEnd (the dog's HeadSite, other rigs): the head's only child, when a leaf
+      const kids = (p) => this.parents.reduce((k, q, j) => (q === p ? [...k, j] : k), []);
+      const hk = kids(this.headJ);
+      if (hk.length === 1 && kids(hk[0]).length === 0) this.headEnd = hk[0];
+    }
+    const rs = Number.isFinite(radiusScale) && radiusScale > 0 ? radiusScale : 1;
+    this.radiusScale = rs;
+    const nameSet = new Set(this.names);
     this.bones = [];
     this.joints = [];
     for (let j = 0; j < n; j++) {
@@ -119,23 +159,23 @@ export class CharacterRig {
       const isSword = j === this.tip || j === this.hilt;
       if (!isSword && j !== this.headEnd) {
         const s = new THREE.Mesh(this.ball, this.mats.joint);
-        s.scale.setScalar(jointRadiusCm(name) * CM);
+        s.scale.setScalar(jointRadiusCm(name) * rs * CM);
         s.castShadow = true;
         this.group.add(s);
         this.joints.push({ j, mesh: s });
       }
       if (pj < 0 || pj >= n || isSword || j === this.headEnd) continue;
-      const mesh = new THREE.Mesh(this.cyl, this.mats[side(name)] || this.mats.centre);
+      const mesh = new THREE.Mesh(this.cyl, this.mats[jointSide(name, nameSet)] || this.mats.centre);
       mesh.castShadow = true;
       this.group.add(mesh);
-      this.bones.push({ a: pj, b: j, r: boneRadiusCm(this.names[pj], name) * CM, mesh });
+      this.bones.push({ a: pj, b: j, r: boneRadiusCm(this.names[pj], name) * rs * CM, mesh });
     }
     this.head = new THREE.Mesh(this.ball, this.mats.centre);
     this.head.castShadow = true;
     this.group.add(this.head);
     // the face: a small nose on the head's forward side, so the facing is visible
     this.nose = new THREE.Mesh(this.ball, this.mats.joint);
-    this.nose.scale.setScalar(2.2 * CM);
+    this.nose.scale.setScalar(2.2 * rs * CM);
     this.group.add(this.nose);
     // the grip link RightHand -> SwordHilt is not a body part: draw it as a thin dark rod
     this.grip = new THREE.Mesh(this.cyl, new THREE.MeshStandardMaterial({ color: 0x333333 }));
@@ -193,7 +233,7 @@ export class CharacterRig {
       this.nose.position.copy(this.head.position).addScaledVector(fwd, 0.42 * len);
     } else {
       this.head.position.copy(this.p[h]);
-      this.head.scale.setScalar(10 * CM);
+      this.head.scale.setScalar(10 * (this.radiusScale || 1) * CM);
       this.nose.visible = false;
     }
   }
@@ -439,6 +479,8 @@ class Orbit {
     this.radius = 4.3;
     this.azimuth = THREE.MathUtils.degToRad(68);   // from +z toward +x: the player's right side
     this.elevation = THREE.MathUtils.degToRad(12);
+    this.minRadius = 0.8;   // zoom limits (metres); the viewer widens them for large scenes
+    this.maxRadius = 12;
   }
 
   frame(distanceCm) {
@@ -451,7 +493,7 @@ class Orbit {
   }
 
   zoom(deltaY) {
-    this.radius = THREE.MathUtils.clamp(this.radius * Math.exp(deltaY * 0.001), 0.8, 12);
+    this.radius = THREE.MathUtils.clamp(this.radius * Math.exp(deltaY * 0.001), this.minRadius, this.maxRadius);
   }
 
   apply() {
@@ -511,6 +553,7 @@ export class Arena {
     const s = sun.shadow.camera;
     s.left = -2.5; s.right = 2.5; s.top = 2.5; s.bottom = -2.5; s.near = 0.5; s.far = 12;
     this.scene.add(sun, sun.target);
+    this.sun = sun;
   }
 
   addFloor() {
@@ -522,6 +565,8 @@ export class Arena {
     const grid = new THREE.GridHelper(20, 20, 0x6a7380, 0x444b55);   // 1 m squares
     grid.position.y = 0.001;
     this.scene.add(grid);
+    this.floor = floor;
+    this.grid = grid;
   }
 
   /** Floor rings under the player's start and the character (distance D in cm). */

@@ -1,0 +1,112 @@
+"""gfnn view: loading BVH files and sword takes for the browser viewer (gfnn.web.viewer)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gfnn.motion import Motion, load_bvh, save_bvh
+from gfnn.sword.take import save_npz, to_motion
+from gfnn.web.viewer import MAX_FRAMES, load_clip
+
+REAL_BVH = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "bvh"
+
+
+@pytest.fixture(scope="module")
+def sword_take():
+    from gfnn.sword.procedural import generate_defence_take
+
+    return generate_defence_take(np.random.default_rng(4), 3.0, name="view_take")
+
+
+def test_bvh_and_sword_take_positions(tmp_path, sword_take):
+    bvh = tmp_path / "fighter.bvh"
+    save_bvh(to_motion(sword_take), bvh)
+    c = load_clip(bvh)
+    ref = load_bvh(bvh).global_positions()
+    assert c.units == "cm" and c.fps == 30.0 and c.names[0] == "Hips" and c.parents[0] == -1
+    np.testing.assert_allclose(c.positions, ref)
+    npz = tmp_path / "take.npz"
+    save_npz(sword_take, npz)
+    t = load_clip(npz)
+    assert [s["name"] for s in t.segments] == ["player sword"]
+    ok = sword_take.player_valid
+    np.testing.assert_allclose(t.segments[0]["b"][ok], sword_take.player_tip[ok])
+    assert np.isnan(t.segments[0]["b"][~ok]).all()
+    np.testing.assert_allclose(t.positions, sword_take.positions, atol=1e-6)
+    d = json.loads(json.dumps(t.to_json(), allow_nan=False))
+    assert np.array(d["positions"], dtype=float).shape == sword_take.positions.shape
+    assert d["frames"] == sword_take.num_frames and len(d["segments"][0]["a"]) == sword_take.num_frames
+
+
+def test_units_auto_detects_metres(tmp_path, sword_take):
+    m = to_motion(sword_take)
+    sk = m.skeleton.copy()
+    sk.offsets = sk.offsets / 100.0
+    sk.end_sites = {k: v / 100.0 for k, v in sk.end_sites.items()}
+    metres = Motion(sk, m.fps, m.rotations, m.positions / 100.0)
+    p = tmp_path / "metres.bvh"
+    save_bvh(metres, p)
+    c = load_clip(p)
+    assert c.units == "m"
+    np.testing.assert_allclose(c.positions, load_bvh(p).global_positions() * 100.0)
+    assert load_clip(p, units="cm").units == "cm"
+    with pytest.raises(ValueError, match="units"):
+        load_clip(p, units="inch")
+
+
+def test_errors_name_the_file(tmp_path):
+    with pytest.raises(ValueError, match="no such file"):
+        load_clip(tmp_path / "missing.bvh")
+    txt = tmp_path / "clip.txt"
+    txt.write_text("hello")
+    with pytest.raises(ValueError, match="clip.txt"):
+        load_clip(txt)
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0\n")
+    with pytest.raises(ValueError, match="bad.bvh"):
+        load_clip(bad)
+    assert MAX_FRAMES >= 100_000
+
+
+@pytest.mark.realdata
+def test_real_bvh_files():
+    files = sorted(REAL_BVH.rglob("*.bvh"))[:3] if REAL_BVH.is_dir() else []
+    if not files:
+        pytest.skip(f"no real BVH files under {REAL_BVH} (../shared/data is absent on a fresh clone)")
+    for f in files:
+        c = load_clip(f)
+        assert c.positions.shape[1] == len(c.names) and np.isfinite(c.positions).all()
+        assert 100.0 < np.ptp(c.positions[0][:, 1]) < 250.0       # a person, in cm
+
+
+def test_viewer_app_serves_clips(tmp_path, sword_take):
+    pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from gfnn.web.viewer import create_viewer_app
+
+    npz = tmp_path / "take.npz"
+    save_npz(sword_take, npz)
+    clips = [load_clip(npz)]
+
+    async def go():
+        client = TestClient(TestServer(create_viewer_app(clips)))
+        await client.start_server()
+        try:
+            r = await client.get("/", allow_redirects=False)
+            assert r.status == 302 and r.headers["Location"] == "/static/viewer.html"
+            assert (await client.get("/static/viewer.html")).status == 200
+            listing = await (await client.get("/clips")).json()
+            assert listing[0]["name"] == "take" and listing[0]["frames"] == sword_take.num_frames
+            d = await (await client.get("/clips/0")).json()
+            assert len(d["positions"]) == sword_take.num_frames and d["segments"][0]["name"] == "player sword"
+            assert (await client.get("/clips/1")).status == 404
+            assert (await client.get("/clips/x")).status == 404
+        finally:
+            await client.close()
+    asyncio.run(go())
