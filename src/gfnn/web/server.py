@@ -242,6 +242,6 @@ def run(host: str = "127.0.0.1", port: int = 8765, gesture_model=None, sword_mod
         print_fn=print) -> None:
     """Serve until interrupted."""
     app = create_app(gesture_model, sword_model, max_fights=max_fights)
-    print_fn(f"gfnn serve: open http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}/ "
-             f"(bound to {host}; Ctrl-C stops)")
-    web.run_app(app, host=host, port=port, print=None, access_log=None)
+    msg = (f"gfnn serve: open http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}/ "
+           f"(bound to {host}; Ctrl-C stops)")
+    web.run_app(app, host=host, port=port, print=lambda _: print_fn(msg), access_log=None)  # printed once bound

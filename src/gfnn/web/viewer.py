@@ -153,6 +153,6 @@ def run_viewer(clips: list[ViewClip], host: str = "127.0.0.1", port: int = 8766,
     from aiohttp import web
 
     app = create_viewer_app(clips)
-    print_fn(f"gfnn view: {len(clips)} clip(s); open http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:"
-             f"{port}/ (bound to {host}; Ctrl-C stops)")
-    web.run_app(app, host=host, port=port, print=None, access_log=None)
+    msg = (f"gfnn view: {len(clips)} clip(s); open http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:"
+           f"{port}/ (bound to {host}; Ctrl-C stops)")
+    web.run_app(app, host=host, port=port, print=lambda _: print_fn(msg), access_log=None)  # printed once bound
