@@ -5,13 +5,14 @@ The thesis runs its framework inside a VR application at 90 Hz but reports no ti
 it (§5.2-5.7). Two measurements, on this machine's CPU, with the shipped default models:
 
 1. **Per-tick cost** (offline, one process, one thread): every 90 Hz tick of
-   :class:`gfnn.interaction.session.FightSession` timed with ``perf_counter`` over 60 s
+   :class:`gfnn.interaction.session.FightSession` with its online score (as ``gfnn serve``) timed with ``perf_counter`` over 60 s
    fights of bot ``steady`` (seeds 0-2) in conditions C, A and D. A VR frame at 90 Hz has
    11.1 ms; the tick shares it with rendering. Reported: mean, p50, p99 and max per tick,
    and per animation tick (every third, where the defence GFNN or a clip runs).
 2. **Real-time delivery** (``gfnn serve`` in a subprocess, clients in this process):
    ``n`` = 1, 2, 4, 8 concurrent human fights (condition D), each client sending a scripted
-   person's devices (:func:`gfnn.interaction.live.scripted_person`) at 90 Hz for 20 s. Reported:
+   person's devices (:func:`gfnn.interaction.live.scripted_person`) at 90 Hz for 20 s, with
+   their send time ``t`` (the server resamples by it). Reported:
    frames received per second, the inter-arrival time of frames (p50, p99: 33.3 ms is on
    time), the server's clock lag (``live.lag_s``: how far the fight fell behind real time)
    and the recognised strikes (the same take for every client: they should agree).
@@ -68,7 +69,7 @@ def tick_costs(seconds: float, seeds) -> dict:
         for seed in seeds:
             cfg = FightConfig(condition=cond, bot="steady", seconds=seconds, seed=seed)
             bot = make_bot(cfg.bot, cfg.seed, cfg.seconds, distance_cm=cfg.distance_cm)
-            sess = FightSession(cfg, g, s)
+            sess = FightSession(cfg, g, s, online=True)   # with the running score, as gfnn serve
             rec, sw = bot.recording, bot.sword
             T = min(bot.frames, int(round(seconds * 90)))
             ts = np.empty(T)
@@ -115,8 +116,8 @@ async def _client(url: str, seconds: float, stream, index: int) -> dict:
                     while k < min(due, len(pos)):
                         dev = [None if not valid[k, d] else [*map(float, pos[k, d]), *map(float, rot[k, d])]
                                for d in range(3)]
-                        await ws.send_str(json.dumps({"type": "track", "head": dev[0], "left": dev[1],
-                                                      "right": dev[2]}))
+                        await ws.send_str(json.dumps({"type": "track", "t": round(t0 + k / 90, 5), "head": dev[0],
+                                                      "left": dev[1], "right": dev[2]}))
                         k += 1
                     await asyncio.sleep(max(0.0, t0 + (k + 0.5) / 90 - time.monotonic()))
 
@@ -134,7 +135,7 @@ async def _client(url: str, seconds: float, stream, index: int) -> dict:
     return {"frames": len(arrivals), "frames_per_s": len(arrivals) / max(arrivals[-1] - arrivals[0], 1e-9),
             "interval_ms": _q(dt), "lag_s": s["live"]["lag_s"], "strikes": s["score"]["strikes"],
             "samples_received": s["robustness"]["samples_received"],
-            "samples_dropped": s["robustness"]["samples_dropped"], "stale_ticks": s["robustness"]["stale_ticks"],
+            "held_ticks": s["robustness"]["held_ticks"], "stale_ticks": s["robustness"]["stale_ticks"],
             "dropped_messages": s["live"]["dropped_messages"]}
 
 
@@ -247,7 +248,8 @@ def report(res: dict) -> None:
          "The thesis runs the framework inside its VR application at 90 Hz and reports no timings for it, "
          "so there is no thesis number to stand beside these.", "",
          "## 1. Per-tick cost of the whole loop (one thread)", "",
-         f"Every 90 Hz tick of `FightSession` (recogniser, events, behaviour, every third tick the animation), "
+         f"Every 90 Hz tick of `FightSession` with its online score, as `gfnn serve` runs it (recogniser, events, "
+         f"behaviour, contact geometry, every third tick the animation), "
          f"bot `steady`, seeds {', '.join(map(str, res['seeds']))}, {res['seconds']:g} s each, numpy's BLAS on "
          f"{res['tick_costs'].get('blas_threads')} thread(s) (as `gfnn fight` and `gfnn serve` set it). The budget of a "
          f"90 Hz frame is {BUDGET_MS:.1f} ms (shared with rendering).", "",
@@ -261,11 +263,11 @@ def report(res: dict) -> None:
           f"`n` concurrent human fights (condition D) in one server process; each client sends the same scripted "
           f"person's devices at 90 Hz for {res['live_seconds']:g} s and receives frames (30 per second expected).",
           "", "| fights | frames/s (worst) | frame interval p50 ms | p99 ms (worst) | clock lag s (worst) | "
-          "samples dropped (worst) | strikes recognised (offline reference) |", "|---|---|---|---|---|---|---|"]
+          "held ticks (worst) | strikes recognised (offline reference) |", "|---|---|---|---|---|---|---|"]
     for n in ns:
         r = res["realtime"][n]
         ref = res["realtime"].get("offline_strikes", [])[:int(n)]
-        drop = max(c.get("samples_dropped", 0) for c in r["clients"])
+        drop = max(c.get("held_ticks", 0) for c in r["clients"])
         L.append(f"| {n} | {r['frames_per_s_min']:.1f} | {r['interval_p50_ms_median']:.1f} | "
                  f"{r['interval_p99_ms_max']:.1f} | {r['lag_s_max']:.2f} | {drop} | "
                  f"{', '.join(map(str, r['strikes']))} ({', '.join(map(str, ref))}) |")

@@ -83,31 +83,51 @@ def test_human_sword_in_character_frame(x, y, z, dx, dy, dz, D, hand):
     assert not sv and not valid.any() and np.isnan(hilt).all()
 
 
-def test_human_samples_queue_in_order():
-    """Each tick takes the next queued sample; none new: hold; too many: drop the oldest."""
-    pl = HumanPlayer("right", distance_cm=100.0, max_queue=3)  # (default 9)
+def test_human_samples_resampled_to_ticks():
+    """A 60 Hz client with timestamps, samples arriving in bursts: every 90 Hz tick gets
+    the devices interpolated at its own time (exact for linear motion); past the newest
+    sample it is held; out-of-order samples are dropped; a silent client goes stale."""
+    pl = HumanPlayer("right", distance_cm=100.0, delay_s=0.02)
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    speed = 300.0                                   # cm/s along x
 
-    def put(x, t):
+    def put(tc, arrival):
         pos = np.zeros((3, 3))
-        pos[:, 0] = x
-        pl.update(pos, rot, np.ones(3, bool), t)
+        pos[:, 0] = speed * (tc - 1000.0)
+        pl.update(pos, rot, np.ones(3, bool), arrival, t_client=tc)
 
-    for i in range(3):                       # a burst of three samples, then three ticks
-        put(float(i), 0.0)
-    got = [pl.sample(0.01)[3][0] for _ in range(3)]
-    assert got == [0.0, 1.0, 2.0]
-    assert pl.sample(0.02)[3][0] == 2.0      # nothing new: held
-    for i in range(5):
-        put(10.0 + i, 0.03)
-    assert pl.sample(0.03)[3][0] == 12.0 and pl.dropped_samples == 2
-    assert [pl.sample(0.04)[3][0] for _ in range(2)] == [13.0, 14.0]
-    assert not pl.sample(0.5)[5]             # stale
+    # client clock starts at 1000 s; three samples arrive together, 50 ms late
+    for i in range(3):
+        put(1000.0 + i / 60, arrival=5.05)
+    for i in range(3, 30):
+        put(1000.0 + i / 60, arrival=5.0 + i / 60 + 0.004)     # then a steady 4 ms transit
+    # the offset is the fastest transit: the ticks run on the server's clock
+    for k in range(20, 45):                                    # up to the newest sample
+        now = 5.0 + 0.004 + k / 90
+        x = pl.sample(now)[0][2, 0]
+        assert abs(x - speed * (k / 90 - 0.02)) < 1e-6, k
+    assert pl.held_ticks == 0 and pl.stale_ticks == 0
+    now = 5.004 + 29 / 60 + 0.1                                # past the newest sample: held
+    assert abs(pl.sample(now)[0][2, 0] - speed * 29 / 60) < 1e-6 and pl.held_ticks == 1
+    put(1000.0 + 10 / 60, arrival=6.0)                         # out of order: dropped
+    assert pl.out_of_order == 1 and len(pl._buf) == 30
+    assert not pl.sample(5.004 + 29 / 60 + 0.3)[5]             # stale: untracked
+    # the buffer is bounded
+    p3 = HumanPlayer("right", history=16)
+    for i in range(100):
+        p3.update(np.zeros((3, 3)), rot, np.ones(3, bool), i / 90)
+    assert len(p3._buf) == 16 and p3.samples == 100
+    # without client timestamps the arrival time is the sample's time
+    p2 = HumanPlayer("right")
+    p2.update(np.ones((3, 3)), rot, np.ones(3, bool), 1.0)
+    p2.update(3 * np.ones((3, 3)), rot, np.ones(3, bool), 2.0)
+    assert p2.sample(1.5)[0][0, 0] == 2.0
 
 
 def test_human_fight_frames_and_summary(models):
     """A person standing in guard, then a cut, then lost tracking: frames never carry NaN,
-    the summary counts the stale ticks, the robustness counters stay zero."""
+    the echoed sword is null while untracked, the summary counts the stale ticks, and the
+    animator neither rejects a frame nor shows a NaN pose."""
     cfg = FightConfig(condition="D", seconds=4.0, seed=3)
     pl = HumanPlayer("right", distance_cm=145.0)
     live = LiveFight(cfg, *models, player=pl)
@@ -139,7 +159,8 @@ def test_human_fight_frames_and_summary(models):
     assert s["player"] == "human" and s["seconds"] == 4.0
     assert scene_offset(145.0).tolist() == [0.0, 0.0, 145.0]
     assert 60 <= s["robustness"]["stale_ticks"] <= 70     # 90 ticks lost, minus 0.25 s of grace
-    assert s["robustness"]["nan_poses"] == 0
+    assert s["robustness"]["nan_poses"] == 0 and s["robustness"]["animator_rejected_frames"] == 0
+    assert s["robustness"]["held_ticks"] >= s["robustness"]["stale_ticks"] and s["robustness"]["out_of_order_samples"] == 0
     assert set(s["score"]) == {"strikes", "blocks", "hits_taken", "attacks", "hits_landed"}
 
 
@@ -178,7 +199,7 @@ def test_long_human_session_keeps_one_frame(models):
     live = LiveFight(FightConfig(condition="A", seconds=2.0), *models, player=HumanPlayer())
     for k in range(live.total_ticks):
         live.tick(now=k / 90.0)                     # no sample at all: untracked throughout
-    assert len(live.session.pos30) == 1 and live.session.frames == 1
+    assert len(live.session.pos30) == 1 and live.session.frames == 60
     assert abs(sum(live.session.mode_seconds.values()) - 2.0) < 1e-9
 
 

@@ -191,3 +191,88 @@ def test_static_client_and_models_missing():
         finally:
             await client.close()
     _run(go())
+
+
+def test_fight_slots_are_never_leaked_nor_exceeded(models):
+    """A close right after start, a close mid-fight and a stop all give the slot back;
+    simultaneous starts never exceed max_fights (review findings 1, 2)."""
+    async def go():
+        app = create_app(*models, max_fights=2)
+        client = await _client(app)
+        try:
+            async def fights():
+                return (await (await client.get("/health")).json())["fights"]
+
+            start = json.dumps({"type": "start", "player": "human", "condition": "D", "seconds": 30})
+            for _ in range(3):                                  # close before ready
+                ws = await client.ws_connect("/ws")
+                await ws.send_str(start)
+                await ws.close()
+            for _ in range(50):
+                if await fights() == 0:
+                    break
+                await asyncio.sleep(0.1)
+            assert await fights() == 0
+            ws = await client.ws_connect("/ws")                 # close mid-fight
+            await ws.send_str(start)
+            assert (await _recv(ws, 60))["type"] == "ready"
+            await ws.close()
+            ws = await client.ws_connect("/ws")                 # stop
+            await ws.send_str(start)
+            assert (await _recv(ws, 60))["type"] == "ready"
+            await ws.send_str('{"type": "stop"}')
+            await _until(ws, "end")
+            await ws.send_str('{"type": "track", "head": null}')
+            m = await _recv(ws)
+            assert m["type"] == "error" and "over" in m["message"]  # no track after the end
+            await ws.close()
+            await asyncio.sleep(0.3)
+            assert await fights() == 0
+            socks = [await client.ws_connect("/ws") for _ in range(5)]   # five at once
+            await asyncio.gather(*[s.send_str(start) for s in socks])
+            first = await asyncio.gather(*[_recv(s, 60) for s in socks])
+            kinds = sorted(m["type"] for m in first)
+            assert kinds.count("ready") == 2 and kinds.count("error") == 3, kinds
+            assert await fights() == 2
+            for s in socks:
+                await s.close()
+        finally:
+            await client.close()
+    _run(go())
+
+
+def test_hostile_numbers_and_a_failing_fight(models, monkeypatch):
+    """Integers of hundreds of digits get an error, not a dropped connection; a fight that
+    raises says so and closes with 1011 (review findings 3, 6)."""
+    from gfnn.interaction.live import LiveFight
+
+    async def go():
+        client = await _client(create_app(*models))
+        try:
+            ws = await client.ws_connect("/ws")
+            for text in ['{"type": "start", "seed": ' + "9" * 400 + "}",
+                         '{"type": "start", "seed": ' + "9" * 5000 + "}",
+                         '{"type": "start", "seconds": 1e400}',
+                         '{"type": "track", "t": -1}']:
+                await ws.send_str(text)
+                m = await _recv(ws)
+                assert m["type"] == "error", (text[:40], m)
+            await ws.send_str(json.dumps({"type": "start", "player": "human", "condition": "C", "seconds": 5}))
+            assert (await _recv(ws, 60))["type"] == "ready"      # the connection survived
+            await ws.close()
+
+            def boom(self, now=0.0):
+                raise RuntimeError("simulated bug")
+            monkeypatch.setattr(LiveFight, "tick", boom)
+            ws = await client.ws_connect("/ws")
+            await ws.send_str(json.dumps({"type": "start", "player": "bot", "condition": "C", "seconds": 5}))
+            assert (await _recv(ws, 60))["type"] == "ready"
+            m = await _recv(ws, 10)
+            assert m["type"] == "error" and "simulated bug" in m["message"]
+            await ws.receive(timeout=5)
+            assert ws.close_code == 1011
+            h = await (await client.get("/health")).json()
+            assert h["fights"] == 0
+        finally:
+            await client.close()
+    _run(go())

@@ -67,7 +67,7 @@ from gfnn.sword.take import SwordTake
 
 from gfnn.interaction.bots import BotStream, make_bot
 from gfnn.interaction.session import (ANIM_FPS, CONDITIONS, VR_FPS, FightConfig, FightSession, _SUB,
-                                      load_models)
+                                      capsule_distance, load_models)
 
 __all__ = ["CONDITIONS", "FightConfig", "FightResult", "simulate_fight", "run_fight", "load_models",
            "fight_summary"]
@@ -104,13 +104,6 @@ class FightResult:
         return SwordTake(self.skeleton, self.positions, self.rotations, h[:n], t[:n], v[:n], [], "defence",
                          ANIM_FPS, f"fight_{self.summary['condition']}_{self.summary['bot']}_{self.summary['seed']}",
                          {"fight": {k: self.summary[k] for k in ("condition", "bot", "seed", "seconds")}})
-
-
-def _capsule_distance(hilt, tip, head, hip_y, radius):
-    """Distance (T,) of blades (T, 3) to the player's capsule head -> hip height (negative inside)."""
-    low = head.copy()
-    low[..., 1] = hip_y
-    return closest_points(head, low, hilt, tip)[2] - radius
 
 
 # ---------------------------------------------------------------------------- the loop
@@ -193,7 +186,7 @@ def fight_summary(session: FightSession, bot: BotStream, T90: int, *, t_setup: f
             ch, ct = pos30[a:b + 1, ih], pos30[a:b + 1, it]
             ok = v30[a:b + 1] & np.isfinite(head30[a:b + 1]).all(-1)
             hd = np.where(ok[:, None], head30[a:b + 1], 0.0)
-            dbody = _capsule_distance(ch, ct, hd, hip_y, cfg.player_radius_cm)
+            dbody = capsule_distance(ch, ct, hd, hip_y, cfg.player_radius_cm)
             dblade = closest_points(ch, ct, np.nan_to_num(h30[a:b + 1]), np.nan_to_num(t30[a:b + 1]))[2]
             touch = np.flatnonzero(ok & (dblade < BLOCK_CONTACT_CM))
             hit = np.flatnonzero(ok & (dbody < 0.0))

@@ -22,12 +22,11 @@ the ticks against the clock.
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import Counter, deque
 
 import numpy as np
 
 from gfnn.motion import quat as Q
-from gfnn.sword.take import SWORD_HILT, SWORD_TIP  # noqa: F401  (names used in docs/live.md)
 
 from gfnn.interaction.bots import BotStream, make_bot
 from gfnn.interaction.session import ANIM_FPS, VR_FPS, FightConfig, FightSession
@@ -43,70 +42,102 @@ def scene_offset(distance_cm: float) -> np.ndarray:
 
 
 class HumanPlayer:
-    """A person's tracked samples, one per tick (see the module docstring).
+    """A person's tracked samples, resampled to the ticks (see the module docstring).
 
-    Samples queue in arrival order and each tick takes the next one, so a server that runs
-    a few ticks in a burst (a busy event loop) still feeds the recogniser every sample in
-    order; when no new sample has arrived the last one is held (a client slower than 90 Hz),
-    and the queue keeps at most ``max_queue`` samples (9: the burst a server runs before it
-    pushes its clock back, so a stall it tolerates drops no sample; a client faster than
-    90 Hz loses the oldest and waits up to ``max_queue`` ticks: clients should send at
-    <= 90 Hz).
+    Samples carry a time: the client's clock ``t_client`` when it sends one (mapped to the
+    server's clock by the smallest offset seen, i.e. the fastest transit), else the arrival
+    time. :meth:`sample` returns the devices **interpolated at the tick's time minus
+    ``delay_s``** (positions linearly, rotations by slerp), so a client at 60 or 72 Hz, or
+    samples that arrive in bursts, still give the recogniser a smooth 90 Hz stream (it was
+    trained on 90 Hz motion: a held sample would read as zero speed). Past the newest sample
+    the newest is held (``held_ticks``); a tick whose newest sample arrived more than
+    ``stale_s`` ago is untracked (``stale_ticks``); a sample not newer than the previous one
+    is dropped (``out_of_order``). The buffer keeps the last ``history`` samples.
 
     ``hand``: the sword hand (``right`` or ``left``); ``sword_cm``: blade length from the top
-    hand; ``distance_cm``: the character's distance D; ``stale_s``: a sample received longer
-    ago than this counts as untracked.
+    hand; ``distance_cm``: the character's distance D.
     """
 
     def __init__(self, hand: str = "right", sword_cm: float = 90.0, distance_cm: float = 145.0,
-                 height_cm: float = 175.0, stale_s: float = 0.25, max_queue: int = 9):
+                 height_cm: float = 175.0, stale_s: float = 0.25, delay_s: float = 0.0, history: int = 64):
         if hand not in ("right", "left"):
             raise ValueError(f"hand must be 'right' or 'left', got {hand!r}")
+        if not (delay_s >= 0 and stale_s > 0 and history >= 2):
+            raise ValueError("delay_s must be >= 0, stale_s > 0 and history >= 2")
         self.top = 2 if hand == "right" else 1          # devices: head, left, right
         self.sword_cm = float(sword_cm)
         self.distance_cm = float(distance_cm)
         self.height_cm = float(height_cm)
         self.stale_s = float(stale_s)
-        self.positions = np.full((3, 3), np.nan)
-        self.rotations = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (3, 1))
-        self.valid = np.zeros(3, dtype=bool)
-        self.t = -math.inf
+        self.delay_s = float(delay_s)
         self.samples = 0
         self.stale_ticks = 0
-        self.dropped_samples = 0
-        self.max_queue = int(max_queue)
-        self._queue: deque = deque()
+        self.held_ticks = 0
+        self.out_of_order = 0
+        self._offset: float | None = None               # server clock - client clock (min)
+        self._buf: deque = deque(maxlen=int(history))   # (client t, positions, rotations, valid, arrival)
 
-    def update(self, positions, rotations, valid, t: float) -> None:
-        """Queue a sample received at time ``t`` (seconds, the server's clock)."""
-        self._queue.append((np.asarray(positions, dtype=np.float64).reshape(3, 3),
-                            np.asarray(rotations, dtype=np.float64).reshape(3, 4),
-                            np.asarray(valid, dtype=bool).reshape(3), float(t)))
+    def update(self, positions, rotations, valid, t: float, t_client: float | None = None) -> None:
+        """Add a sample that arrived at ``t`` (seconds, the server's clock), sent at
+        ``t_client`` (the client's clock) when known."""
+        t = float(t)
+        if t_client is not None:
+            off = t - float(t_client)
+            self._offset = off if self._offset is None else min(self._offset, off)
+            tc = float(t_client)
+        else:
+            tc = t - (self._offset or 0.0)
+        if self._buf and tc <= self._buf[-1][0]:
+            self.out_of_order += 1
+            return
+        self._buf.append((tc, np.asarray(positions, dtype=np.float64).reshape(3, 3),
+                          np.asarray(rotations, dtype=np.float64).reshape(3, 4),
+                          np.asarray(valid, dtype=bool).reshape(3), t))
         self.samples += 1
+
+    def _at(self, target: float):
+        """Devices interpolated at ``target`` (server clock)."""
+        buf, off = self._buf, self._offset or 0.0
+        times = [b[0] + off for b in buf]
+        if target <= times[0]:
+            return buf[0][1], buf[0][2], buf[0][3]
+        if target >= times[-1]:
+            if target - times[-1] > 1.5 / VR_FPS:
+                self.held_ticks += 1
+            return buf[-1][1], buf[-1][2], buf[-1][3]
+        i = int(np.searchsorted(times, target, side="right")) - 1
+        (_, p0, r0, v0, _), (_, p1, r1, v1, _) = buf[i], buf[i + 1]
+        w = (target - times[i]) / (times[i + 1] - times[i])
+        both = v0 & v1
+        pos = np.where(both[:, None], (1.0 - w) * p0 + w * p1, p1 if w >= 0.5 else p0)
+        rot = np.where(both[:, None], Q.qslerp(r0, r1, np.full(3, w)), r1 if w >= 0.5 else r0)
+        valid = np.where(both, True, v1 if w >= 0.5 else v0)
+        return pos, rot, valid
 
     def sample(self, now: float):
         """``(positions, rotations, valid, hilt, tip, sword_valid, head)`` for the tick at
-        ``now``: the scene-frame devices for the recogniser, the sword and head in the
-        character frame."""
-        while len(self._queue) > self.max_queue:
-            self._queue.popleft()
-            self.dropped_samples += 1
-        if self._queue:
-            self.positions, self.rotations, self.valid, self.t = self._queue.popleft()
-        valid = self.valid.copy()
-        if now - self.t > self.stale_s:
-            valid[:] = False
+        ``now`` (server clock): the scene-frame devices for the recogniser, the sword and head
+        in the character frame."""
+        if not self._buf:
             self.stale_ticks += 1
+            pos, rot, valid = np.full((3, 3), np.nan), np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (3, 1)), \
+                np.zeros(3, dtype=bool)
+        else:
+            pos, rot, valid = self._at(now - self.delay_s)
+            valid = valid.copy()
+            if now - self._buf[-1][4] > self.stale_s:
+                valid[:] = False
+                self.stale_ticks += 1
         off = scene_offset(self.distance_cm)
-        pos = np.where(valid[:, None], self.positions, np.nan)
+        pos = np.where(valid[:, None], pos, np.nan)
         top = self.top
         if valid[top]:
             hilt = pos[top] + off
-            tip = hilt + self.sword_cm * Q.qrot(self.rotations[top], _Z)
+            tip = hilt + self.sword_cm * Q.qrot(rot[top], _Z)
         else:
             hilt = tip = np.full(3, np.nan)
         head = pos[0] + off if valid[0] else np.full(3, np.nan)
-        return pos, self.rotations, valid, hilt, tip, bool(valid[top]), head
+        return pos, rot, valid, hilt, tip, bool(valid[top]), head
 
 
 class LiveFight:
@@ -190,7 +221,7 @@ class LiveFight:
         s = self.session
         pos = s.pose()[0] - self._off
         head, hilt, tip = self._player
-        msg = {"type": "frame", "t": round(s.k / VR_FPS, 4),
+        msg = {"type": "frame", "t": round(out.tick / VR_FPS, 4),
                "character": np.round(pos, 1).tolist(),
                "player": {"head": self._scene(head), "hilt": self._scene(hilt), "tip": self._scene(tip)},
                "state": s.state, "anim": s.anim,
@@ -228,7 +259,7 @@ class LiveFight:
             "animation_seconds": {k: round(v, 4) for k, v in sorted(s.mode_seconds.items())},
             "state_seconds": ({k: round(v, 4) for k, v in s.behaviour.occupancy().items()} if s.framework else None),
             "robustness": {**s.robustness(), "samples_received": h.samples, "stale_ticks": h.stale_ticks,
-                           "samples_dropped": h.dropped_samples},
+                           "held_ticks": h.held_ticks, "out_of_order_samples": h.out_of_order},
             "distance_cm": round(self.distance_cm, 2), "sword_cm": round(self.sword_cm, 2),
             "config": self.cfg.to_dict(),
         }
@@ -239,7 +270,10 @@ def scripted_person(bot: str, seed: int, seconds: float):
     person would send it: head and hands in the live scene frame (the player at the origin
     facing -z, steps and turns removed: ``R_y(pi - yaw) (p - body origin)``). Returns
     ``(positions (T, 3, 3), rotations (T, 3, 4), valid (T, 3), hand, height_cm)`` at 90 Hz,
-    to drive a :class:`HumanPlayer` (tests, and a client without a headset)."""
+    to drive a :class:`HumanPlayer` (tests, and a client without a headset). The hand
+    rotations keep the simulated player's grip offset (a few degrees per axis, as a real
+    controller sits in a hand), so this sword differs from the bot's
+    (:func:`~gfnn.sword.procedural.player_sword_track` undoes the offset) by ~10-14 degrees."""
     from gfnn.gesture.procedural import generate_take_with_truth
     from gfnn.interaction.bots import BOTS
 
@@ -248,16 +282,15 @@ def scripted_person(bot: str, seed: int, seconds: float):
     rng = np.random.default_rng([int(seed), 0xB07])
     rec, truth = generate_take_with_truth(rng, float(seconds), BOTS[bot].config, name=f"bot_{bot}")
     T = len(rec)
-    qy = Q.q_from_axis_angle(np.broadcast_to(np.array([0.0, 1.0, 0.0]), (T, 3)), math.pi - truth.body_yaw)
-    qy = np.broadcast_to(qy[:, None], (T, 3, 4))
-    pos = Q.qrot(qy, rec.positions - truth.body_origin[:, None])
+    y = np.broadcast_to(np.array([0.0, 1.0, 0.0]), (T, 3))
+    # body frame (TakeTruth.to_body: R_y(-yaw) (p - o)), then turned 180 degrees to face -z
+    pos = Q.qrot(np.broadcast_to(Q.q_from_axis_angle(y[:1], np.array([math.pi]))[:, None], (T, 3, 4)),
+                 truth.to_body(rec.positions))
+    qy = np.broadcast_to(Q.q_from_axis_angle(y, math.pi - truth.body_yaw)[:, None], (T, 3, 4))
     rot = Q.qmul(qy, rec.rotations)
     pm = rec.meta["player"]
     return pos, rot, rec.valid.copy(), ("left" if pm["left_handed"] else "right"), float(pm["height_cm"])
 
 
 def _count(items) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for x in items:
-        out[str(x)] = out.get(str(x), 0) + 1
-    return out
+    return dict(Counter(map(str, items)))

@@ -209,6 +209,14 @@ def _block_library_cached(seed: int, n_takes: int, take_s: float, lead_s: float,
     return out, (float(np.median([c["lead_s"] for c in out])) if out else lead_s)
 
 
+def capsule_distance(hilt, tip, head, hip_y, radius):
+    """Distance of blades ``hilt -> tip`` (..., 3) to the player's capsule, from the tracked
+    ``head`` down to height ``hip_y``, of ``radius`` (negative inside)."""
+    low = np.array(head, dtype=np.float64, copy=True)
+    low[..., 1] = hip_y
+    return closest_points(head, low, hilt, tip)[2] - radius
+
+
 # ---------------------------------------------------------------------------- online score
 
 @dataclass
@@ -233,10 +241,10 @@ class OnlineScore:
     hits_landed: int = 0
     refractory_s: float = 0.3
     strike_speed_cm_s: float = 150.0
-    _last_block: float = -math.inf
-    _last_hit: float = -math.inf
-    _in_blade: bool = False
-    _in_body: bool = False
+    _last_block: float = field(default=-math.inf, init=False, repr=False)
+    _last_hit: float = field(default=-math.inf, init=False, repr=False)
+    _in_blade: bool = field(default=False, init=False, repr=False)
+    _in_body: bool = field(default=False, init=False, repr=False)
 
     def counts(self) -> dict[str, int]:
         return {"strikes": self.strikes, "blocks": self.blocks, "hits_taken": self.hits_taken,
@@ -352,7 +360,8 @@ class FightSession:
 
     @property
     def frames(self) -> int:
-        return len(self.pos30)
+        """Animation frames shown so far."""
+        return (self.k + _SUB - 1) // _SUB
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The last shown pose (positions (J, 3), rotations (J, 4)), character frame."""
@@ -558,9 +567,7 @@ class FightSession:
             shown_i = clip.i - 1
             if st.cut <= shown_i <= st.end + int(round(self.cfg.after_end_s * ANIM_FPS)):
                 ch, ct = cur[self.ih], cur[self.it]
-                low = self._head.copy()
-                low[1] = self.hip_y
-                d_body = float(closest_points(self._head, low, ch, ct)[2]) - self.cfg.player_radius_cm
+                d_body = float(capsule_distance(ch, ct, self._head, self.hip_y, self.cfg.player_radius_cm))
                 if in_blade:
                     self._clip_landed[id(clip)] = "parried"
                 elif d_body < 0.0:

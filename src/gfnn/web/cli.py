@@ -2,7 +2,7 @@
 ``gfnn view``: motion files played in the browser (:mod:`gfnn.web.viewer`).
 
     gfnn serve [--host 127.0.0.1] [--port 8765] [--gesture-model M.json] [--sword-model M.json]
-               [--max-fights 4]
+               [--max-fights 2]
     gfnn view FILE [FILE ...] [--host 127.0.0.1] [--port 8766] [--units auto|cm|m]
 
 Needs the ``[web]`` extra (aiohttp). Models default to the files shipped in
@@ -26,7 +26,8 @@ def serve(
                                                  help="gesture recogniser (.json); default: the shipped model"),
     sword_model: Optional[Path] = typer.Option(None, "--sword-model",
                                                help="defence animation model (.json); default: the shipped model"),
-    max_fights: int = typer.Option(4, help="fights served at once"),
+    max_fights: int = typer.Option(2, help="fights served at once (2 run exactly in real time on a 2-core "
+                                           "machine: docs/results/live_server.md)"),
 ) -> None:
     """Serve the live sword fight: open the printed address in a browser (WebXR headset or mouse)."""
     try:

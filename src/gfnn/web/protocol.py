@@ -48,12 +48,14 @@ class StartRequest:
 class TrackSample:
     """One tracked sample: ``positions`` (3, 3) cm and ``rotations`` (3, 4) xyzw in the
     scene frame, devices head, left, right; ``valid`` (3,) False where untracked or
-    rejected; ``rejected`` the number of devices that were sent but failed the checks."""
+    rejected; ``rejected`` the number of devices that were sent but failed the checks;
+    ``t`` the client's timestamp in seconds (``None`` when not sent)."""
 
     positions: np.ndarray
     rotations: np.ndarray
     valid: np.ndarray
     rejected: int
+    t: float | None = None
 
 
 def parse_message(text: str | bytes) -> dict:
@@ -63,9 +65,9 @@ def parse_message(text: str | bytes) -> dict:
     if len(text.encode("utf-8", "replace")) > MAX_MESSAGE_BYTES:
         raise ProtocolError(f"message longer than {MAX_MESSAGE_BYTES} bytes")
     try:
-        obj = json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as exc:
-        raise ProtocolError(f"not valid JSON: {exc}") from None
+        obj = json.loads(text, parse_int=_parse_int)
+    except (ValueError, RecursionError) as exc:   # JSONDecodeError is a ValueError
+        raise ProtocolError(f"not valid JSON: {str(exc)[:120]}") from None
     if not isinstance(obj, dict):
         raise ProtocolError("a message must be a JSON object with a \"type\" field")
     t = obj.get("type")
@@ -74,6 +76,14 @@ def parse_message(text: str | bytes) -> dict:
     if t not in ("start", "track", "stop"):
         raise ProtocolError(f"unknown type {t[:40]!r}: one of start, track, stop")
     return obj
+
+
+def _parse_int(text: str) -> int | float:
+    """JSON integers: plain ints up to 15 digits, floats beyond (no 4 300-digit int, no
+    int too large for a float: both would otherwise raise outside the protocol's errors)."""
+    if len(text.lstrip("-")) > 15:
+        raise ValueError("an integer with more than 15 digits")
+    return int(text)
 
 
 def _choice(obj: dict, key: str, options: tuple[str, ...], default: str) -> str:
@@ -111,7 +121,14 @@ def parse_start(obj: dict, bots: tuple[str, ...], conditions: tuple[str, ...] = 
 
 def parse_track(obj: dict) -> TrackSample:
     """Validate a ``track`` message: each device 7 numbers ``[px, py, pz, qx, qy, qz, qw]``
-    (cm, scene frame) or ``null``."""
+    (cm, scene frame) or ``null``; optional ``t``, the client's clock in seconds (finite,
+    0 to 1e9)."""
+    t = obj.get("t")
+    if t is not None:
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not (math.isfinite(t) and 0 <= t <= 1e9):
+            raise ProtocolError(f"track.t must be the client's clock in seconds (0 to 1e9) or absent, "
+                                f"got {str(t)[:40]!r}")
+        t = float(t)
     pos = np.full((3, 3), np.nan)
     rot = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (3, 1))
     valid = np.zeros(3, dtype=bool)
@@ -135,7 +152,7 @@ def parse_track(obj: dict) -> TrackSample:
             rejected += 1
             continue
         pos[d], rot[d], valid[d] = p, q / n, True
-    return TrackSample(pos, rot, valid, rejected)
+    return TrackSample(pos, rot, valid, rejected, t)
 
 
 class RateLimiter:

@@ -1,7 +1,7 @@
 """``gfnn serve``: the live fight server (aiohttp; protocol in ``docs/live.md``).
 
     gfnn serve [--host 127.0.0.1] [--port 8765] [--gesture-model M.json] [--sword-model M.json]
-               [--max-fights 4]
+               [--max-fights 2]
 
 * ``GET /`` redirects to ``/static/index.html``; ``/static/...`` is the browser client
   (``gfnn/web/static``: three.js, WebXR or mouse input, HUD), so the page's relative imports
@@ -29,8 +29,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from aiohttp import WSMsgType, web
@@ -48,6 +49,8 @@ STATIC_DIR = Path(__file__).resolve().parent / "static"
 _MAX_BEHIND_TICKS = 9          # run at most this many ticks in one go (0.1 s)
 _HUMAN_SWORD_CM = 90.0
 _HUMAN_DISTANCE_CM = 145.0     # the middle of the sword data's 130-160 cm
+_HUMAN_DELAY_S = 0.03          # a person's samples are resampled this far behind the tick
+_log = logging.getLogger("gfnn.web")
 
 
 @dataclass
@@ -58,6 +61,7 @@ class _State:
     sword: object
     max_fights: int
     fights: int = 0
+    build_lock: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(1))
 
 
 _STATE = web.AppKey("gfnn_state", _State)
@@ -74,6 +78,7 @@ class _Connection:
         self.state, self.ws = app[_STATE], ws
         self.fight: LiveFight | None = None
         self.task: asyncio.Task | None = None
+        self.holds_slot = False
         self.bad = 0
         self.limiter = RateLimiter(MAX_MESSAGES_PER_S)
         self.rejected_devices = 0
@@ -103,9 +108,11 @@ class _Connection:
                 if self.fight is None or self.fight.human is None:
                     raise ProtocolError("track is for a human player's fight: send start with player "
                                         "\"human\" first")
+                if self.task is None or self.task.done():
+                    raise ProtocolError("the fight is over: open a new WebSocket for another fight")
                 s = parse_track(obj)
                 self.rejected_devices += s.rejected
-                self.fight.human.update(s.positions, s.rotations, s.valid, now)
+                self.fight.human.update(s.positions, s.rotations, s.valid, now, s.t)
             elif t == "stop":
                 if self.fight is None:
                     raise ProtocolError("no fight to stop: send start first")
@@ -113,8 +120,14 @@ class _Connection:
         except ProtocolError as exc:
             await self.error(str(exc))
 
+    def release(self) -> None:
+        """Give the connection's fight slot back (once)."""
+        if self.holds_slot:
+            self.holds_slot = False
+            self.state.fights -= 1
+
     async def _start(self, obj: dict) -> None:
-        if self.fight is not None:
+        if self.fight is not None or self.holds_slot:
             raise ProtocolError("one fight per connection: open a new WebSocket for another fight")
         req = parse_start(obj, tuple(BOTS), CONDITIONS)
         st = self.state
@@ -128,15 +141,21 @@ class _Connection:
                              "already: try again later"})
             await self.ws.close(code=1013, message=b"busy")
             return
+        st.fights += 1               # reserved before the first await: concurrent starts see it
+        self.holds_slot = True
         cfg = FightConfig(condition=req.condition, bot=req.bot, seconds=req.seconds, seed=req.seed)
         human = None
         if req.player == "human":
-            human = HumanPlayer(req.hand, _HUMAN_SWORD_CM, _HUMAN_DISTANCE_CM, req.height_cm)
+            human = HumanPlayer(req.hand, _HUMAN_SWORD_CM, _HUMAN_DISTANCE_CM, req.height_cm,
+                                delay_s=_HUMAN_DELAY_S)
         loop = asyncio.get_running_loop()
-        # building a fight generates clips (and a bot's take): off the event loop
-        self.fight = await loop.run_in_executor(None, lambda: LiveFight(cfg, gm, sm, human))
-        st.fights += 1
-        await self.send(self.fight.ready_message())
+        # building a fight generates clips (and a bot's take): off the event loop, one at a
+        # time (the build holds the GIL much of the time: several at once stall running fights)
+        async with st.build_lock:
+            self.fight = await loop.run_in_executor(None, lambda: LiveFight(cfg, gm, sm, human))
+        if self.ws.closed:
+            return
+        await self.send(self.fight.ready_message())   # (if this raises, the handler releases the slot)
         self.task = asyncio.create_task(self._run())
 
     async def _run(self) -> None:
@@ -157,26 +176,36 @@ class _Connection:
                 for _ in range(max(due, 0)):
                     if fight.finished:
                         break
-                    msg = fight.tick(now)
+                    msg = fight.tick(t0 + fight.ticks / VR_FPS)   # the tick's own time, also in a burst
                     if msg is not None:
                         await self.send(msg)
                 if self.ws.closed:
                     return
                 await asyncio.sleep(max(0.0, t0 + (fight.ticks + 0.5) / VR_FPS - time.monotonic()))
-            summary = fight.summary(reason)
+            loop = asyncio.get_running_loop()
+            summary = await loop.run_in_executor(None, fight.summary, reason)
             summary.setdefault("live", {})
             if isinstance(summary["live"], dict):
                 summary["live"].update({"lag_s": round(self.lag_s, 4), "rejected_devices": self.rejected_devices,
                                         "dropped_messages": self.limiter.dropped, "bad_messages": self.bad})
             await self.send({"type": "end", "reason": reason, "summary": summary})
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:  # a bug in the fight: say so and close, never hang silently
+            _log.exception("gfnn serve: the fight failed")
+            with contextlib.suppress(Exception):
+                await self.send({"type": "error", "message": f"internal error in the fight: {type(exc).__name__}: "
+                                 f"{str(exc)[:200]} (please report it)"})
+                await self.ws.close(code=1011, message=b"internal error")
         finally:
-            self.state.fights -= 1
+            self.release()
 
     async def close(self) -> None:
         if self.task is not None and not self.task.done():
             self.task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self.task
+        self.release()
 
 
 async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
@@ -186,7 +215,11 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
     try:
         async for msg in ws:
             if msg.type == WSMsgType.TEXT:
-                await conn.handle(msg.data)
+                try:
+                    await conn.handle(msg.data)
+                except Exception as exc:  # never let one message take the server's handler down
+                    _log.exception("gfnn serve: a message failed")
+                    await conn.error(f"internal error handling the message: {type(exc).__name__} (please report it)")
             elif msg.type == WSMsgType.BINARY:
                 await conn.error("binary frames are not part of the protocol: send JSON text frames")
             elif msg.type == WSMsgType.ERROR:
@@ -220,7 +253,7 @@ async def _headers(request: web.Request, handler):
     return resp
 
 
-def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 4) -> web.Application:
+def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2) -> web.Application:
     """The application: static client, ``/ws`` and ``/health``. ``gesture_model`` /
     ``sword_model``: loaded models or paths (``None``: only condition C can be played)."""
     from gfnn.interaction.session import load_models
@@ -238,7 +271,7 @@ def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 4) -> 
     return app
 
 
-def run(host: str = "127.0.0.1", port: int = 8765, gesture_model=None, sword_model=None, max_fights: int = 4,
+def run(host: str = "127.0.0.1", port: int = 8765, gesture_model=None, sword_model=None, max_fights: int = 2,
         print_fn=print) -> None:
     """Serve until interrupted."""
     app = create_app(gesture_model, sword_model, max_fights=max_fights)

@@ -244,7 +244,7 @@ function maybeTrack(now, s) {
   if (now - app.lastTrackMs < 1000 / TRACK_MAX_HZ - 1.5) return;
   app.lastTrackMs = now;
   const dev = (p) => (p ? device(p.pos, p.quat) : null);
-  if (app.conn.track(dev(s.head), dev(s.left), dev(s.right))) debug.tracks++;
+  if (app.conn.track(dev(s.head), dev(s.left), dev(s.right), now / 1000)) debug.tracks++;
 }
 
 /** The player's own sword from the top hand (cm pose, gfnn convention), no round trip. */

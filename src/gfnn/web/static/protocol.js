@@ -148,9 +148,12 @@ export class Connection {
     return this.send({ type: 'stop' });
   }
 
-  /** `track` with head, left and right devices (each 7 numbers or null). */
-  track(head, left, right) {
-    const ok = this.send({ type: 'track', head, left, right });
+  /** `track` with head, left and right devices (each 7 numbers or null) and `t`, the
+   *  sample's time in seconds on this page's clock (the server resamples by it). */
+  track(head, left, right, tSeconds) {
+    const msg = { type: 'track', head, left, right };
+    if (Number.isFinite(tSeconds) && tSeconds >= 0) msg.t = Math.round(tSeconds * 1e4) / 1e4;
+    const ok = this.send(msg);
     if (ok) {
       this.stats.tracks++;
       this.trackRate.hit(performance.now());
