@@ -72,9 +72,17 @@ def launch(p, exe: str | None = None):
     browser cannot start here (an environment problem, not a failure)."""
     exe = exe or CHROMIUM
     try:
-        return p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
     except Exception as exc:
         pytest.skip(f"Chromium at {exe} does not start: {str(exc).splitlines()[0]}")
+    probe = browser.new_page()
+    webgl = probe.evaluate("() => { const c = document.createElement('canvas');"
+                           " return !!(c.getContext('webgl2') || c.getContext('webgl')); }")
+    probe.close()
+    if not webgl:  # the client needs WebGL; a Chromium without (software) GL is an environment gap
+        browser.close()
+        pytest.skip(f"Chromium at {exe} has no WebGL here (SwiftShader missing?): browser test skipped")
+    return browser
 
 
 def watch_problems(pg) -> list[str]:
