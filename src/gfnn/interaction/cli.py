@@ -26,6 +26,39 @@ DEFAULT_GESTURE = MODELS_DIR / "gesture.json"
 DEFAULT_SWORD = MODELS_DIR / "sword.json"
 
 
+def load_fight_models(gesture_model: Optional[Path], sword_model: Optional[Path], *,
+                      missing: Optional[str] = None):
+    """Load the gesture recogniser and the defence model for ``gfnn fight`` and ``gfnn serve``.
+
+    A path given is loaded or the command fails (exit 2) naming the option and the file. A path not
+    given falls back to the shipped model; when that is not installed, ``missing`` (a sentence
+    start) makes it an error, and ``missing=None`` makes it a warning and the model ``None`` (only
+    condition C can then run). Returns ``(gesture, sword)``.
+    """
+    from gfnn.gesture.runtime import load_gesture_model
+    from gfnn.io.modelfile import ModelFileError
+    from gfnn.runtime import load_runtime
+
+    models = []
+    for opt, given, default, loader, train in (
+            ("--gesture-model", gesture_model, DEFAULT_GESTURE, load_gesture_model, "gfnn gesture train"),
+            ("--sword-model", sword_model, DEFAULT_SWORD, load_runtime, "gfnn sword train")):
+        path = given if given is not None else default
+        if given is None and not path.exists():
+            if missing is not None:
+                _fail(f"{missing} no default model is installed at {path}; "
+                      f"pass {opt} PATH/model.json (train one with `{train}`)")
+            typer.echo(f"note: no default model at {path}: only condition C can be played "
+                       f"(pass {opt}; train one with `{train}`)", err=True)
+            models.append(None)
+            continue
+        try:
+            models.append(loader(path))
+        except (ModelFileError, OSError, ValueError) as exc:
+            _fail(f"{opt}: cannot load {path}: {exc}\n(pass a model written by `{train}`)")
+    return models[0], models[1]
+
+
 def _write_trace(path: Path, rows: list[dict]) -> None:
     if path.suffix.lower() == ".json":
         atomic_write_text(path, json.dumps(json_clean(rows)) + "\n")
@@ -77,7 +110,6 @@ def fight(
     set_blas_threads(1)  # per-frame inference: one BLAS thread (gfnn.runtime.threads; results unchanged)
     from gfnn.interaction.bots import BOTS
     from gfnn.interaction.fight import CONDITIONS, FightConfig, simulate_fight
-    from gfnn.io.modelfile import ModelFileError
 
     cond = condition.strip().upper()
     if cond not in CONDITIONS:
@@ -88,24 +120,8 @@ def fight(
         _fail(f"--seconds must be > 0, got {seconds}")
     gm = sm = None
     if cond != "C":
-        from gfnn.gesture.runtime import load_gesture_model
-        from gfnn.runtime import load_runtime
-
-        for opt, given, default, train in (
-                ("--gesture-model", gesture_model, DEFAULT_GESTURE, "gfnn gesture train"),
-                ("--sword-model", sword_model, DEFAULT_SWORD, "gfnn sword train")):
-            path = given if given is not None else default
-            if given is None and not path.exists():
-                _fail(f"condition {cond} needs a trained model, and no default model is installed at {path}; "
-                      f"pass {opt} PATH/model.json (train one with `{train}`)")
-            try:
-                m = load_gesture_model(path) if opt == "--gesture-model" else load_runtime(path)
-            except (ModelFileError, OSError, ValueError) as exc:
-                _fail(f"{opt}: cannot load {path}: {exc}\n(pass a model written by `{train}`)")
-            if opt == "--gesture-model":
-                gm = m
-            else:
-                sm = m
+        gm, sm = load_fight_models(gesture_model, sword_model,
+                                   missing=f"condition {cond} needs a trained model, and")
     try:
         cfg = FightConfig(condition=cond, bot=bot, seconds=seconds, seed=seed, keep_trace=trace is not None)
         res = simulate_fight(cfg, gm, sm)

@@ -36,34 +36,18 @@ def serve(
         if exc.name and exc.name.startswith("aiohttp"):
             _fail("gfnn serve needs the web extra: pip install 'gfnn[web]'")
         raise
-    from gfnn.gesture.runtime import load_gesture_model
-    from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD
+    from gfnn.interaction.cli import load_fight_models
     from gfnn.runtime.threads import set_blas_threads
 
     set_blas_threads(1)  # a real-time loop of small GEMVs: one BLAS thread (6x faster under load)
-    from gfnn.io.modelfile import ModelFileError
-    from gfnn.runtime import load_runtime
 
     if not 0 < port < 65536:
         _fail(f"--port must be in 1-65535, got {port}")
     if max_fights < 1:
         _fail(f"--max-fights must be >= 1, got {max_fights}")
-    models = []
-    for opt, given, default, loader, train in (
-            ("--gesture-model", gesture_model, DEFAULT_GESTURE, load_gesture_model, "gfnn gesture train"),
-            ("--sword-model", sword_model, DEFAULT_SWORD, load_runtime, "gfnn sword train")):
-        path = given if given is not None else default
-        if given is None and not path.exists():
-            typer.echo(f"note: no default model at {path}: only condition C can be played "
-                       f"(pass {opt}; train one with `{train}`)", err=True)
-            models.append(None)
-            continue
-        try:
-            models.append(loader(path))
-        except (ModelFileError, OSError, ValueError) as exc:
-            _fail(f"{opt}: cannot load {path}: {exc}\n(pass a model written by `{train}`)")
+    gesture, sword = load_fight_models(gesture_model, sword_model)
     try:
-        run(host, port, models[0], models[1], max_fights=max_fights, print_fn=typer.echo)
+        run(host, port, gesture, sword, max_fights=max_fights, print_fn=typer.echo)
     except OSError as exc:
         _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
 

@@ -1,0 +1,61 @@
+"""``gfnn serve`` through typer's CliRunner: model loading shared with ``gfnn fight`` and its errors.
+
+The server itself is replaced by a stub that records what it was given (tests/web/test_server.py
+runs the real one over sockets).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("aiohttp", reason="gfnn serve needs the [web] extra (aiohttp)")
+
+from typer.testing import CliRunner  # noqa: E402
+
+from gfnn.cli import app  # noqa: E402
+
+runner = CliRunner()
+
+
+@pytest.fixture
+def served(monkeypatch):
+    import gfnn.web.server as server
+
+    calls = []
+    monkeypatch.setattr(server, "run", lambda host, port, g, s, **kw: calls.append((host, port, g, s, kw)))
+    return calls
+
+
+def test_serve_loads_the_shipped_models(served):
+    from gfnn.gesture.runtime import GestureModel
+
+    r = runner.invoke(app, ["serve", "--port", "9999", "--max-fights", "3"])
+    assert r.exit_code == 0, r.output
+    (host, port, g, s, kw), = served
+    assert host == "127.0.0.1" and port == 9999 and kw["max_fights"] == 3
+    from gfnn.runtime.model import RuntimeModel
+
+    assert isinstance(g, GestureModel) and isinstance(s, RuntimeModel)
+
+
+def test_serve_without_default_models_warns_and_serves_condition_c(served, tmp_path, monkeypatch):
+    import gfnn.interaction.cli as icli
+
+    monkeypatch.setattr(icli, "DEFAULT_SWORD", tmp_path / "missing" / "sword.json")
+    r = runner.invoke(app, ["serve"])
+    assert r.exit_code == 0, r.output
+    assert "only condition C" in r.output and "--sword-model" in r.output and "gfnn sword train" in r.output
+    (_, _, g, s, _), = served
+    assert g is not None and s is None
+
+
+def test_serve_bad_model_or_arguments_exit_2(served, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    r = runner.invoke(app, ["serve", "--gesture-model", str(bad)])
+    assert r.exit_code == 2 and "--gesture-model" in r.output and "gfnn gesture train" in r.output
+    r = runner.invoke(app, ["serve", "--port", "0"])
+    assert r.exit_code == 2 and "--port" in r.output
+    r = runner.invoke(app, ["serve", "--max-fights", "0"])
+    assert r.exit_code == 2 and "--max-fights" in r.output
+    assert served == []
