@@ -7,6 +7,7 @@
     gfnn locomotion evaluate DIR/model.json --out DIR/eval [--free-minutes 10]
     gfnn locomotion data --data synthetic --out DIR/data_plots     # figs. 4-4, 4-5, KDE summary
     gfnn locomotion features | path --out path.png
+    gfnn locomotion play DIR/model.json [DIR2/model.json ...]      # drive them in the browser
 
 Defaults are the thesis's (Adam lr 1e-4, 300 000 steps, batch 32, dropout 0.3, L2 1.0,
 3x3 grid, 512x2 experts, MANN gating 32x2 on 17 features); see ``docs/locomotion.md``.
@@ -605,3 +606,77 @@ def stream(
             run()
         finally:  # also on Ctrl-C or a closed stdout: what happened to the stream
             typer.echo("report " + json.dumps(_clean({**c.report.to_dict(), "warnings": seen})), err=True)
+
+
+def _play_name(path: Path) -> str:
+    """A label for a model file: ``DIR/model.json`` -> the last two folder names
+    (``gfnn_cubic_3x3/seed3``), any other file its stem."""
+    p = path.resolve()
+    if p.stem == "model":
+        return "/".join(p.parent.parts[-2:])
+    return p.stem
+
+
+@app.command()
+def play(
+    model_files: list[Path] = typer.Argument(..., help="one or more locomotion model files (model.json), "
+                                                        "driven side by side by the same stick"),
+    host: str = typer.Option("127.0.0.1", help="address to bind (0.0.0.0 exposes the server to your network)"),
+    port: int = typer.Option(8767, help="TCP port"),
+    name: Optional[list[str]] = typer.Option(None, "--name", help="a label per model file, in order "
+                                                                   "(default: the file's folders)"),
+    spacing: float = typer.Option(250.0, help="cm between the characters' lanes (side by side along x)"),
+    max_sessions: int = typer.Option(2, help="browser sessions served at once"),
+    limit_turn: bool = LIMIT_TURN,
+    limit_accel: bool = LIMIT_ACCEL,
+    clamp_gamma: bool = CLAMP_GAMMA,
+    start_assist: float = START_ASSIST,
+    blas_threads: int = BLAS_THREADS,
+):
+    """Drive trained models in the browser: a gamepad or the keyboard steers every model at
+    once, or each follows the evaluation path (docs/locomotion_play.md). Needs the web extra."""
+    from gfnn.cliutil import fail
+
+    try:
+        from gfnn.web.play import run_play
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("aiohttp"):
+            fail("gfnn locomotion play needs the web extra: pip install 'gfnn[web]'")
+        raise
+    from gfnn.locomotion.controller import Controller, ControllerConfig
+    from gfnn.locomotion.play import PlaySession
+
+    if not 0 < port < 65536:
+        fail(f"--port must be in 1-65535, got {port}")
+    if max_sessions < 1:
+        fail(f"--max-sessions must be >= 1, got {max_sessions}")
+    if not (math.isfinite(spacing) and spacing >= 0):
+        fail(f"--spacing must be a finite number of cm >= 0, got {spacing}")
+    names = list(name or [])
+    if names and len(names) != len(model_files):
+        fail(f"--name given {len(names)} time(s) for {len(model_files)} model file(s): give one per file or none")
+    cfg = _controller_config(ControllerConfig, limit_turn=limit_turn, limit_accel=limit_accel,
+                             clamp_gamma=clamp_gamma, start_assist=start_assist)
+    base = []
+    for f in model_files:
+        if not f.exists():
+            fail(f"{f}: no such model file (train one with `gfnn locomotion train`)")
+        try:
+            base.append(_controller(f, cfg, blas_threads))
+        except typer.BadParameter as exc:
+            fail(f"cannot play {f}: {exc.message}")
+        except (OSError, ValueError) as exc:
+            fail(f"cannot load {f}: {exc}")
+    names = names or [_play_name(f) for f in model_files]
+
+    def factory() -> PlaySession:   # new controllers (their state) on the loaded runtimes
+        return PlaySession([Controller(c.model, config=cfg) for c in base], names, spacing_cm=spacing)
+
+    try:
+        factory()
+    except ValueError as exc:
+        fail(str(exc))
+    try:
+        run_play(factory, host, port, max_sessions=max_sessions, print_fn=typer.echo)
+    except OSError as exc:
+        fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")

@@ -582,6 +582,15 @@ class Controller:
         return Frame(self.index, self.root.copy(), self.yaw, self.joint_pos.copy(), self.joint_rot.copy(),
                      ctrl, None if gamma is None else gamma.copy(), diverged)
 
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """World roots (cm) of the trajectory the next input is built from: the ``past`` samples
+        and the current root, (TP + 1, 3), and the network's last predicted future samples
+        (TF, 3; the first is the current root's), before the next request is blended in."""
+        s = self.spec
+        idx = np.arange(-s.past, 0) * s.step + s.past_frames
+        past = np.concatenate([self._hist_root[idx], self.root[None]])
+        return past, self._fut_root - self._fut_root[0] + self.root
+
     def stream(self, control, frames: int | None = None) -> Iterator[Frame]:
         """Live pose stream: yields one :class:`Frame` per step, forever if ``frames`` is None."""
         n = 0

@@ -58,12 +58,14 @@ class TrackSample:
     t: float | None = None
 
 
-def parse_message(text: str | bytes) -> dict:
-    """Decode one text frame: a JSON object with a string ``type``."""
+def parse_message(text: str | bytes, types: tuple[str, ...] = ("start", "track", "stop"),
+                  max_bytes: int = MAX_MESSAGE_BYTES) -> dict:
+    """Decode one text frame: a JSON object whose string ``type`` is one of ``types`` (the live
+    fight's by default; ``gfnn locomotion play`` passes its own)."""
     if isinstance(text, (bytes, bytearray)):
         raise ProtocolError("binary frames are not part of the protocol: send JSON text frames")
-    if len(text.encode("utf-8", "replace")) > MAX_MESSAGE_BYTES:
-        raise ProtocolError(f"message longer than {MAX_MESSAGE_BYTES} bytes")
+    if len(text.encode("utf-8", "replace")) > max_bytes:
+        raise ProtocolError(f"message longer than {max_bytes} bytes")
     try:
         obj = json.loads(text, parse_int=_parse_int)
     except (ValueError, RecursionError) as exc:   # JSONDecodeError is a ValueError
@@ -72,9 +74,9 @@ def parse_message(text: str | bytes) -> dict:
         raise ProtocolError("a message must be a JSON object with a \"type\" field")
     t = obj.get("type")
     if not isinstance(t, str):
-        raise ProtocolError("missing \"type\": one of start, track, stop")
-    if t not in ("start", "track", "stop"):
-        raise ProtocolError(f"unknown type {t[:40]!r}: one of start, track, stop")
+        raise ProtocolError(f"missing \"type\": one of {', '.join(types)}")
+    if t not in types:
+        raise ProtocolError(f"unknown type {t[:40]!r}: one of {', '.join(types)}")
     return obj
 
 
