@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 aiohttp = pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
-from aiohttp.test_utils import TestClient, TestServer  # noqa: E402
+from ws_util import recv_json as _recv  # noqa: E402
+from ws_util import start_client as _client  # noqa: E402
 
 from gfnn.locomotion.controller import Controller, ControllerConfig  # noqa: E402
 from gfnn.locomotion.play import PlaySession  # noqa: E402
@@ -26,18 +27,6 @@ CFG = ControllerConfig(diverge_bone_ratio=(0.0, 1e9))
 def factory(tiny_runtime):
     rt, _ = tiny_runtime
     return lambda: PlaySession([Controller(rt, config=CFG), Controller(rt, config=CFG)], ["gfnn", "twin"])
-
-
-async def _client(app) -> TestClient:
-    client = TestClient(TestServer(app))
-    await client.start_server()
-    return client
-
-
-async def _recv(ws, timeout=10.0) -> dict:
-    msg = await ws.receive(timeout=timeout)
-    assert msg.type == aiohttp.WSMsgType.TEXT, msg
-    return json.loads(msg.data)
 
 
 async def _next(ws, kind, timeout=10.0) -> dict:

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 aiohttp = pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
-from aiohttp.test_utils import TestClient, TestServer  # noqa: E402
+from ws_util import recv_json as _recv  # noqa: E402
+from ws_util import start_client as _client  # noqa: E402
 
 from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD  # noqa: E402
 from gfnn.interaction.session import load_models  # noqa: E402
@@ -26,18 +27,6 @@ def models():
 
 def _run(coro):
     return asyncio.run(coro)
-
-
-async def _client(app) -> TestClient:
-    client = TestClient(TestServer(app))
-    await client.start_server()
-    return client
-
-
-async def _recv(ws, timeout=10.0) -> dict:
-    msg = await ws.receive(timeout=timeout)
-    assert msg.type == aiohttp.WSMsgType.TEXT, msg
-    return json.loads(msg.data)
 
 
 async def _until(ws, kind, timeout=15.0):

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import logging
 import math
 import time
@@ -33,9 +32,9 @@ from typing import Callable
 
 from aiohttp import WSMsgType, web
 
-from gfnn.fsutil import json_clean
 from gfnn.locomotion.play import MODES, PlaySession
-from gfnn.web.protocol import MAX_BAD_MESSAGES, ProtocolError, RateLimiter, parse_message
+from gfnn.web.protocol import ProtocolError, parse_message
+from gfnn.web.server import STATIC_DIR, JsonSocket, dumps_message
 
 __all__ = ["create_play_app", "run_play", "parse_control", "MAX_PLAY_MESSAGE_BYTES", "MAX_PLAY_MESSAGES_PER_S"]
 
@@ -74,30 +73,15 @@ class _PlayState:
 _STATE = web.AppKey("gfnn_play_state", _PlayState)
 
 
-def _dumps(obj) -> str:
-    return json.dumps(json_clean(obj), separators=(",", ":"))
-
-
-class _Viewer:
+class _Viewer(JsonSocket):
     """One WebSocket: validation and one session's pacing."""
 
     def __init__(self, ws: web.WebSocketResponse, session: PlaySession):
-        self.ws, self.session = ws, session
-        self.bad = 0
-        self.limiter = RateLimiter(MAX_PLAY_MESSAGES_PER_S)
+        super().__init__(ws, MAX_PLAY_MESSAGES_PER_S)
+        self.session = session
         self.paused = False
         self.lag_s = 0.0
         self.restart = True        # re-anchor the clock (start, reset, mode, resume)
-
-    async def send(self, obj) -> None:
-        if not self.ws.closed:
-            await self.ws.send_str(_dumps(obj))
-
-    async def error(self, message: str) -> None:
-        self.bad += 1
-        await self.send({"type": "error", "message": message})
-        if self.bad >= MAX_BAD_MESSAGES:
-            await self.ws.close(code=1008, message=b"too many malformed messages")
 
     async def handle(self, text) -> None:
         if not self.limiter.allow(time.monotonic()):
@@ -166,7 +150,7 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
     ws = web.WebSocketResponse(max_msg_size=MAX_PLAY_MESSAGE_BYTES, heartbeat=20.0)
     await ws.prepare(request)
     if st.sessions >= st.max_sessions:
-        await ws.send_str(_dumps({"type": "error", "message": f"the server plays {st.max_sessions} session(s) at "
+        await ws.send_str(dumps_message({"type": "error", "message": f"the server plays {st.max_sessions} session(s) at "
                                   "once and all are taken: try again later (gfnn locomotion play --max-sessions)"}))
         await ws.close(code=1013, message=b"busy")
         return ws
@@ -177,7 +161,7 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
             session = st.factory()
         except Exception as exc:   # (the app's probe built one at start: this is unexpected)
             _log.exception("gfnn locomotion play: cannot build a session")
-            await ws.send_str(_dumps({"type": "error", "message": f"cannot start a session: {type(exc).__name__}: "
+            await ws.send_str(dumps_message({"type": "error", "message": f"cannot start a session: {type(exc).__name__}: "
                                       f"{str(exc)[:200]}"}))
             await ws.close(code=1011, message=b"internal error")
             return ws
@@ -208,8 +192,6 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
 
 def create_play_app(factory: Callable[[], PlaySession], *, max_sessions: int = 2) -> web.Application:
     """The application: ``factory()`` makes one viewer's session (new controllers each time)."""
-    from gfnn.web.server import STATIC_DIR
-
     if max_sessions < 1:
         raise ValueError(f"max_sessions must be >= 1, got {max_sessions}")
     if not (STATIC_DIR / "play.html").exists():

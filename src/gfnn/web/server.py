@@ -43,7 +43,7 @@ from gfnn.interaction.session import CONDITIONS, VR_FPS, FightConfig
 from gfnn.web.protocol import (MAX_BAD_MESSAGES, MAX_MESSAGE_BYTES, MAX_MESSAGES_PER_S, ProtocolError,
                                RateLimiter, parse_message, parse_start, parse_track)
 
-__all__ = ["create_app", "run", "STATIC_DIR"]
+__all__ = ["create_app", "run", "STATIC_DIR", "JsonSocket", "dumps_message"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 _MAX_BEHIND_TICKS = 9          # run at most this many ticks in one go (0.1 s)
@@ -67,33 +67,43 @@ class _State:
 _STATE = web.AppKey("gfnn_state", _State)
 
 
-def _dumps(obj) -> str:
+def dumps_message(obj) -> str:
+    """One message as compact JSON (non-finite numbers as null: gfnn.fsutil.json_clean)."""
     return json.dumps(json_clean(obj), separators=(",", ":"))
 
 
-class _Connection:
-    """One WebSocket: message validation and one fight's pacing."""
+class JsonSocket:
+    """A WebSocket that sends JSON and answers malformed messages with ``error``, closing with
+    code 1008 after ``MAX_BAD_MESSAGES`` of them (``gfnn serve`` and ``gfnn locomotion play``)."""
 
-    def __init__(self, app: web.Application, ws: web.WebSocketResponse):
-        self.state, self.ws = app[_STATE], ws
-        self.fight: LiveFight | None = None
-        self.task: asyncio.Task | None = None
-        self.holds_slot = False
+    def __init__(self, ws: web.WebSocketResponse, rate: float):
+        self.ws = ws
         self.bad = 0
-        self.limiter = RateLimiter(MAX_MESSAGES_PER_S)
-        self.rejected_devices = 0
-        self.lag_s = 0.0
-        self.stopped = False
+        self.limiter = RateLimiter(rate)
 
     async def send(self, obj) -> None:
         if not self.ws.closed:
-            await self.ws.send_str(_dumps(obj))
+            await self.ws.send_str(dumps_message(obj))
 
     async def error(self, message: str) -> None:
         self.bad += 1
         await self.send({"type": "error", "message": message})
         if self.bad >= MAX_BAD_MESSAGES:
             await self.ws.close(code=1008, message=b"too many malformed messages")
+
+
+class _Connection(JsonSocket):
+    """One WebSocket: message validation and one fight's pacing."""
+
+    def __init__(self, app: web.Application, ws: web.WebSocketResponse):
+        super().__init__(ws, MAX_MESSAGES_PER_S)
+        self.state = app[_STATE]
+        self.fight: LiveFight | None = None
+        self.task: asyncio.Task | None = None
+        self.holds_slot = False
+        self.rejected_devices = 0
+        self.lag_s = 0.0
+        self.stopped = False
 
     async def handle(self, text) -> None:
         now = time.monotonic()
