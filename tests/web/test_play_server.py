@@ -42,7 +42,7 @@ def test_ready_then_paced_frames_that_follow_the_stick(factory):
         try:
             r = await client.get("/", allow_redirects=False)
             assert r.status == 302 and r.headers["Location"] == "/static/play.html"
-            assert (await client.get("/static/play.html")).status in (200, 404)   # the page ships beside
+            assert (await client.get("/static/play.html")).status == 200          # the page ships beside
             h = await (await client.get("/health")).json()
             assert h["ok"] and h["sessions"] == 0 and [c["name"] for c in h["characters"]] == ["gfnn", "twin"]
             ws = await client.ws_connect("/ws")

@@ -82,8 +82,11 @@ class JsonSocket:
         self.limiter = RateLimiter(rate)
 
     async def send(self, obj) -> None:
+        """Send one message; a peer that has gone (a closed tab mid-send) is not an error: the
+        receive loop ends on the close and the connection is cleaned up there."""
         if not self.ws.closed:
-            await self.ws.send_str(dumps_message(obj))
+            with contextlib.suppress(ConnectionResetError):
+                await self.ws.send_str(dumps_message(obj))
 
     async def error(self, message: str) -> None:
         self.bad += 1
