@@ -31,7 +31,7 @@
 // window.__gfnnPlay exposes the state for tests and for the console. ?quality=low: no
 // antialiasing, no shadows (software GL, tests).
 
-import { Arena, CharacterRig, THREE } from './scene.js';
+import { Arena, CharacterRig, THREE, attachOrbitDrag } from './scene.js';
 import { CM, Connection, wsUrl } from './protocol.js';
 
 const $ = (id) => document.getElementById(id);
@@ -1027,45 +1027,6 @@ function onKeyDown(e) {
   if (handled) e.preventDefault();
 }
 
-/** Drag turns the orbit; right-, middle- or Shift-drag pans (and stops following); the wheel zooms. */
-function setupOrbit() {
-  const cv = arena.renderer.domElement;
-  let drag = null;
-  cv.addEventListener('contextmenu', (e) => e.preventDefault());
-  cv.addEventListener('pointerdown', (e) => {
-    drag = { x: e.clientX, y: e.clientY, id: e.pointerId, pan: e.button === 2 || e.button === 1 || e.shiftKey };
-    cv.setPointerCapture(e.pointerId);
-  });
-  cv.addEventListener('pointermove', (e) => {
-    if (!drag || e.pointerId !== drag.id) return;
-    const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
-    drag.x = e.clientX;
-    drag.y = e.clientY;
-    if (drag.pan) pan(dx, dy);
-    else arena.orbit.rotate(dx, dy);
-  });
-  const end = (e) => {
-    if (drag && e.pointerId === drag.id) drag = null;
-  };
-  cv.addEventListener('pointerup', end);
-  cv.addEventListener('pointercancel', end);
-  cv.addEventListener('wheel', (e) => {
-    e.preventDefault();
-    arena.orbit.zoom(e.deltaY);
-  }, { passive: false });
-}
-
-function pan(dxPx, dyPx) {
-  if (!dxPx && !dyPx) return;
-  ui.follow.checked = false;
-  const cam = arena.orbitCamera, orbit = arena.orbit;
-  const h = Math.max(1, arena.container.clientHeight);
-  const perPx = (2 * orbit.radius * Math.tan(THREE.MathUtils.degToRad(cam.fov) / 2)) / h;
-  _a.setFromMatrixColumn(cam.matrixWorld, 0).multiplyScalar(-dxPx * perPx);
-  _b.setFromMatrixColumn(cam.matrixWorld, 1).multiplyScalar(dyPx * perPx);
-  orbit.target.add(_a).add(_b);
-}
-
 // ------------------------------------------------------------------------------ camera
 
 /** The characters' centroid (cm) [x, z], or null. */
@@ -1230,7 +1191,7 @@ function loop() {
 
 function init() {
   setupControls();
-  setupOrbit();
+  attachOrbitDrag(arena, { onPan: () => { ui.follow.checked = false; } });
   setWalk(WALK_DEFAULT);
   arena.setView('orbit');
   arena.orbit.azimuth = Math.PI - 0.35;

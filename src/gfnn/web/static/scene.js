@@ -628,4 +628,54 @@ export class Arena {
   }
 }
 
+// ------------------------------------------------------------------------------ orbit input
+
+/**
+ * Mouse control of `arena.orbit` on the renderer's canvas (the viewer's and the play page's):
+ * drag turns, right-, middle- or Shift-drag pans (`onPan()` is called first, e.g. to stop a
+ * camera follow), the wheel zooms.
+ */
+export function attachOrbitDrag(arena, { onPan = null } = {}) {
+  const el = arena.renderer.domElement;
+  let drag = null;
+  el.addEventListener('contextmenu', (e) => e.preventDefault());
+  el.addEventListener('pointerdown', (e) => {
+    drag = { x: e.clientX, y: e.clientY, id: e.pointerId, pan: e.button === 2 || e.button === 1 || e.shiftKey };
+    el.setPointerCapture(e.pointerId);
+  });
+  el.addEventListener('pointermove', (e) => {
+    if (!drag || e.pointerId !== drag.id) return;
+    const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
+    drag.x = e.clientX;
+    drag.y = e.clientY;
+    if (drag.pan) {
+      if ((dx || dy) && onPan) onPan();
+      panOrbit(arena, dx, dy);
+    } else arena.orbit.rotate(dx, dy);
+  });
+  const end = (e) => {
+    if (drag && e.pointerId === drag.id) drag = null;
+  };
+  el.addEventListener('pointerup', end);
+  el.addEventListener('pointercancel', end);
+  el.addEventListener('wheel', (e) => {
+    e.preventDefault();
+    arena.orbit.zoom(e.deltaY);
+  }, { passive: false });
+}
+
+const _pa = new THREE.Vector3();
+const _pb = new THREE.Vector3();
+
+/** Move the orbit's target in the view plane so the floor follows the pointer (px). */
+export function panOrbit(arena, dxPx, dyPx) {
+  if (!dxPx && !dyPx) return;
+  const cam = arena.orbitCamera, orbit = arena.orbit;
+  const h = Math.max(1, arena.container.clientHeight);
+  const perPx = (2 * orbit.radius * Math.tan(THREE.MathUtils.degToRad(cam.fov) / 2)) / h;
+  _pa.setFromMatrixColumn(cam.matrixWorld, 0).multiplyScalar(-dxPx * perPx);
+  _pb.setFromMatrixColumn(cam.matrixWorld, 1).multiplyScalar(dyPx * perPx);
+  orbit.target.add(_pa).add(_pb);
+}
+
 export { THREE };

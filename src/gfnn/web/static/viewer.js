@@ -15,7 +15,7 @@
 // window.__gfnnViewer exposes the clips, the time, the transport state and frameOf(i) for
 // tests and for the console.
 
-import { Arena, CharacterRig, Sword, placeBone, THREE } from './scene.js';
+import { Arena, CharacterRig, Sword, attachOrbitDrag, placeBone, THREE } from './scene.js';
 import { CM } from './protocol.js';
 
 const $ = (id) => document.getElementById(id);
@@ -722,43 +722,6 @@ function onKey(e) {
   if (handled) e.preventDefault();   // no page scroll, no focused-button click, no slider step
 }
 
-/** Drag turns the orbit; right-, middle- or Shift-drag pans; the wheel zooms. */
-function setupOrbit() {
-  const el = arena.renderer.domElement;
-  let drag = null;
-  el.addEventListener('contextmenu', (e) => e.preventDefault());
-  el.addEventListener('pointerdown', (e) => {
-    drag = { x: e.clientX, y: e.clientY, id: e.pointerId, pan: e.button === 2 || e.button === 1 || e.shiftKey };
-    el.setPointerCapture(e.pointerId);
-  });
-  el.addEventListener('pointermove', (e) => {
-    if (!drag || e.pointerId !== drag.id) return;
-    const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
-    drag.x = e.clientX;
-    drag.y = e.clientY;
-    if (drag.pan) pan(dx, dy);
-    else arena.orbit.rotate(dx, dy);
-  });
-  const end = (e) => {
-    if (drag && e.pointerId === drag.id) drag = null;
-  };
-  el.addEventListener('pointerup', end);
-  el.addEventListener('pointercancel', end);
-  el.addEventListener('wheel', (e) => {
-    e.preventDefault();
-    arena.orbit.zoom(e.deltaY);
-  }, { passive: false });
-}
-
-function pan(dxPx, dyPx) {
-  const cam = arena.orbitCamera, orbit = arena.orbit;
-  const h = Math.max(1, arena.container.clientHeight);
-  const perPx = (2 * orbit.radius * Math.tan(THREE.MathUtils.degToRad(cam.fov) / 2)) / h;
-  _a.setFromMatrixColumn(cam.matrixWorld, 0).multiplyScalar(-dxPx * perPx);
-  _b.setFromMatrixColumn(cam.matrixWorld, 1).multiplyScalar(dyPx * perPx);
-  orbit.target.add(_a).add(_b);
-}
-
 // ------------------------------------------------------------------------------ loop
 
 const debug = {
@@ -810,7 +773,7 @@ function loop() {
 
 function init() {
   setupControls();
-  setupOrbit();
+  attachOrbitDrag(arena);
   setSpeed(1);
   state.loop = ui.loop.checked;
   arena.setView('orbit');
