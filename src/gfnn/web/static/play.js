@@ -31,7 +31,7 @@
 // window.__gfnnPlay exposes the state for tests and for the console. ?quality=low: no
 // antialiasing, no shadows (software GL, tests).
 
-import { Arena, CharacterRig, THREE, attachOrbitDrag } from './scene.js';
+import { CharacterRig, THREE, attachOrbitDrag, makeFloorGrid, plainArena, replaceGrid } from './scene.js';
 import { CM, Connection, wsUrl } from './protocol.js';
 
 const $ = (id) => document.getElementById(id);
@@ -75,13 +75,7 @@ const ui = {
 };
 
 // ?quality=low: no antialiasing and no shadows (software GL, slow machines, tests)
-const params = new URLSearchParams(window.location.search);
-const arena = new Arena($('viewport'), { low: params.get('quality') === 'low' });
-// the live fight's player marker and floor rings have no place here
-arena.player.group.visible = false;
-for (const m of arena.marks || []) m.visible = false;
-arena.orbit.minRadius = 0.4;
-arena.orbit.maxRadius = 150;
+const arena = plainArena($('viewport'), { minRadius: 0.4, maxRadius: 150 });
 
 const state = {
   conn: null,
@@ -253,31 +247,9 @@ function makeRibbon(pts, widthM, y, material) {
   return new THREE.Mesh(geo, material);
 }
 
-/** A 1 m floor grid of `size` metres centred on the origin, made of 1 m pieces (software GL
- *  drops whole lines that cross the camera's near plane, see viewer.js). */
-function makeGrid(size) {
-  const h = size / 2, pos = [];
-  for (let i = -h; i <= h; i++) {
-    for (let k = -h; k < h; k++) {
-      pos.push(i, 0.001, k, i, 0.001, k + 1, k, 0.001, i, k + 1, 0.001, i);
-    }
-  }
-  const geo = new THREE.BufferGeometry();
-  geo.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
-  const grid = new THREE.LineSegments(geo, new THREE.LineBasicMaterial({ color: 0x444b55 }));
-  grid.name = 'grid';
-  return grid;
-}
-
 // the arena's 20 m grid would end under the characters once they walk away: a larger one
 // that moves by whole metres with the camera's target, and a floor that follows
-if (arena.grid) {
-  arena.scene.remove(arena.grid);
-  arena.grid.geometry.dispose();
-  arena.grid.material.dispose();
-}
-arena.grid = makeGrid(GRID_M);
-arena.scene.add(arena.grid);
+replaceGrid(arena, makeFloorGrid(GRID_M, 0, 0, { axis: false }));
 if (arena.floor) arena.floor.scale.setScalar(5);   // 200 m
 
 // ------------------------------------------------------------------------------ characters

@@ -628,6 +628,63 @@ export class Arena {
   }
 }
 
+// ------------------------------------------------------------------------------ pages without a fight
+
+/**
+ * An Arena for the pages that show characters only (the viewer, the play page): `?quality=low`
+ * in the page's address turns antialiasing and shadows off (software GL, slow machines, tests);
+ * the live fight's player marker and floor rings are hidden.
+ */
+export function plainArena(container, { minRadius = 0.3, maxRadius = 200 } = {}) {
+  const params = new URLSearchParams(window.location.search);
+  const arena = new Arena(container, { low: params.get('quality') === 'low' });
+  arena.player.group.visible = false;
+  for (const m of arena.marks || []) m.visible = false;
+  arena.orbit.minRadius = minRadius;
+  arena.orbit.maxRadius = maxRadius;
+  return arena;
+}
+
+const GRID_LINE = new THREE.Color(0x444b55);
+const GRID_AXIS = new THREE.Color(0x6a7380);   // the world's x = 0 and z = 0 lines
+
+/**
+ * A 1 m floor grid of `size` metres centred on (cx, cz) (whole metres), made of 1 m pieces:
+ * software GL (SwiftShader) drops whole lines that cross the camera's near plane, which a
+ * single line per grid row does whenever it passes under the camera. `axis`: draw the world's
+ * x = 0 and z = 0 lines lighter (off for a grid that is moved with the camera).
+ */
+export function makeFloorGrid(size, cx = 0, cz = 0, { axis = true } = {}) {
+  const h = size / 2, pos = [], col = [];
+  for (let i = -h; i <= h; i++) {
+    for (let k = -h; k < h; k++) {
+      // a piece of the line x = cx + i (along z), then one of z = cz + i (along x)
+      pos.push(cx + i, 0.001, cz + k, cx + i, 0.001, cz + k + 1);
+      pos.push(cx + k, 0.001, cz + i, cx + k + 1, 0.001, cz + i);
+      const cX = axis && cx + i === 0 ? GRID_AXIS : GRID_LINE, cZ = axis && cz + i === 0 ? GRID_AXIS : GRID_LINE;
+      col.push(cX.r, cX.g, cX.b, cX.r, cX.g, cX.b, cZ.r, cZ.g, cZ.b, cZ.r, cZ.g, cZ.b);
+    }
+  }
+  const geo = new THREE.BufferGeometry();
+  geo.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
+  geo.setAttribute('color', new THREE.Float32BufferAttribute(col, 3));
+  const grid = new THREE.LineSegments(geo, new THREE.LineBasicMaterial({ vertexColors: true, toneMapped: false }));
+  grid.name = 'grid';
+  grid.userData = { size, cx, cz };
+  return grid;
+}
+
+/** Put `grid` in the arena in place of its current grid (disposed). */
+export function replaceGrid(arena, grid) {
+  if (arena.grid) {
+    arena.scene.remove(arena.grid);
+    arena.grid.geometry.dispose();
+    arena.grid.material.dispose();
+  }
+  arena.grid = grid;
+  arena.scene.add(grid);
+}
+
 // ------------------------------------------------------------------------------ orbit input
 
 /**

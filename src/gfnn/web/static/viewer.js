@@ -15,7 +15,7 @@
 // window.__gfnnViewer exposes the clips, the time, the transport state and frameOf(i) for
 // tests and for the console.
 
-import { Arena, CharacterRig, Sword, attachOrbitDrag, placeBone, THREE } from './scene.js';
+import { CharacterRig, Sword, attachOrbitDrag, makeFloorGrid, placeBone, plainArena, replaceGrid, THREE } from './scene.js';
 import { CM } from './protocol.js';
 
 const $ = (id) => document.getElementById(id);
@@ -34,12 +34,7 @@ const ui = {
 
 // ?quality=low: no antialiasing and no shadows (software GL, slow machines, tests)
 const params = new URLSearchParams(window.location.search);
-const arena = new Arena($('viewport'), { low: params.get('quality') === 'low' });
-// the live fight's player marker and floor rings have no place here
-arena.player.group.visible = false;
-for (const m of arena.marks || []) m.visible = false;
-arena.orbit.minRadius = 0.3;
-arena.orbit.maxRadius = 200;
+const arena = plainArena($('viewport'), { minRadius: 0.3, maxRadius: 200 });
 
 const state = {
   time: 0,            // seconds
@@ -478,34 +473,6 @@ function sceneBox(box = new THREE.Box3()) {
   return box;
 }
 
-const GRID_LINE = new THREE.Color(0x444b55);
-const GRID_AXIS = new THREE.Color(0x6a7380);   // the world's x = 0 and z = 0 lines
-
-/**
- * A 1 m floor grid of `size` metres centred on (cx, cz) (whole metres), made of 1 m pieces:
- * software GL (SwiftShader) drops whole lines that cross the camera's near plane, which a
- * single line per grid row does whenever it passes under the camera.
- */
-function makeGrid(size, cx, cz) {
-  const h = size / 2, pos = [], col = [];
-  for (let i = -h; i <= h; i++) {
-    for (let k = -h; k < h; k++) {
-      // a piece of the line x = cx + i (along z), then one of z = cz + i (along x)
-      pos.push(cx + i, 0.001, cz + k, cx + i, 0.001, cz + k + 1);
-      pos.push(cx + k, 0.001, cz + i, cx + k + 1, 0.001, cz + i);
-      const cX = cx + i === 0 ? GRID_AXIS : GRID_LINE, cZ = cz + i === 0 ? GRID_AXIS : GRID_LINE;
-      col.push(cX.r, cX.g, cX.b, cX.r, cX.g, cX.b, cZ.r, cZ.g, cZ.b, cZ.r, cZ.g, cZ.b);
-    }
-  }
-  const geo = new THREE.BufferGeometry();
-  geo.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
-  geo.setAttribute('color', new THREE.Float32BufferAttribute(col, 3));
-  const grid = new THREE.LineSegments(geo, new THREE.LineBasicMaterial({ vertexColors: true, toneMapped: false }));
-  grid.name = 'grid';
-  grid.userData = { size, cx, cz };
-  return grid;
-}
-
 /**
  * Floor grid (1 m), floor and sun shadow sized to cover every clip, the grid and the floor
  * out to `reach` metres (where the fog hides their edges).
@@ -519,13 +486,7 @@ function fitFloor(reach = 0) {
   const size = Math.min(400, Math.max(20, 2 * Math.ceil(Math.max(half + 3, 0.8 * reach))));
   const g = arena.grid && arena.grid.userData;
   if (!g || g.size !== size || g.cx !== cx || g.cz !== cz) {
-    if (arena.grid) {
-      arena.scene.remove(arena.grid);
-      arena.grid.geometry.dispose();
-      arena.grid.material.dispose();
-    }
-    arena.grid = makeGrid(size, cx, cz);
-    arena.scene.add(arena.grid);
+    replaceGrid(arena, makeFloorGrid(size, cx, cz));
   }
   if (arena.floor) {   // a 40 m plane
     arena.floor.scale.setScalar(Math.max(1, (2 * Math.max(size, half + reach + 10)) / 40));
