@@ -32,7 +32,7 @@
 // antialiasing, no shadows (software GL, tests).
 
 import { CharacterRig, THREE, attachOrbitDrag, makeFloorGrid, plainArena, replaceGrid } from './scene.js';
-import { CM, Connection, wsUrl } from './protocol.js';
+import { CM, Connection, fin, packPoints, wsUrl } from './protocol.js';
 
 const $ = (id) => document.getElementById(id);
 
@@ -118,8 +118,6 @@ const keys = new Set();   // held key codes
 
 // ------------------------------------------------------------------------------ helpers
 
-/** A finite number or NaN. */
-const fin = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : NaN);
 const int0 = (v) => (Number.isFinite(v) ? Math.round(v) : 0);
 const ok2 = (p) => Number.isFinite(p[0]) && Number.isFinite(p[1]);
 const wrap = (a) => Math.atan2(Math.sin(a), Math.cos(a));
@@ -136,20 +134,6 @@ function points(rows) {
   return rows.map(xz).filter(ok2);
 }
 
-/** [J][3] joints (cm; entries or components null where not finite) -> Float32Array, NaN where missing. */
-function packJoints(rows, J) {
-  const out = new Float32Array(J * 3).fill(NaN);
-  if (!Array.isArray(rows)) return out;
-  for (let j = 0; j < Math.min(J, rows.length); j++) {
-    const p = rows[j];
-    if (!Array.isArray(p)) continue;
-    const x = fin(p[0]), y = fin(p[1]), z = fin(p[2]);
-    if (Number.isNaN(x) || Number.isNaN(y) || Number.isNaN(z)) continue;
-    out[3 * j] = x; out[3 * j + 1] = y; out[3 * j + 2] = z;
-  }
-  return out;
-}
-
 /** A frame message -> per character the numbers the page draws (validated, NaN where missing). */
 function packFrame(msg) {
   const list = Array.isArray(msg.characters) ? msg.characters : [];
@@ -162,7 +146,7 @@ function packFrame(msg) {
       const g = Array.isArray(d.gamma) ? [fin(d.gamma[0]), fin(d.gamma[1])] : null;
       const req = Array.isArray(d.requested) ? [fin(d.requested[0]), fin(d.requested[1])] : [NaN, NaN];
       return {
-        root: xz(d.root), yaw: fin(d.yaw), joints: packJoints(d.joints, c.J),
+        root: xz(d.root), yaw: fin(d.yaw), joints: packPoints(d.joints, c.J),
         past: points(d.past), future: points(d.future), requested: req, speed: fin(d.speed),
         gamma: g && ok2(g) ? g : null, diverged: d.diverged === true,
         rejected: int0(d.rejected), recoveries: int0(d.recoveries),

@@ -32,6 +32,26 @@ export function vec3(v) {
   return x === null || y === null || z === null ? null : [x, y, z];
 }
 
+/** A finite number, or NaN. */
+export const fin = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : NaN);
+
+/**
+ * [N][3] points from a message (cm; entries or components null where not finite) ->
+ * Float32Array N*3 for `n` points, NaN where missing (the viewer's clips, the play page's joints).
+ */
+export function packPoints(rows, n) {
+  const out = new Float32Array(n * 3).fill(NaN);
+  if (!Array.isArray(rows)) return out;
+  for (let t = 0; t < Math.min(n, rows.length); t++) {
+    const p = rows[t];
+    if (!Array.isArray(p)) continue;
+    const x = fin(p[0]), y = fin(p[1]), z = fin(p[2]);
+    if (Number.isNaN(x) || Number.isNaN(y) || Number.isNaN(z)) continue;
+    out[3 * t] = x; out[3 * t + 1] = y; out[3 * t + 2] = z;
+  }
+  return out;
+}
+
 /** Round to 0.01 (cm and quaternion components) to keep `track` messages short. */
 function r2(v) {
   return Math.round(v * 100) / 100;

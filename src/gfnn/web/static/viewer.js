@@ -16,7 +16,7 @@
 // tests and for the console.
 
 import { CharacterRig, Sword, attachOrbitDrag, makeFloorGrid, placeBone, plainArena, replaceGrid, THREE } from './scene.js';
-import { CM } from './protocol.js';
+import { CM, fin, packPoints } from './protocol.js';
 
 const $ = (id) => document.getElementById(id);
 
@@ -51,23 +51,6 @@ const clips = [];     // Clip, by server index
 const errors = [];
 
 // ------------------------------------------------------------------------------ clips
-
-/** A finite number or NaN. */
-const fin = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : NaN);
-
-/** [T][3] (entries null or with null components) -> Float32Array T*3, NaN where missing. */
-function packPoints(rows, T) {
-  const out = new Float32Array(T * 3).fill(NaN);
-  if (!Array.isArray(rows)) return out;
-  for (let t = 0; t < Math.min(T, rows.length); t++) {
-    const p = rows[t];
-    if (!Array.isArray(p)) continue;
-    const x = fin(p[0]), y = fin(p[1]), z = fin(p[2]);
-    if (Number.isNaN(x) || Number.isNaN(y) || Number.isNaN(z)) continue;
-    out[3 * t] = x; out[3 * t + 1] = y; out[3 * t + 2] = z;
-  }
-  return out;
-}
 
 /** Interpolate point k of frame pair (f0, f1, u) of a packed array (stride 3*n) into out[o..o+2]. */
 function lerpPoint(src, n, k, f0, f1, u, out, o) {
