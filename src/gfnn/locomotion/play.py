@@ -153,7 +153,7 @@ class PlaySession:
             ch.warnings += len(caught)
             ch.roots.append(fr.root.copy())
             r = np.asarray(ch.roots)
-            speed = float(np.linalg.norm(r[-1] - r[0]) * self.fps / max(len(r) - 1, 1)) if len(r) > 1 else 0.0
+            speed = float(np.linalg.norm(r[-1] - r[0]) * self.fps / (len(r) - 1)) if len(r) > 1 else 0.0
             past, future = c.trajectory()
             rep = c.report
             rec = {"root": np.round(fr.root[[0, 2]], 2).tolist(), "yaw": round(float(fr.yaw), 4),

@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from aiohttp import WSMsgType, web
+from aiohttp import web
 
 from gfnn.locomotion.play import MODES, PlaySession
 from gfnn.web.protocol import ProtocolError, parse_message
@@ -167,20 +167,7 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
             return ws
         viewer = _Viewer(ws, session)
         task = asyncio.create_task(viewer.run())
-        async for msg in ws:
-            if msg.type == WSMsgType.TEXT:
-                try:
-                    await viewer.handle(msg.data)
-                except Exception as exc:  # never let one message take the handler down
-                    _log.exception("gfnn locomotion play: a message failed")
-                    await viewer.error(f"internal error handling the message: {type(exc).__name__} "
-                                       "(please report it)")
-            elif msg.type == WSMsgType.BINARY:
-                await viewer.error("binary frames are not part of the protocol: send JSON text frames")
-            elif msg.type == WSMsgType.ERROR:
-                break
-            if ws.closed:
-                break
+        await viewer.receive_loop(_log)
     finally:
         if task is not None and not task.done():
             task.cancel()

@@ -94,6 +94,27 @@ class JsonSocket:
         if self.bad >= MAX_BAD_MESSAGES:
             await self.ws.close(code=1008, message=b"too many malformed messages")
 
+    async def handle(self, text) -> None:  # pragma: no cover - each server defines its messages
+        raise NotImplementedError
+
+    async def receive_loop(self, log: logging.Logger) -> None:
+        """Hand every text frame to :meth:`handle` until the socket closes; binary frames are
+        answered with ``error``, and a message whose handling raises is answered with ``error``
+        and logged, never taking the connection down."""
+        async for msg in self.ws:
+            if msg.type == WSMsgType.TEXT:
+                try:
+                    await self.handle(msg.data)
+                except Exception as exc:
+                    log.exception("a message failed")
+                    await self.error(f"internal error handling the message: {type(exc).__name__} (please report it)")
+            elif msg.type == WSMsgType.BINARY:
+                await self.error("binary frames are not part of the protocol: send JSON text frames")
+            elif msg.type == WSMsgType.ERROR:
+                break
+            if self.ws.closed:
+                break
+
 
 class _Connection(JsonSocket):
     """One WebSocket: message validation and one fight's pacing."""
@@ -226,19 +247,7 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
     await ws.prepare(request)
     conn = _Connection(request.app, ws)
     try:
-        async for msg in ws:
-            if msg.type == WSMsgType.TEXT:
-                try:
-                    await conn.handle(msg.data)
-                except Exception as exc:  # never let one message take the server's handler down
-                    _log.exception("gfnn serve: a message failed")
-                    await conn.error(f"internal error handling the message: {type(exc).__name__} (please report it)")
-            elif msg.type == WSMsgType.BINARY:
-                await conn.error("binary frames are not part of the protocol: send JSON text frames")
-            elif msg.type == WSMsgType.ERROR:
-                break
-            if ws.closed:
-                break
+        await conn.receive_loop(_log)
         if conn.task is not None and not conn.task.done() and not ws.closed:
             await conn.task
     finally:
