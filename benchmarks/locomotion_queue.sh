@@ -40,11 +40,26 @@ step synthetic gfnn_cubic_3x3_l2x100 0
 # the stronger smoothness entry (amendment 2026-12-20 11:34): dog seed 0 after the L2 entries'
 step dog gfnn_cubic_3x3_smooth1e4 0
 step synthetic mann8_l2x100 0
-# 2. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds
-for s in 3 4 5; do
+# 2. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds;
+#    after seed 4, the Table 4-2 rows without any run (amendment 2026-12-21 06:00): claim (d)'s
+#    pair, then MANN 9, seed 0 on dog then synthetic, then their seeds 1-2 on dog
+for s in 3 4; do
     step dog gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s
     step dog mann8 $s
 done
+for ds in dog synthetic; do
+    step $ds gfnn_cubic_3x3_norestruct 0
+    step $ds mann8_restruct 0
+done
+for ds in dog synthetic; do
+    step $ds mann9 0
+    step $ds mann9_restruct 0
+done
+for s in 1 2; do
+    step dog gfnn_cubic_3x3_norestruct,mann8_restruct,mann9,mann9_restruct $s
+done
+step dog gfnn_cubic_3x3,gfnn_cubic_3x3_pruned 5
+step dog mann8 5
 # 3. the L2 and smoothness entries' second and third seeds
 step synthetic gfnn_cubic_3x3_smooth,gfnn_cubic_3x3_smooth1e4 0
 for s in 1 2; do
