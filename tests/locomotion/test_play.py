@@ -91,14 +91,20 @@ def test_path_mode_follows_each_lanes_copy_of_the_evaluation_path(tiny_runtime):
 def test_bad_requests_are_counted_and_never_reach_the_pose(tiny_runtime):
     rt, _ = tiny_runtime
     s = _session(rt, 1)
+    sent = []
     for d, v in [(math.nan, 100.0), (0.2, math.inf), (1e30, 50.0), (0.1, -5.0), (0.0, 1e9)]:
         s.set_request(d, v)
         msg = s.step()
         json.dumps(msg, allow_nan=False)
         assert np.isfinite(np.asarray(msg["characters"][0]["joints"])).all()
+        sent += msg["characters"][0]["warnings"]
     rec = msg["characters"][0]
     assert rec["control_ignored"] + rec["control_clamped"] >= 4
-    assert s.characters[0].warnings >= 1     # the controller's warnings are caught and counted
+    # the controller's warnings are caught, counted and sent as text in the frame they were raised
+    assert len(sent) == s.characters[0].warnings >= 1
+    assert all(isinstance(w, str) and 0 < len(w) <= 200 for w in sent)
+    assert any("clamped" in w for w in sent) and any("not finite" in w or "invalid" in w for w in sent)
+    assert s.step()["characters"][0]["warnings"] == []      # a good frame sends none
 
 
 def test_info_and_reset(tiny_runtime):

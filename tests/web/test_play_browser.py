@@ -24,8 +24,8 @@ the page's socket is answered with ``error``, shown in the page; nothing in the 
 no console or page error. Then: a third session is refused (``busy``, close code 1013, shown in
 a second page with its meaning), 50 malformed messages close the socket with 1008 (shown), and
 Reconnect opens a new session. Last, on a page whose frames are altered in the browser
-(``route_web_socket``): a character's diverged frames show its warning (the other's stays
-hidden) and its null joints are hidden with their bones, nothing NaN in the scene; a gamepad
+(``route_web_socket``): a character's diverged frames show its warning and the
+controller's warning text, as text (the other's stay hidden) and its null joints are hidden with their bones, nothing NaN in the scene; a gamepad
 (``navigator.getGamepads`` answered from the page) steers: the left stick's direction relative
 to the camera, its magnitude past the 0.15 dead zone x the maximum speed, the right trigger
 runs, the dead zone stands, Start pauses.
@@ -279,6 +279,7 @@ def test_play_page(server):
                         c["diverged"] = True
                         c["joints"][9] = None                 # LeftHand
                         c["joints"][13][1] = None             # RightForeArm, one component
+                        c["warnings"] = ["rollout diverged at <b>frame</b> 7", 3]   # shown as text only
                         message = json.dumps(d)
                     ws.send(message)
 
@@ -292,6 +293,9 @@ def test_play_page(server):
             _wait(pg3, f"{P}.characters[0].diverged", 5000)
             cards3 = pg3.locator("#cards .card")
             assert cards3.nth(0).locator(".warn").is_visible() and cards3.nth(1).locator(".warn").is_hidden()
+            # the controller's warning in words (markup not parsed, a non-string dropped); none for the other
+            assert cards3.nth(0).locator(".note").text_content() == "rollout diverged at <b>frame</b> 7"
+            assert cards3.nth(0).locator(".note b").count() == 0 and cards3.nth(1).locator(".note").is_hidden()
             assert not pg3.evaluate(f"{P}.characters[1].diverged")
             rig = pg3.evaluate(f"""(() => {{
                 const r = {P}.rig(0), joint = (j) => r.joints.find((s) => s.j === j).mesh.visible;

@@ -38,6 +38,8 @@ __all__ = ["PlaySession", "MODES"]
 
 MODES = ("stick", "path")
 _SPEED_WINDOW_S = 1.0        # the evaluation's actual-speed window (protocol §6)
+_WARNINGS_PER_FRAME = 4      # the controller's warnings raised this frame, sent as text (bounded)
+_WARNING_CHARS = 200
 
 
 @dataclass
@@ -151,6 +153,7 @@ class PlaySession:
                 warnings.simplefilter("always")
                 fr = c.step(control)
             ch.warnings += len(caught)
+            notes = [str(w.message)[:_WARNING_CHARS] for w in caught[:_WARNINGS_PER_FRAME]]
             ch.roots.append(fr.root.copy())
             r = np.asarray(ch.roots)
             speed = float(np.linalg.norm(r[-1] - r[0]) * self.fps / (len(r) - 1)) if len(r) > 1 else 0.0
@@ -163,7 +166,8 @@ class PlaySession:
                    "speed": round(speed, 1),
                    "gamma": None if fr.gamma is None else np.round(fr.gamma, 4).tolist(),
                    "diverged": bool(fr.diverged), "rejected": int(rep.rejected), "recoveries": int(rep.recoveries),
-                   "control_ignored": int(rep.control_ignored), "control_clamped": int(rep.control_clamped)}
+                   "control_ignored": int(rep.control_ignored), "control_clamped": int(rep.control_clamped),
+                   "warnings": notes}
             if ch.follower is not None:
                 h = ch.follower.history
                 rec.update({"path_error": round(float(h["distance"][-1]), 1),

@@ -152,6 +152,8 @@ function packFrame(msg) {
         rejected: int0(d.rejected), recoveries: int0(d.recoveries),
         ignored: int0(d.control_ignored), clamped: int0(d.control_clamped),
         pathError: fin(d.path_error), laps: fin(d.laps),
+        warnings: Array.isArray(d.warnings)
+          ? d.warnings.filter((w) => typeof w === 'string').slice(0, 4).map((w) => w.slice(0, 200)) : [],
       };
     }),
   };
@@ -267,6 +269,7 @@ class PlayChar {
     this.heightCm = 60;
     this.rootNow = [NaN, NaN];
     this.divergedAt = -1e9;
+    this.lastWarning = '';      // the controller's latest warning, as the server sent it
     this.divergedFrames = 0;
     this.plotN = Math.round(PLOT_S * 24);
     this.histReq = [];
@@ -345,6 +348,8 @@ class PlayChar {
     this.ui.laps = laps.v;
     this.ui.counts = el('div', 'counts');
     nums.appendChild(this.ui.counts);
+    this.ui.note = el('div', 'note');
+    nums.appendChild(this.ui.note);
     const gamma = el('div', 'gamma');
     this.ui.gammaCanvas = el('canvas', 'gamma-plot');
     this.ui.gammaCanvas.width = this.ui.gammaCanvas.height = 72;
@@ -411,6 +416,8 @@ class PlayChar {
       this.divergedAt = now;
       this.divergedFrames++;
     }
+    if (r.warnings.length) this.lastWarning = r.warnings[r.warnings.length - 1];
+    else if (!(r.rejected || r.recoveries || r.ignored || r.clamped)) this.lastWarning = '';   // after a reset
     if (!this.built) this.build(r.joints);
   }
 
@@ -519,6 +526,8 @@ class PlayChar {
     if (r.ignored || r.clamped) counts += ` · control ignored ${r.ignored}, clamped ${r.clamped}`;
     u.counts.textContent = counts;
     u.counts.classList.toggle('bad', r.rejected > 0 || r.recoveries > 0);
+    u.note.textContent = this.lastWarning;
+    u.note.title = this.lastWarning;
     u.card.classList.toggle('diverged', now - this.divergedAt < DIVERGED_HOLD_MS);
     u.gamma.hidden = !this.gammaShown;
     if (this.gammaShown) this.drawGamma();
