@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/gesture.py [--epochs 100] [--seeds 0,1,2] [--runs runs/gesture_bench]
     .venv/bin/python benchmarks/gesture.py --report-only      # rebuild JSON + page from finished runs
     .venv/bin/python benchmarks/gesture.py --label-onset cut --seeds 0   # the label-onset amendment
+    .venv/bin/python benchmarks/gesture.py --arch window --epochs 300 --seeds 0   # the architecture amendment
 
 The pre-registered protocol is docs/results/gesture_protocol.md. Each training seed is one
 resumable run (``RUNS/seed{N}``: checkpoints every 10 epochs; a killed run continues where it
@@ -31,9 +32,17 @@ FIGS = ROOT / "docs" / "results" / "gesture"
 DISCUSSION = ROOT / "benchmarks" / "gesture_discussion.md"
 
 
-def outputs(label_onset: str) -> dict:
+def outputs(label_onset: str, arch: str = "dilated") -> dict:
     """Where a variant's results go: the protocol (``windup``) writes gesture.json / gesture.md,
-    the label-onset amendment (``cut``) gesture_onset_cut.json / .md and its own runs folder."""
+    the label-onset amendment (``cut``) gesture_onset_cut.json / .md and its own runs folder, the
+    architecture amendment (``arch`` window / frame) gesture_arch_{arch}.json and its runs folder
+    (its page, comparing the architectures, is made by benchmarks/gesture_arch.py)."""
+    if arch != "dilated":
+        if label_onset != "windup":
+            raise SystemExit("the architecture amendment uses the protocol's wind-up onset only")
+        n = f"gesture_arch_{arch}"
+        return {"json": RESULTS / f"{n}.json", "page": None, "figs": ROOT / "docs" / "results" / "gesture_arch" / arch,
+                "discussion": None, "runs": ROOT / "runs" / f"gesture_bench_arch_{arch}", "name": n}
     if label_onset == "windup":
         return {"json": RESULTS / "gesture.json", "page": PAGE, "figs": FIGS, "discussion": DISCUSSION,
                 "runs": ROOT / "runs" / "gesture_bench", "name": "gesture"}
@@ -50,11 +59,13 @@ THESIS_TABLE_5_1 = {
 }
 
 
-def run_seed(seed: int, epochs: int, runs: Path, threads: int, data, reevaluate: bool = False) -> dict:
+def run_seed(seed: int, epochs: int, runs: Path, threads: int, data, reevaluate: bool = False,
+             arch: str = "dilated") -> dict:
     """Train (or resume) one seed, evaluate it once (or again with ``reevaluate``: after a
     change to the evaluation code), return its evaluation. The cached evaluation records the
     commit it was made at."""
     from gfnn.gesture.evaluate import evaluate
+    from gfnn.gesture.model import GestureNetConfig
     from gfnn.gesture.runtime import load_gesture_model
     from gfnn.gesture.train import GestureTrainConfig, train_gesture
 
@@ -65,12 +76,13 @@ def run_seed(seed: int, epochs: int, runs: Path, threads: int, data, reevaluate:
         if ev.get("epochs") == epochs:
             return ev
     cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
-    train_gesture(data["train"], data["val"], cfg=cfg, out_dir=out, resume=True,
+    train_gesture(data["train"], data["val"], GestureNetConfig(arch=arch), cfg, out_dir=out, resume=True,
                   meta={"data": data["info"]})
     model = load_gesture_model(out / "model.json")
     ev = evaluate(model, data["test"], data["idle"])
     ev["epochs"] = epochs
     ev["seed"] = seed
+    ev["arch"] = model.arch
     ev["evaluated_at_commit"] = metadata()["git_commit"]
     ev["model_meta"] = {k: model.meta[k] for k in ("steps", "steps_per_epoch", "train_frames", "seam_fraction",
                                                    "class_counts") if k in model.meta}
@@ -263,6 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=Path, default=None, help="runs folder (default: runs/gesture_bench[_onset_cut])")
     ap.add_argument("--label-onset", choices=("windup", "cut"), default="windup",
                     help="button press at the wind-up (protocol) or at the cut (amendment, own result files)")
+    ap.add_argument("--arch", choices=("dilated", "window", "frame"), default="dilated",
+                    help="the thesis's dilated stack, or a design it argues against (amendment 2026-12-21 06:04)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--report-only", action="store_true", help="only seeds already evaluated")
     ap.add_argument("--reevaluate", action="store_true", help="evaluate finished runs again (new evaluation code)")
@@ -270,7 +284,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from gfnn.gesture.dataset import GestureDataConfig, procedural_data
 
-    out = outputs(args.label_onset)
+    out = outputs(args.label_onset, args.arch)
     runs = args.runs or out["runs"]
     cfg = GestureDataConfig(seed=0, label_onset=args.label_onset)
     data = procedural_data(cfg)
@@ -282,7 +296,7 @@ def main(argv=None) -> int:
             if cache.exists():
                 evals.append(json.loads(cache.read_text()))
             continue
-        evals.append(run_seed(s, args.epochs, runs, args.threads, data, args.reevaluate))
+        evals.append(run_seed(s, args.epochs, runs, args.threads, data, args.reevaluate, args.arch))
         rec = [evals[-1]["classes"][DISPLAY[k]]["recall"] for k in LABELS[:-1]]
         print(f"seed {s}: strike recall {min(rec):.3f}-{max(rec):.3f}, progress MAE mid "
               f"{evals[-1]['progress_mae_mid']:.3f}", flush=True)
@@ -306,8 +320,12 @@ def main(argv=None) -> int:
     })
     res["claims"] = claims(res)
     res["label_onset"] = args.label_onset
+    res["arch"] = args.arch
     res["figures"] = figures(evals, data, runs, out)
     write_json(out["json"], res)
+    if out["page"] is None:
+        print(f"wrote {out['json']} (the comparison page: python benchmarks/gesture_arch.py)")
+        return 0
     out["page"].write_text(page(res, out["discussion"]))
     print(f"wrote {out['json']} and {out['page']}")
     return 0

@@ -41,7 +41,7 @@ step synthetic gfnn_cubic_3x3_l2x100 0
 step dog gfnn_cubic_3x3_smooth1e4 0
 step synthetic mann8_l2x100 0
 # 2. seeds 3-5 of the headline pair (claim c needs six), the pruned twin on the same seeds;
-#    after seed 4, the Table 4-2 rows without any run (amendment 2026-12-21 06:00): claim (d)'s
+#    after seed 4, the Table 4-2 rows without any run (amendment 2026-12-21 05:55): claim (d)'s
 #    pair, then MANN 9, seed 0 on dog then synthetic, then their seeds 1-2 on dog
 for s in 3 4; do
     step dog gfnn_cubic_3x3,gfnn_cubic_3x3_pruned $s

@@ -81,6 +81,19 @@ def test_errors_are_clear(workspace, tmp_path):
     assert r.exit_code == 2 and "not found" in r.output
     r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--label-onset", "later"])
     assert r.exit_code == 2 and "label_onset" in r.output
+    r = runner.invoke(app, ["gesture", "train", "--out", str(tmp_path / "y"), "--data", str(workspace / "takes"),
+                            "--arch", "lstm"])
+    assert r.exit_code == 2 and "dilated, window, frame" in r.output
+
+
+def test_train_a_baseline_architecture(workspace):
+    d = workspace / "frame_run"
+    r = runner.invoke(app, ["gesture", "train", "--out", str(d), "--data", str(workspace / "takes"),
+                            "--epochs", "1", "--hidden", "8,8", "--val-fraction", "0.34", "--arch", "frame"])
+    assert r.exit_code == 0, r.output
+    assert json.loads((d / "model.json").read_text())["model"]["arch"] == "frame"
+    r = runner.invoke(app, ["gesture", "evaluate", str(d / "model.json"), "--test", str(workspace / "takes"), "--json"])
+    assert r.exit_code == 0, r.output
 
 
 def test_from_bvh(tmp_path, arms):

@@ -93,6 +93,8 @@ def train(
     val_fraction: float = typer.Option(0.1, help="with --data: share of takes held out for validation"),
     hidden: str = typer.Option("100,100", help="hidden channels per layer (thesis: 100,100)"),
     label_onset: str = typer.Option("windup", help="procedural data: button pressed at the 'windup' (protocol) or the 'cut'"),
+    arch: str = typer.Option("dilated", help="'dilated' (the thesis's stack), or the designs it argues against: "
+                             "'window' (flat 64-frame window MLP), 'frame' (single-frame MLP)"),
 ) -> None:
     """Train a recogniser with the thesis's architecture and loss (eq. 5.4-5.8)."""
     from gfnn.gesture.model import GestureNetConfig
@@ -102,7 +104,7 @@ def train(
     try:
         tr, val, info = _data(data, seed, val_fraction, label_onset)
         sizes = tuple(int(h) for h in hidden.split(","))
-        net_cfg = GestureNetConfig(hidden=sizes)
+        net_cfg = GestureNetConfig(hidden=sizes, arch=arch)
         cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
     except (RecordingError, ValueError) as exc:
         _fail(str(exc))

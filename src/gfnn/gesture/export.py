@@ -3,8 +3,9 @@
 The graph takes a window of raw features ``x (batch, frames, 12)`` (the :data:`LAYOUT`
 columns, computed by the engine as in :mod:`gfnn.gesture.features`) and returns
 ``y (batch, frames - R + 1, S + 2)``: the S strike scores, the No-gesture score
-``1 - max``, and progress, for every frame with a full receptive field ``R`` (64). An engine
-keeps the last 64 feature frames and reads the last row; the numpy runtime's
+``1 - max``, and progress, for every frame with a full receptive field ``R`` (64; 1 for the
+single-frame MLP, ``gfnn.gesture.receptive_field`` in the metadata). An engine
+keeps the last R feature frames and reads the last row; the numpy runtime's
 :class:`~gfnn.gesture.runtime.GestureRecognizer` is the reference (tested equal).
 Ops: Conv (dilated), Tanh, Sigmoid, ReduceMax, Sub, Div, Clip, Concat, Transpose.
 """
@@ -29,7 +30,7 @@ def to_torch(model: GestureModel):
     c = model.config
     net = GestureNet(GestureNetConfig(in_features=c["in_features"], hidden=tuple(c["hidden"]), kernel=c["kernel"],
                                       dropout=float(c.get("dropout", 0.0)), clip=float(c["clip"]),
-                                      labels=tuple(c["labels"])))
+                                      labels=tuple(c["labels"]), arch=model.arch))
     with torch.no_grad():
         for p, w in zip(net.weights, model.weights):
             p.copy_(torch.as_tensor(w, dtype=torch.float32))

@@ -8,6 +8,8 @@ Eq. 5.4-5.5 (lines 3196-3214): layer ``i + 1`` (``i = 0 .. H``) computes its out
 with kernels ``W (K, D_i, D_{i+1})`` stored in the thesis's layout (``k = K`` multiplies the
 current frame), so the output sees the latest ``K^{H+1}`` frames (64 for ``K = 4, H = 2``).
 Hidden layers: 100 channels, tanh; dropout 0.5 on hidden outputs in training (line 3313).
+``GestureNetConfig.arch`` also builds the two designs the thesis argues against, a flat window
+MLP and a single-frame MLP, as the same stack with other taps (:mod:`gfnn.gesture.arch`).
 
 Output (lines 3239-3256): eight independent sigmoid units ``c`` for the strikes, *No gesture*
 as ``1 - max(c)`` (so it wins only when no strike reaches 0.5), and one sigmoid progress unit.
@@ -34,6 +36,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from gfnn.behaviour.directions import LABELS, STRIKES
+from gfnn.gesture.arch import ARCHITECTURES, layer_geometry, receptive_field
 from gfnn.gesture.features import LAYOUT
 
 N_STRIKES = len(STRIKES)
@@ -50,8 +53,11 @@ class GestureNetConfig:
     dropout: float = 0.5
     clip: float = 10.0
     labels: tuple[str, ...] = field(default=LABELS)
+    arch: str = "dilated"       # or "window" / "frame" (gfnn.gesture.arch), the thesis's alternatives
 
     def __post_init__(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f"GestureNetConfig.arch must be one of {', '.join(ARCHITECTURES)}, got {self.arch!r}")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "labels", tuple(self.labels))
         if self.kernel < 2:
@@ -70,13 +76,22 @@ class GestureNetConfig:
         return len(self.labels) - 1 + 1  # strikes + progress
 
     @property
+    def taps(self) -> tuple[int, ...]:
+        """Taps per layer (``K`` each for the dilated stack)."""
+        return layer_geometry(self.arch, self.kernel, len(self.hidden) + 1)[0]
+
+    @property
     def dilations(self) -> tuple[int, ...]:
-        return tuple(self.kernel ** i for i in range(len(self.hidden) + 1))
+        return layer_geometry(self.arch, self.kernel, len(self.hidden) + 1)[1]
 
     @property
     def receptive_field(self) -> int:
-        """Frames each output sees: ``K^(H+1)``."""
-        return self.kernel ** (len(self.hidden) + 1)
+        """Frames each output sees: ``K^(H+1)`` (dilated, window), 1 (frame)."""
+        return receptive_field(self.taps, self.dilations)
+
+    def parameters_count(self) -> int:
+        sizes = [self.in_features, *self.hidden, self.out_features]
+        return sum(k * a * b + b for k, a, b in zip(self.taps, sizes[:-1], sizes[1:]))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -94,9 +109,9 @@ class GestureNet(nn.Module):
         sizes = [cfg.in_features, *cfg.hidden, cfg.out_features]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
-        for d_in, d_out in zip(sizes[:-1], sizes[1:]):
-            bound = 1.0 / np.sqrt(cfg.kernel * d_in)
-            self.weights.append(nn.Parameter(torch.empty(cfg.kernel, d_in, d_out).uniform_(-bound, bound)))
+        for k, d_in, d_out in zip(cfg.taps, sizes[:-1], sizes[1:]):
+            bound = 1.0 / np.sqrt(k * d_in)
+            self.weights.append(nn.Parameter(torch.empty(k, d_in, d_out).uniform_(-bound, bound)))
             self.biases.append(nn.Parameter(torch.zeros(d_out)))
         self.register_buffer("mean", torch.zeros(cfg.in_features))
         self.register_buffer("std", torch.ones(cfg.in_features))

@@ -26,6 +26,7 @@ import csv
 import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -213,7 +214,7 @@ def load_npz(path: str | os.PathLike) -> Recording:
                              name=str(z["name"]) if "name" in z.files else path.stem, meta=meta)
     except RecordingError as exc:
         raise RecordingError(f"{path}: {exc}") from None
-    except (OSError, ValueError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise RecordingError(f"{path}: not a readable recording ({exc})") from None
 
 
@@ -237,18 +238,24 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     if scale is None:
         raise RecordingError(f"{path}: units must be 'cm' or 'm', got {units!r}")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a spreadsheet's byte order mark is not a column name
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}); save the CSV as UTF-8") from None
     reader = csv.DictReader(io.StringIO(text))
     cols = reader.fieldnames or []
     missing = [c for c in ("t", *CSV_POSE_COLUMNS, "label") if c not in cols]
     if missing:
         raise RecordingError(f"{path}: line 1: missing column(s) {', '.join(missing)}")
     has_button, has_prog = "button" in cols, "progress" in cols
-    ts, pose, labels, button, prog = [], [], [], [], []
+    ts, pose, labels, button, prog, lines = [], [], [], [], [], []
     for row in reader:
         line = reader.line_num
+        if None in row or None in row.values():  # csv puts extra cells under None, missing ones as None
+            n = len(row) - 1 + len(row[None]) if None in row else sum(v is not None for v in row.values())
+            raise RecordingError(f"{path}: line {line}: {n} cells, the header has {len(cols)} (truncated or misaligned row)")
+        lines.append(line)
         try:
             ts.append(float(row["t"]))
             pose.append([float(row[c]) if row[c] not in ("", None) else np.nan for c in CSV_POSE_COLUMNS])
@@ -274,14 +281,17 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     if len(ts) < 2:
         raise RecordingError(f"{path}: needs at least two data rows, got {len(ts)}")
     t = np.asarray(ts)
+    if not np.isfinite(t).all():
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise RecordingError(f"{path}: line {lines[i]}: column 't' must be a finite number, got {t[i]}")
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0])
-        raise RecordingError(f"{path}: line {i + 3}: column 't' must increase ({t[i]} then {t[i + 1]})")
+        raise RecordingError(f"{path}: line {lines[i + 1]}: column 't' must increase ({t[i]} then {t[i + 1]})")
     step = float(np.median(dt))
     if np.any(np.abs(dt - step) > 0.1 * step):
         i = int(np.flatnonzero(np.abs(dt - step) > 0.1 * step)[0])
-        raise RecordingError(f"{path}: line {i + 3}: uneven time step ({dt[i]:.5f} s, median {step:.5f} s); "
+        raise RecordingError(f"{path}: line {lines[i + 1]}: uneven time step ({dt[i]:.5f} s, median {step:.5f} s); "
                              "resample the recording to a fixed rate first")
     rate = float(fps) if fps is not None else 1.0 / step
     if fps is None and abs(rate - round(rate)) < 1e-3 * rate:

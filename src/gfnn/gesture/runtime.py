@@ -11,14 +11,16 @@ No torch here (a test checks it): a game or a VR client loads ``<name>.json`` +
 * :class:`GestureRecognizer` is the per-frame module of §5.4 (lines 2897-2926): each
   ``step`` takes one tracked sample of head and hands and returns the current gesture label
   and its progress. It keeps the body-frame filter state (eq. 5.1) and, per layer, a ring of
-  the last ``(K - 1) K^i + 1`` inputs, so a frame costs one small matrix product per tap.
+  the last ``(k_i - 1) d_i + 1`` inputs (``(K - 1) K^i + 1`` for the dilated stack), so a frame
+  costs one small matrix product per tap. The window and single-frame MLPs of
+  :mod:`gfnn.gesture.arch` run on the same code (other taps and dilations).
   A missing or non-finite sample is replaced by the last valid one (a warning counter is
   kept); the recogniser never returns NaN.
 
 File format (``format: "gfnn-gesture"``, version 1): the JSON header holds the architecture
 (:class:`~gfnn.gesture.model.GestureNetConfig` fields), the feature layout, the body-frame
-settings, the class weights and training provenance; the safetensors file holds
-``layer{i}.weight (K, D_in, D_out)``, ``layer{i}.bias``, ``input.mean``, ``input.std``, with
+settings, the class weights and training provenance (``model.arch``: ``dilated`` when absent);
+the safetensors file holds ``layer{i}.weight (taps, D_in, D_out)``, ``layer{i}.bias``, ``input.mean``, ``input.std``, with
 the tensor file's sha256 in the header. Loading checks every field and names it on error.
 """
 
@@ -34,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from gfnn.fsutil import atomic_write_bytes
+from gfnn.gesture.arch import ARCHITECTURES, layer_geometry, receptive_field
 from gfnn.gesture.body import TAU_THESIS, BodyFilter
 from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, features_from_body, hand_in_body
 from gfnn.io.modelfile import ModelFileError, model_paths, sha256_file
@@ -70,11 +73,17 @@ def save_gesture_model(path: str | os.PathLike, config: dict, tensors: dict[str,
     return jpath
 
 
+def _geometry(cfg: dict) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Taps and dilations per layer of a header's ``model`` (no ``arch``: a version-1 file of
+    the dilated stack)."""
+    return layer_geometry(cfg.get("arch", "dilated"), cfg["kernel"], len(cfg["hidden"]) + 1)
+
+
 def _expected(cfg: dict) -> dict[str, tuple[int, ...]]:
     sizes = [cfg["in_features"], *cfg["hidden"], len(cfg["labels"])]
     out = {"input.mean": (cfg["in_features"],), "input.std": (cfg["in_features"],)}
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        out[f"layer{i}.weight"] = (cfg["kernel"], a, b)
+    for i, (k, a, b) in enumerate(zip(_geometry(cfg)[0], sizes[:-1], sizes[1:])):
+        out[f"layer{i}.weight"] = (k, a, b)
         out[f"layer{i}.bias"] = (b,)
     return out
 
@@ -92,19 +101,37 @@ class GestureModel:
 
     @property
     def kernel(self) -> int:
+        """The base kernel ``K`` (the dilated stack's taps per layer)."""
         return int(self.config["kernel"])
+
+    @property
+    def arch(self) -> str:
+        return str(self.config.get("arch", "dilated"))
 
     @property
     def labels(self) -> tuple[str, ...]:
         return tuple(self.config["labels"])
 
     @property
+    def taps(self) -> list[int]:
+        return [int(w.shape[0]) for w in self.weights]
+
+    @property
     def dilations(self) -> list[int]:
-        return [self.kernel ** i for i in range(len(self.weights))]
+        return list(_geometry(self.config)[1])
 
     @property
     def receptive_field(self) -> int:
-        return self.kernel ** len(self.weights)
+        return receptive_field(self.taps, self.dilations)
+
+    @property
+    def parameters(self) -> int:
+        return int(sum(w.size + b.size for w, b in zip(self.weights, self.biases)))
+
+    @property
+    def multiply_adds(self) -> int:
+        """Per streamed frame: one product per tap and layer (the normalisation not counted)."""
+        return int(sum(w.size for w in self.weights))
 
     def normalise(self, x: np.ndarray) -> np.ndarray:
         clip = float(self.config["clip"])
@@ -141,6 +168,8 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
         raise ModelFileError(jpath, "model.hidden", f"must be positive integers, got {cfg['hidden']!r}")
     if cfg["kernel"] < 2:
         raise ModelFileError(jpath, "model.kernel", f"must be >= 2, got {cfg['kernel']}")
+    if cfg.get("arch", "dilated") not in ARCHITECTURES:
+        raise ModelFileError(jpath, "model.arch", f"must be one of {list(ARCHITECTURES)}, got {cfg.get('arch')!r}")
     if not (np.isfinite(cfg["clip"]) and cfg["clip"] > 0):
         raise ModelFileError(jpath, "model.clip", f"must be a positive number, got {cfg['clip']!r}")
     if cfg["in_features"] != LAYOUT.size:
@@ -195,7 +224,7 @@ def _layer(h: np.ndarray, w: np.ndarray, b: np.ndarray, dil: int) -> np.ndarray:
     k = w.shape[0]
     n = h.shape[-2] - (k - 1) * dil
     out = np.broadcast_to(b, (*h.shape[:-2], n, w.shape[2])).copy()
-    for j in range(k):  # K taps (4), not frames
+    for j in range(k):  # taps (4; 64 in the window MLP's first layer), not frames
         out += h[..., j * dil: j * dil + n, :] @ w[j]
     return out
 
@@ -312,7 +341,7 @@ class GestureRecognizer:
             self._hist = []
             v = h
             for i, (w, b, d) in enumerate(zip(m.weights, m.biases, m.dilations)):
-                self._hist.append(np.repeat(v[None], (m.kernel - 1) * d + 1, axis=0))
+                self._hist.append(np.repeat(v[None], (w.shape[0] - 1) * d + 1, axis=0))
                 v = v @ w.sum(0) + b
                 if i < len(m.weights) - 1:
                     v = np.tanh(v)
@@ -322,7 +351,7 @@ class GestureRecognizer:
             ring = self._hist[i]
             ring[:-1] = ring[1:]
             ring[-1] = v
-            v = b + sum(ring[j * d] @ w[j] for j in range(m.kernel))
+            v = b + np.tensordot(ring[::d], w, axes=([0, 1], [0, 1]))   # taps spaced d apart
             if i < n - 1:
                 v = np.tanh(v)
         sc, prog = scores(v)
