@@ -175,6 +175,29 @@ def test_invalid_toml_and_json_syntax(write_machine):
     assert "invalid JSON" in str(e) and "line 1" in str(e)
 
 
+@pytest.mark.parametrize("old, new, field", [
+    ('to = "B"', 'to = ["B"]', "states.A.transitions[0].to"),
+    ('on = "go"', 'on = ["go"]', "states.A.transitions[0].on"),
+    ('initial = "A"', 'initial = ["A"]', "machine.initial"),
+    ('fields = { direction = "direction" }', "fields = [1, {a = 1}]", "events.go.fields"),
+])
+def test_names_of_the_wrong_type(write_machine, old, new, field):
+    """A list or table where a name belongs is a MachineError naming the field, not a raw
+    TypeError (unhashable type) from the validator."""
+    e = _err(write_machine, _text().replace(old, new))
+    assert any(w.endswith(field) for w, _ in e.problems), str(e)
+
+
+def test_encoding_problems(write_machine, tmp_path):
+    p = tmp_path / "m.toml"
+    p.write_bytes(_text().encode() + b"# \xff\n")
+    with pytest.raises(MachineError, match="not UTF-8") as ei:
+        load_machine(p)
+    assert str(p) in str(ei.value)
+    p.write_bytes(b"\xef\xbb\xbf" + _text().encode())  # a byte order mark (Windows editors)
+    assert load_machine(p).initial == "A"
+
+
 def test_several_problems_are_reported_together(write_machine):
     text = _text().replace('to = "B"', 'to = "Bee"').replace('on = "go"', 'on = "goo"')
     e = _err(write_machine, text)

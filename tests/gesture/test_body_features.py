@@ -256,3 +256,34 @@ def test_csv_loader(tmp_path):
     p.write_text("t,label\n0,none\n")
     with pytest.raises(RecordingError, match="missing column"):
         load_csv(p)
+
+
+def test_csv_loader_rejects_malformed_files(tmp_path):
+    """Truncated rows, non-finite times and non-UTF-8 bytes raise RecordingError naming the
+    file and the (physical) line; a spreadsheet's byte order mark is accepted."""
+    pose = [0, 160, 0, 0, 0, 0, 1] + [10, 120, 40, 0, 0, 0, 1] * 2
+    rows = [[i / 90, *pose, "none", 0] for i in range(6)]
+    text = _csv(rows)
+    p = tmp_path / "take.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert len(load_csv(p)) == 6
+    p.write_text(text[: len(text) - 30])  # cut inside the last row, as a crashed recorder leaves it
+    with pytest.raises(RecordingError, match=r"take\.csv: line 7: \d+ cells, the header has 24"):
+        load_csv(p)
+    rows[3][0] = "nan"
+    p.write_text(_csv(rows))
+    with pytest.raises(RecordingError, match=r"take\.csv: line 5: column 't' must be a finite number"):
+        load_csv(p)
+    rows[3][0] = 3 / 90
+    lines = _csv(rows).splitlines()
+    p.write_text("\n".join([lines[0], "", "", *lines[1:3], lines[2], *lines[3:]]) + "\n")  # blank lines, a repeat
+    with pytest.raises(RecordingError, match=r"take\.csv: line 6: column 't' must increase"):
+        load_csv(p)
+    p.write_bytes(text.encode() + b"\xff\n")
+    with pytest.raises(RecordingError, match=r"take\.csv: not UTF-8"):
+        load_csv(p)
+    (tmp_path / "cut.npz").write_bytes(b"PK\x03\x04 truncated")
+    (tmp_path / "empty.npz").write_bytes(b"")
+    for name in ("cut.npz", "empty.npz"):
+        with pytest.raises(RecordingError, match=rf"{name}: not a readable recording"):
+            load_npz(tmp_path / name)

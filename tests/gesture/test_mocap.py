@@ -44,6 +44,23 @@ def test_segments_label_with_linear_progress(tmp_path, arms):
         read_segments(p)
 
 
+def test_segments_file_errors_name_the_physical_line(tmp_path):
+    """Infinite times, non-UTF-8 bytes are named errors; blank lines do not shift the line
+    numbers; a byte order mark is not part of the first column's name."""
+    p = tmp_path / "seg.csv"
+    p.write_text("start_s,end_s,label\n0,inf,up\n")
+    with pytest.raises(RecordingError, match=r"seg\.csv: line 2: need 0 <= start_s < end_s"):
+        read_segments(p)
+    p.write_text("start_s,end_s,label\n\n\n0,x,up\n")
+    with pytest.raises(RecordingError, match=r"seg\.csv: line 4: need numeric columns"):
+        read_segments(p)
+    p.write_bytes(b"start_s,end_s,label\n0,1,\xff\n")
+    with pytest.raises(RecordingError, match=r"seg\.csv: not UTF-8"):
+        read_segments(p)
+    p.write_bytes(b"\xef\xbb\xbfstart_s,end_s,label\n0,1,up\n")
+    assert read_segments(p) == [(0.0, 1.0, 0)]
+
+
 def test_missing_joint_is_named(arms):
     m = arms()
     sk = Skeleton(["Hips", "Spine"], np.array([-1, 0]), np.zeros((2, 3)))

@@ -183,6 +183,16 @@ def test_model_file_errors_name_the_field(trained, tmp_path):
         load_gesture_model(tmp_path / "nothing")
 
 
+def test_unreadable_header_is_a_model_file_error(tmp_path):
+    """A header that is not UTF-8 (or not JSON) raises ModelFileError naming the file."""
+    (tmp_path / "m.json").write_bytes(b'{"format": "gfnn-gesture\xff"}')
+    with pytest.raises(ModelFileError, match=r"m\.json: not a readable JSON header"):
+        load_gesture_model(tmp_path / "m.json")
+    (tmp_path / "m.json").write_text('{"format": ')
+    with pytest.raises(ModelFileError, match=r"m\.json: not a readable JSON header"):
+        load_gesture_model(tmp_path / "m")
+
+
 def test_runtime_imports_no_torch():
     code = "import sys, gfnn.gesture.runtime, gfnn.gesture.evaluate; print(any(m == 'torch' for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -124,6 +124,45 @@ def test_header_field_errors_name_the_field(saved, edit, field):
     assert ei.value.field == field and "m.json" in str(ei.value)
 
 
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda h: h["model"].update(activation="wiggle"), "model.activation"),
+        (lambda h: h["gamma"].update(params={"columns": [100, 1]}), "gamma"),
+        (lambda h: h["gamma"].update(name="nosuch"), "gamma"),
+        (lambda h: h["normalization"]["input"].update(constant=[10**6]), "normalization.input.constant"),
+        (lambda h: h["normalization"]["input"].update(constant="abc"), "normalization.input.constant"),
+        (lambda h: h["normalization"]["input"].update(pooled=[["x", 5]]), "normalization.input.pooled"),
+        (lambda h: h.update(meta=[1]), "meta"),
+        (lambda h: h["tensors"].update(file=""), "tensors.file"),
+    ],
+)
+def test_header_errors_are_found_by_both_loaders(saved, edit, field):
+    """Fields that the torch loader used to trip over later (raw TypeError), or that the numpy
+    runtime accepted and then failed on (or ignored) at predict time, are rejected on load by
+    both, naming the header and the field."""
+    from gfnn.runtime import load_runtime
+
+    jpath, _ = saved
+    _edit_header(jpath, edit)
+    for loader in (load_model, load_runtime):
+        with pytest.raises(ModelFileError) as ei:
+            loader(jpath)
+        assert ei.value.field == field and "m.json" in str(ei.value), (loader, str(ei.value))
+
+
+def test_directories_in_place_of_files(saved):
+    jpath, spath = saved
+    spath.unlink()
+    spath.mkdir()
+    with pytest.raises(ModelFileError, match=r"m\.safetensors: tensor file named by m\.json is not a file"):
+        load_model(jpath)
+    jpath.unlink()
+    jpath.mkdir()
+    with pytest.raises(ModelFileError, match=r"m\.json: model header is not a file"):
+        load_model(jpath)
+
+
 def test_mismatched_architecture_and_tensor_files(saved, tmp_path):
     jpath, spath = saved
     # a header whose architecture disagrees with the tensors (hash still matches)

@@ -478,3 +478,41 @@ def test_start_assist_kicks_a_still_character_then_hands_back_the_request(tiny_r
 def test_a_bad_start_assist_is_refused(bad):
     with pytest.raises(ValueError, match="start_assist|still_speed"):
         ControllerConfig(**bad)
+
+
+@pytest.fixture()
+def locomotion_model_file(tmp_path):
+    """An untrained 210 -> 351 model file with a minimal meta.locomotion (initial_input)."""
+    from gfnn.io import save_model
+    from gfnn.io.examples import example_predictor
+
+    pred = example_predictor("mlp", in_features=210, out_features=351, hidden=(8,))
+    return save_model(tmp_path / "m", pred, meta={"locomotion": {"initial_input": [0.0] * 210}})
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda m: m.update(locomotion=[1]), "field 'meta.locomotion' must be an object"),
+    (lambda m: m["locomotion"].update(spec=[1]), "field 'meta.locomotion.spec'"),
+    (lambda m: m["locomotion"].update(spec={"past": 3}, initial_input=[0.0] * 198),
+     "the model maps 210 -> 351 features, the features of meta.locomotion.spec are 198 -> 351"),
+    (lambda m: m["locomotion"].update(skeleton={"parents": [-1, 0], "offsets": [[0, 0, 0]]}),
+     r"field 'meta.locomotion.skeleton': parents \(2,\) and offsets \(1, 3\)"),
+    (lambda m: m["locomotion"].update(turn_envelope=[1]), "field 'meta.locomotion.turn_envelope'"),
+    (lambda m: m["locomotion"].update(turn_envelope={"speed_cm_s": [0, 100], "max_turn_rad_s": [1]}),
+     "field 'meta.locomotion.turn_envelope'"),
+])
+def test_load_controller_names_malformed_meta(locomotion_model_file, edit, match):
+    """A model file whose meta.locomotion has the wrong types or sizes is a ValueError naming
+    the file and the field on load, not a raw AttributeError/TypeError or a controller that
+    fails (or reads garbage) frames later."""
+    import json
+
+    from gfnn.locomotion.controller import load_controller
+
+    jpath = locomotion_model_file
+    assert isinstance(load_controller(jpath), Controller)
+    h = json.loads(jpath.read_text())
+    edit(h["meta"])
+    jpath.write_text(json.dumps(h))
+    with pytest.raises(ValueError, match=rf"m\.json: {match}"):
+        load_controller(jpath)

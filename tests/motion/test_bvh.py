@@ -168,6 +168,19 @@ def test_error_is_a_value_error():
     assert issubclass(BVHError, ValueError)
 
 
+def test_byte_order_mark_and_empty_file(tmp_path):
+    """A UTF-8 byte order mark (Windows exporters write one) is not content; an empty file's
+    error points at line 1, not line 0."""
+    f = tmp_path / "bom.bvh"
+    f.write_bytes(b"\xef\xbb\xbf" + SMALL.encode())
+    m = load_bvh(f)
+    assert m.num_frames == 2 and m.skeleton.names[0] == "Hips"
+    (tmp_path / "empty.bvh").write_bytes(b"")
+    with pytest.raises(BVHError, match=r"empty\.bvh, line 1: unexpected end of file") as ei:
+        load_bvh(tmp_path / "empty.bvh")
+    assert ei.value.line == 1
+
+
 def test_absurd_frame_count_does_not_allocate():
     text = SMALL.replace("Frames: 2", "Frames: 1999999")
     tracemalloc.start()

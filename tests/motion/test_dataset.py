@@ -98,6 +98,32 @@ seed = 3
         load_dataset(cfg_file)
 
 
+@pytest.mark.parametrize("toml, match", [
+    ('right_handed = "false"', "field 'right_handed' must be true or false"),   # was read as True
+    ('[roles]\nfeet = "LeftFoot"', "field 'roles.feet' must be a list of joint names"),  # was 8 letters
+    ("fps = nan", "fps must be >= 0"),
+    ("fps = inf", "fps must be >= 0"),
+    ('fps = "fast"', "field 'fps' must be a number"),
+    ("roles = 3", "field 'roles' must be a table"),
+    ('[roles]\nhead = ["Head"]', "field 'roles.head' must be a joint name"),
+    ("[split]\ntest_fraction = 2.0", r"field 'split.test_fraction' must be in \[0, 1\)"),
+    ('[split]\nseed = "a"', "field 'split.seed' must be an integer"),
+])
+def test_config_fields_of_the_wrong_type(tmp_path, toml, match):
+    """Every ill-typed or out-of-range field is a ValueError naming the file and the field,
+    not a raw TypeError or a silently wrong config."""
+    f = tmp_path / "ds.toml"
+    f.write_text(f'path = "clips"\n{toml}\n')
+    with pytest.raises(ValueError, match=rf"ds\.toml: {match}"):
+        DatasetConfig.from_toml(f)
+    f.write_text('path = 3\n')
+    with pytest.raises(ValueError, match=r"ds\.toml: field 'path' must be a path string"):
+        DatasetConfig.from_toml(f)
+    f.write_bytes(b'path = "clips\xff"\n')
+    with pytest.raises(ValueError, match=r"ds\.toml: not UTF-8"):
+        DatasetConfig.from_toml(f)
+
+
 def test_bandai_as_dataset(bandai_dir, tmp_path):
     """The Bandai files are cm, y up, right-handed (``_L`` on the character's left) and
     face +z: walking clips move along the facing direction derived from the hip and

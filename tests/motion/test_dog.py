@@ -144,3 +144,56 @@ def test_shared_rest_pose_is_symmetric_so_mirror_keeps_the_skeleton(dog_dir):
     w = dog.load_joint_pos(dog_dir / "joint_pos" / "dog_walk01_joint_pos.txt", fps=None,
                            skeleton=sk)
     assert np.abs(w.global_positions() - raw).max() < 0.05  # still exact to < 0.5 mm
+
+
+def _dog_npz(path, **over):
+    """A small synthetic clip in the npz layout (no real data needed), fields overridden."""
+    T = 3
+    d = {"positions": np.zeros((T, 27, 3)), "quaternions": np.tile([0.0, 0.0, 0.0, 1.0], (T, 27, 1)),
+         "bone_names": np.array(dog.DOG_JOINTS), "parent_indices": np.array(dog.DOG_PARENTS),
+         "framerate": np.array(60.0)}
+    d.update(over)
+    np.savez(path, **d)
+    return path
+
+
+def test_bad_npz_clips_raise_naming_file_and_field(tmp_path):
+    """Malformed npz clips raise ValueError naming the file and the field; none returns NaN
+    or a non-positive frame rate, and no numpy/zipfile error escapes."""
+    assert dog.read_npz(_dog_npz(tmp_path / "good.npz"))["fps"] == 60.0
+    pos = np.zeros((3, 27, 3))
+    pos[1, 4, 2] = np.nan
+    cases = {
+        "nanpos": ({"positions": pos}, r"'positions' is not finite at frame 1, joint 'Head'"),
+        "zeroquat": ({"quaternions": np.zeros((3, 27, 4))}, "'quaternions' is zero"),
+        "fpsnan": ({"framerate": np.array(np.nan)}, "'framerate' must be one positive number"),
+        "fps0": ({"framerate": np.array(0.0)}, "'framerate' must be one positive number"),
+        "fpsvec": ({"framerate": np.array([60.0, 60.0])}, "'framerate'"),
+        "pos0d": ({"positions": np.array(1.0)}, r"'positions' has shape \(\)"),
+        "posstr": ({"positions": np.full((3, 27, 3), "a")}, "'positions'.*dtype <U1"),
+        "noframes": ({"positions": np.zeros((0, 27, 3)), "quaternions": np.zeros((0, 27, 4))}, "T >= 1"),
+        "parents2d": ({"parent_indices": np.zeros((27, 2), int)}, "'parent_indices'"),
+    }
+    for name, (over, match) in cases.items():
+        f = _dog_npz(tmp_path / f"{name}.npz", **over)
+        with pytest.raises(ValueError, match=rf"{name}\.npz: .*{match}"):
+            dog.read_npz(f)
+    good = (tmp_path / "good.npz").read_bytes()
+    for name, data in (("truncated", good[: len(good) // 2]), ("empty", b""), ("text", b"hello")):
+        (tmp_path / f"{name}.npz").write_bytes(data)
+        with pytest.raises(ValueError, match=rf"{name}\.npz: not a readable \.npz clip"):
+            dog.read_npz(tmp_path / f"{name}.npz")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    with pytest.raises(ValueError, match=r"array\.npy: not a readable \.npz clip"):
+        dog.read_npz(tmp_path / "array.npy")
+
+
+def test_bad_text_clips_name_file_and_line(tmp_path):
+    line = ",".join(["0.1"] * 81)
+    f = tmp_path / "a_joint_pos.txt"
+    f.write_text(line + "\n\n" + line.replace("0.1", "nan", 1) + "\n")
+    with pytest.raises(ValueError, match=r"a_joint_pos\.txt, line 3: 'nan' is not finite"):
+        dog.read_joint_pos(f)
+    f.write_bytes(b"\xff\xfe" + line.encode())
+    with pytest.raises(ValueError, match=r"a_joint_pos\.txt: not a text clip"):
+        dog.read_joint_pos(f)

@@ -89,6 +89,32 @@ def test_take_validation_and_npz_round_trip(tmp_path, toy_takes):
     assert np.allclose(m.global_positions(), tk.positions, atol=1e-6)
 
 
+def test_malformed_take_files_name_the_file_and_field(tmp_path, toy_takes):
+    """Truncated archives and fields of the wrong kind raise SwordTakeError naming the file and
+    the field, never a raw numpy/zipfile error or a take built from garbage (strings read
+    as True player_valid flags)."""
+    p = save_npz(toy_takes[0], tmp_path / "a.npz")
+    raw = p.read_bytes()
+    for name, data in (("cut", raw[: len(raw) // 2]), ("empty", b"")):
+        (tmp_path / f"{name}.npz").write_bytes(data)
+        with pytest.raises(SwordTakeError, match=rf"{name}\.npz: not a readable \.npz file"):
+            load_npz(tmp_path / f"{name}.npz")
+    with np.load(p) as z:
+        d = {k: z[k] for k in z.files}
+    cases = {
+        "fps": (np.array([30.0, 30.0]), "field 'fps' must be one number"),
+        "strikes": (np.full((1, 5), np.nan), "field 'strikes' must be integers"),
+        "positions": (np.full(d["positions"].shape, "a"), "field 'positions' must hold numbers"),
+        "player_valid": (np.full(d["player_valid"].shape, "no"), "field 'player_valid' must be booleans"),
+        "meta": (np.array("[1, 2]"), "field 'meta' must be a JSON object"),
+    }
+    for k, (v, match) in cases.items():
+        f = tmp_path / f"bad_{k}.npz"
+        np.savez(f, **{**d, k: v})
+        with pytest.raises(SwordTakeError, match=rf"bad_{k}\.npz: {match}"):
+            load_npz(f)
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory, toy_takes):
     out = tmp_path_factory.mktemp("sword_run")

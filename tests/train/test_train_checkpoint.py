@@ -65,6 +65,23 @@ def test_corrupt_truncated_and_missing_checkpoints_raise(tmp_path):
         load_checkpoint(tmp_path / "nothing_here")
 
 
+def test_malformed_checkpoint_metadata_names_the_field(tmp_path):
+    """Metadata that parses as JSON but is not a checkpoint's (a list, a missing or ill-typed
+    field) is a CheckpointError naming the file and the field, not a KeyError/AttributeError."""
+    save_checkpoint(tmp_path, 3, {"w": torch.zeros(2)}, {})
+    meta = latest_checkpoint(tmp_path)
+    good = json.loads(meta.read_text())
+    assert load_checkpoint(meta).step == 3
+    meta.write_text("[1, 2]")
+    with pytest.raises(CheckpointError, match=r"step-.*\.json: checkpoint metadata is not a JSON object"):
+        load_checkpoint(meta)
+    for key, value in (("tensors_file", None), ("tensors_bytes", "12"), ("step", 2.5)):
+        bad = {k: v for k, v in {**good, key: value}.items() if v is not None}
+        meta.write_text(json.dumps(bad))
+        with pytest.raises(CheckpointError, match=rf"step-.*\.json: field '{key}'"):
+            load_checkpoint(meta)
+
+
 def test_model_mismatch_is_reported(tmp_path):
     train(make_model(0), make_data(64), TrainConfig(steps=10, **FAST), out_dir=tmp_path)
     with pytest.raises(CheckpointError, match="does not match the model.*shape mismatch"):

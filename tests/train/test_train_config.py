@@ -40,6 +40,26 @@ def test_invalid_toml_names_file(tmp_path):
         load_config(p)
 
 
+@pytest.mark.parametrize("key, value", [("lr", "inf"), ("l2", "inf"), ("grad_clip", "inf"), ("grid_smoothness", "inf")])
+def test_non_finite_numbers_are_refused(tmp_path, key, value):
+    """TOML accepts inf and nan; a training option does not (inf passed the >= 0 checks)."""
+    p = tmp_path / "c.toml"
+    p.write_text(f"[train]\nsteps = 10\n{key} = {value}\n")
+    with pytest.raises(ConfigError, match=rf"c\.toml:3: field '{key}': expected a finite number"):
+        load_config(p)
+    with pytest.raises(ConfigError, match=f"field '{key}'"):
+        resolve_config(None, [f"{key}={value}"])
+
+
+def test_encoding_problems_name_the_file(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_bytes(b"[train]\nsteps = 10 # \xff\n")
+    with pytest.raises(ConfigError, match=r"c\.toml: not UTF-8"):
+        load_config(p)
+    p.write_bytes(b"\xef\xbb\xbf[train]\nsteps = 10\n")  # a byte order mark (Windows editors)
+    assert load_config(p).steps == 10
+
+
 def test_resolve_config_overrides(tmp_path):
     p = tmp_path / "run.toml"
     p.write_text("[train]\nsteps = 100\nlr = 0.01\n")

@@ -243,8 +243,11 @@ def load_machine(path_or_name: str | Path) -> Machine:
                 f"machine ({', '.join(builtin_machines())})"
             )
         p = bp
-    text = p.read_text(encoding="utf-8")
     source = str(p)
+    try:
+        text = p.read_text(encoding="utf-8-sig")  # an editor's byte order mark is not TOML
+    except UnicodeDecodeError as exc:
+        raise MachineError(source, [("", f"not UTF-8 text (byte {exc.start}); save the file as UTF-8")]) from None
     if p.suffix.lower() == ".json":
         try:
             data = json.loads(text)
@@ -414,6 +417,9 @@ class _Builder:
             self.unknown_keys(where, et, _EVENT_KEYS)
             fields = et.get("fields", {})
             if isinstance(fields, list):  # a plain list of names: untyped strings
+                if not all(isinstance(f, str) for f in fields):
+                    self.err(f"{where}.fields", f"a list of fields holds field names, got {fields!r}")
+                    fields = [f for f in fields if isinstance(f, str)]
                 fields = {f: "string" for f in fields}
             fields = self.table(f"{where}.fields", fields)
             for fk, ft in fields.items():
@@ -427,6 +433,8 @@ class _Builder:
         initial = meta.get("initial")
         if initial is None:
             self.err("machine.initial", "missing: name the state entered at Start")
+        elif not isinstance(initial, str):
+            self.err("machine.initial", f"must be a state name, got {initial!r}")
         elif initial not in raw_states:
             self.err("machine.initial", f"unknown state {initial!r} (states: {', '.join(raw_states)})")
 
@@ -537,6 +545,9 @@ class _Builder:
         target = tv.get("to")
         if target is None:
             self.err(f"{where}.to", "missing target state")
+        elif not isinstance(target, str):
+            self.err(f"{where}.to", f"must be a state name, got {target!r}")
+            target = None
         elif target not in raw_states:
             self.err(f"{where}.to", f"unknown state {target!r} (states: {', '.join(raw_states)})")
         triggers = [k for k in ("on", "timer", "always") if k in tv]
@@ -549,6 +560,9 @@ class _Builder:
         timer = None
         if trig == "on":
             ev = tv["on"]
+            if not isinstance(ev, str):
+                self.err(f"{where}.on", f"must be an event name, got {ev!r}")
+                return None
             if ev not in events:
                 self.err(f"{where}.on", f"unknown event {ev!r} (declared events: {', '.join(events) or 'none'})")
                 ev_spec = None

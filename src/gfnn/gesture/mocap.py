@@ -23,6 +23,7 @@ source.
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import numpy as np
@@ -62,16 +63,19 @@ def read_segments(path: str | Path) -> list[tuple[float, float, int]]:
     """``start_s,end_s,label`` rows (header required) -> ``[(start, end, label index)]``."""
     path = Path(path)
     try:
-        rows = list(csv.DictReader(path.read_text(encoding="utf-8").splitlines()))
+        reader = csv.DictReader(path.read_text(encoding="utf-8-sig").splitlines())
+        rows = [(reader.line_num, r) for r in reader]
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}); save the CSV as UTF-8") from None
     out = []
-    for i, r in enumerate(rows, start=2):
+    for i, r in rows:
         try:
             a, b = float(r["start_s"]), float(r["end_s"])
         except (KeyError, TypeError, ValueError):
             raise RecordingError(f"{path}: line {i}: need numeric columns start_s, end_s") from None
-        if not b > a >= 0:
+        if not (math.isfinite(a) and math.isfinite(b)) or not b > a >= 0:
             raise RecordingError(f"{path}: line {i}: need 0 <= start_s < end_s, got {a}, {b}")
         try:
             k = LABELS.index(parse_direction(r.get("label") or ""))

@@ -20,8 +20,9 @@ No torch here (a test checks it): a game or a VR client loads ``<name>.json`` +
 File format (``format: "gfnn-gesture"``, version 1): the JSON header holds the architecture
 (:class:`~gfnn.gesture.model.GestureNetConfig` fields), the feature layout, the body-frame
 settings, the class weights and training provenance (``model.arch``: ``dilated`` when absent);
-the safetensors file holds ``layer{i}.weight (taps, D_in, D_out)``, ``layer{i}.bias``, ``input.mean``, ``input.std``, with
-the tensor file's sha256 in the header. Loading checks every field and names it on error.
+the safetensors file holds ``layer{i}.weight (taps, D_in, D_out)``, ``layer{i}.bias``,
+``input.mean``, ``input.std``, with the tensor file's sha256 in the header. Loading checks every
+field and names it on error.
 """
 
 from __future__ import annotations
@@ -147,7 +148,7 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
         header = json.loads(jpath.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ModelFileError(jpath, None, "header file not found") from None
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON or bytes that are not UTF-8
         raise ModelFileError(jpath, None, f"not a readable JSON header ({exc})") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ModelFileError(jpath, "format", f"expected {FORMAT!r}, got {header.get('format') if isinstance(header, dict) else header!r}")

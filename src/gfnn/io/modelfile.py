@@ -139,7 +139,10 @@ def validate_header(h: Any, path) -> dict:
     _int_list(cfg, "hidden", path, "model.", allow_empty=True)
     if any(v < 1 for v in cfg["hidden"]):
         raise ModelFileError(path, "model.hidden", "sizes must be >= 1")
-    _req(cfg, "activation", str, path, "model.")
+    from gfnn.runtime.kernel import ACTIVATIONS
+
+    if _req(cfg, "activation", str, path, "model.") not in ACTIVATIONS:
+        raise ModelFileError(path, "model.activation", f"must be one of {list(ACTIVATIONS)}, got {cfg['activation']!r}")
     if kind == "gfnn":
         sizes = _int_list(cfg, "grid_sizes", path, "model.")
         if any(v < 1 for v in sizes):
@@ -166,7 +169,8 @@ def validate_header(h: Any, path) -> dict:
     if wd not in WEIGHT_DTYPES:
         raise ModelFileError(path, "weights_dtype", f"must be one of {WEIGHT_DTYPES}, got {wd!r}")
     tens = _req(h, "tensors", dict, path)
-    _req(tens, "file", str, path, "tensors.")
+    if not _req(tens, "file", str, path, "tensors."):
+        raise ModelFileError(path, "tensors.file", "must name the tensor file")
     sha = _req(tens, "sha256", str, path, "tensors.")
     if len(sha) != 64:
         raise ModelFileError(path, "tensors.sha256", "must be 64 hex digits")
@@ -176,6 +180,16 @@ def validate_header(h: Any, path) -> dict:
     if kind == "gfnn":
         if not isinstance(g, dict) or not isinstance(g.get("name"), str):
             raise ModelFileError(path, "gamma", "a GFNN needs a gamma spec {'name', 'params'}")
+        from gfnn.runtime.gamma import gamma_from_spec
+
+        try:
+            fn = gamma_from_spec(g)
+            fn.check_input(cfg["in_features"])
+        except (ValueError, TypeError) as exc:
+            raise ModelFileError(path, "gamma", str(exc)) from None
+        if fn.dims != len(cfg["grid_sizes"]):
+            raise ModelFileError(path, "gamma", f"gamma function {fn.name!r} gives {fn.dims} dims, "
+                                 f"the grid has {len(cfg['grid_sizes'])}")
     elif g is not None:
         raise ModelFileError(path, "gamma", f"a {kind} model takes no gamma function")
     lay = _req(h, "layout", dict, path)
@@ -190,8 +204,18 @@ def validate_header(h: Any, path) -> dict:
         if L.size != n:
             raise ModelFileError(path, f"layout.{side}", f"has {L.size} columns, the model has {n}")
     norm = _req(h, "normalization", dict, path)
-    for side in ("input", "output"):
-        _req(norm, side, dict, path, "normalization.")
+    for side, n in (("input", cfg["in_features"]), ("output", cfg["out_features"])):
+        nd = _req(norm, side, dict, path, "normalization.")
+        const = nd.get("constant", [])
+        if not isinstance(const, list) or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c < n
+                                                  for c in const):
+            raise ModelFileError(path, f"normalization.{side}.constant",
+                                 f"must be column indices in [0, {n}), got {const!r}")
+        pooled = nd.get("pooled", [])
+        if not isinstance(pooled, list) or not all(isinstance(b, str) for b in pooled):
+            raise ModelFileError(path, f"normalization.{side}.pooled", f"must be a list of block names, got {pooled!r}")
+    if h.get("meta") is not None and not isinstance(h["meta"], dict):
+        raise ModelFileError(path, "meta", f"must be a JSON object, got {type(h['meta']).__name__}")
     return h
 
 
@@ -202,6 +226,8 @@ def read_header(path: str | os.PathLike) -> tuple[dict, Path, Path]:
     jpath, _ = model_paths(path)
     if not jpath.exists():
         raise ModelFileError(jpath, None, "model header not found")
+    if not jpath.is_file():
+        raise ModelFileError(jpath, None, "model header is not a file")
     try:
         h = json.loads(jpath.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
@@ -226,6 +252,8 @@ def read_model_file(path: str | os.PathLike, verify: bool = True) -> tuple[dict,
     h, jpath, spath = read_header(path)
     if not spath.exists():
         raise ModelFileError(spath, None, f"tensor file named by {jpath.name} not found")
+    if not spath.is_file():
+        raise ModelFileError(spath, None, f"tensor file named by {jpath.name} is not a file")
     data = spath.read_bytes()
     if verify:
         if len(data) != h["tensors"]["bytes"]:

@@ -76,8 +76,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gfnn.locomotion.features import (LocomotionSpec, char_to_world, input_layout, pack_input, planar,
-                                      unpack_input, unpack_output, unplanar, world_to_char, wrap_angle,
+from gfnn.locomotion.features import (LocomotionSpec, char_to_world, input_layout, output_layout, pack_input,
+                                      planar, unpack_input, unpack_output, unplanar, world_to_char, wrap_angle,
                                       yaw_quat)
 from gfnn.locomotion.gamma import check_support, clamp_to_support
 from gfnn.motion import quat as Q
@@ -618,11 +618,52 @@ def load_controller(path: str | os.PathLike, config: ControllerConfig | None = N
 
     rt = load_runtime(path, blas_threads=blas_threads)
     try:
+        _check_locomotion_meta(rt)
         return Controller(rt, config=config, root=root, yaw=yaw)
     except KeyError as exc:     # a field the file's meta.locomotion lacks
         raise ValueError(f"{path}: field {exc.args[0]!r} missing in meta.locomotion") from None
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
+
+
+def _check_locomotion_meta(rt) -> None:
+    """The types and sizes :func:`load_controller` needs in a model file's ``meta.locomotion``
+    (what is missing, the :class:`Controller` names); ValueError naming the field."""
+    meta = (rt.header.get("meta") or {}).get("locomotion")
+    if meta is None:
+        return
+    if not isinstance(meta, dict):
+        raise ValueError(f"field 'meta.locomotion' must be an object, got {type(meta).__name__}")
+    try:
+        spec = LocomotionSpec.from_dict(meta["spec"]) if "spec" in meta else LocomotionSpec()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"field 'meta.locomotion.spec': {exc}") from None
+    n_in, n_out = input_layout(spec).size, output_layout(spec).size
+    if (rt.in_features, rt.out_features) != (n_in, n_out):
+        raise ValueError(f"the model maps {rt.in_features} -> {rt.out_features} features, the features of "
+                         f"meta.locomotion.spec are {n_in} -> {n_out}")
+    sk = meta.get("skeleton")
+    if sk is not None:
+        J = spec.num_joints
+        try:
+            par = np.asarray(sk["parents"], dtype=np.int64)
+            off = np.asarray(sk["offsets"], dtype=np.float64)
+        except (TypeError, KeyError, ValueError) as exc:
+            raise ValueError(f"field 'meta.locomotion.skeleton' needs numeric 'parents' and 'offsets' "
+                             f"({exc})") from None
+        if par.shape != (J,) or off.shape != (J, 3) or not np.isfinite(off).all():
+            raise ValueError(f"field 'meta.locomotion.skeleton': parents {par.shape} and offsets {off.shape}, "
+                             f"expected ({J},) and finite ({J}, 3) for the spec's {J} joints")
+    env = meta.get("turn_envelope")
+    if env:
+        try:
+            sp, w = (np.asarray(env[k], dtype=np.float64) for k in ("speed_cm_s", "max_turn_rad_s"))
+        except (TypeError, KeyError, ValueError) as exc:
+            raise ValueError(f"field 'meta.locomotion.turn_envelope' needs numeric 'speed_cm_s' and "
+                             f"'max_turn_rad_s' ({exc})") from None
+        if sp.ndim != 1 or sp.shape != w.shape or not len(sp) or not (np.isfinite(sp).all() and np.isfinite(w).all()):
+            raise ValueError(f"field 'meta.locomotion.turn_envelope': speed_cm_s {sp.shape} and max_turn_rad_s "
+                             f"{w.shape} must be finite lists of one length")
 
 
 # ---------------------------------------------------------------------------------------

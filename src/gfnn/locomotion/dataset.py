@@ -124,13 +124,40 @@ class LocomotionData:
             for k in ("spec", "clips_train", "clips_test", "source"):
                 if k not in meta:
                     raise ValueError(f"meta has no field {k!r}")
-            return cls(spec=LocomotionSpec.from_dict(meta["spec"]), clips_train=list(meta["clips_train"]),
-                       clips_test=list(meta["clips_test"]), source=meta["source"],
+            spec = LocomotionSpec.from_dict(meta["spec"])
+            clips = {"train": list(meta["clips_train"]), "test": list(meta["clips_test"])}
+            _check_arrays(arrays, clips, input_layout(spec).size, output_layout(spec).size)
+            return cls(spec=spec, clips_train=clips["train"], clips_test=clips["test"], source=meta["source"],
                        skeleton=meta.get("skeleton", {}), **arrays)
         except FileNotFoundError:
             raise
         except (ValueError, OSError, KeyError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"{path}: not a readable locomotion dataset file ({exc})") from None
+
+
+def _check_arrays(arrays: dict[str, np.ndarray], clips: dict[str, list], n_in: int, n_out: int) -> None:
+    """The shapes, kinds and values :meth:`LocomotionData.load` accepts (ValueError naming
+    the array): ``x`` (N, n_in) and ``y`` (N, n_out) finite numbers, ``clip`` indices into the
+    split's clip list, ``frame`` integers; at least one training example."""
+    for split in ("train", "test"):
+        n = None
+        for k, width in (("x", n_in), ("y", n_out), ("clip", None), ("frame", None)):
+            name, a = f"{k}_{split}", arrays[f"{k}_{split}"]
+            shape_ok = a.ndim == 2 and a.shape[1] == width if width else a.ndim == 1
+            if not shape_ok or a.dtype.kind not in ("fiu" if width else "iu"):
+                raise ValueError(f"array {name} has shape {a.shape} and dtype {a.dtype}, expected "
+                                 f"{'numbers' if width else 'integers'} of shape (N{f', {width}' if width else ''})")
+            if n is not None and len(a) != n:
+                raise ValueError(f"array {name} has {len(a)} rows, x_{split} has {n}")
+            n = len(a)
+            if width and not np.isfinite(a).all():
+                r, c = np.argwhere(~np.isfinite(a))[0]
+                raise ValueError(f"array {name} is not finite (row {r}, column {c})")
+        c = arrays[f"clip_{split}"]
+        if len(c) and (c.min() < 0 or c.max() >= len(clips[split])):
+            raise ValueError(f"array clip_{split} indexes clips outside [0, {len(clips[split])})")
+    if not len(arrays["x_train"]):
+        raise ValueError("no training examples")
 
 
 def skeleton_dict(skeleton) -> dict:

@@ -92,7 +92,7 @@ class _Tokens:
 
     def next(self, what: str) -> str:
         if not self._fill():
-            raise BVHError(f"unexpected end of file, expected {what}", len(self.lines),
+            raise BVHError(f"unexpected end of file, expected {what}", max(len(self.lines), 1),
                            self.source)
         t = self.toks[self.k]
         self.k += 1
@@ -252,7 +252,7 @@ def loads_bvh(text: str, source: str = "<string>", name: str = "") -> Motion:
     """Parse BVH text (see :func:`load_bvh`)."""
     if len(text) > MAX_BYTES:
         raise BVHError(f"file larger than {MAX_BYTES} bytes", None, source)
-    lines = text.splitlines()
+    lines = text.removeprefix("\ufeff").splitlines()  # a UTF-8 byte order mark is not content
     tk = _Tokens(lines, source)
     names, parents, offsets, channels, end_sites = _parse_hierarchy(tk)
 

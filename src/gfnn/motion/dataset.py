@@ -36,6 +36,7 @@ nothing, so the same rule serves dogs and people.
 from __future__ import annotations
 
 import hashlib
+import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -222,14 +223,33 @@ class DatasetConfig:
     def from_toml(cls, file: str | Path) -> DatasetConfig:
         file = Path(file)
         try:
-            raw = tomllib.loads(file.read_text(encoding="utf-8"))
+            raw = tomllib.loads(file.read_text(encoding="utf-8-sig"))  # a byte order mark is not TOML
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{file}: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{file}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
         return cls.from_dict(raw, base=file.parent, source=str(file))
 
     @classmethod
     def from_dict(cls, raw: dict, base: Path | None = None, source: str = "<config>"
                   ) -> DatasetConfig:
+        def typed(d: dict, key: str, kinds: tuple, what: str, prefix: str = ""):
+            """``d[key]`` (None if absent) checked against ``kinds`` (a bool is no number)."""
+            v = d.get(key)
+            if v is not None and (not isinstance(v, kinds) or isinstance(v, bool) != (bool in kinds)):
+                raise ValueError(f"{source}: field '{prefix}{key}' must be {what}, got {v!r}")
+            return v
+
+        def names(d: dict, key: str, pairs: bool = False) -> list:
+            v = typed(d, key, (list,), "a list of [a, b] joint name pairs" if pairs else
+                      "a list of joint names", "roles.") or []
+            for x in v:
+                if pairs and not (isinstance(x, list) and len(x) == 2 and all(isinstance(n, str) for n in x)):
+                    raise ValueError(f"{source}: roles.{key} entries must be [a, b] pairs, got {x!r}")
+                if not pairs and not isinstance(x, str):
+                    raise ValueError(f"{source}: roles.{key} entries must be joint names, got {x!r}")
+            return v
+
         raw = dict(raw)
         known = {"name", "path", "glob", "units", "up", "forward", "right_handed", "fps",
                  "roles", "split"}
@@ -238,19 +258,28 @@ class DatasetConfig:
             raise ValueError(f"{source}: unknown field(s) {extra}; known: {sorted(known)}")
         if "path" not in raw:
             raise ValueError(f"{source}: field 'path' is required")
+        typed(raw, "path", (str, Path), "a path string")
+        for k in ("name", "glob", "up", "forward"):
+            typed(raw, k, (str,), "a string")
+        typed(raw, "units", (str, int, float), "a unit name or a number of cm per unit")
+        typed(raw, "right_handed", (bool,), "true or false")
+        fps = typed(raw, "fps", (int, float), "a number")
+        if fps is not None and not (math.isfinite(fps) and fps >= 0):
+            raise ValueError(f"{source}: fps must be >= 0 (0 keeps the file rate), got {fps!r}")
         path = Path(raw["path"])
         if base is not None and not path.is_absolute():
             path = base / path
-        roles_raw = dict(raw.get("roles", {}))
+        roles_raw = dict(typed(raw, "roles", (dict,), "a table ([roles])") or {})
         rk = {"root", "head", "feet", "hands", "spine", "lateral"}
         bad = sorted(set(roles_raw) - rk)
         if bad:
             raise ValueError(f"{source}: unknown field(s) roles.{bad}; known: {sorted(rk)}")
+        typed(roles_raw, "root", (str,), "a joint name", "roles.")
+        typed(roles_raw, "head", (str,), "a joint name", "roles.")
+        for k in ("feet", "hands"):
+            names(roles_raw, k)
         for k in ("spine", "lateral"):
-            for pair in roles_raw.get(k, []):
-                if not (isinstance(pair, list) and len(pair) == 2):
-                    raise ValueError(f"{source}: roles.{k} entries must be [a, b] pairs, "
-                                     f"got {pair!r}")
+            names(roles_raw, k, pairs=True)
         roles = JointRoles(
             root=str(roles_raw.get("root", "Hips")),
             head=roles_raw.get("head"),
@@ -259,10 +288,14 @@ class DatasetConfig:
             spine=[(str(a), str(b)) for a, b in roles_raw.get("spine", [])],
             lateral=[(str(a), str(b)) for a, b in roles_raw.get("lateral", [])],
         )
-        split = dict(raw.get("split", {}))
+        split = dict(typed(raw, "split", (dict,), "a table ([split])") or {})
         bad = sorted(set(split) - {"test_fraction", "seed"})
         if bad:
             raise ValueError(f"{source}: unknown field(s) split.{bad}")
+        tf = typed(split, "test_fraction", (int, float), "a number", "split.")
+        if tf is not None and not 0.0 <= tf < 1.0:
+            raise ValueError(f"{source}: field 'split.test_fraction' must be in [0, 1), got {tf!r}")
+        typed(split, "seed", (int,), "an integer", "split.")
         cfg = cls(path=path, name=str(raw.get("name", "dataset")),
                   glob=str(raw.get("glob", "*.bvh")), units=raw.get("units", "cm"),
                   up=str(raw.get("up", "+y")), forward=str(raw.get("forward", "+z")),
@@ -275,8 +308,6 @@ class DatasetConfig:
             world_matrix(cfg.up, cfg.forward)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from None
-        if cfg.fps < 0:
-            raise ValueError(f"{source}: fps must be >= 0 (0 keeps the file rate)")
         return cfg
 
     def files(self) -> list[Path]:

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,8 +105,12 @@ def dog_dir(root: str | Path | None = None) -> Path:
 def read_joint_pos(path: str | Path) -> np.ndarray:
     """``(T, 27, 3)`` world positions in metres from a ``*_joint_pos.txt`` clip."""
     path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text clip (byte {exc.start} is not UTF-8)") from None
     rows = []
-    for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    for i, line in enumerate(text.splitlines(), 1):
         toks = [t for t in line.replace(",", " ").split()]
         if not toks:
             continue
@@ -113,16 +118,17 @@ def read_joint_pos(path: str | Path) -> np.ndarray:
             raise ValueError(f"{path}, line {i}: {len(toks)} values, expected "
                              f"{3 * len(DOG_JOINTS)} (27 joints x 3)")
         try:
-            rows.append([float(t) for t in toks])
+            row = [float(t) for t in toks]
         except ValueError:
             bad = next(t for t in toks if not _is_float(t))
             raise ValueError(f"{path}, line {i}: {bad!r} is not a number") from None
+        bad = [t for t, v in zip(toks, row) if not np.isfinite(v)]
+        if bad:
+            raise ValueError(f"{path}, line {i}: {bad[0]!r} is not finite")
+        rows.append(row)
     if not rows:
         raise ValueError(f"{path}: no frames")
-    a = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(DOG_JOINTS), 3)
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{path}: non-finite values")
-    return a
+    return np.asarray(rows, dtype=np.float64).reshape(len(rows), len(DOG_JOINTS), 3)
 
 
 def _is_float(t: str) -> bool:
@@ -136,25 +142,46 @@ def _is_float(t: str) -> bool:
 def read_npz(path: str | Path) -> dict:
     """The fields of an npz clip (``allow_pickle=False``), checked against the dog layout."""
     path = Path(path)
-    with np.load(path, allow_pickle=False) as z:
-        need = {"positions", "quaternions", "bone_names", "parent_indices", "framerate"}
-        missing = sorted(need - set(z.files))
-        if missing:
-            raise ValueError(f"{path}: missing fields {missing}")
-        d = {k: z[k] for k in z.files}
-    names = [str(n) for n in d["bone_names"]]
-    if tuple(names) != DOG_JOINTS or tuple(int(p) for p in d["parent_indices"]) != DOG_PARENTS:
-        raise ValueError(f"{path}: joint names or parents differ from the 27-joint dog")
-    T = d["positions"].shape[0]
-    if d["positions"].shape != (T, 27, 3) or d["quaternions"].shape != (T, 27, 4):
-        raise ValueError(f"{path}: positions {d['positions'].shape} / quaternions "
-                         f"{d['quaternions'].shape}, expected (T, 27, 3) / (T, 27, 4)")
+    need = {"positions", "quaternions", "bone_names", "parent_indices", "framerate"}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:  # not an .npz of arrays
+        raise ValueError(f"{path}: not a readable .npz clip ({exc})") from None
+    missing = sorted(need - set(d))
+    if missing:
+        raise ValueError(f"{path}: missing fields {missing}")
+    names = [str(n) for n in d["bone_names"]] if d["bone_names"].ndim == 1 else []
+    par = d["parent_indices"]
+    if (tuple(names) != DOG_JOINTS or par.ndim != 1 or not np.issubdtype(par.dtype, np.integer)
+            or tuple(int(p) for p in par) != DOG_PARENTS):
+        raise ValueError(f"{path}: fields 'bone_names' / 'parent_indices' differ from the 27-joint dog")
+    for k, width in (("positions", 3), ("quaternions", 4)):
+        a = d[k]
+        if a.ndim != 3 or a.shape[1:] != (27, width) or len(a) < 1 or a.dtype.kind not in "fiu":
+            raise ValueError(f"{path}: field {k!r} has shape {a.shape} and dtype {a.dtype}, "
+                             f"expected numbers of shape (T >= 1, 27, {width})")
+        if not np.isfinite(a).all():
+            t, j = np.argwhere(~np.isfinite(a).all(-1))[0]
+            raise ValueError(f"{path}: field {k!r} is not finite at frame {t}, joint {DOG_JOINTS[j]!r}")
+    if len(d["positions"]) != len(d["quaternions"]):
+        raise ValueError(f"{path}: fields 'positions' and 'quaternions' have {len(d['positions'])} "
+                         f"and {len(d['quaternions'])} frames")
+    norms = np.linalg.norm(d["quaternions"], axis=-1)
+    if (norms < 1e-6).any():
+        t, j = np.argwhere(norms < 1e-6)[0]
+        raise ValueError(f"{path}: field 'quaternions' is zero at frame {t}, joint {DOG_JOINTS[j]!r}")
+    fr = d["framerate"]
+    if fr.shape not in ((), (1,)) or fr.dtype.kind not in "fiu" or not (np.isfinite(fr).all() and fr.item() > 0):
+        raise ValueError(f"{path}: field 'framerate' must be one positive number, got {fr!r}")
     return {
         "positions": d["positions"].astype(np.float64),
         "quaternions": Q.qnormalize(d["quaternions"].astype(np.float64)),
         "names": names,
         "parents": np.asarray(d["parent_indices"], dtype=np.int64),
-        "fps": float(d["framerate"]),
+        "fps": float(fr.item()),
         "name": str(d.get("name", path.stem)),
     }
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -210,7 +211,7 @@ def load_npz(path: str | os.PathLike) -> SwordTake:
     try:
         with np.load(path, allow_pickle=False) as z:
             d = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as e:
         raise SwordTakeError(f"{path}: not a readable .npz file ({e})") from None
     need = ("format", "positions", "rotations", "player_hilt", "player_tip", "player_valid", "strikes",
             "kind", "fps", "joint_names", "parents", "offsets")
@@ -219,18 +220,27 @@ def load_npz(path: str | os.PathLike) -> SwordTake:
         raise SwordTakeError(f"{path}: missing field(s) {missing}")
     if str(d["format"]) != "gfnn-sword-take/1":
         raise SwordTakeError(f"{path}: field 'format' is {str(d['format'])!r}, expected 'gfnn-sword-take/1'")
+    for k in ("positions", "rotations", "player_hilt", "player_tip", "fps", "parents", "offsets", "strikes"):
+        if d[k].dtype.kind not in "fiu":
+            raise SwordTakeError(f"{path}: field {k!r} must hold numbers, got dtype {d[k].dtype}")
+    if d["fps"].shape != ():
+        raise SwordTakeError(f"{path}: field 'fps' must be one number, got shape {d['fps'].shape}")
+    if d["player_valid"].dtype != bool:
+        raise SwordTakeError(f"{path}: field 'player_valid' must be booleans, got dtype {d['player_valid'].dtype}")
     try:
         sk = Skeleton([str(n) for n in d["joint_names"]], d["parents"], d["offsets"])
     except ValueError as e:
         raise SwordTakeError(f"{path}: skeleton fields: {e}") from None
     st = d["strikes"]
-    if st.ndim != 2 or st.shape[1] != 5:
-        raise SwordTakeError(f"{path}: field 'strikes' must have shape (N, 5), got {st.shape}")
+    if st.ndim != 2 or st.shape[1] != 5 or st.dtype.kind not in "iu":
+        raise SwordTakeError(f"{path}: field 'strikes' must be integers of shape (N, 5), got {st.dtype} {st.shape}")
     strikes = [Strike(int(a), int(b), int(c), int(e), None if f < 0 else bool(f)) for a, b, c, e, f in st]
     try:
         meta = json.loads(str(d["meta"])) if "meta" in d else {}
     except json.JSONDecodeError as e:
         raise SwordTakeError(f"{path}: field 'meta' is not JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise SwordTakeError(f"{path}: field 'meta' must be a JSON object, got {type(meta).__name__}")
     try:
         return SwordTake(sk, d["positions"], d["rotations"], d["player_hilt"], d["player_tip"],
                          d["player_valid"], strikes, str(d["kind"]), float(d["fps"]),

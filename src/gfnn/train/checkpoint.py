@@ -148,8 +148,13 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
         raise CheckpointError(f"{path}: checkpoint metadata missing") from None
     except ValueError as exc:
         raise CheckpointError(f"{path}: corrupt checkpoint metadata ({exc})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: checkpoint metadata is not a JSON object")
     if meta.get("format") != FORMAT:
         raise CheckpointError(f"{path}: field 'format' is {meta.get('format')!r}, expected {FORMAT!r}")
+    for key, typ in (("step", int), ("tensors_file", str), ("tensors_bytes", int), ("tensors_sha256", str)):
+        if not isinstance(meta.get(key), typ) or isinstance(meta.get(key), bool):
+            raise CheckpointError(f"{path}: field {key!r} is {meta.get(key)!r}, expected {typ.__name__}")
     tpath = path.parent / meta["tensors_file"]
     try:
         blob = tpath.read_bytes()

@@ -19,6 +19,7 @@ Dropout is a property of the model (``GFNN(..., dropout=0.3)``); the trainer onl
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import sys
 from dataclasses import dataclass, fields
@@ -183,14 +184,17 @@ def _coerce(f: dataclasses.Field, value: Any, where: str) -> Any:
     if kind is float:
         if isinstance(value, bool):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        x = None
         if isinstance(value, (int, float)):
-            return float(value)
-        if isinstance(value, str):
+            x = float(value)
+        elif isinstance(value, str):
             try:
-                return float(value)
+                x = float(value)
             except ValueError:
                 pass
-        raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if x is not None and math.isfinite(x):
+            return x
+        raise ConfigError(f"{where}: expected a finite number, got {value!r}")
     if kind is str:
         if isinstance(value, str):
             return value
@@ -218,7 +222,10 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
     ignored); a missing table gives the defaults. Errors name the file, line and field.
     """
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8-sig")  # an editor's byte order mark is not TOML
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
