@@ -270,7 +270,8 @@ def page(res: dict, discussion: Path = DISCUSSION) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--epochs", type=int, default=100)
+    ap.add_argument("--epochs", type=int, default=None,
+                    help="schedule (default 100; 300 with --arch window/frame, as the amendment fixes)")
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--runs", type=Path, default=None, help="runs folder (default: runs/gesture_bench[_onset_cut])")
     ap.add_argument("--label-onset", choices=("windup", "cut"), default="windup",
@@ -284,6 +285,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from gfnn.gesture.dataset import GestureDataConfig, procedural_data
 
+    if args.epochs is None:
+        args.epochs = 100 if args.arch == "dilated" else 300
     out = outputs(args.label_onset, args.arch)
     runs = args.runs or out["runs"]
     cfg = GestureDataConfig(seed=0, label_onset=args.label_onset)

@@ -20,13 +20,16 @@ def ga(bench_script):
     return bench_script("gesture_arch")
 
 
-def test_verdict_and_welch(ga):
+def test_verdict_rule_and_the_four_predictions(ga):
     assert ga.verdict([0.01, 0.05], +1) == "thesis holds" and ga.verdict([-0.05, -0.01], +1) == "reversed"
-    assert ga.verdict([-0.01, 0.05], +1) == "no difference shown"
+    assert ga.verdict([-0.01, 0.05], +1) == "no difference shown" and ga.verdict(None, +1) == "undefined"
     assert ga.verdict([-0.05, -0.01], -1) == "thesis holds" and ga.verdict([0.01, 0.05], -1) == "reversed"
+    # exactly the amendment's predictions (docs/results/gesture_protocol.md, 2026-12-21 06:04)
+    assert ga.PREDICTIONS == {("frame", "strike_recall"): +1, ("frame", "progress_mae_mid"): -1,
+                              ("window", "strike_recall"): +1, ("window", "min_val_loss"): -1}
     assert ga.welch([1.0], [0.0, 1.0]) is None
     lo, hi = ga.welch([1.0, 1.1, 0.9], [0.0, 0.1, -0.1])
-    assert lo < 1.0 < hi and lo > 0.5
+    assert 0.5 < lo < 1.0 < hi < 1.5
 
 
 @pytest.fixture(scope="module")
@@ -61,23 +64,36 @@ def test_paired_bootstrap_of_identical_models_is_exactly_zero(ga, runs):
 
 def test_compare_and_page(ga, runs):
     dirs, test = runs
-    res = ga.compare(resamples=40, rounds=2, frames=60, runs_dirs=dirs, test=test, epochs=2)
+    res = ga.compare(resamples=40, rounds=2, frames=60, runs_dirs=dirs, test=test, epochs=2, seeds=(0, 1))
     assert set(res["architectures"]) == {"dilated", "frame"} and set(res["comparisons"]) == {"frame"}
-    row = res["comparisons"]["frame"]["strike_recall"]
-    d = res["architectures"]["dilated"]["metrics"]["strike_recall"]["value"]
-    f = res["architectures"]["frame"]["metrics"]["strike_recall"]["value"]
-    assert row["difference"] == pytest.approx(d - f)
-    assert row["bootstrap_ci95"][0] <= row["bootstrap_ci95"][1] and row["t_ci95"] is not None
-    assert row["verdict"] == ga.verdict(row["bootstrap_ci95"], +1)
-    # the seed mean of the per-seed metrics is the value on all takes
-    per = res["architectures"]["frame"]["metrics"]["progress_mae_mid"]
-    assert per["value"] == pytest.approx(np.mean(per["per_seed"]))
-    c = res["compute"]
-    assert c["frame"]["receptive_field"] == 1 and c["dilated"]["receptive_field"] == 64
-    assert c["frame"]["parameters"] < c["dilated"]["parameters"] and c["frame"]["ratio_to_dilated"]["ratio"] > 0
+    c = res["comparisons"]["frame"]
+    assert c["seeds"] == [0, 1] and c["complete"]
+    assert c["strike_recall"]["predicted"] == "dilated higher" and c["progress_mae_mid"]["predicted"] == "dilated lower"
+    for m in ("frame_accuracy", "none_precision", "min_val_loss"):     # not predicted for frame: no verdict
+        assert c[m]["verdict"] is None and c[m]["predicted"] is None
+    r = c["progress_mae_mid"]
+    assert r["verdict"] == ga.verdict(r["bootstrap_ci95"], -1)
+    per = res["architectures"]["frame"]["metrics"]["progress_mae_mid"]["per_seed"]
+    assert r["frame"] == pytest.approx(np.mean(list(per.values())))   # the seed mean on all players
+    comp = res["compute"]
+    assert comp["frame"]["taps"] == [1, 1, 1] and comp["dilated"]["dilations"] == [1, 4, 16]
+    assert comp["frame"]["multiply_adds"] < comp["dilated"]["multiply_adds"]
+    json.dumps(res, allow_nan=False)                                    # strict JSON
     res["meta"]["command"] = "python benchmarks/gesture_arch.py"
     text = ga.page(res)
-    assert "not yet: `window`" in text and "dilated - frame" in text and "| frame | 1x1, 1x1, 1x1 | 1 |" in text
+    assert "not yet: `window`" in text and "| frame | 1x1, 1x1, 1x1 | 1 |" in text and "descriptive" in text
+    assert "provisional" not in text.split("## Per architecture")[0].split("### `frame`")[1]
+    # one registered seed missing on the baseline's side: verdicts marked provisional
+    res3 = ga.compare(resamples=20, rounds=1, frames=20, runs_dirs=dirs, test=test, epochs=2, seeds=(0, 1, 2))
+    assert not res3["comparisons"]["frame"]["complete"]
+    res3["meta"]["command"] = "x"
+    assert "(provisional)" in ga.page(res3)
+
+
+def test_seeds_outside_the_registered_set_are_left_out(ga, runs):
+    dirs, test = runs
+    res = ga.compare(resamples=10, rounds=1, frames=20, runs_dirs=dirs, test=test, epochs=2, seeds=(1,))
+    assert res["architectures"]["dilated"]["seeds"] == [1] and res["comparisons"]["frame"]["seeds"] == [1]
 
 
 def test_a_changed_evaluation_is_refused(ga, runs, tmp_path):
@@ -91,4 +107,4 @@ def test_a_changed_evaluation_is_refused(ga, runs, tmp_path):
     ev["progress_mae_mid"] += 0.01
     (bad["frame"] / "seed1" / "eval.json").write_text(json.dumps(ev))
     with pytest.raises(SystemExit, match="frame seed 1"):
-        ga.compare(resamples=5, rounds=1, frames=10, runs_dirs=bad, test=test, epochs=2)
+        ga.compare(resamples=5, rounds=1, frames=10, runs_dirs=bad, test=test, epochs=2, seeds=(0, 1))

@@ -36,7 +36,7 @@ def test_geometry_of_the_three_designs():
 
 @settings(max_examples=40, deadline=None)
 @given(st.sampled_from(ARCHITECTURES), st.integers(2, 5), st.integers(1, 4))
-def test_window_and_dilated_see_the_same_frames(arch, k, layers):
+def test_receptive_field_of_any_stack(arch, k, layers):
     taps, dil = layer_geometry(arch, k, layers)
     assert len(taps) == len(dil) == layers
     want = 1 if arch == "frame" else k ** layers
@@ -50,6 +50,23 @@ def test_sizes_match_the_protocol_amendment():
     for a in ARCHITECTURES:
         net = GestureNet(GestureNetConfig(arch=a))
         assert sum(p.numel() for p in net.parameters()) == counts[a]
+
+
+def test_window_is_a_dense_mlp_over_the_last_64_frames_and_frame_sees_one():
+    torch.manual_seed(0)
+    for arch in ("window", "frame"):
+        net = GestureNet(GestureNetConfig(hidden=(7, 5), arch=arch, dropout=0.0)).eval()
+        r = net.cfg.receptive_field
+        x = torch.randn(2, r - 1 + 9, 12)
+        with torch.no_grad():
+            y = net(x)
+            h = torch.clamp((x - net.mean) / net.std, -net.cfg.clip, net.cfg.clip)
+            for t in range(9):
+                v = h[:, t: t + r].reshape(2, -1)                   # frames t .. t + r - 1, oldest first
+                v = torch.tanh(v @ net.weights[0].reshape(-1, 7) + net.biases[0])
+                v = torch.tanh(v @ net.weights[1][0] + net.biases[1])
+                v = v @ net.weights[2][0] + net.biases[2]
+                torch.testing.assert_close(y[:, t], v, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("arch", ARCHITECTURES)

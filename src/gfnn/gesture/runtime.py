@@ -328,16 +328,10 @@ class GestureRecognizer:
         x = features_from_body(np.stack([p2, p1, rel]), np.broadcast_to(q, (3, 4)), self.fps)[-1]
         return x, bool(ok[HEAD] and ok[HAND])
 
-    def step(self, positions, rotations, valid=None) -> GesturePrediction:
-        self.frames += 1
-        x, fresh = self._features(positions, rotations, valid)
+    def network_step(self, h: np.ndarray) -> np.ndarray:
+        """The network part of :meth:`step`: one normalised feature frame ``h (D,)`` in, the
+        frame's logits out; each layer keeps a ring of its last ``(k_i - 1) d_i + 1`` inputs."""
         m = self.model
-        none = len(m.labels) - 1
-        if x is None:  # no hand seen yet
-            sc = np.zeros(len(m.labels))
-            sc[none] = 1.0
-            return GesturePrediction(none, m.labels[none], sc, 0.0, False)
-        h = m.normalise(x)
         if self._hist is None:  # warm start: the first frame repeated forever (training convention)
             self._hist = []
             v = h
@@ -352,9 +346,20 @@ class GestureRecognizer:
             ring = self._hist[i]
             ring[:-1] = ring[1:]
             ring[-1] = v
-            v = b + np.tensordot(ring[::d], w, axes=([0, 1], [0, 1]))   # taps spaced d apart
+            v = b + sum(ring[j * d] @ w[j] for j in range(w.shape[0]))   # taps spaced d apart
             if i < n - 1:
                 v = np.tanh(v)
-        sc, prog = scores(v)
+        return v
+
+    def step(self, positions, rotations, valid=None) -> GesturePrediction:
+        self.frames += 1
+        x, fresh = self._features(positions, rotations, valid)
+        m = self.model
+        none = len(m.labels) - 1
+        if x is None:  # no hand seen yet
+            sc = np.zeros(len(m.labels))
+            sc[none] = 1.0
+            return GesturePrediction(none, m.labels[none], sc, 0.0, False)
+        sc, prog = scores(self.network_step(m.normalise(x)))
         idx = int(np.argmax(sc))
         return GesturePrediction(idx, m.labels[idx], sc, float(prog) if idx != none else 0.0, fresh)

@@ -238,7 +238,7 @@ def fight_summary(session: FightSession, bot: BotStream, T90: int, *, t_setup: f
         "state_seconds": ({k: round(v, 4) for k, v in behaviour.occupancy().items()} if framework else None),
         "behaviour_parameters": dict(behaviour.params) if framework else None,
         "models": {
-            "gesture": ({"hidden": list(gmodel.config["hidden"]), "kernel": gmodel.kernel,
+            "gesture": ({"arch": gmodel.arch, "hidden": list(gmodel.config["hidden"]), "kernel": gmodel.kernel,
                          "receptive_field": gmodel.receptive_field,
                          "epochs": (gmodel.meta.get("train") or {}).get("epochs")} if framework else None),
             "sword": ({"meta": _sword_meta(smodel)} if framework else None),
