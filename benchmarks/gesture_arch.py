@@ -279,7 +279,9 @@ def compare(resamples: int, rounds: int, frames: int, runs_dirs: dict | None = N
         vb = [per_arch[a]["runs"][str(s)]["min_val_loss"] for s in common]
         direction = PREDICTIONS.get((a, "min_val_loss"))
         t = welch(vd, vb) if None not in vd + vb else None
-        rows["min_val_loss"] = {"difference": None if None in vd + vb else float(np.mean(vd) - np.mean(vb)),
+        rows["min_val_loss"] = {"dilated": None if None in vd else float(np.mean(vd)),
+                                a: None if None in vb else float(np.mean(vb)),
+                                "difference": None if None in vd + vb else float(np.mean(vd) - np.mean(vb)),
                                 "t_ci95": t,
                                 "predicted": None if direction is None else "dilated lower",
                                 "verdict": None if direction is None else
@@ -348,7 +350,8 @@ def page(res: dict) -> str:
             lines += [f"`{a}`: {c.get('note', '')}.", ""]
             continue
         tag = "" if c["complete"] else " (provisional)"
-        lines += [f"### `{a}` (seeds {', '.join(map(str, c['seeds']))} on both sides{tag})", "",
+        lines += [f"### `{a}`: seed{'s' if len(c['seeds']) > 1 else ''} {', '.join(map(str, c['seeds']))} on both sides"
+                  + ("" if c["complete"] else ", provisional"), "",
                   f"| metric | dilated | {a} | difference | bootstrap 95 % CI | t 95 % CI | prediction | verdict |",
                   "|---|---|---|---|---|---|---|---|"]
         for m, label in METRICS.items():
@@ -358,9 +361,8 @@ def page(res: dict) -> str:
                          f"{_ci(r['bootstrap_ci95'])} | {_ci(r['t_ci95'])} | {r['predicted'] or '-'} | {v} |")
         r = c["min_val_loss"]
         v = "descriptive" if r["verdict"] is None else f"**{r['verdict']}**{tag}"
-        lines.append(f"| lowest validation loss (validation players) | {_sd(arch['dilated']['min_val_loss'])} | "
-                     f"{_sd(arch[a]['min_val_loss'])} | {_f(r['difference'])} | - | {_ci(r['t_ci95'])} | "
-                     f"{r['predicted'] or '-'} | {v} |")
+        lines.append(f"| lowest validation loss (validation players) | {_f(r['dilated'])} | {_f(r[a])} | "
+                     f"{_f(r['difference'])} | - | {_ci(r['t_ci95'])} | {r['predicted'] or '-'} | {v} |")
         lines.append("")
     lines += ["## Per architecture (all finished seeds; mean ± sd across seeds)", "",
               "| | " + " | ".join(f"`{a}`" for a in have) + " |", "|---|" + "---|" * len(have)]
