@@ -37,18 +37,7 @@ def trained(tmp_path_factory):
 def test_receptive_field_is_k_to_the_h_plus_1():
     cfg = GestureNetConfig()
     assert cfg.dilations == (1, 4, 16) and cfg.receptive_field == 64  # thesis line 3231
-    net = GestureNet(cfg).eval()
-    x = torch.randn(1, 63 + 40, 12)
-    with torch.no_grad():
-        y = net(x)
-        assert y.shape == (1, 40, 9)
-        x2 = x.clone()
-        x2[0, 0] += 5.0  # the oldest frame of output 0's window
-        assert not torch.allclose(net(x2)[0, 0], y[0, 0])
-        assert torch.allclose(net(x2)[0, 1:], y[0, 1:])  # later outputs do not see it
-        x3 = x.clone()
-        x3[0, 70] += 5.0  # causality: the past does not see the future
-        assert torch.allclose(net(x3)[0, : 70 - 63], y[0, : 70 - 63])
+    # which frames each output sees, causality included: test_architectures.py, for every arch
 
 
 @settings(max_examples=30, deadline=None)
