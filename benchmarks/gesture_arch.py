@@ -30,7 +30,6 @@ benchmarks/gesture_arch_discussion.md appended when it exists).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
@@ -139,14 +138,13 @@ def verdict(ci: list[float] | None, direction: int) -> str:
     return "thesis holds" if hi < 0 else ("reversed" if lo > 0 else "no difference shown")
 
 
-def log_column(run: Path, column: str) -> list[float]:
-    with open(run / "train_log.csv") as f:
-        return [float(r[column]) for r in csv.DictReader(f) if r.get(column)]
-
-
 def run_summary(run: Path) -> dict:
     """Lowest validation loss and the training loss over the last 10 logged epochs (dropout on)."""
-    val, tr = log_column(run, "val_loss"), log_column(run, "loss")
+    from gfnn.train.logs import read_log
+
+    log = read_log(run / "train_log.csv")
+    val = [r["val_loss"] for r in log if r["val_loss"] is not None]
+    tr = [r["loss"] for r in log if r["loss"] is not None]
     return {"min_val_loss": min(val) if val else None, "final_train_loss": float(np.mean(tr[-10:])) if tr else None}
 
 
