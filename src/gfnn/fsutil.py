@@ -1,4 +1,5 @@
-"""Atomic, durable file writes used everywhere gfnn writes results, models or checkpoints.
+"""Atomic, durable file writes used everywhere gfnn writes results, models or checkpoints,
+and the one UTF-8 text reader the user-facing loaders share.
 
 A write goes to a temporary file in the destination folder, is flushed and fsync'ed, then
 renamed over the destination with :func:`os.replace`, so a reader (or a crash) sees either
@@ -68,6 +69,20 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """UTF-8 text version of :func:`atomic_write_bytes`."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def read_text(path: str | os.PathLike, error: Callable[[str], Exception] = ValueError,
+              what: str = "file") -> str:
+    """The text of a user's UTF-8 file, with an editor's or spreadsheet's byte order mark dropped.
+
+    A file that is not UTF-8 raises ``error(message)``, the message naming the file and the first
+    bad byte (``"x.csv: not UTF-8 text (byte 12); save the CSV as UTF-8"``), so each loader raises
+    its own error type. Other ``OSError`` s (missing file, permissions) pass through unchanged.
+    """
+    try:
+        return Path(path).read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}); save the {what} as UTF-8") from None
 
 
 def json_clean(x):

@@ -7,7 +7,8 @@ import os
 import numpy as np
 import pytest
 
-from gfnn.fsutil import atomic_path, atomic_write_text, cached_json, json_clean, versions_key, write_json
+from gfnn.fsutil import (atomic_path, atomic_write_text, cached_json, json_clean, read_text, versions_key,
+                         write_json)
 
 
 def test_atomic_write_replaces_and_keeps_permissions(tmp_path):
@@ -70,3 +71,19 @@ def _umask():
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def test_read_text_drops_bom_and_names_non_utf8_file(tmp_path):
+    """The shared loader read: a BOM is not content; a latin-1 file is the caller's error type."""
+
+    class LoaderError(ValueError):
+        pass
+
+    p = tmp_path / "take.csv"
+    p.write_bytes("\ufefft,label\n0,Up\n".encode("utf-8"))
+    assert read_text(p) == "t,label\n0,Up\n"
+    p.write_bytes(b"t,label\n0,caf\xe9\n")
+    with pytest.raises(LoaderError, match=r"take\.csv: not UTF-8 text \(byte 13\); save the CSV as UTF-8"):
+        read_text(p, error=LoaderError, what="CSV")
+    with pytest.raises(FileNotFoundError):  # other OS errors are not disguised as encoding errors
+        read_text(tmp_path / "missing.csv", error=LoaderError)

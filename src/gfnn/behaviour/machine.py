@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from gfnn.behaviour.expr import BUILTIN_SETS, Expr, ExprError, compile_expr
+from gfnn.fsutil import read_text
 
 __all__ = [
     "Action",
@@ -244,10 +245,7 @@ def load_machine(path_or_name: str | Path) -> Machine:
             )
         p = bp
     source = str(p)
-    try:
-        text = p.read_text(encoding="utf-8-sig")  # an editor's byte order mark is not TOML
-    except UnicodeDecodeError as exc:
-        raise MachineError(source, [("", f"not UTF-8 text (byte {exc.start}); save the file as UTF-8")]) from None
+    text = read_text(p, error=lambda msg: MachineError(source, [("", msg.removeprefix(f"{source}: "))]))
     if p.suffix.lower() == ".json":
         try:
             data = json.loads(text)

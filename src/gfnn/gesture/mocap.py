@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS, parse_direction
+from gfnn.fsutil import read_text
 from gfnn.gesture.recording import FPS, NONE, Recording, RecordingError, ramp
 from gfnn.motion import quat as Q
 
@@ -63,12 +64,10 @@ def read_segments(path: str | Path) -> list[tuple[float, float, int]]:
     """``start_s,end_s,label`` rows (header required) -> ``[(start, end, label index)]``."""
     path = Path(path)
     try:
-        reader = csv.DictReader(path.read_text(encoding="utf-8-sig").splitlines())
+        reader = csv.DictReader(read_text(path, error=RecordingError, what="CSV").splitlines())
         rows = [(reader.line_num, r) for r in reader]
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}); save the CSV as UTF-8") from None
     out = []
     for i, r in rows:
         try:

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS, NO_GESTURE, parse_direction
-from gfnn.fsutil import atomic_write_bytes
+from gfnn.fsutil import atomic_write_bytes, read_text
 
 #: Tracked devices, in the order of the ``(T, 3, ...)`` arrays.
 DEVICES: tuple[str, ...] = ("head", "left", "right")
@@ -238,11 +238,9 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     if scale is None:
         raise RecordingError(f"{path}: units must be 'cm' or 'm', got {units!r}")
     try:
-        text = path.read_text(encoding="utf-8-sig")  # a spreadsheet's byte order mark is not a column name
+        text = read_text(path, error=RecordingError, what="CSV")
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc})") from None
-    except UnicodeDecodeError as exc:
-        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}); save the CSV as UTF-8") from None
     reader = csv.DictReader(io.StringIO(text))
     cols = reader.fieldnames or []
     missing = [c for c in ("t", *CSV_POSE_COLUMNS, "label") if c not in cols]

@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import read_text
 from gfnn.motion import quat as Q
 from gfnn.motion.skeleton import Motion
 
@@ -223,11 +224,9 @@ class DatasetConfig:
     def from_toml(cls, file: str | Path) -> DatasetConfig:
         file = Path(file)
         try:
-            raw = tomllib.loads(file.read_text(encoding="utf-8-sig"))  # a byte order mark is not TOML
+            raw = tomllib.loads(read_text(file))
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{file}: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise ValueError(f"{file}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
         return cls.from_dict(raw, base=file.parent, source=str(file))
 
     @classmethod

@@ -31,6 +31,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
+from gfnn.fsutil import read_text
+
 __all__ = ["TrainConfig", "ConfigError", "load_config", "resolve_config"]
 
 L2_READINGS = ("mean", "sum")
@@ -222,10 +224,7 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
     ignored); a missing table gives the defaults. Errors name the file, line and field.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # an editor's byte order mark is not TOML
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
+    text = read_text(path, error=ConfigError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
