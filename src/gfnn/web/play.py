@@ -159,7 +159,7 @@ async def _ws_handler(request: web.Request) -> web.WebSocketResponse:
     try:
         try:
             session = st.factory()
-        except Exception as exc:   # (the app's probe built one at start: this is unexpected)
+        except Exception as exc:   # (one was built at start: this is unexpected)
             _log.exception("gfnn locomotion play: cannot build a session")
             await ws.send_str(dumps_message({"type": "error", "message": f"cannot start a session: {type(exc).__name__}: "
                                       f"{str(exc)[:200]}"}))
@@ -183,7 +183,8 @@ def create_play_app(factory: Callable[[], PlaySession], *, max_sessions: int = 2
         raise ValueError(f"max_sessions must be >= 1, got {max_sessions}")
     if not (STATIC_DIR / "play.html").exists():
         raise FileNotFoundError(f"the play page is missing: {STATIC_DIR / 'play.html'} (reinstall gfnn)")
-    probe = factory()           # fail at start, not at the first viewer
+    # fail at start, not at the first viewer; keep only what /health reports, not the session
+    characters = [{"name": c["name"], "kind": c["kind"]} for c in factory().info()["characters"]]
 
     async def index(request):
         raise web.HTTPFound("/static/play.html" + (f"?{request.query_string}" if request.query_string else ""))
@@ -192,8 +193,7 @@ def create_play_app(factory: Callable[[], PlaySession], *, max_sessions: int = 2
         st = request.app[_STATE]
         return web.json_response({"ok": True, "protocol": 1, "sessions": st.sessions,
                                   "max_sessions": st.max_sessions,
-                                  "characters": [{"name": c["name"], "kind": c["kind"]}
-                                                 for c in probe.info()["characters"]]})
+                                  "characters": characters})
 
     app = web.Application(client_max_size=MAX_PLAY_MESSAGE_BYTES)
     app[_STATE] = _PlayState(factory, int(max_sessions))
