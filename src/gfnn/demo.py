@@ -16,7 +16,7 @@ import typer
 
 def demo(
     out: Path = typer.Option(Path("demo_out"), help="folder for the plot and the JSON summary"),
-    steps: int = typer.Option(20_000, help="training steps per model (the thesis uses 100 000)"),
+    steps: int = typer.Option(20_000, min=1, help="training steps per model (the thesis uses 100 000)"),
     seed: int = typer.Option(0, help="seed of the data sample, initialisation and batches"),
 ) -> None:
     """Train a GFNN and an MLP on a synthetic 2-D function and compare them."""

@@ -71,7 +71,7 @@ def test_smoke_train_through_the_cli_saves_a_runnable_model(tmp_path, model):
     with open(out / "expert_norms.jsonl", "a") as f:
         f.write('{"step": 9, "layers": [[1.0')                 # a torn line from a killed process
     assert [r["step"] for r in read_expert_norms(out)] == [4, 6, 8]
-    _train(tmp_path, model, 4)                                # a fresh start: the earlier log goes
+    _train(tmp_path, model, 4, "--force")                     # a fresh start: the earlier log goes
     assert [r["step"] for r in read_expert_norms(out)] == [4]
     assert h["meta"]["locomotion"]["turn_envelope"]["max_turn_rad_s"]
     assert h["meta"]["locomotion"]["acceleration_limit_cm_s2"] > 0
@@ -382,7 +382,7 @@ def test_damaged_dataset_cache_is_named_and_rebuilt(tmp_path, caplog):
         LocomotionData.load(tmp_path / "other.npz")
     (out / "data.npz").write_bytes((out / "data.npz").read_bytes()[:1000])    # truncated by a crash
     with caplog.at_level(logging.WARNING):
-        _train(tmp_path, "gfnn", 2)                                           # same folder: rebuilt
+        _train(tmp_path, "gfnn", 2, "--force")                                # same folder: rebuilt
     assert any("rebuilding the dataset" in r.getMessage() for r in caplog.records)
     again = LocomotionData.load(out / "data.npz")
     np.testing.assert_array_equal(again.x_train, good.x_train)
@@ -435,3 +435,82 @@ def test_data_command_draws_one_gamma_panel_per_gait(tmp_path, monkeypatch):
     r = runner.invoke(app, ["data", "--data", "synthetic", "--out", str(tmp_path / "m"), "--minutes", "0.5",
                             "--axes-from", str(m8 / "model.json")])
     assert r.exit_code != 0 and "not a GFNN model file" in r.output
+
+
+def _takes(folder, n=3, short=False):
+    from gfnn.motion import save_bvh
+    from gfnn.motion.procedural import generate
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for i in range(n):
+        save_bvh(generate(minutes=0.15, seed=i + 1).motion, folder / f"take{i}.bvh")
+    if short:   # 1 s at 24 fps: shorter than one example's window (46 frames)
+        save_bvh(generate(minutes=0.15, seed=9).motion.trim(0, 24), folder / "dash.bvh")
+    return folder
+
+
+def test_bvh_folder_takes_convert_dogs_split_and_names_short_clips(tmp_path, caplog):
+    """A convert-dog folder's split.json is the split (it was ignored for a 0.15 split of our
+    own); a clip too short for one example is named, not silently left out."""
+    from gfnn.locomotion.dataset import build_dataset
+
+    folder = _takes(tmp_path / "d", short=True)
+    (folder / "split.json").write_text(json.dumps({"train": ["take0", "take2", "dash"], "test": ["take1"]}))
+    with caplog.at_level("WARNING", logger="gfnn.locomotion"):
+        d = build_dataset(str(folder), test_fraction=0.5)
+    assert d.clips_test == ["take1"] and d.clips_train == ["take0", "take2"]
+    assert d.source["split_file"] == str(folder / "split.json") and "test_fraction" not in d.source
+    assert d.source["too_short_clips"] == ["dash"]
+    assert any("dash" in r.getMessage() and "left out" in r.getMessage() for r in caplog.records)
+    (folder / "split.json").write_text(json.dumps({"train": ["take0"], "test": ["take7"]}))
+    with pytest.raises(ValueError, match=r"split\.json: field 'test' names take\(s\) the folder has no BVH of: take7"):
+        build_dataset(str(folder))
+    (folder / "split.json").write_text(json.dumps({"train": "take0", "test": []}))
+    with pytest.raises(ValueError, match=r"split\.json: field 'train' must be a list of take names"):
+        build_dataset(str(folder))
+
+
+def test_dataset_toml_fps_other_than_the_features_rate_is_named(tmp_path, caplog):
+    from gfnn.locomotion.dataset import build_dataset
+
+    folder = _takes(tmp_path / "d", n=2)
+    (folder / "dataset.toml").write_text('path = "."\nfps = 30\n[split]\ntest_fraction = 0.5\n')
+    with caplog.at_level("WARNING", logger="gfnn.locomotion"):
+        d = build_dataset(str(folder / "dataset.toml"))
+    assert d.spec.fps == 24
+    assert any("fps = 30 ignored" in r.getMessage() for r in caplog.records)
+
+
+def test_train_cli_refuses_to_replace_a_model_and_reports_bad_data_in_one_line(tmp_path):
+    out, _ = _train(tmp_path, "mann8", 2)
+    before = (out / "model.safetensors").read_bytes()
+    args = ["train", "--model", "mann8", "--steps", "2", "--out", str(out), "--minutes", "0.4",
+            "--test-minutes", "0.2", "--hidden", "8,8", "--no-progress"]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and "already holds a trained model" in r.output and "--force" in r.output
+    assert (out / "model.safetensors").read_bytes() == before
+    r = runner.invoke(app, [*args, "--force", "--seed", "5"])
+    assert r.exit_code == 0, r.output
+    assert (out / "model.safetensors").read_bytes() != before
+    # a malformed BVH: the reader's message (file and line), exit 2, no empty output folder left
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "a.bvh").write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition "
+                               "Zposition\n End Site\n {\n OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 1\n"
+                               "Frame Time: 0.04\n0 0\n")
+    r = runner.invoke(app, ["train", "--data", str(bad), "--out", str(tmp_path / "new"), "--steps", "2"])
+    assert r.exit_code == 2 and r.exception is None or isinstance(r.exception, SystemExit)
+    assert r.output.startswith("cannot train: ") and "a.bvh, line 14" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "new").exists()
+    r = runner.invoke(app, ["train", "--data", str(bad / "a.bvh"), "--out", str(tmp_path / "new"), "--steps", "2"])
+    assert r.exit_code == 2 and "a single file; give the folder" in r.output
+
+
+def test_evaluate_cli_names_a_model_that_is_not_a_locomotion_controller(tmp_path):
+    from gfnn.io import save_model
+    from gfnn.io.examples import example_predictor
+
+    save_model(tmp_path / "m", example_predictor("linear"))
+    r = runner.invoke(app, ["evaluate", str(tmp_path / "m.json"), "--out", str(tmp_path / "e"), "--free-minutes", "0"])
+    assert r.exit_code == 2 and "cannot evaluate: " in r.output and "not a locomotion model" in r.output, r.output
+    assert "gfnn locomotion train" in r.output

@@ -15,6 +15,7 @@ Defaults are the thesis's (Adam lr 1e-4, 300 000 steps, batch 32, dropout 0.3, L
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import fail
 from gfnn.fsutil import atomic_write_text
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
@@ -54,20 +56,24 @@ def _ints(text: str, what: str) -> tuple[int, ...]:
 def train(
     model: str = typer.Option("gfnn", help="gfnn, mann8, mann9 or mlp"),
     data: str = typer.Option("synthetic", help="synthetic, dog, a dataset TOML or a BVH folder"),
-    steps: int = typer.Option(300_000, help="optimizer steps (thesis: 300 000)"),
+    steps: int = typer.Option(300_000, min=1, help="optimizer steps (thesis: 300 000)"),
     out: Path = typer.Option(..., help="output folder (checkpoints, logs, model file)"),
     resume: bool = typer.Option(False, help="continue from the latest checkpoint in --out"),
+    force: bool = typer.Option(False, help="train afresh into an --out that already holds a trained model "
+                                           "(its model and checkpoints are replaced)"),
     seed: int = typer.Option(0, help="model initialisation / batch / dropout seed"),
     seeds: str = typer.Option("", help="several seeds trained at once (e.g. 0,1,2): OUT/seed<k>/model.json"),
     data_seed: int = typer.Option(0, help="generator seed (synthetic) or split seed; KDE seed"),
+    test_fraction: float = typer.Option(0.15, help="dog or a bare BVH folder: fraction of whole takes held out "
+                                                   "(a TOML's [split] and a convert-dog folder's split.json win)"),
     minutes: float = typer.Option(20.0, help="synthetic training minutes"),
     test_minutes: float = typer.Option(3.5, help="synthetic test minutes"),
-    batch_size: int = typer.Option(32),
-    lr: float = typer.Option(1e-4),
+    batch_size: int = typer.Option(32, min=1, help="examples per step (thesis: 32)"),
+    lr: float = typer.Option(1e-4, help="Adam learning rate (thesis: 1e-4)"),
     l2: float = typer.Option(1.0, help="L2 lambda (mean reading: lambda * mean(theta^2))"),
     grid_smoothness: float = typer.Option(0.0, help="GFNN: lambda_s of the penalty on neighbouring experts' weight "
                                                     "differences (ours, mean reading; 0: off; docs/training.md)"),
-    dropout: float = typer.Option(0.3),
+    dropout: float = typer.Option(0.3, help="dropout rate of the expert layers (thesis: 0.3)"),
     hidden: str = typer.Option("512,512", help="expert hidden layers"),
     grid: str = typer.Option("3,3", help="GFNN grid (direction, velocity)"),
     periodic_direction: bool = typer.Option(False, help="periodic direction axis (default clamped)"),
@@ -81,9 +87,9 @@ def train(
     kde_n: int = typer.Option(30_000, help="restructured dataset size"),
     pooling: str = typer.Option("block", help="std pooling: block (PFNN), component or none"),
     mirror: bool = typer.Option(False, help="add mirrored training takes"),
-    val_every: int = typer.Option(5_000),
-    checkpoint_every: int = typer.Option(5_000),
-    log_every: int = typer.Option(500),
+    val_every: int = typer.Option(5_000, help="steps between validation losses (train_log.csv)"),
+    checkpoint_every: int = typer.Option(5_000, help="steps between checkpoints (what --resume continues from)"),
+    log_every: int = typer.Option(500, help="steps between training-loss rows in train_log.csv"),
     threads: int = typer.Option(1, help="torch threads (0: torch default)"),
     progress: bool = typer.Option(True, help="progress bar"),
     device: str = typer.Option("cpu", help="torch device (cpu, cuda)"),
@@ -97,7 +103,8 @@ def train(
         raise typer.BadParameter("--fit-envelope replaces the direction span: it excludes --fit-axes and --a-max")
     try:
         cfg = LocomotionTrainConfig(
-            model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, minutes=minutes,
+            model=model, data=data, steps=steps, seed=seed, data_seed=data_seed, test_fraction=test_fraction,
+            minutes=minutes,
             test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, grid_smoothness=grid_smoothness,
             dropout=dropout,
             hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
@@ -107,16 +114,47 @@ def train(
             num_threads=threads, progress=progress, device=device)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
-    if seeds:
-        from gfnn.locomotion.train import train_seeds
+    seed_list = _ints_or_zero(seeds) if seeds else None
+    finished = [f for f in ([out / f"seed{s}" for s in seed_list] if seed_list else [out])
+                if (f / "model.json").is_file()]
+    if finished and not (resume or force):
+        fail(f"{finished[0]} already holds a trained model (model.json): pass --resume to continue its run, "
+             "--force to train afresh over it, or choose another --out")
+    with _cleanup_if_failed(out):
+        if seed_list:
+            from gfnn.locomotion.train import train_seeds
 
-        r = train_seeds(cfg, _ints_or_zero(seeds), out, resume=resume)
-        typer.echo(json.dumps(_clean([{k: run[k] for k in ("model_file", "parameters", "steps", "val_loss")}
-                                      for run in r["runs"]]), indent=1))
-        return
-    r = train_locomotion(cfg, out, resume=resume)
+            r = _or_fail("cannot train", lambda: train_seeds(cfg, seed_list, out, resume=resume))
+            typer.echo(json.dumps(_clean([{k: run[k] for k in ("model_file", "parameters", "steps", "val_loss")}
+                                          for run in r["runs"]]), indent=1))
+            return
+        r = _or_fail("cannot train", lambda: train_locomotion(cfg, out, resume=resume))
     typer.echo(json.dumps(_clean({k: r[k] for k in ("model_file", "parameters", "steps", "loss", "val_loss",
                                                     "wall_time_s", "restructure")}), indent=1))
+
+
+# what a user's data, model file or folder gets wrong: reported as one line, exit 2 (a bug elsewhere
+# still shows its traceback)
+_USER_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, PermissionError, IsADirectoryError)
+
+
+def _or_fail(what: str, job):
+    """``job()``, with the errors of :data:`_USER_ERRORS` as ``what: message`` and exit code 2."""
+    try:
+        return job()
+    except _USER_ERRORS as exc:
+        fail(f"{what}: {exc}")
+
+
+@contextlib.contextmanager
+def _cleanup_if_failed(out: Path):
+    """Remove ``out`` again if this command created it and leaves it empty (a failed start)."""
+    existed = out.exists()
+    try:
+        yield
+    finally:
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
 
 
 @app.command()
@@ -223,9 +261,9 @@ def evaluate(
             raise typer.BadParameter("--clamp-gamma: the model file has no gamma_support; pass --rolling-start DATA.npz")
         support = data_gamma_support(rolling_start, model_file)
     setting = setting_name("rolling" if x0 is not None else "idle", limits, clamp_gamma)
-    res = evaluate_job(model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh,
-                       start_input=x0, limits=limits, start_test_too=start_test, setting=setting,
-                       gamma_support=support)
+    res = _or_fail("cannot evaluate", lambda: evaluate_job(
+        model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh, start_input=x0, limits=limits,
+        start_test_too=start_test, setting=setting, gamma_support=support))
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
 
 
@@ -635,8 +673,6 @@ def play(
 ):
     """Drive trained models in the browser: a gamepad or the keyboard steers every model at
     once, or each follows the evaluation path (docs/locomotion_play.md). Needs the web extra."""
-    from gfnn.cliutil import fail
-
     try:
         from gfnn.web.play import run_play
     except ModuleNotFoundError as exc:

@@ -83,7 +83,8 @@ from gfnn.locomotion.gamma import check_support, clamp_to_support
 from gfnn.motion import quat as Q
 
 __all__ = ["ControllerConfig", "Control", "Frame", "Controller", "Stick", "PathFollower", "RandomStick",
-           "ControlWarning", "DivergenceError", "frames_to_motion", "save_rollout_bvh", "load_controller"]
+           "ControlWarning", "DivergenceError", "frames_to_motion", "save_rollout_bvh", "load_controller",
+           "load_locomotion_runtime"]
 
 
 class ControlWarning(UserWarning):
@@ -614,11 +615,8 @@ def load_controller(path: str | os.PathLike, config: ControllerConfig | None = N
     ``blas_threads``: passed to :func:`gfnn.runtime.load_runtime` (process-wide; 1 is fastest
     for one frame at a time, see docs/model_files.md). What the file's ``meta.locomotion``
     lacks or gets wrong raises ``ValueError`` naming the file."""
-    from gfnn.runtime import load_runtime
-
-    rt = load_runtime(path, blas_threads=blas_threads)
+    rt = load_locomotion_runtime(path, blas_threads=blas_threads)
     try:
-        _check_locomotion_meta(rt)
         return Controller(rt, config=config, root=root, yaw=yaw)
     except KeyError as exc:     # a field the file's meta.locomotion lacks
         raise ValueError(f"{path}: field {exc.args[0]!r} missing in meta.locomotion") from None
@@ -626,11 +624,29 @@ def load_controller(path: str | os.PathLike, config: ControllerConfig | None = N
         raise ValueError(f"{path}: {exc}") from None
 
 
+def load_locomotion_runtime(path: str | os.PathLike, blas_threads: int | None = None):
+    """The numpy runtime of a locomotion model file, its ``meta.locomotion`` checked (or, without
+    one, its sizes against the dog's features): ``ValueError`` naming the file otherwise."""
+    from gfnn.runtime import load_runtime
+
+    rt = load_runtime(path, blas_threads=blas_threads)
+    try:
+        _check_locomotion_meta(rt)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return rt
+
+
 def _check_locomotion_meta(rt) -> None:
     """The types and sizes :func:`load_controller` needs in a model file's ``meta.locomotion``
     (what is missing, the :class:`Controller` names); ValueError naming the field."""
     meta = (rt.header.get("meta") or {}).get("locomotion")
     if meta is None:
+        n_in, n_out = input_layout().size, output_layout().size
+        if (rt.in_features, rt.out_features) != (n_in, n_out):
+            raise ValueError(f"not a locomotion model: it maps {rt.in_features} -> {rt.out_features} features and has "
+                             f"no meta.locomotion (a dog controller maps {n_in} -> {n_out}; train one with "
+                             "`gfnn locomotion train`)")
         return
     if not isinstance(meta, dict):
         raise ValueError(f"field 'meta.locomotion' must be an object, got {type(meta).__name__}")

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import zipfile
 from dataclasses import dataclass, field
@@ -52,13 +53,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gfnn.fsutil import atomic_path
+from gfnn.fsutil import atomic_path, read_text
 from gfnn.locomotion.features import (LocomotionFeatures, LocomotionSpec, extract_features,
                                       input_layout, output_layout)
 
 __all__ = ["LocomotionData", "build_dataset", "load_clips", "normalization", "pooled_stats", "pooling_groups",
-           "POOLINGS", "skeleton_dict",
+           "POOLINGS", "skeleton_dict", "read_split_file",
            "SYNTHETIC_TEST_SEED_OFFSET"]
+
+log = logging.getLogger("gfnn.locomotion")
 
 SYNTHETIC_TEST_SEED_OFFSET = 10_000
 
@@ -224,18 +227,61 @@ def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5,
         cfg = DatasetConfig(path=p, fps=spec.fps)
         roles = None
         frac, split_seed = test_fraction, seed           # a bare folder: the caller's split
+    elif p.is_file():
+        raise ValueError(f"--data {source!r}: a single file; give the folder holding the BVH files (every "
+                         "take in it is used) or a dataset TOML (docs/motion.md)")
     else:
         raise FileNotFoundError(f"--data {source!r}: not 'synthetic', 'dog', a dataset TOML or a folder")
+    if abs(cfg.fps - spec.fps) > 1e-6:   # (0, the file's own rate, too)
+        log.warning("%s: fps = %g ignored: the locomotion features are sampled at %g fps (TS = %d frames, "
+                    "thesis §4.2); the clips are resampled to that", source, cfg.fps, spec.fps, spec.step)
     cfg.fps = spec.fps
     clips = load_dataset(cfg)
     sk = next(iter(clips.values())).skeleton
-    train, test = split_by_take(list(clips), frac, split_seed)
-    info = {"kind": "bvh", "path": str(cfg.path), "glob": cfg.glob, "test_fraction": frac, "split_seed": split_seed}
+    split_file = cfg.path / "split.json"
+    info = {"kind": "bvh", "path": str(cfg.path), "glob": cfg.glob}
+    if p.is_dir() and split_file.is_file():   # a bare folder that gfnn motion convert-dog wrote: its split
+        train, test = read_split_file(split_file, list(clips))
+        info["split_file"] = str(split_file)
+    else:
+        train, test = split_by_take(list(clips), frac, split_seed)
+        info.update({"test_fraction": frac, "split_seed": split_seed})
     return ({n: clips[n] for n in train}, {n: clips[n] for n in test}, _spec_for(sk, roles, spec), info,
             skeleton_dict(sk))
 
 
-def _features(clips: dict, spec: LocomotionSpec, mirror: bool) -> tuple[list[LocomotionFeatures], list[str]]:
+def read_split_file(path: Path, names: list[str]) -> tuple[list[str], list[str]]:
+    """``(train, test)`` take names from a ``split.json`` (``{"train": [...], "test": [...]}``, as
+    ``gfnn motion convert-dog`` writes it); a take of the folder that the file does not list
+    trains (with a warning); a listed take the folder lacks is an error naming the file."""
+    try:
+        obj = json.loads(read_text(path))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    lists = {}
+    for key in ("train", "test"):
+        v = obj.get(key) if isinstance(obj, dict) else None
+        if not isinstance(v, list) or not all(isinstance(n, str) for n in v):
+            raise ValueError(f"{path}: field {key!r} must be a list of take names")
+        missing = sorted(set(v) - set(names))
+        if missing:
+            raise ValueError(f"{path}: field {key!r} names take(s) the folder has no BVH of: "
+                             f"{', '.join(missing[:5])}")
+        lists[key] = v
+    both = sorted(set(lists["train"]) & set(lists["test"]))
+    if both:
+        raise ValueError(f"{path}: take(s) in both train and test: {', '.join(both[:5])}")
+    unlisted = sorted(set(names) - set(lists["train"]) - set(lists["test"]))
+    if unlisted:
+        log.warning("%s does not list %d take(s); they train: %s", path, len(unlisted), ", ".join(unlisted[:5]))
+    test = sorted(lists["test"])
+    return sorted(set(names) - set(test)), test
+
+
+def _features(clips: dict, spec: LocomotionSpec, mirror: bool,
+              dropped: list[str] | None = None) -> tuple[list[LocomotionFeatures], list[str]]:
+    """Features of every clip; a clip too short for one example is left out, named in
+    ``dropped`` and warned about (a silent gap in the data is worse than a short clip)."""
     feats, names = [], []
     for n, m in clips.items():
         if list(m.skeleton.names) != list(spec.joint_names):
@@ -246,6 +292,9 @@ def _features(clips: dict, spec: LocomotionSpec, mirror: bool) -> tuple[list[Loc
             if len(f):
                 feats.append(f)
                 names.append(nn)
+            elif nn == n:
+                if dropped is not None:
+                    dropped.append(n)
     return feats, names
 
 
@@ -267,14 +316,23 @@ def build_dataset(source: str = "synthetic", *, minutes: float = 20.0, test_minu
     tr, te, spec, info, skel = load_clips(source, minutes=minutes, test_minutes=test_minutes, seed=seed,
                                           test_fraction=test_fraction, spec=spec,
                                           generator_config=generator_config)
-    ftr, ntr = _features(tr, spec, mirror)
-    fte, nte = _features(te, spec, False)
+    dropped: list[str] = []
+    ftr, ntr = _features(tr, spec, mirror, dropped)
+    fte, nte = _features(te, spec, False, dropped)
+    need = spec.past_frames + spec.future_frames + 2
     if not ftr:
         raise ValueError(f"data {source!r}: no training clip is long enough for the features "
-                         f"({spec.past_frames + spec.future_frames + 2} frames needed)")
+                         f"({need} frames needed at {spec.fps:g} fps)")
+    if dropped:
+        log.warning("data %r: %d clip(s) shorter than the %d frames (%.1f s) one example needs are left out: %s",
+                    source, len(dropped), need, need / spec.fps, ", ".join(dropped[:8]))
+    if te and not fte:
+        log.warning("data %r: every test clip is too short for an example: no validation set", source)
     xtr, ytr, ctr, ttr = _stack(ftr, spec)
     xte, yte, cte, tte = _stack(fte, spec)
     info = {**info, "mirror": mirror}
+    if dropped:
+        info["too_short_clips"] = dropped
     return LocomotionData(xtr, ytr, xte, yte, ctr, cte, ttr, tte, ntr, nte, spec, info, skel)
 
 

@@ -656,15 +656,14 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
 
 def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input, limits,
                   setting, start_test_too, gamma_support) -> dict:
-    from gfnn.locomotion.controller import Controller, ControllerConfig, save_rollout_bvh
+    from gfnn.locomotion.controller import Controller, ControllerConfig, load_locomotion_runtime, save_rollout_bvh
     from gfnn.locomotion.evaluate import (CONTROLLER_GROUND, evaluate_path, free_rollout, motion_quality, plot_path,
                                           plot_speed, start_test)
-    from gfnn.runtime import load_runtime
 
     out = Path(out)
     name = name or Path(model_file).parent.name or Path(model_file).stem
     cfg = ControllerConfig(limit_turn=limits, limit_accel=limits, clamp_gamma=gamma_support is not None)
-    rt = load_runtime(model_file)
+    rt = load_locomotion_runtime(model_file)
     c = Controller(rt, initial_input=start_input, config=cfg, gamma_support=gamma_support)
     t0 = time.perf_counter()
     with warnings.catch_warnings():

@@ -34,6 +34,7 @@ This choice is ours; another 5 (e.g. ``r^t_5`` and ``d^t_5`` plus one) gives the
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import math
@@ -282,6 +283,9 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
         extra["generator_config_hash"] = config_hash()
     elif cfg.data != "dog":   # a BVH folder: split by the caller's seed since 2026-12-18
         extra["split_rule"] = 2
+        split_file = Path(cfg.data) / "split.json"
+        if split_file.is_file():   # a convert-dog folder's own split (since 2026-12-21)
+            extra["split_file"] = hashlib.sha256(split_file.read_bytes()).hexdigest()
     key = data_key(**cfg.data_args(), **extra)
     cache = Path(out_dir) / "data.npz" if out_dir is not None else None
     if data is None and cache is not None and cache.is_file():

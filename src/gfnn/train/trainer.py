@@ -397,7 +397,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
             stale = clear_checkpoints(out)
             if stale:
                 log.warning("fresh start in %s: removed %d checkpoint files of an earlier run "
-                            "(pass resume=True to continue it instead)", out, stale)
+                            "(resume it instead: --resume, or resume=True)", out, stale)
     start_step = step
 
     net: nn.Module = model
