@@ -2,14 +2,29 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import NoReturn
 
 import typer
 
-__all__ = ["fail"]
+__all__ = ["fail", "refuse_to_replace", "FORCE"]
+
+FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
+                                 "(its checkpoints are removed, its model replaced at the end)")
 
 
 def fail(msg: str) -> NoReturn:
     """Print ``msg`` (what went wrong and what to fix) to stderr and exit with code 2."""
     typer.echo(msg, err=True)
     raise typer.Exit(2)
+
+
+def refuse_to_replace(*folders: Path, resume: bool, force: bool) -> None:
+    """Stop (exit 2) before a training overwrites a finished run: a folder holding ``model.json``
+    needs ``--resume`` (continue it) or ``--force`` (start again over it)."""
+    if resume or force:
+        return
+    for out in folders:
+        if (Path(out) / "model.json").is_file():
+            fail(f"{out} already holds a trained model (model.json): pass --resume to continue its run, "
+                 "--force to train afresh over it, or choose another --out")

@@ -37,6 +37,18 @@ def test_train_writes_a_model_with_provenance(workspace):
     r = runner.invoke(app, ["gesture", "train", "--out", str(workspace / "run"), "--data", str(workspace / "takes"),
                             "--epochs", "2", "--hidden", "8,8", "--val-fraction", "0.34", "--resume"])
     assert r.exit_code == 0, r.output  # nothing left to do: resumes at the end
+    before = (workspace / "run" / "model.safetensors").read_bytes()
+    r = runner.invoke(app, ["gesture", "train", "--out", str(workspace / "run"), "--data", str(workspace / "takes"),
+                            "--epochs", "2", "--hidden", "8,8"])
+    assert r.exit_code == 2 and "already holds a trained model" in r.output and "--force" in r.output
+    assert (workspace / "run" / "model.safetensors").read_bytes() == before   # not replaced
+
+
+def test_train_without_validation_takes_says_so(workspace, tmp_path):
+    r = runner.invoke(app, ["gesture", "train", "--out", str(tmp_path / "nv"), "--data", str(workspace / "takes"),
+                            "--epochs", "1", "--hidden", "8,8", "--val-fraction", "0"])
+    assert r.exit_code == 0, r.output
+    assert "no validation takes: --val-fraction 0.0 of 3 take(s)" in r.output and "val none" in r.output
 
 
 def test_evaluate_json_has_the_spec_keys(workspace):
@@ -55,6 +67,7 @@ def test_evaluate_json_has_the_spec_keys(workspace):
     r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--test",
                             str(workspace / "takes")])
     assert r.exit_code == 0 and "No gesture" in r.output
+    assert "false triggers per idle minute not measured (no idle takes: --idle DIR)" in r.output   # not "None"
 
 
 def test_export_and_plot(workspace):

@@ -59,6 +59,18 @@ def test_segments_file_errors_name_the_physical_line(tmp_path):
         read_segments(p)
     p.write_bytes(b"\xef\xbb\xbfstart_s,end_s,label\n0,1,up\n")
     assert read_segments(p) == [(0.0, 1.0, 0)]
+    p.write_text("4,5,Left\n6,7,Up\n")   # no header: said so, not "line 2: need numeric columns"
+    with pytest.raises(RecordingError, match=r"seg\.csv: line 1: the header must name the columns start_s,end_s,label"):
+        read_segments(p)
+
+
+def test_a_segment_past_the_clips_end_is_an_error(tmp_path, arms):
+    """A time typo (200 s on a 1 s clip) once labelled nothing, silently."""
+    p = tmp_path / "seg.csv"
+    p.write_text("start_s,end_s,label\n0.1,200,up\n")
+    with pytest.raises(RecordingError, match=r"seg\.csv: segment 0\.1-200 s ends after the clip \(0\.97 s long\)"):
+        recording_from_motion(arms(), segments=p)
+    assert recording_from_motion(arms(), segments=[(0.1, 0.97, "up")]).meta["segments"] == 1   # to the last frame
 
 
 def test_missing_joint_is_named(arms):

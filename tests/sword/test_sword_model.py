@@ -257,3 +257,15 @@ def test_grid_smoothness_is_a_gfnn_option(tmp_path, toy_takes):
     train_sword(cfg, toy_takes[:2], tmp_path / "s")
     rows = list(csv.DictReader(open(tmp_path / "s" / "train_log.csv")))
     assert float(rows[-1]["smooth"]) > 0
+
+
+def test_sword_train_cli_refuses_to_replace_a_finished_run(tmp_path):
+    """A second `gfnn sword train` into a finished run folder once started afresh over it."""
+    from typer.testing import CliRunner
+
+    from gfnn.cli import app
+
+    (tmp_path / "model.json").write_text("{}")
+    r = CliRunner().invoke(app, ["sword", "train", "--out", str(tmp_path), "--steps", "1"])
+    assert r.exit_code == 2 and "already holds a trained model" in r.output and "--resume" in r.output
+    assert (tmp_path / "model.json").read_text() == "{}" and sorted(p.name for p in tmp_path.iterdir()) == ["model.json"]

@@ -19,6 +19,7 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import FORCE, refuse_to_replace
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -49,7 +50,7 @@ def generate(
 def from_bvh(
     bvh: Path = typer.Argument(..., help="a BVH clip"),
     out: Path = typer.Argument(..., help="output take (.npz)"),
-    segments: Optional[Path] = typer.Option(None, help="CSV start_s,end_s,label of the strikes in the clip"),
+    segments: Optional[Path] = typer.Option(None, help="CSV of the strikes in the clip: a header row start_s,end_s,label, then one row per strike (seconds)"),
     units: str = typer.Option("cm", help="the BVH's length unit: cm or m"),
     head: Optional[str] = typer.Option(None, help="head joint (default: found by name)"),
     left: Optional[str] = typer.Option(None, help="left hand joint"),
@@ -70,7 +71,7 @@ def from_bvh(
     typer.echo(f"wrote {out}: {rec.seconds:.1f} s at {rec.fps:.0f} Hz, joints {', '.join(rec.meta['joints'])}, {n} gestures")
 
 
-def _data(data: Optional[Path], seed: int, val_fraction: float, label_onset: str = "windup"):
+def _data(data: Optional[Path], seed: int, val_fraction: float, label_onset: str = "windup", units: str = "cm"):
     from gfnn.gesture.augment import augment_all
     from gfnn.gesture.dataset import GestureDataConfig, load_takes, procedural_split, split_takes
 
@@ -78,7 +79,7 @@ def _data(data: Optional[Path], seed: int, val_fraction: float, label_onset: str
         cfg = GestureDataConfig(seed=seed, label_onset=label_onset)
         return (augment_all(procedural_split(cfg, "train"), seed, cfg.augment), procedural_split(cfg, "val"),
                 {"source": "procedural", "protocol": cfg.to_dict(), "protocol_hash": cfg.hash()})
-    train, val = split_takes(load_takes(data), val_fraction)
+    train, val = split_takes(load_takes(data, units=units), val_fraction)
     return augment_all(train, seed), val, {"source": str(data), "takes": len(train) + len(val)}
 
 
@@ -89,8 +90,10 @@ def train(
     epochs: int = typer.Option(200, min=1, help="passes over the training sequences (thesis: 10 000)"),
     seed: int = typer.Option(0),
     resume: bool = typer.Option(False, help="continue from the run folder's latest checkpoint"),
+    force: bool = FORCE,
     threads: int = typer.Option(0, min=0, help="torch threads (0 = torch default)"),
     val_fraction: float = typer.Option(0.1, help="with --data: share of takes held out for validation"),
+    units: str = typer.Option("cm", help="with --data: length unit of CSV takes, cm or m (.npz takes are cm)"),
     hidden: str = typer.Option("100,100", help="hidden channels per layer (thesis: 100,100)"),
     label_onset: str = typer.Option("windup", help="procedural data: button pressed at the 'windup' (protocol) or the 'cut'"),
     arch: str = typer.Option("dilated", help="'dilated' (the thesis's stack), or the designs it argues against: "
@@ -101,23 +104,28 @@ def train(
     from gfnn.gesture.recording import RecordingError
     from gfnn.gesture.train import GestureTrainConfig, train_gesture
 
+    refuse_to_replace(out, resume=resume, force=force)
     try:
-        tr, val, info = _data(data, seed, val_fraction, label_onset)
+        tr, val, info = _data(data, seed, val_fraction, label_onset, units)
         sizes = tuple(int(h) for h in hidden.split(","))
         net_cfg = GestureNetConfig(hidden=sizes, arch=arch)
         cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
     except (RecordingError, ValueError) as exc:
         _fail(str(exc))
+    if not val:
+        typer.echo(f"no validation takes: --val-fraction {val_fraction} of {info.get('takes')} take(s) holds out "
+                   "none (the run reports training loss only)", err=True)
     _, result, path = train_gesture(tr, val, net_cfg, cfg, out_dir=out, resume=resume, meta={"data": info})
-    typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {result.val_loss}); model: {path}")
+    v = "none" if result.val_loss is None else f"{result.val_loss:.4f}"
+    typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {v}); model: {path}")
 
 
-def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int, label_onset: str = "windup"):
+def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int, label_onset: str = "windup", units: str = "cm"):
     from gfnn.gesture.dataset import GestureDataConfig, load_takes, procedural_split
 
     cfg = GestureDataConfig(seed=seed, label_onset=label_onset)
-    t = load_takes(test) if test else procedural_split(cfg, "test")
-    i = load_takes(idle) if idle else ([] if test else procedural_split(cfg, "idle"))
+    t = load_takes(test, units=units) if test else procedural_split(cfg, "test")
+    i = load_takes(idle, units=units) if idle else ([] if test else procedural_split(cfg, "idle"))
     return t, i
 
 
@@ -130,6 +138,7 @@ def evaluate(
     as_json: bool = typer.Option(False, "--json", help="print the full JSON"),
     out: Optional[Path] = typer.Option(None, help="also write the JSON here"),
     label_onset: str = typer.Option("windup", help="procedural data: button pressed at the 'windup' (protocol) or the 'cut'"),
+    units: str = typer.Option("cm", help="length unit of CSV takes in --test/--idle, cm or m"),
 ) -> None:
     """Table 5-1 (precision, recall, most correct per class), progress error, false triggers."""
     from gfnn.gesture.evaluate import evaluate as run
@@ -139,7 +148,7 @@ def evaluate(
 
     try:
         m = load_gesture_model(model)
-        t, i = _eval_sets(test, idle, seed, label_onset)
+        t, i = _eval_sets(test, idle, seed, label_onset, units)
     except (RecordingError, ModelFileError, ValueError) as exc:
         _fail(str(exc))
     res = run(m, t, i)
@@ -153,8 +162,9 @@ def evaluate(
         f = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
         typer.echo(f"{k:<12}{v['examples']:>9}{f(v['precision']):>11}{f(v['recall']):>8}"
                    f"{f(v['most_correct']):>14}")
-    typer.echo(f"progress MAE (middle half) {res['progress_mae_mid']:.3f}; "
-               f"false triggers per idle minute {res['false_triggers_per_idle_min']}")
+    ft = res["false_triggers_per_idle_min"]
+    typer.echo(f"progress MAE (middle half) {res['progress_mae_mid']:.3f}; false triggers per idle minute "
+               + ("not measured (no idle takes: --idle DIR)" if ft is None else f"{ft:.2f}"))
 
 
 @app.command()

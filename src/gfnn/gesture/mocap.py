@@ -68,6 +68,10 @@ def read_segments(path: str | Path) -> list[tuple[float, float, int]]:
         rows = [(reader.line_num, r) for r in reader]
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc})") from None
+    if not {"start_s", "end_s", "label"} <= set(reader.fieldnames or ()):
+        got = ",".join(reader.fieldnames or ())
+        raise RecordingError(f"{path}: line 1: the header must name the columns start_s,end_s,label (got "
+                             f"{got[:60]!r}); add that header row above the segments") from None
     out = []
     for i, r in rows:
         try:
@@ -119,6 +123,12 @@ def recording_from_motion(motion, head: str | None = None, left: str | None = No
     labels = np.full(T, NONE)
     prog = np.zeros(T)
     segs = read_segments(segments) if isinstance(segments, (str, Path)) else list(segments or [])
+    end_s = (len(motion.positions) - 1) / motion.fps
+    for a, b, _ in segs:   # a segment past the clip's end is a wrong time, not a short gesture
+        if b > end_s + 1.0 / motion.fps:
+            src = segments if isinstance(segments, (str, Path)) else "segments"
+            raise RecordingError(f"{src}: segment {a:g}-{b:g} s ends after the clip ({end_s:.2f} s long): times are "
+                                 "seconds from the clip's first frame")
     for a, b, k in segs:  # one entry per labelled gesture
         k = k if isinstance(k, (int, np.integer)) else LABELS.index(parse_direction(k))
         i0, i1 = int(round(a * fps)), min(int(round(b * fps)) + 1, T)

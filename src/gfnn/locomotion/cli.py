@@ -23,7 +23,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import fail
+from gfnn.cliutil import FORCE, fail, refuse_to_replace
 from gfnn.fsutil import atomic_write_text
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
@@ -59,8 +59,7 @@ def train(
     steps: int = typer.Option(300_000, min=1, help="optimizer steps (thesis: 300 000)"),
     out: Path = typer.Option(..., help="output folder (checkpoints, logs, model file)"),
     resume: bool = typer.Option(False, help="continue from the latest checkpoint in --out"),
-    force: bool = typer.Option(False, help="train afresh into an --out that already holds a trained model "
-                                           "(its model and checkpoints are replaced)"),
+    force: bool = FORCE,
     seed: int = typer.Option(0, help="model initialisation / batch / dropout seed"),
     seeds: str = typer.Option("", help="several seeds trained at once (e.g. 0,1,2): OUT/seed<k>/model.json"),
     data_seed: int = typer.Option(0, help="generator seed (synthetic) or split seed; KDE seed"),
@@ -115,11 +114,7 @@ def train(
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
     seed_list = _ints_or_zero(seeds) if seeds else None
-    finished = [f for f in ([out / f"seed{s}" for s in seed_list] if seed_list else [out])
-                if (f / "model.json").is_file()]
-    if finished and not (resume or force):
-        fail(f"{finished[0]} already holds a trained model (model.json): pass --resume to continue its run, "
-             "--force to train afresh over it, or choose another --out")
+    refuse_to_replace(*([out / f"seed{s}" for s in seed_list] if seed_list else [out]), resume=resume, force=force)
     with _cleanup_if_failed(out):
         if seed_list:
             from gfnn.locomotion.train import train_seeds

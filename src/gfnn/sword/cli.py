@@ -17,6 +17,7 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import FORCE, refuse_to_replace
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -68,6 +69,7 @@ def train(
     steps: int = typer.Option(300_000, min=1, help="training steps of 32 examples (thesis: 300 000)"),
     seed: int = typer.Option(0),
     resume: bool = typer.Option(False, help="continue from the run folder's latest checkpoint"),
+    force: bool = FORCE,
     threads: int = typer.Option(0, min=0, help="torch threads (0 = torch default)"),
     val_fraction: float = typer.Option(0.1, help="with --data: share of takes held out for validation"),
 ) -> None:
@@ -75,6 +77,7 @@ def train(
     from gfnn.sword.take import SwordTakeError
     from gfnn.sword.train import SwordTrainConfig, train_sword
 
+    refuse_to_replace(out, resume=resume, force=force)
     try:
         cfg = SwordTrainConfig(model=model, steps=steps, seed=seed, num_threads=threads,
                                checkpoint_every=min(5000, steps), val_every=min(5000, steps),
