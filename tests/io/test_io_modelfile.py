@@ -211,6 +211,9 @@ def test_wrong_dtype_missing_and_extra_tensors(saved):
 def test_missing_files(tmp_path, saved):
     with pytest.raises(ModelFileError, match="not found"):
         load_model(tmp_path / "absent")
+    (tmp_path / "m.onnx").write_bytes(b"\x08\x07")   # an export handed back: said so, not "m.onnx.json not found"
+    with pytest.raises(ModelFileError, match=r"m\.onnx: not a gfnn model file \(a \.onnx file\)"):
+        load_model(tmp_path / "m.onnx")
     jpath, spath = saved
     spath.unlink()
     with pytest.raises(ModelFileError, match="tensor file"):

@@ -110,3 +110,25 @@ def test_viewer_app_serves_clips(tmp_path, sword_take):
         finally:
             await client.close()
     asyncio.run(go())
+
+
+def test_view_cli_takes_a_folder_for_its_clips(tmp_path, sword_take, monkeypatch):
+    """`gfnn view DIR` (say, what convert-dog wrote) once answered "DIR: no such file"."""
+    from typer.testing import CliRunner
+
+    import gfnn.web.viewer as viewer
+    from gfnn.cli import app
+
+    pytest.importorskip("aiohttp")
+    m = to_motion(sword_take)
+    save_bvh(m, tmp_path / "b.bvh")
+    save_npz(sword_take, tmp_path / "a.npz")
+    (tmp_path / "notes.txt").write_text("not a clip")
+    shown = {}
+    monkeypatch.setattr(viewer, "run_viewer", lambda clips, *a, **k: shown.setdefault("names", [c.name for c in clips]))
+    r = CliRunner().invoke(app, ["view", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    assert len(shown["names"]) == 2                      # the .npz and the .bvh, not the .txt
+    (tmp_path / "empty").mkdir()
+    r = CliRunner().invoke(app, ["view", str(tmp_path / "empty")])
+    assert r.exit_code == 2 and "a folder with no .bvh or .npz files" in r.output

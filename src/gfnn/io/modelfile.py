@@ -225,6 +225,10 @@ def validate_header(h: Any, path) -> dict:
 def read_header(path: str | os.PathLike) -> tuple[dict, Path, Path]:
     jpath, _ = model_paths(path)
     if not jpath.exists():
+        p = Path(path)
+        if p.is_file() and p.suffix.lower() in (".onnx", ".bin", ".npz", ".pt", ".pth", ".ckpt", ".bvh"):
+            raise ModelFileError(p, None, f"not a gfnn model file (a {p.suffix} file): give the model's .json "
+                                 "header (or its .safetensors, or the stem)")
         raise ModelFileError(jpath, None, "model header not found")
     if not jpath.is_file():
         raise ModelFileError(jpath, None, "model header is not a file")

@@ -52,8 +52,12 @@ def serve(
         _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
 
 
+_MAX_VIEW_CLIPS = 32   # side by side in one page
+
+
 def view(
-    files: list[Path] = typer.Argument(..., help="BVH files or sword takes (.npz) to play side by side"),
+    files: list[Path] = typer.Argument(..., help="BVH files or sword takes (.npz) to play side by side; a folder "
+                                                "stands for its .bvh and .npz files"),
     host: str = typer.Option("127.0.0.1", help="address to bind"),
     port: int = typer.Option(8766, help="TCP port"),
     units: str = typer.Option("auto", help="auto (metres when the first frame is under 10 units), cm or m"),
@@ -69,8 +73,19 @@ def view(
         _fail(f"--units must be auto, cm or m, got {units!r}")
     if not 0 < port < 65536:
         _fail(f"--port must be in 1-65535, got {port}")
+    paths: list[Path] = []
+    for f in files:
+        if f.is_dir():
+            inside = sorted(q for q in f.iterdir() if q.suffix.lower() in (".bvh", ".npz") and q.is_file())
+            if not inside:
+                _fail(f"cannot view: {f}: a folder with no .bvh or .npz files")
+            paths.extend(inside)
+        else:
+            paths.append(f)
+    if len(paths) > _MAX_VIEW_CLIPS:
+        _fail(f"cannot view: {len(paths)} clips; at most {_MAX_VIEW_CLIPS} play side by side (name the files)")
     try:
-        clips = [load_clip(f, units) for f in files]
+        clips = [load_clip(f, units) for f in paths]
     except (ValueError, OSError) as exc:
         _fail(f"cannot view: {exc}")
     try:
