@@ -33,7 +33,8 @@ def _train(tmp_path, model, steps, *extra):
             "--val-every", "4", "--checkpoint-every", "4", "--no-progress", *extra]
     r = runner.invoke(app, args)
     assert r.exit_code == 0, r.output + repr(r.exception)
-    return out, json.loads(r.output)
+    assert r.stderr.startswith("preparing the synthetic data (")   # said before the silent seconds of it
+    return out, json.loads(r.stdout)
 
 
 @pytest.mark.parametrize("model", ["gfnn", "mann8"])
@@ -271,6 +272,9 @@ def test_evaluate_cli_rolling_start_clamp_and_start_test(tmp_path):
                             "--free-seeds", "0", "--rolling-start", str(out / "data.npz"), "--clamp-gamma",
                             "--start-test", "--no-bvh"])
     assert r.exit_code == 0, r.output + repr(r.exception)
+    assert set(json.loads(r.stdout)) == {"path", "speed", "completed", "lap_time_s"}   # stdout: JSON only
+    said = r.stderr.splitlines()                                                       # stderr: each stage
+    assert said[0].startswith("evaluation lap of gfnn") and said[1] == "free rollout 1/1: 0.01 min of random control (seed 0)..."
     e = json.loads((ev / "eval.json").read_text())
     assert e["setting"] == "clamped" and e["start_input"] is not None and e["gamma_support"]
     assert "start_test" in e and len(e["free_rollouts"]) == 1
@@ -500,7 +504,8 @@ def test_train_cli_refuses_to_replace_a_model_and_reports_bad_data_in_one_line(t
                                "Frame Time: 0.04\n0 0\n")
     r = runner.invoke(app, ["train", "--data", str(bad), "--out", str(tmp_path / "new"), "--steps", "2"])
     assert r.exit_code == 2 and r.exception is None or isinstance(r.exception, SystemExit)
-    assert r.output.startswith("cannot train: ") and "a.bvh, line 14" in r.output and "Traceback" not in r.output
+    last = r.output.strip().splitlines()[-1]
+    assert last.startswith("cannot train: ") and "a.bvh, line 14" in last and "Traceback" not in r.output
     assert not (tmp_path / "new").exists()
     r = runner.invoke(app, ["train", "--data", str(bad / "a.bvh"), "--out", str(tmp_path / "new"), "--steps", "2"])
     assert r.exit_code == 2 and "a single file; give the folder" in r.output

@@ -115,6 +115,8 @@ def train(
         raise typer.BadParameter(str(exc)) from None
     seed_list = _ints_or_zero(seeds) if seeds else None
     refuse_to_replace(*([out / f"seed{s}" for s in seed_list] if seed_list else [out]), resume=resume, force=force)
+    _say(f"preparing the {data} data (features, grid coordinates{', KDE restructuring' if cfg.use_restructure else ''};"
+         f" cached in {out / 'data.npz'})...")
     with _cleanup_if_failed(out):
         if seed_list:
             from gfnn.locomotion.train import train_seeds
@@ -131,6 +133,11 @@ def train(
 # what a user's data, model file or folder gets wrong: reported as one line, exit 2 (a bug elsewhere
 # still shows its traceback)
 _USER_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, PermissionError, IsADirectoryError)
+
+
+def _say(msg: str) -> None:
+    """A progress line on stderr (stdout carries the command's JSON)."""
+    typer.echo(msg, err=True)
 
 
 def _or_fail(what: str, job):
@@ -226,7 +233,7 @@ def rollout(
 def evaluate(
     model_file: Path = typer.Argument(...),
     out: Path = typer.Option(..., help="output folder: eval.json, plots, BVH"),
-    free_minutes: float = typer.Option(10.0, help="minutes of each free rollout (0: skip)"),
+    free_minutes: float = typer.Option(10.0, min=0.0, help="minutes of each free rollout (0: skip)"),
     free_seeds: str = typer.Option("0,1,2", help="random-control seeds of the free rollouts"),
     bvh: bool = typer.Option(True, help="write the evaluation lap as BVH"),
     name: str = typer.Option("", help="model name in plots/JSON (default: the file stem's folder)"),
@@ -258,7 +265,7 @@ def evaluate(
     setting = setting_name("rolling" if x0 is not None else "idle", limits, clamp_gamma)
     res = _or_fail("cannot evaluate", lambda: evaluate_job(
         model_file, out, free_minutes, _ints_or_zero(free_seeds), name=name, bvh=bvh, start_input=x0, limits=limits,
-        start_test_too=start_test, setting=setting, gamma_support=support))
+        start_test_too=start_test, setting=setting, gamma_support=support, say=_say))
     typer.echo(json.dumps(_clean({k: res[k] for k in ("path", "speed", "completed", "lap_time_s")}), indent=1))
 
 
@@ -318,7 +325,8 @@ def data_cmd(
         gfn = getattr(load_runtime(axes_from), "gamma_fn", None)
         if gfn is None or getattr(gfn, "external", False):
             raise typer.BadParameter(f"{axes_from}: not a GFNN model file with a built-in grid coordinate")
-    d = build_dataset(data, minutes=minutes, seed=seed)
+    _say(f"building the {data} dataset...")
+    d = _or_fail("cannot read the data", lambda: build_dataset(data, minutes=minutes, seed=seed))
     if gfn is not None:
         g = np.asarray(gfn.numpy(d.x_train.astype(np.float32), None), dtype=np.float64)
     else:

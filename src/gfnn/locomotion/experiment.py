@@ -628,7 +628,7 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
                  free_seeds=(0, 1, 2), max_seconds: float = 285.0, name: str = "", plots: bool = True,
                  bvh: bool = True, start_input=None, limits: bool = False, setting: str = "",
                  start_test_too: bool = False, gamma_support: dict | None = None,
-                 blas_threads: int | None = 1) -> dict:
+                 blas_threads: int | None = 1, say=None) -> dict:
     """Evaluation lap + motion quality + free rollouts of one model file -> ``out/eval.json``
     (+ ``evaluation_lap.npz``/``.bvh``, ``path.png`` (fig. 4-6a) and ``speed.png`` (fig. 4-7)).
 
@@ -640,7 +640,8 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
     OpenBLAS threads meanwhile, restored afterwards (:func:`gfnn.runtime.set_blas_threads`;
     None: left as it is). One frame is a few GEMVs that more threads barely speed up; beside a
     training, two threads made the numpy runtime 2.6 times slower per frame here (12.4
-    against 4.7 ms, GFNN 3x3)."""
+    against 4.7 ms, GFNN 3x3). ``say``: called with a line as each stage starts (the CLI prints
+    them; a lap and three 10-minute free rollouts take minutes)."""
     from gfnn.runtime.threads import get_blas_threads, set_blas_threads
 
     before = get_blas_threads() if blas_threads is not None else None
@@ -648,14 +649,14 @@ def evaluate_job(model_file: str | os.PathLike, out: str | os.PathLike, free_min
         set_blas_threads(blas_threads)
     try:
         return _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input,
-                             limits, setting, start_test_too, gamma_support)
+                             limits, setting, start_test_too, gamma_support, say or (lambda _msg: None))
     finally:
         if before is not None:
             set_blas_threads(before)
 
 
 def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, plots, bvh, start_input, limits,
-                  setting, start_test_too, gamma_support) -> dict:
+                  setting, start_test_too, gamma_support, say) -> dict:
     from gfnn.locomotion.controller import Controller, ControllerConfig, load_locomotion_runtime, save_rollout_bvh
     from gfnn.locomotion.evaluate import (CONTROLLER_GROUND, evaluate_path, free_rollout, motion_quality, plot_path,
                                           plot_speed, start_test)
@@ -666,6 +667,7 @@ def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, 
     rt = load_locomotion_runtime(model_file)
     c = Controller(rt, initial_input=start_input, config=cfg, gamma_support=gamma_support)
     t0 = time.perf_counter()
+    say(f"evaluation lap of {name} (at most {max_seconds:g} s at {c.spec.fps:g} fps)...")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         r = evaluate_path(c, max_seconds=max_seconds)
@@ -692,7 +694,10 @@ def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         if free_minutes > 0:
-            res["free_rollouts"] = [free_rollout(c_free, free_minutes, s) for s in free_seeds]
+            res["free_rollouts"] = []
+            for i, s in enumerate(free_seeds):
+                say(f"free rollout {i + 1}/{len(free_seeds)}: {free_minutes:g} min of random control (seed {s})...")
+                res["free_rollouts"].append(free_rollout(c_free, free_minutes, s))
         if start_test_too:
             res["start_test"] = start_test(Controller(rt))
     _write_json(out / "eval.json", res)

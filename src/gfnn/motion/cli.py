@@ -144,12 +144,13 @@ def convert_dog_cmd(
     data: Path = typer.Option(None, help="dog folder (default $GFNN_DATA/dog or "
                                          "<repo>/../shared/data/dog)"),
     fps: float = typer.Option(24.0, help="output frame rate"),
-    test_fraction: float = typer.Option(0.2),
-    seed: int = typer.Option(0),
+    test_fraction: float = typer.Option(0.2, help="fraction of whole takes in split.json's test list"),
+    seed: int = typer.Option(0, help="seed of the take split"),
 ) -> None:
     """Convert the real dog clips (deduplicated) to BVH (cm, y up) with a take split."""
     from gfnn.motion.dog import convert_dog
 
+    typer.echo(f"reading and converting the dog clips to {fps:g} fps BVH...", err=True)
     try:
         paths = convert_dog(out, data, fps=fps, test_fraction=test_fraction, seed=seed)
     except FileNotFoundError as exc:

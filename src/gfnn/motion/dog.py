@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_write_text
 from gfnn.motion import quat as Q
 from gfnn.motion.dataset import JointRoles, facing_directions, split_by_take
 from gfnn.motion.skeleton import Motion, Skeleton
@@ -428,7 +429,5 @@ def convert_dog(out_dir: str | Path, root: str | Path | None = None, fps: float 
     info = {"source": str(dog_dir(root)), "fps": fps, "units": "cm", "up": "+y",
             "train": train, "test": test,
             "licence": "CC BY-NC 4.0, Zhang, Starke, Komura and Saito 2018 (MANN)"}
-    tmp = out_dir / "split.json.tmp"
-    tmp.write_text(json.dumps(info, indent=2) + "\n")
-    os.replace(tmp, out_dir / "split.json")
+    atomic_write_text(out_dir / "split.json", json.dumps(info, indent=2) + "\n")
     return paths
