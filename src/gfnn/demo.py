@@ -34,13 +34,13 @@ def demo(
 
     from gfnn.bench.synth_problems import ackley, dense_grid
     from gfnn.bench.synth_stack import predict
-    from gfnn.bench.synthetic import run_problem
+    from gfnn.bench.synthetic import DENSE_N, run_problem
     from gfnn.fsutil import atomic_path, atomic_write_text
 
     torch.set_num_threads(1)  # tiny models: more threads only add synchronisation cost
     console = Console()
     region = ((-1.0, 1.0), (-1.0, 1.0))
-    models = [("MLP 100,100", (1, 1), (100, 100), 0.424), ("GFNN 5x5 18,18", (5, 5), (18, 18), 0.052)]
+    models = [("MLP 100x2", (1, 1), (100, 100), 0.424), ("GFNN 5x5 18x2", (5, 5), (18, 18), 0.052)]
     results = []
     with Progress(console=console) as bar:
         for name, grid, hidden, _ in models:
@@ -51,32 +51,40 @@ def demo(
             )
             bar.update(task, completed=steps)
 
-    table = Table(title=f"Ackley, small region [-1, 1]^2 - {steps} steps, seed {seed}")
-    for col in ("model", "params", "test mean |err|", "test median", "dense-grid mean", "thesis mean (100k steps)", "train s"):
+    table = Table(title=f"Ackley, small region [-1, 1]^2: |error| after {steps} steps, seed {seed}",
+                  caption=f"test: held-out sample; grid: {DENSE_N}x{DENSE_N} grid over the region; thesis: "
+                          "its test mean after 100 000 steps")
+    for col in ("model", "params", "test mean", "median", "grid mean", "thesis", "train s"):
         table.add_column(col, justify="right")
     for (name, *_, thesis), r in zip(models, results):
         table.add_row(name, f"{r['params']:,}", f"{r['mean']:.3f}", f"{r['median']:.3f}",
                       f"{r['dense']['mean']:.3f}", f"{thesis:.3f}", f"{r['seconds']:.0f}")
     console.print(table)
     ratio = results[0]["dense"]["mean"] / max(results[1]["dense"]["mean"], 1e-12)
-    console.print(f"GFNN dense-grid error is {ratio:.1f}x smaller than the MLP's." if ratio > 1
+    console.print(f"GFNN grid error is {ratio:.1f}x smaller than the MLP's." if ratio > 1
                   else f"The MLP's dense-grid error is {1 / ratio:.1f}x smaller than the GFNN's.")
 
     out.mkdir(parents=True, exist_ok=True)
-    n = 120
+    n = DENSE_N   # the table's grid: the panels' means are its "grid mean"
     _, _, xy = dense_grid(region, n)  # rows of xy in C order over (x index, y index)
     truth = ackley(xy[:, 0], xy[:, 1]).reshape(n, n).T  # image rows = y
     fig, axes = plt.subplots(2, 3, figsize=(11, 6.5))
     axes[0, 0].imshow(truth, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis")
     axes[0, 0].set_title("Ackley (truth)")
     axes[1, 0].axis("off")
+    lines = [f"|error| after {steps:,} steps (seed {seed})", "", "test mean (thesis, 100k steps):"]
+    lines += [f"  {name}: {r['mean']:.3f} ({thesis:.3f})" for (name, *_, thesis), r in zip(models, results)]
+    params = ", ".join(f"{r['params']:,}" for r in results)
+    lines += ["", f"parameters: {params}"]
+    axes[1, 0].text(0.0, 0.95, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=9,
+                    transform=axes[1, 0].transAxes)
     for j, ((name, *_), r) in enumerate(zip(models, results), start=1):
         pred = predict(r["model"], xy, r["normaliser"], r["gamma_map"]).reshape(n, n).T
         axes[0, j].imshow(pred, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis",
                           vmin=truth.min(), vmax=truth.max())
         axes[0, j].set_title(f"{name}")
         im = axes[1, j].imshow(np.abs(pred - truth), origin="lower", extent=(-1, 1, -1, 1), cmap="magma", vmin=0, vmax=1.0)
-        axes[1, j].set_title(f"|error|, mean {np.abs(pred - truth).mean():.3f}")
+        axes[1, j].set_title(f"|error|, grid mean {np.abs(pred - truth).mean():.3f}", fontsize=10)
     fig.colorbar(im, ax=axes[1, 1:].tolist(), shrink=0.8)
     png = out / "demo_ackley_small.png"
     with atomic_path(png, suffix=".png") as tmp:
