@@ -43,6 +43,12 @@ def test_cli_info_exports_and_bake(tmp_path):
         xn = pred.input_norm(x)
         g = torch.tensor([[0.25, 0.4], [1.0, 0.8]])
         np.testing.assert_allclose(b.forward_normalized(xn, g).numpy(), pred.forward_normalized(xn, g).numpy(), atol=1e-5)
+    # one size bakes every dimension (as `gfnn locomotion bake --sizes 7` does); a wrong count is named
+    r = runner.invoke(app, ["bake", str(tmp_path / "m.json"), "--sizes", "4", "--out", str(tmp_path / "b4")])
+    assert r.exit_code == 0, r.output
+    assert load_model(tmp_path / "b4.json").model.grid_sizes == (4, 4)
+    r = runner.invoke(app, ["bake", str(tmp_path / "m.json"), "--sizes", "4,4,4", "--out", str(tmp_path / "b3")])
+    assert r.exit_code == 1 and "the model's grid has 2 dimension(s)" in r.output
 
 
 def test_cli_errors_are_clear(tmp_path):

@@ -110,7 +110,7 @@ def export_bin_cmd(file: Path = typer.Argument(..., help="model file"),
 
 @app.command("bake")
 def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
-             sizes: str = typer.Option(..., "--sizes", help="dense grid sizes, e.g. 5,5"),
+             sizes: str = typer.Option(..., "--sizes", help="dense grid sizes, e.g. 5,5 (one number: every dimension)"),
              mode: str = typer.Option("linear", "--mode", help="linear or constant"),
              out: Path = typer.Option(..., "--out", help="output model file")) -> None:
     """Bake a cubic GFNN into a denser linear/constant grid (eq. 3.9-3.10) and save it."""
@@ -128,6 +128,12 @@ def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
         _fail(str(exc))
     if pred.kind != "gfnn":
         _fail(f"bake needs a GFNN model file, {file} holds a {pred.kind}")
+    k = len(pred.model.grid_sizes)
+    if len(dense) == 1:
+        dense = dense * k
+    elif len(dense) != k:
+        _fail(f"--sizes {sizes}: the model's grid has {k} dimension(s) ({'x'.join(map(str, pred.model.grid_sizes))}); "
+              f"give {k} sizes or one for all")
     try:
         baked = bake(pred.model, dense, mode)
     except (ValueError, TypeError) as exc:
