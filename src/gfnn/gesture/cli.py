@@ -31,7 +31,7 @@ def generate(
     out: Path = typer.Argument(..., help="folder for the takes (.npz)"),
     takes: int = typer.Option(8, min=1, help="takes, one player each"),
     seconds: float = typer.Option(60.0, min=1.0, help="length of each take"),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, help="seed of the procedural players and their strikes"),
     idle: bool = typer.Option(False, help="idle-only takes (no strikes), for false-trigger tests"),
 ) -> None:
     """Write procedural VR sword-fighting takes (head and hands at 90 Hz, labelled)."""
@@ -88,7 +88,7 @@ def train(
     out: Path = typer.Option(Path("runs/gesture"), help="run folder: checkpoints, log, model.json"),
     data: Optional[Path] = typer.Option(None, help="folder of .npz/.csv takes (default: procedural protocol)"),
     epochs: int = typer.Option(200, min=1, help="passes over the training sequences (thesis: 10 000)"),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, help="initialisation, batch order, augmentation (and the procedural protocol's) seed"),
     resume: bool = typer.Option(False, help="continue from the run folder's latest checkpoint"),
     force: bool = FORCE,
     threads: int = typer.Option(0, min=0, help="torch threads (0 = torch default)"),
@@ -171,7 +171,7 @@ def evaluate(
 def export(
     model: Path = typer.Argument(..., help="model.json of a trained recogniser"),
     onnx: Path = typer.Option(..., help="output .onnx file"),
-    opset: int = typer.Option(15),
+    opset: int = typer.Option(15, help="ONNX opset version"),
 ) -> None:
     """ONNX with normalisation and output heads inside (input: raw feature window)."""
     from gfnn.gesture.export import export_gesture_onnx

@@ -196,8 +196,8 @@ def prune(
 
 @app.command()
 def rollout(
-    model_file: Path = typer.Argument(...),
-    seconds: float = typer.Option(20.0),
+    model_file: Path = typer.Argument(..., help="a locomotion model file (gfnn locomotion train)"),
+    seconds: float = typer.Option(20.0, min=0.0, help="length of the rollout"),
     direction: float = typer.Option(0.0, help="requested world direction (rad, 0 = +z)"),
     speed: float = typer.Option(100.0, help="requested speed (cm/s)"),
     random_seed: Optional[int] = typer.Option(None, help="random stick control with this seed instead"),
@@ -231,7 +231,7 @@ def rollout(
 
 @app.command()
 def evaluate(
-    model_file: Path = typer.Argument(...),
+    model_file: Path = typer.Argument(..., help="a locomotion model file (gfnn locomotion train)"),
     out: Path = typer.Option(..., help="output folder: eval.json, plots, BVH"),
     free_minutes: float = typer.Option(10.0, min=0.0, help="minutes of each free rollout (0: skip)"),
     free_seeds: str = typer.Option("0,1,2", help="random-control seeds of the free rollouts"),
@@ -298,12 +298,12 @@ def _ints_or_zero(text: str) -> list[int]:
 
 @app.command("data")
 def data_cmd(
-    data: str = typer.Option("synthetic"),
+    data: str = typer.Option("synthetic", help="synthetic, dog, a dataset TOML or a BVH folder (as train's --data)"),
     out: Path = typer.Option(..., help="folder for gamma.png (fig. 4-4), density.png (fig. 4-5), kde.json"),
-    minutes: float = typer.Option(20.0),
-    seed: int = typer.Option(0),
-    kde_n: int = typer.Option(30_000),
-    v_max: float = typer.Option(300.0),
+    minutes: float = typer.Option(20.0, help="synthetic: minutes of training data"),
+    seed: int = typer.Option(0, help="generator (synthetic) or split seed, and the KDE draw's"),
+    kde_n: int = typer.Option(30_000, help="restructured dataset size (eq. 4.4-4.5)"),
+    v_max: float = typer.Option(300.0, help="VMax of eq. 4.3 (cm/s)"),
     axes_from: Optional[Path] = typer.Option(None, exists=True, dir_okay=False, help="a GFNN model file: its grid coordinates (fitted axes, "
                                                         "--a-max, the direction envelope) instead of eq. 4.1-4.3 "
                                                         "with --v-max"),
@@ -379,11 +379,11 @@ def path(out: Path = typer.Option(Path("path.png"), help="PNG of the evaluation 
 @app.command()
 def experiment(
     root: Path = typer.Option(Path("runs/locomotion"), help="folder of the jobs (resumable)"),
-    datasets: str = typer.Option("synthetic,dog"),
+    datasets: str = typer.Option("synthetic,dog", help="comma-separated datasets of the protocol"),
     entries: str = typer.Option("", help="comma-separated entries (default: all of the protocol)"),
     seeds: str = typer.Option("", help="seeds for every entry (default: protocol: 0-2, 0-5 headline)"),
     steps: int = typer.Option(300_000, help="schedule (record shorter ones in the results)"),
-    free_minutes: float = typer.Option(10.0),
+    free_minutes: float = typer.Option(10.0, min=0.0, help="minutes of each free rollout (protocol: 10)"),
     dry_run: bool = typer.Option(False, help="print the job list with each job's state only"),
     ensemble: bool = typer.Option(False, help="train all seeds of an entry in one process first (waits for "
                                   "busy members, whatever --skip-busy says)"),
@@ -446,10 +446,11 @@ def experiment(
 
 @app.command()
 def report(
-    root: Path = typer.Option(Path("runs/locomotion")),
-    json_out: Path = typer.Option(Path("benchmarks/results/locomotion.json"), "--json"),
-    page: Path = typer.Option(Path("docs/results/locomotion.md")),
-    datasets: str = typer.Option("synthetic,dog"),
+    root: Path = typer.Option(Path("runs/locomotion"), help="folder of the experiment's jobs"),
+    json_out: Path = typer.Option(Path("benchmarks/results/locomotion.json"), "--json",
+                                  help="results JSON to write (SPEC keys)"),
+    page: Path = typer.Option(Path("docs/results/locomotion.md"), help="results page to write"),
+    datasets: str = typer.Option("synthetic,dog", help="comma-separated datasets to report"),
     table41: bool = typer.Option(True, help="measure Table 4-1 on the seed-0 models, else the lowest trained seed's (about a minute)"),
     discussion: Path = typer.Option(Path("benchmarks/locomotion_discussion.md"),
                                     help="hand-written discussion appended to the page (if it exists)"),
@@ -466,7 +467,7 @@ def report(
 @app.command("table41")
 def table41(
     models: list[str] = typer.Argument(..., help="NAME=MODEL_FILE pairs"),
-    repeats: int = typer.Option(200),
+    repeats: int = typer.Option(200, min=1, help="timed frames per model and runtime"),
     threads: int = typer.Option(1, help="torch threads"),
 ):
     """Table 4-1: parameters, flops, ms per frame (numpy, torch), memory, in one process."""
@@ -536,7 +537,7 @@ STREAM_WARNINGS_SHOWN = 3
 
 @app.command()
 def stream(
-    model_file: Path = typer.Argument(...),
+    model_file: Path = typer.Argument(..., help="a locomotion model file (gfnn locomotion train)"),
     frames: int = typer.Option(0, help="frames to emit (0: one per control line / until stdin closes)"),
     realtime: bool = typer.Option(False, help="live mode: emit at the model's frame rate, control read as it comes"),
     precision: int = typer.Option(2, help="decimals of the positions (cm)"),

@@ -80,7 +80,7 @@ def render(
     seconds: float = typer.Option(8.0, help="render at most this many seconds"),
     start: float = typer.Option(0.0, help="start time in seconds"),
     size: float = typer.Option(4.0, help="figure size in inches"),
-    dpi: int = typer.Option(60),
+    dpi: int = typer.Option(60, min=10, help="resolution of the frames (dots per inch of the figure)"),
     feet: str = typer.Option(None, help="comma-separated foot joints to mark contacts"),
     units_per_cm: float = typer.Option(1.0, help="file units per cm (0.01 for metres)"),
 ) -> None:

@@ -29,7 +29,7 @@ def generate(
     out: Path = typer.Argument(..., help="folder for the takes (.npz)"),
     takes: int = typer.Option(4, min=1, help="takes, one character actor and player each"),
     seconds: float = typer.Option(30.0, min=2.0, help="length of each take"),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, help="seed of the procedural actors and players"),
     bvh: bool = typer.Option(False, help="also write each take's character as BVH (to view)"),
 ) -> None:
     """Write procedural defence takes (a 25-joint character blocking a player's strikes, 30 fps)."""
@@ -67,7 +67,7 @@ def train(
     model: str = typer.Option("gfnn", help="gfnn (thesis: 4x4x2 grid of 55x2 experts), mlp or mann"),
     data: Optional[Path] = typer.Option(None, help="folder of .npz takes (default: procedural protocol)"),
     steps: int = typer.Option(300_000, min=1, help="training steps of 32 examples (thesis: 300 000)"),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, help="initialisation, batch and dropout seed (and the procedural protocol's)"),
     resume: bool = typer.Option(False, help="continue from the run folder's latest checkpoint"),
     force: bool = FORCE,
     threads: int = typer.Option(0, min=0, help="torch threads (0 = torch default)"),
