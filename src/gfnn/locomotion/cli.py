@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 from pathlib import Path
 from typing import Optional
 
@@ -130,8 +131,8 @@ def train(
                                                     "wall_time_s", "restructure")}), indent=1))
 
 
-# what a user's data, model file or folder gets wrong: reported as one line, exit 2 (a bug elsewhere
-# still shows its traceback)
+# what a user's data, model file or folder gets wrong: reported as one line, exit 2 (any other
+# exception still shows its traceback; GFNN_TRACEBACK=1 shows it for these too)
 _USER_ERRORS = (ValueError, FileNotFoundError, NotADirectoryError, PermissionError, IsADirectoryError)
 
 
@@ -145,6 +146,8 @@ def _or_fail(what: str, job):
     try:
         return job()
     except _USER_ERRORS as exc:
+        if os.environ.get("GFNN_TRACEBACK"):
+            raise
         fail(f"{what}: {exc}")
 
 
