@@ -205,7 +205,7 @@ def rollout(
     speed: float = typer.Option(100.0, help="requested speed (cm/s)"),
     random_seed: Optional[int] = typer.Option(None, help="random stick control with this seed instead"),
     bvh: Optional[Path] = typer.Option(None, help="write the rollout as BVH"),
-    json_out: bool = typer.Option(False, "--json", help="print the report as JSON"),
+    json_out: bool = typer.Option(False, "--json", help="print the report as one line of JSON (default: indented)"),
     limit_turn: bool = LIMIT_TURN,
     limit_accel: bool = LIMIT_ACCEL,
     clamp_gamma: bool = CLAMP_GAMMA,
