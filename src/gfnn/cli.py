@@ -38,23 +38,12 @@ _COMMANDS: list[tuple[str, str, str]] = [
     ("view", "gfnn.web.cli", "view"),
 ]
 
+# every part is built: a module that fails to import is a broken install, and says so
 for _name, _mod in _SUBAPPS:
-    try:
-        _m = importlib.import_module(_mod)
-    except ModuleNotFoundError as exc:  # a part not built yet (the module or its package)
-        if exc.name is None or not _mod.startswith(exc.name):
-            raise
-        continue
-    app.add_typer(_m.app, name=_name)
+    app.add_typer(importlib.import_module(_mod).app, name=_name)
 
 for _name, _mod, _fn in _COMMANDS:
-    try:
-        _m = importlib.import_module(_mod)
-    except ModuleNotFoundError as exc:
-        if exc.name is None or not _mod.startswith(exc.name):
-            raise
-        continue
-    app.command(_name)(getattr(_m, _fn))
+    app.command(_name)(getattr(importlib.import_module(_mod), _fn))
 
 
 def main() -> None:  # console-script entry point
