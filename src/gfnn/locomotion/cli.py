@@ -401,7 +401,8 @@ def experiment(
                                    "evaluating) instead of waiting: N processes with --threads 1 then "
                                    "share one queue, one per core"),
     ledger: Path = typer.Option(Path("benchmarks/results/locomotion_runs.json"),
-                                help="the run ledger --skip-recorded and --dry-run read"),
+                                help="the run ledger --skip-recorded and --dry-run read (default: the gfnn "
+                                     "checkout's, relative to the current folder)"),
 ):
     """Run the pre-registered matrix job by job (docs/results/locomotion_protocol.md).
 
@@ -451,8 +452,10 @@ def experiment(
 def report(
     root: Path = typer.Option(Path("runs/locomotion"), help="folder of the experiment's jobs"),
     json_out: Path = typer.Option(Path("benchmarks/results/locomotion.json"), "--json",
-                                  help="results JSON to write (SPEC keys)"),
-    page: Path = typer.Option(Path("docs/results/locomotion.md"), help="results page to write"),
+                                  help="results JSON to write (SPEC keys; the default is the gfnn checkout's, "
+                                       "relative to the current folder: point it elsewhere for your own runs)"),
+    page: Path = typer.Option(Path("docs/results/locomotion.md"), help="results page to write (as --json: the "
+                              "checkout's by default)"),
     datasets: str = typer.Option("synthetic,dog", help="comma-separated datasets to report"),
     table41: bool = typer.Option(True, help="measure Table 4-1 on the seed-0 models, else the lowest trained seed's (about a minute)"),
     discussion: Path = typer.Option(Path("benchmarks/locomotion_discussion.md"),
