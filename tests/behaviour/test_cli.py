@@ -69,3 +69,66 @@ def test_mounted_under_gfnn():
     assert r.exit_code == 0, r.output
     d = json.loads(r.stdout)
     assert "attacks_per_defending_second" in d and "counter_attacks" in d
+
+
+def _edited(tmp_path, old: str, new: str, name: str = "m.toml"):
+    from importlib import resources
+
+    text = resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text()
+    assert text.count(old) == 1
+    p = tmp_path / name
+    p.write_text(text.replace(old, new))
+    return p
+
+
+def test_simulate_survives_a_designers_extra_counter_transition(tmp_path):
+    """A second Defending -> CounterAttack transition (on player_attacking) once made the counter
+    fraction exceed 1 and the run die in a square root ("math domain error")."""
+    p = _edited(tmp_path, '''to = "CounterAttack"
+on = "player_attacked"
+probability = "p_C"
+''', '''to = "CounterAttack"
+on = "player_attacked"
+probability = "p_C"
+
+[[states.Defending.transitions]]
+to = "CounterAttack"
+on = "player_attacking"
+guard = "p_C > 0.5"
+''')
+    r = runner.invoke(app, ["simulate", "--machine", str(p), "--preset", "D", "--seconds", "200", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["counter_attacks"] <= d["counter_opportunities"]          # only the player_attacked ones
+    lo, hi = d["counter_fraction_ci95"]
+    assert 0 <= lo <= d["counter_fraction"] <= hi <= 1
+    parallel = {k: v for k, v in d["transitions"].items() if k.startswith("Defending->CounterAttack")}
+    assert set(parallel) == {"Defending->CounterAttack#1", "Defending->CounterAttack#2"}   # apart, not summed
+    assert parallel["Defending->CounterAttack#2"] > 0
+    assert d["scenario_kind"] == "sword fight"
+    assert "--preset D" in d["command"] and "--dt" not in d["command"]
+
+
+def test_simulate_names_a_guard_that_fails_as_it_runs_and_the_scenario(tmp_path):
+    p = _edited(tmp_path, 'on = "player_attacked"\nprobability = "p_C"\n',
+                'on = "player_attacked"\nprobability = "p_C"\nguard = "event.progress / 0 > 1"\n')
+    r = runner.invoke(app, ["simulate", "--machine", str(p), "--preset", "D", "--seconds", "60"])
+    assert r.exit_code == 2 and "Traceback" not in r.output and "╭" not in r.output, r.output
+    r = runner.invoke(app, ["simulate", "--machine", "greeting", "--seconds", "20", "--json"])
+    d = json.loads(r.stdout)
+    assert d["scenario_kind"].startswith("random events") and "--preset" not in d["command"]   # not "--preset None"
+    r = runner.invoke(app, ["simulate", "--machine", "greeting", "--seconds", "20", "--event-rate", "-1"])
+    assert r.exit_code == 2
+
+
+def test_validate_reports_a_text_probability_and_every_problem_at_once(tmp_path):
+    p = _edited(tmp_path, 'probability = "p_C"', '''probability = "'abc'"''')
+    r = runner.invoke(app, ["validate", str(p)])
+    assert r.exit_code == 2 and "must be a number or a numeric expression, got \"'abc'\"" in r.output, r.output
+    # a typo'd target and an unreachable state: both, in one run
+    q = _edited(tmp_path, '[states.CounterAttack]\n', '[states.Taunting]\n[[states.Taunting.transitions]]\n'
+                'to = "Attacking"\nalways = true\n\n[states.CounterAttack]\n', "q.toml")
+    q.write_text(q.read_text().replace('to = "ProactiveAttack"', 'to = "ProactivAttack"', 1))
+    r = runner.invoke(app, ["validate", str(q)])
+    said = " ".join(r.output.split())
+    assert r.exit_code == 2 and "ProactivAttack" in said and "states.Taunting: unreachable" in said, said

@@ -24,13 +24,21 @@ def _write(path: Path, text: str) -> None:
 
 
 def _load(machine: str):
+    """The machine, its warnings printed as ``warning: ...`` lines (as ``validate`` does)."""
+    import warnings
+
     from gfnn.behaviour.machine import MachineError, load_machine
 
-    try:
-        return load_machine(machine)
-    except (MachineError, FileNotFoundError) as exc:
-        typer.echo(str(exc), err=True)
-        raise typer.Exit(2) from None
+    with warnings.catch_warnings(record=True) as ws:
+        warnings.simplefilter("always")
+        try:
+            m = load_machine(machine)
+        except (MachineError, FileNotFoundError) as exc:
+            typer.echo(str(exc), err=True)
+            raise typer.Exit(2) from None
+    for w in ws:
+        typer.echo(f"warning: {w.message}", err=True)
+    return m
 
 
 def _is_sword(m) -> bool:
@@ -91,13 +99,19 @@ def simulate(
     seed: int = typer.Option(0, help="random seed (environment and behaviour)"),
     as_json: bool = typer.Option(False, "--json", help="print the statistics as JSON"),
     machine: str = typer.Option("sword_fighting", help="shipped machine name or file"),
-    dt: float = typer.Option(1.0 / 90.0, help="tick length in seconds"),
-    event_rate: float = typer.Option(1.0, help="per-event Poisson rate for non-sword machines"),
+    dt: float = typer.Option(1.0 / 90.0, help="tick length in seconds (default 1/90: the VR frame rate)"),
+    event_rate: float = typer.Option(1.0, min=0.0, help="per-event Poisson rate for non-sword machines"),
     trace_out: Optional[Path] = typer.Option(None, "--trace", help="write the trace as JSON lines"),
 ) -> None:
-    """Run a machine against a random event stream and report its rates."""
+    """Run a machine against a random event stream and report its rates.
+
+    A machine with the sword fight's events (is_close, player_attacking, player_attacked,
+    attack_finished, hit_by_player) and states Defending and Attacking runs the scripted sword
+    scenario; any other machine runs against independent Poisson events (--event-rate). The
+    output says which."""
     from dataclasses import replace
 
+    from gfnn.behaviour.engine import BehaviourError
     from gfnn.behaviour.simulate import SwordScenario, simulate_random, simulate_sword_fight
 
     m = _load(machine)
@@ -105,26 +119,30 @@ def simulate(
         typer.echo("--seconds and --dt must be > 0", err=True)
         raise typer.Exit(2)
     keep = trace_out is not None
+    sword = _is_sword(m)
     try:
-        if _is_sword(m):
+        if sword:
             stats, b = simulate_sword_fight(
                 preset, seconds, seed, machine=m, scenario=replace(SwordScenario(), dt=dt), keep_trace=keep
             )
         else:
             stats, b = simulate_random(m, seconds, seed, preset=preset, event_rate=event_rate, dt=dt, keep_trace=keep)
-    except ValueError as exc:
+    except (ValueError, BehaviourError) as exc:   # a bad parameter, or a guard that fails as it runs
         typer.echo(str(exc), err=True)
         raise typer.Exit(2) from None
+    stats["scenario_kind"] = "sword fight" if sword else f"random events ({event_rate:g} per second each)"
     stats["command"] = (
-        f"gfnn behaviour simulate --machine {machine} --preset {preset} --seconds {seconds:g} "
-        f"--seed {seed} --dt {dt:g}" + (" --json" if as_json else "")
+        f"gfnn behaviour simulate --machine {machine}" + (f" --preset {preset}" if preset else "")
+        + f" --seconds {seconds:g} --seed {seed}" + ("" if dt == 1.0 / 90.0 else f" --dt {dt!r}")
+        + ("" if sword or event_rate == 1.0 else f" --event-rate {event_rate!r}") + (" --json" if as_json else "")
     )
     if keep:
         _write(trace_out, "".join(json.dumps(_clean(e.to_dict())) + "\n" for e in b.trace))
     if as_json:
         typer.echo(json.dumps(_clean(stats), indent=2, sort_keys=True))
         return
-    typer.echo(f"machine {stats['machine']}  preset {stats['preset']}  {stats['seconds']:.1f} s  seed {seed}")
+    typer.echo(f"machine {stats['machine']}  preset {stats['preset']}  {stats['seconds']:.1f} s  seed {seed}  "
+               f"scenario: {stats['scenario_kind']}")
     typer.echo(f"parameters: {stats['parameters']}")
     for s, v in stats["state_seconds"].items():
         typer.echo(f"  {s:<20s} {v:10.2f} s")

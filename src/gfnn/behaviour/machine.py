@@ -359,6 +359,9 @@ class _Builder:
                     return float(e.evaluate(self.scope()))
                 except ExprError as exc:
                     self.err(where, str(exc))
+                except (TypeError, ValueError):   # a constant that is not a number: probability = "'abc'"
+                    self.err(where, f"must be a number or a numeric expression, got {v!r}")
+                    return None
             return e
         return self.number(where, v)
 
@@ -465,8 +468,8 @@ class _Builder:
             )
 
         warns: list[str] = []
-        if not self.problems:
-            self.check_graph(states, initial, warns)
+        if isinstance(initial, str) and initial in states:   # with the other problems: all reported at once
+            self.check_graph(states, initial, warns, partial=bool(self.problems))
         m = Machine(
             name=name, source=self.source, initial=str(initial), states=states, events=events,
             parameters=self.params, presets=presets, variables=variables, sets=self.sets,
@@ -624,25 +627,28 @@ class _Builder:
         self.err(where, f"unknown timer kind {kind!r} (exponential, uniform, after)")
         return None
 
-    def check_graph(self, states: dict[str, State], initial, warns: list[str]) -> None:
+    def check_graph(self, states: dict[str, State], initial, warns: list[str], partial: bool = False) -> None:
+        """Reachability, dead ends and unconditional loops. ``partial``: other problems were found,
+        so a transition they dropped may be what made a state unreachable (said so)."""
         seen = {initial}
         q = deque([initial])
         while q:
             s = q.popleft()
             for t in states[s].transitions:
-                if t.target not in seen:
+                if t.target in states and t.target not in seen:
                     seen.add(t.target)
                     q.append(t.target)
         for s in states:
             if s not in seen:
-                self.err(f"states.{s}", f"unreachable from the initial state {initial!r}")
+                self.err(f"states.{s}", f"unreachable from the initial state {initial!r}"
+                         + (" (a transition left out for another problem above does not count)" if partial else ""))
         for s, st in states.items():
             if not st.transitions and not st.terminal:
                 warns.append(f"states.{s}: no way out (mark it `terminal = true` if intended)")
         # cycles of unconditional immediate transitions would never settle
         uncond = {
             s: [t.target for t in st.transitions
-                if t.trigger == "always" and t.guard is None and t.probability == 1.0]
+                if t.trigger == "always" and t.guard is None and t.probability == 1.0 and t.target in states]
             for s, st in states.items()
         }
         color: dict[str, int] = {}

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import Counter
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -50,7 +51,7 @@ class SwordScenario:
 
 
 def _wilson(k: int, n: int, z: float = 1.959964) -> list[float] | None:
-    if n == 0:
+    if n == 0 or not 0 <= k <= n:   # (k > n: not a fraction of these opportunities)
         return None
     p = k / n
     den = 1 + z * z / n
@@ -63,9 +64,11 @@ def summarise(b: Behaviour) -> dict[str, Any]:
     """Counts, occupancy and per-transition statistics of a finished run."""
     m = b.machine
     occ = b.occupancy()
+    pairs = Counter((t.source, t.target) for t in m.transitions())
     trans = {}
-    for t in m.transitions():
-        trans[f"{t.source}->{t.target}"] = trans.get(f"{t.source}->{t.target}", 0) + b.transition_counts.get(t.key, 0)
+    for t in m.transitions():   # parallel transitions (same source and target) apart: Source->Target#index
+        k = f"{t.source}->{t.target}" if pairs[t.source, t.target] == 1 else t.key
+        trans[k] = b.transition_counts.get(t.key, 0)
     return {
         "machine": m.name,
         "preset": b.preset,
@@ -78,11 +81,11 @@ def summarise(b: Behaviour) -> dict[str, Any]:
     }
 
 
-def _count(b: Behaviour, source: str, target: str, trigger: str | None = None) -> int:
+def _count(b: Behaviour, source: str, target: str, trigger: str | None = None, event: str | None = None) -> int:
     return sum(
         b.transition_counts.get(t.key, 0)
         for t in b.machine.states[source].transitions
-        if t.target == target and (trigger is None or t.trigger == trigger)
+        if t.target == target and (trigger is None or t.trigger == trigger) and (event is None or t.event == event)
     )
 
 
@@ -156,8 +159,10 @@ def simulate_sword_fight(
     stats = summarise(b)
     defending = stats["state_seconds"].get("Defending", 0.0)
     proactive = _count(b, "Defending", "ProactiveAttack", "timer")
-    counters = _count(b, "Defending", "CounterAttack")
-    quick = _count(b, "Attacking", "QuickDefence")
+    # the fractions of §5.5.3 count the transitions their opportunities' events take (a designer's
+    # extra transition into the same state, on another event, is not one of them)
+    counters = _count(b, "Defending", "CounterAttack", event="player_attacked")
+    quick = _count(b, "Attacking", "QuickDefence", event="player_attacking")
     c_opp = b.event_counts.get(("Defending", "player_attacked"), 0)
     q_opp = b.event_counts.get(("Attacking", "player_attacking"), 0)
     rate = proactive / defending if defending > 0 else float("nan")
