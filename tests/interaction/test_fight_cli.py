@@ -76,3 +76,47 @@ def test_fight_model_errors_exit_2(fight_models, tmp_path, monkeypatch):
     monkeypatch.setattr(icli, "DEFAULT_GESTURE", tmp_path / "missing" / "gesture.json")
     r = _run("--condition", "D", "--seconds", 2)
     assert r.exit_code == 2 and "--gesture-model" in r.output and "gfnn gesture train" in r.output
+
+
+def test_fight_runs_a_designers_machine_and_names_a_missing_preset(fight_models, tmp_path):
+    """`gfnn fight --machine` (and `gfnn serve --machine`): an edited machine in a fight, which
+    was reachable only from Python."""
+    from importlib import resources
+
+    g, s = fight_models
+    text = resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text()
+    assert text.count("[states.Defending]") == 1
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text.replace("Defending", "Guarding"))       # renamed everywhere: still a sword machine
+    r = _run("--condition", "D", "--seconds", 3, "--seed", 1, "--json", "--gesture-model", g, "--sword-model", s,
+             "--machine", mine)
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["config"]["machine"] == str(mine) and f"--machine {mine}" in out["command"]
+    assert f"--gesture-model {g}" in out["command"] and f"--sword-model {s}" in out["command"]   # re-runnable
+    nop = tmp_path / "nopreset.toml"
+    nop.write_text(text.replace("[presets.D]", "[presets.Defensive]"))
+    r = _run("--condition", "D", "--seconds", 3, "--gesture-model", g, "--sword-model", s, "--machine", nop)
+    assert r.exit_code == 2 and "no preset D" in r.output and "presets here: A, Defensive" in r.output, r.output
+    r = _run("--condition", "A", "--seconds", 3, "--machine", tmp_path / "absent.toml")
+    assert r.exit_code == 2 and "--machine" in r.output
+
+
+def test_fight_checks_models_and_outputs_before_it_runs(fight_models, tmp_path):
+    from gfnn.io import save_model
+    from gfnn.io.examples import example_predictor
+
+    g, s = fight_models
+    save_model(tmp_path / "other", example_predictor("linear"))       # a gfnn model, not a defence model
+    r = _run("--condition", "A", "--seconds", 2, "--gesture-model", g, "--sword-model", tmp_path / "other.json")
+    assert r.exit_code == 2 and "--sword-model" in r.output and "not a defence model" in r.output, r.output
+    r = _run("--condition", "A", "--seconds", 2, "--gesture-model", g, "--sword-model", s.parent)   # the run folder
+    assert r.exit_code == 0, r.output
+    r = _run("--condition", "C", "--seconds", 2, "--bvh", "/proc/x.bvh")
+    assert r.exit_code == 2 and "--bvh /proc/x.bvh: cannot" in r.output
+    r = _run("--condition", "C", "--seconds", 2, "--trace", tmp_path / "t.txt")
+    assert r.exit_code == 2 and ".json or .csv" in r.output
+    r = _run("--condition", "C", "--seconds", "1e9")
+    assert r.exit_code == 2 and "--seconds must be in (0, 86400]" in r.output
+    r = _run("--condition", "C", "--seconds", 2, "--seed", "-1")
+    assert r.exit_code == 2 and "--seed" in r.output

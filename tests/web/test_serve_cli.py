@@ -59,3 +59,35 @@ def test_serve_bad_model_or_arguments_exit_2(served, tmp_path):
     r = runner.invoke(app, ["serve", "--max-fights", "0"])
     assert r.exit_code == 2 and "--max-fights" in r.output
     assert served == []
+
+
+def test_serve_takes_a_designers_machine_with_both_presets(served, tmp_path):
+    from importlib import resources
+
+    text = resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text()
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text)
+    r = runner.invoke(app, ["serve", "--machine", str(mine)])
+    assert r.exit_code == 0, r.output
+    assert served[-1][4]["machine"] == str(mine)
+    mine.write_text(text.replace("[presets.A]", "[presets.Aggressive]"))
+    r = runner.invoke(app, ["serve", "--machine", str(mine)])
+    assert r.exit_code == 2 and "no preset A" in r.output and len(served) == 1   # not served
+
+
+def test_the_server_runs_its_machine_in_every_fight(tmp_path):
+    """create_app(machine=...) keeps the machine for its fights (FightConfig.machine) and /health says which."""
+    import asyncio
+
+    from gfnn.web.server import _STATE, create_app
+
+    app = create_app(None, None, machine="greeting")
+    assert app[_STATE].machine == "greeting"
+
+    async def health():
+        from aiohttp.test_utils import TestClient, TestServer
+
+        async with TestClient(TestServer(app)) as c:
+            return await (await c.get("/health")).json()
+
+    assert asyncio.run(health())["machine"] == "greeting"

@@ -36,14 +36,32 @@ def load_fight_models(gesture_model: Optional[Path], sword_model: Optional[Path]
     condition C can then run). Returns ``(gesture, sword)``.
     """
     from gfnn.gesture.runtime import load_gesture_model
+    from gfnn.interaction.session import VR_FPS
     from gfnn.io.modelfile import ModelFileError
     from gfnn.runtime import load_runtime
+    from gfnn.sword.runtime import check_sword_runtime
+
+    def sword_loader(path):
+        rt = load_runtime(path)
+        check_sword_runtime(rt)   # at start, not as every fight's internal error
+        return rt
+
+    def gesture_loader(path):
+        m = load_gesture_model(path)
+        fps = float((m.config.get("body") or {}).get("fps", VR_FPS))
+        if abs(fps - VR_FPS) > 1e-6:
+            typer.echo(f"warning: --gesture-model {path} was trained on takes at {fps:g} Hz; the fight tracks at "
+                       f"{VR_FPS:g} Hz, so its speed and acceleration features are off (retrain on {VR_FPS:g} Hz takes)",
+                       err=True)
+        return m
 
     models = []
     for opt, given, default, loader, train in (
-            ("--gesture-model", gesture_model, DEFAULT_GESTURE, load_gesture_model, "gfnn gesture train"),
-            ("--sword-model", sword_model, DEFAULT_SWORD, load_runtime, "gfnn sword train")):
+            ("--gesture-model", gesture_model, DEFAULT_GESTURE, gesture_loader, "gfnn gesture train"),
+            ("--sword-model", sword_model, DEFAULT_SWORD, sword_loader, "gfnn sword train")):
         path = given if given is not None else default
+        if given is not None and path.is_dir() and (path / "model.json").is_file():   # a run folder
+            path = path / "model.json"
         if given is None and not path.exists():
             if missing is not None:
                 _fail(f"{missing} no default model is installed at {path}; "
@@ -57,6 +75,53 @@ def load_fight_models(gesture_model: Optional[Path], sword_model: Optional[Path]
         except (ModelFileError, OSError, ValueError) as exc:
             _fail(f"{opt}: cannot load {path}: {exc}\n(pass a model written by `{train}`)")
     return models[0], models[1]
+
+
+MACHINE = typer.Option("sword_fighting", "--machine",
+                       help="behaviour machine: a shipped name or your .toml/.json (it needs presets A and D: "
+                            "docs/behaviour.md)")
+MAX_FIGHT_SECONDS = 86_400.0   # a simulated day: longer is a typo, not a fight
+
+
+def load_fight_machine(machine: str, conditions) -> str:
+    """Validate the behaviour machine a fight will run (exit 2 naming what is wrong): it loads,
+    and it has a preset for every framework condition in ``conditions`` (A and D: the
+    parameters of §5.7). Returns what :class:`FightConfig`'s ``machine`` takes."""
+    import warnings
+
+    from gfnn.behaviour.machine import MachineError, load_machine
+
+    with warnings.catch_warnings(record=True) as ws:
+        warnings.simplefilter("always")
+        try:
+            m = load_machine(machine)
+        except (MachineError, FileNotFoundError) as exc:
+            _fail(f"--machine: {exc}")
+    for w in ws:
+        typer.echo(f"warning: {w.message}", err=True)
+    missing = [c for c in conditions if c != "C" and c not in m.presets]
+    if missing:
+        _fail(f"--machine {machine}: no preset {', '.join(missing)} (condition {', '.join(missing)} runs the machine "
+              f"with that preset's parameters; presets here: {', '.join(sorted(m.presets)) or 'none'}): add "
+              f"[presets.{missing[0]}] (docs/behaviour.md)")
+    return str(machine)
+
+
+def _writable(opt: str, path: Optional[Path]) -> None:
+    """Fail before a long run, not after it, when an output path cannot be written (a trial
+    file is made and removed beside it: permission bits alone do not tell, e.g. under /proc)."""
+    import tempfile
+
+    if path is None:
+        return
+    if path.is_dir():
+        _fail(f"{opt} {path}: a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".probe"):
+            pass
+    except OSError as exc:
+        _fail(f"{opt} {path}: cannot write there ({exc.strerror or exc})")
 
 
 def _write_trace(path: Path, rows: list[dict]) -> None:
@@ -94,7 +159,7 @@ def fight(
                                             "unskilled, D defensive & skilled"),
     bot: str = typer.Option("steady", help="scripted player: steady, aggressive, cautious, feinter"),
     seconds: float = typer.Option(60.0, help="simulated seconds"),
-    seed: int = typer.Option(0, help="seed of the bot, the behaviour and the clip choice"),
+    seed: int = typer.Option(0, min=0, help="seed of the bot, the behaviour and the clip choice"),
     as_json: bool = typer.Option(False, "--json", help="print the full JSON"),
     gesture_model: Optional[Path] = typer.Option(None, "--gesture-model",
                                                  help="gesture recogniser (.json); default: the shipped model"),
@@ -103,6 +168,7 @@ def fight(
     bvh: Optional[Path] = typer.Option(None, "--bvh", help="write the character's animation (30 fps) as BVH"),
     trace: Optional[Path] = typer.Option(None, "--trace", help="write a per-tick (90 Hz) trace: .json or .csv"),
     out: Optional[Path] = typer.Option(None, "--out", help="also write the JSON here"),
+    machine: str = MACHINE,
 ) -> None:
     """Run a headless sword fight of a scripted bot against the character and report it."""
     from gfnn.runtime.threads import set_blas_threads
@@ -116,19 +182,31 @@ def fight(
         _fail(f"--condition must be one of {', '.join(CONDITIONS)} (thesis §5.7), got {condition!r}")
     if bot not in BOTS:
         _fail(f"--bot: unknown bot {bot!r}; choose one of: {', '.join(BOTS)}")
-    if not seconds > 0:
-        _fail(f"--seconds must be > 0, got {seconds}")
+    if not 0 < seconds <= MAX_FIGHT_SECONDS:
+        _fail(f"--seconds must be in (0, {MAX_FIGHT_SECONDS:g}], got {seconds}")
+    for opt, path in (("--bvh", bvh), ("--trace", trace), ("--out", out)):
+        _writable(opt, path)
+    if trace is not None and trace.suffix.lower() not in (".json", ".csv"):
+        _fail(f"--trace {trace}: the trace is .json or .csv (the suffix picks the format)")
     gm = sm = None
     if cond != "C":
+        machine = load_fight_machine(machine, [cond])
         gm, sm = load_fight_models(gesture_model, sword_model,
                                    missing=f"condition {cond} needs a trained model, and")
+    elif gesture_model is not None or sword_model is not None or machine != "sword_fighting":
+        typer.echo("note: condition C runs no recogniser, machine or defence model: --gesture-model, "
+                   "--sword-model and --machine are not used", err=True)
     try:
-        cfg = FightConfig(condition=cond, bot=bot, seconds=seconds, seed=seed, keep_trace=trace is not None)
+        cfg = FightConfig(condition=cond, bot=bot, seconds=seconds, seed=seed, keep_trace=trace is not None,
+                          machine=machine)
         res = simulate_fight(cfg, gm, sm)
     except ValueError as exc:
         _fail(str(exc))
     s = res.summary
     s["command"] = (f"gfnn fight --condition {cond} --bot {bot} --seconds {seconds:g} --seed {seed}"
+                    + (f" --machine {machine}" if machine != "sword_fighting" else "")
+                    + (f" --gesture-model {gesture_model}" if gesture_model is not None else "")
+                    + (f" --sword-model {sword_model}" if sword_model is not None else "")
                     + (" --json" if as_json else ""))
     if bvh is not None:
         from gfnn.motion import save_bvh

@@ -104,6 +104,23 @@ class _Loop:
         return new, rot
 
 
+def check_sword_runtime(rt, spec: SwordSpec = SwordSpec()) -> None:
+    """``ValueError`` saying what is wrong when ``rt`` (a :class:`gfnn.runtime.RuntimeModel`) cannot
+    drive :class:`SwordAnimator`: the feature sizes of ``spec`` (eq. 5.9-5.11: 197 -> 300 for the
+    thesis's character) and, for a grid model, a built-in grid coordinate (eq. 5.10)."""
+    from gfnn.sword.features import input_layout
+
+    n_in, n_out = input_layout(spec).size, output_layout(spec).size
+    got = (getattr(rt, "in_features", None), getattr(rt, "out_features", None))
+    if got != (n_in, n_out):
+        raise ValueError(f"not a defence model: it maps {got[0]} -> {got[1]} features, the sword fight's "
+                         f"defence model maps {n_in} -> {n_out} (train one with `gfnn sword train`)")
+    gamma = getattr(rt, "gamma_fn", None)
+    if getattr(rt, "kind", None) == "gfnn" and (gamma is None or getattr(gamma, "external", False)):
+        raise ValueError("a GFNN defence model needs its built-in grid coordinate (the minmax of eq. 5.10) in the "
+                         "model file; this one expects gamma from outside (train one with `gfnn sword train`)")
+
+
 class SwordAnimator:
     """Streaming defence animation of one character.
 

@@ -28,6 +28,8 @@ def serve(
                                                help="defence animation model (.json); default: the shipped model"),
     max_fights: int = typer.Option(2, help="fights served at once (2 run exactly in real time on a 2-core "
                                            "machine: docs/results/live_server.md)"),
+    machine: str = typer.Option("sword_fighting", help="behaviour machine of every A/D fight: a shipped name or "
+                                "your .toml/.json (it needs presets A and D: docs/behaviour.md)"),
 ) -> None:
     """Serve the live sword fight: open the printed address in a browser (WebXR headset or mouse)."""
     try:
@@ -36,7 +38,7 @@ def serve(
         if exc.name and exc.name.startswith("aiohttp"):
             _fail("gfnn serve needs the web extra: pip install 'gfnn[web]'")
         raise
-    from gfnn.interaction.cli import load_fight_models
+    from gfnn.interaction.cli import load_fight_machine, load_fight_models
     from gfnn.runtime.threads import set_blas_threads
 
     set_blas_threads(1)  # a real-time loop of small GEMVs: one BLAS thread (6x faster under load)
@@ -45,9 +47,10 @@ def serve(
         _fail(f"--port must be in 1-65535, got {port}")
     if max_fights < 1:
         _fail(f"--max-fights must be >= 1, got {max_fights}")
+    machine = load_fight_machine(machine, ["A", "D"])
     gesture, sword = load_fight_models(gesture_model, sword_model)
     try:
-        run(host, port, gesture, sword, max_fights=max_fights, print_fn=typer.echo)
+        run(host, port, gesture, sword, max_fights=max_fights, print_fn=typer.echo, machine=machine)
     except OSError as exc:
         _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
 

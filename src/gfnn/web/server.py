@@ -1,7 +1,7 @@
 """``gfnn serve``: the live fight server (aiohttp; protocol in ``docs/live.md``).
 
     gfnn serve [--host 127.0.0.1] [--port 8765] [--gesture-model M.json] [--sword-model M.json]
-               [--max-fights 2]
+               [--machine sword_fighting|FILE.toml] [--max-fights 2]
 
 * ``GET /`` redirects to ``/static/index.html``; ``/static/...`` is the browser client
   (``gfnn/web/static``: three.js, WebXR or mouse input, HUD), so the page's relative imports
@@ -60,6 +60,7 @@ class _State:
     gesture: object
     sword: object
     max_fights: int
+    machine: str = "sword_fighting"
     fights: int = 0
     build_lock: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(1))
 
@@ -177,7 +178,7 @@ class _Connection(JsonSocket):
             return
         st.fights += 1               # reserved before the first await: concurrent starts see it
         self.holds_slot = True
-        cfg = FightConfig(condition=req.condition, bot=req.bot, seconds=req.seconds, seed=req.seed)
+        cfg = FightConfig(condition=req.condition, bot=req.bot, seconds=req.seconds, seed=req.seed, machine=st.machine)
         human = None
         if req.player == "human":
             human = HumanPlayer(req.hand, _HUMAN_SWORD_CM, _HUMAN_DISTANCE_CM, req.height_cm,
@@ -263,7 +264,7 @@ async def _health(request: web.Request) -> web.Response:
     st = request.app[_STATE]
     gm, sm = st.gesture, st.sword
     return web.json_response({"ok": True, "protocol": 1, "fights": st.fights, "max_fights": st.max_fights,
-                              "models": {"gesture": gm is not None, "sword": sm is not None},
+                              "models": {"gesture": gm is not None, "sword": sm is not None}, "machine": st.machine,
                               "conditions": list(CONDITIONS), "bots": list(BOTS)})
 
 
@@ -275,9 +276,11 @@ async def _headers(request: web.Request, handler):
     return resp
 
 
-def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2) -> web.Application:
+def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2,
+               machine: str = "sword_fighting") -> web.Application:
     """The application: static client, ``/ws`` and ``/health``. ``gesture_model`` /
-    ``sword_model``: loaded models or paths (``None``: only condition C can be played)."""
+    ``sword_model``: loaded models or paths (``None``: only condition C can be played);
+    ``machine``: the behaviour machine every framework fight runs (a shipped name or a file)."""
     from gfnn.interaction.session import load_models
 
     if max_fights < 1:
@@ -285,7 +288,7 @@ def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2) -> 
     if not (STATIC_DIR / "index.html").exists():
         raise FileNotFoundError(f"the browser client is missing: {STATIC_DIR / 'index.html'} (reinstall gfnn)")
     app = web.Application(middlewares=[_headers], client_max_size=MAX_MESSAGE_BYTES)
-    app[_STATE] = _State(*load_models(gesture_model, sword_model), max_fights=int(max_fights))
+    app[_STATE] = _State(*load_models(gesture_model, sword_model), max_fights=int(max_fights), machine=str(machine))
     app.router.add_get("/", _index)
     app.router.add_get("/ws", _ws_handler)
     app.router.add_get("/health", _health)
@@ -294,9 +297,9 @@ def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2) -> 
 
 
 def run(host: str = "127.0.0.1", port: int = 8765, gesture_model=None, sword_model=None, max_fights: int = 2,
-        print_fn=print) -> None:
+        print_fn=print, machine: str = "sword_fighting") -> None:
     """Serve until interrupted."""
-    app = create_app(gesture_model, sword_model, max_fights=max_fights)
+    app = create_app(gesture_model, sword_model, max_fights=max_fights, machine=machine)
     msg = (f"gfnn serve: open http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}/ "
            f"(bound to {host}; Ctrl-C stops)")
     web.run_app(app, host=host, port=port, print=lambda _: print_fn(msg), access_log=None)  # printed once bound
