@@ -119,4 +119,5 @@ def test_from_bvh(tmp_path, arms):
     assert r.exit_code == 0, r.output
     assert "1 gestures" in r.output and (tmp_path / "a.npz").exists()
     r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "b.npz"), "--head", "Nope"])
-    assert r.exit_code == 2
+    assert r.exit_code == 2 and "no joint 'Nope'" in r.output and "--head" in r.output and 'KeyError' not in r.output
+    assert not r.output.startswith('"')   # not a KeyError's quoted repr

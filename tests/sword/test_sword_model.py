@@ -269,3 +269,13 @@ def test_sword_train_cli_refuses_to_replace_a_finished_run(tmp_path):
     r = CliRunner().invoke(app, ["sword", "train", "--out", str(tmp_path), "--steps", "1"])
     assert r.exit_code == 2 and "already holds a trained model" in r.output and "--resume" in r.output
     assert (tmp_path / "model.json").read_text() == "{}" and sorted(p.name for p in tmp_path.iterdir()) == ["model.json"]
+
+
+def test_sword_train_cli_names_a_missing_data_folder(tmp_path):
+    from typer.testing import CliRunner
+
+    from gfnn.cli import app
+
+    r = CliRunner().invoke(app, ["sword", "train", "--out", str(tmp_path / "run"), "--data", str(tmp_path / "none"),
+                                 "--steps", "1"])
+    assert r.exit_code == 2 and "none: no such folder" in r.output

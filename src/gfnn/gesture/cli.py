@@ -64,7 +64,9 @@ def from_bvh(
 
     try:
         rec = recording_from_motion(load_bvh(bvh), head, left, right, units=units, segments=segments)
-    except (RecordingError, BVHError, KeyError, ValueError, OSError) as exc:
+    except KeyError as exc:   # a --head/--left/--right joint the clip lacks (str() of a KeyError is its repr)
+        _fail(f"{bvh}: {exc.args[0] if exc.args else exc} (pick the joints with --head, --left, --right)")
+    except (RecordingError, BVHError, ValueError, OSError) as exc:
         _fail(str(exc))
     save_npz(rec, out)
     n = len([s for s in rec.segments() if s[0] != 8])

@@ -85,9 +85,12 @@ def train(
         tr, val, info = _data(data, seed, val_fraction)
     except (SwordTakeError, ValueError) as exc:
         _fail(str(exc))
+    if not val:
+        typer.echo(f"no validation takes: --val-fraction {val_fraction} of {info.get('takes')} take(s) holds out "
+                   "none (the run reports training loss only)", err=True)
     run = train_sword(cfg, tr, out, val, resume=resume, meta={"data": info})
-    typer.echo(f"trained {run['steps']} steps (loss {run['loss']:.4f}, val {run['val_loss']}); "
-               f"model: {run['model_file']}")
+    v = "none" if run["val_loss"] is None else f"{run['val_loss']:.4f}"
+    typer.echo(f"trained {run['steps']} steps (loss {run['loss']:.4f}, val {v}); model: {run['model_file']}")
 
 
 @app.command()

@@ -78,6 +78,9 @@ def procedural_split(cfg: SwordDataConfig, split: str) -> list[SwordTake]:
 def load_takes(folder: str | Path) -> list[SwordTake]:
     """Every ``*.npz`` take in ``folder`` (sorted by name); errors name the file."""
     folder = Path(folder)
+    if not folder.is_dir():
+        raise SwordTakeError(f"{folder}: no such folder (give the folder of .npz takes: gfnn sword generate, "
+                             "or your own as gfnn.sword.take.SwordTake)")
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise SwordTakeError(f"{folder}: no .npz takes found")
