@@ -210,8 +210,10 @@ def test_parse_message_errors():
         parse_message("{not json")
     with pytest.raises(ProtocolError, match="object"):
         parse_message("[1, 2]")
-    with pytest.raises(ProtocolError, match="type"):
+    with pytest.raises(ProtocolError, match='missing "type"'):
         parse_message('{"kind": "start"}')
+    with pytest.raises(ProtocolError, match='"type" must be a string'):   # not "missing"
+        parse_message('{"type": 3}')
     with pytest.raises(ProtocolError, match="unknown type"):
         parse_message('{"type": "jump"}')
     with pytest.raises(ProtocolError, match="longer"):

@@ -74,7 +74,8 @@ def parse_message(text: str | bytes, types: tuple[str, ...] = ("start", "track",
         raise ProtocolError("a message must be a JSON object with a \"type\" field")
     t = obj.get("type")
     if not isinstance(t, str):
-        raise ProtocolError(f"missing \"type\": one of {', '.join(types)}")
+        raise ProtocolError(("\"type\" must be a string" if "type" in obj else "missing \"type\"")
+                            + f": one of {', '.join(types)}")
     if t not in types:
         raise ProtocolError(f"unknown type {t[:40]!r}: one of {', '.join(types)}")
     return obj
