@@ -7,7 +7,7 @@ from typing import NoReturn
 
 import typer
 
-__all__ = ["fail", "refuse_to_replace", "FORCE"]
+__all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -28,3 +28,21 @@ def refuse_to_replace(*folders: Path, resume: bool, force: bool) -> None:
         if (Path(out) / "model.json").is_file():
             fail(f"{out} already holds a trained model (model.json): pass --resume to continue its run, "
                  "--force to train afresh over it, or choose another --out")
+
+
+def load_machine_or_fail(machine: str, what: str = ""):
+    """A behaviour machine (shipped name or file), its load warnings printed as ``warning: ...``
+    lines; a file that cannot be used prints every problem (prefixed by ``what``) and exits 2."""
+    import warnings
+
+    from gfnn.behaviour.machine import MachineError, load_machine
+
+    with warnings.catch_warnings(record=True) as ws:
+        warnings.simplefilter("always")
+        try:
+            m = load_machine(machine)
+        except (MachineError, FileNotFoundError) as exc:
+            fail(f"{what}{exc}")
+    for w in ws:
+        typer.echo(f"warning: {w.message}", err=True)
+    return m

@@ -13,6 +13,7 @@ from typing import Optional
 
 import typer
 
+from gfnn.cliutil import load_machine_or_fail
 from gfnn.fsutil import atomic_write_text
 from gfnn.fsutil import json_clean as _clean
 
@@ -24,21 +25,8 @@ def _write(path: Path, text: str) -> None:
 
 
 def _load(machine: str):
-    """The machine, its warnings printed as ``warning: ...`` lines (as ``validate`` does)."""
-    import warnings
-
-    from gfnn.behaviour.machine import MachineError, load_machine
-
-    with warnings.catch_warnings(record=True) as ws:
-        warnings.simplefilter("always")
-        try:
-            m = load_machine(machine)
-        except (MachineError, FileNotFoundError) as exc:
-            typer.echo(str(exc), err=True)
-            raise typer.Exit(2) from None
-    for w in ws:
-        typer.echo(f"warning: {w.message}", err=True)
-    return m
+    """The machine, its warnings printed as ``warning: ...`` lines; exit 2 with every problem."""
+    return load_machine_or_fail(machine)
 
 
 def _is_sword(m) -> bool:
@@ -163,22 +151,13 @@ def validate(
     machines: list[str] = typer.Argument(..., help="machine files or shipped names"),
 ) -> None:
     """Load and validate machine files; print every problem (exit 2) or 'ok'."""
-    import warnings
-
-    from gfnn.behaviour.machine import MachineError, load_machine
-
     bad = False
     for name in machines:
-        with warnings.catch_warnings(record=True) as ws:
-            warnings.simplefilter("always")
-            try:
-                m = load_machine(name)
-            except (MachineError, FileNotFoundError) as exc:
-                typer.echo(str(exc), err=True)
-                bad = True
-                continue
-        for w in ws:
-            typer.echo(f"warning: {w.message}", err=True)
+        try:
+            m = _load(name)
+        except typer.Exit:   # its problems are printed; go on with the next file
+            bad = True
+            continue
         typer.echo(f"ok {m.source}: {len(m.states)} states, {len(m.transitions())} transitions")
     if bad:
         raise typer.Exit(2)

@@ -19,6 +19,7 @@ from typing import Optional
 import typer
 
 from gfnn.cliutil import fail as _fail
+from gfnn.cliutil import load_machine_or_fail
 from gfnn.fsutil import atomic_write_text, json_clean
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -87,18 +88,7 @@ def load_fight_machine(machine: str, conditions) -> str:
     """Validate the behaviour machine a fight will run (exit 2 naming what is wrong): it loads,
     and it has a preset for every framework condition in ``conditions`` (A and D: the
     parameters of §5.7). Returns what :class:`FightConfig`'s ``machine`` takes."""
-    import warnings
-
-    from gfnn.behaviour.machine import MachineError, load_machine
-
-    with warnings.catch_warnings(record=True) as ws:
-        warnings.simplefilter("always")
-        try:
-            m = load_machine(machine)
-        except (MachineError, FileNotFoundError) as exc:
-            _fail(f"--machine: {exc}")
-    for w in ws:
-        typer.echo(f"warning: {w.message}", err=True)
+    m = load_machine_or_fail(machine, "--machine: ")
     missing = [c for c in conditions if c != "C" and c not in m.presets]
     if missing:
         _fail(f"--machine {machine}: no preset {', '.join(missing)} (condition {', '.join(missing)} runs the machine "
