@@ -47,6 +47,7 @@ def test_bot_fight_streams_frames_and_ends_with_the_fight_json(models):
                                           "seed": 1, "seconds": 3}))
             ready = await _recv(ws, 60)
             assert ready["type"] == "ready" and ready["protocol"] == 1 and ready["player"] == "bot"
+            assert ready["bot"] == "aggressive"
             assert len(ready["skeleton"]["names"]) == 25 == len(ready["skeleton"]["parents"])
             end, seen = await _until(ws, "end")
             frames = [m for m in seen if m["type"] == "frame"]
@@ -74,6 +75,7 @@ def test_human_fight_tracks_stop_and_bad_samples(models):
             await ws.send_str(json.dumps({"type": "start", "player": "human", "condition": "D", "seconds": 30,
                                           "hand": "right", "height_cm": 180}))
             ready = await _recv(ws, 60)
+            assert ready["player"] == "human" and ready["bot"] is None   # a person plays: no bot named
             D = ready["distance_cm"]
             q = [0.0, 1.0, 0.0, 0.0]                 # blade along scene -z, toward the character
             frames = []

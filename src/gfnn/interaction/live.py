@@ -179,7 +179,8 @@ class LiveFight:
     def ready_message(self) -> dict:
         sk = self.session.skeleton
         return {"type": "ready", "protocol": 1, "player": "bot" if self.bot is not None else "human",
-                "condition": self.cfg.condition, "seed": int(self.cfg.seed), "bot": self.cfg.bot,
+                "condition": self.cfg.condition, "seed": int(self.cfg.seed),
+                "bot": self.cfg.bot if self.bot is not None else None,   # (a person plays: no bot)
                 "seconds": round(self.total_ticks / VR_FPS, 4), "tick_hz": VR_FPS, "fps": ANIM_FPS,
                 "distance_cm": round(self.distance_cm, 2), "sword_cm": round(self.sword_cm, 2),
                 "skeleton": {"names": list(sk.names), "parents": [int(p) for p in sk.parents]},
