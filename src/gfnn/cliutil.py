@@ -7,7 +7,7 @@ from typing import NoReturn
 
 import typer
 
-__all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "FORCE"]
+__all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -46,3 +46,18 @@ def load_machine_or_fail(machine: str, what: str = ""):
     for w in ws:
         typer.echo(f"warning: {w.message}", err=True)
     return m
+
+
+def listen_error(host: str, port: int, exc: OSError) -> str:
+    """What to say when a server cannot bind: a port in use, or an address this machine lacks."""
+    import errno
+    import socket
+
+    if isinstance(exc, socket.gaierror) or exc.errno in (errno.EADDRNOTAVAIL, errno.EAFNOSUPPORT):
+        hint = "no such address on this machine: check --host (127.0.0.1, or 0.0.0.0 for every interface)"
+    elif exc.errno in (errno.EADDRINUSE, errno.EACCES):
+        hint = "is another server running? pass --port" if exc.errno == errno.EADDRINUSE else \
+            "ports below 1024 need privileges: pass --port"
+    else:
+        hint = "check --host and --port"
+    return f"cannot listen on {host}:{port}: {exc} ({hint})"

@@ -91,3 +91,25 @@ def test_the_server_runs_its_machine_in_every_fight(tmp_path):
             return await (await c.get("/health")).json()
 
     assert asyncio.run(health())["machine"] == "greeting"
+
+
+def test_listen_errors_hint_at_the_option_that_is_wrong():
+    """A bad --host was told "is another server running? pass --port"."""
+    import socket
+
+    from gfnn.cliutil import listen_error
+
+    held = socket.socket()
+    held.bind(("127.0.0.1", 0))
+    held.listen()
+    port = held.getsockname()[1]
+    try:
+        with socket.socket() as s, pytest.raises(OSError) as ei:
+            s.bind(("127.0.0.1", port))
+        assert "another server running? pass --port" in listen_error("127.0.0.1", port, ei.value)
+    finally:
+        held.close()
+    with socket.socket() as s, pytest.raises(OSError) as ei:
+        s.bind(("192.0.2.1", 0))          # TEST-NET-1: an address no machine here has
+    assert "check --host" in listen_error("192.0.2.1", 8765, ei.value)
+    assert "check --host" in listen_error("nohost.invalid", 8765, socket.gaierror(-2, "Name or service not known"))

@@ -24,7 +24,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, fail, refuse_to_replace
+from gfnn.cliutil import FORCE, fail, listen_error, refuse_to_replace
 from gfnn.fsutil import atomic_write_text
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
@@ -725,4 +725,4 @@ def play(
     try:
         run_play(factory, host, port, max_sessions=max_sessions, print_fn=typer.echo)
     except OSError as exc:
-        fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
+        fail(listen_error(host, port, exc))

@@ -17,6 +17,7 @@ from typing import Optional
 import typer
 
 from gfnn.cliutil import fail as _fail
+from gfnn.cliutil import listen_error
 
 
 def serve(
@@ -52,7 +53,7 @@ def serve(
     try:
         run(host, port, gesture, sword, max_fights=max_fights, print_fn=typer.echo, machine=machine)
     except OSError as exc:
-        _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
+        _fail(listen_error(host, port, exc))
 
 
 _MAX_VIEW_CLIPS = 32   # side by side in one page
@@ -96,4 +97,4 @@ def view(
     except FileNotFoundError as exc:
         _fail(str(exc))
     except OSError as exc:
-        _fail(f"cannot listen on {host}:{port}: {exc} (is another server running? pass --port)")
+        _fail(listen_error(host, port, exc))
