@@ -7,7 +7,8 @@ from typing import NoReturn
 
 import typer
 
-__all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "FORCE"]
+__all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "note_no_validation", "loss_text",
+           "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -28,6 +29,18 @@ def refuse_to_replace(*folders: Path, resume: bool, force: bool) -> None:
         if (Path(out) / "model.json").is_file():
             fail(f"{out} already holds a trained model (model.json): pass --resume to continue its run, "
                  "--force to train afresh over it, or choose another --out")
+
+
+def note_no_validation(val, val_fraction: float, takes) -> None:
+    """Say on stderr, before training, that ``--val-fraction`` held out no take."""
+    if not val:
+        typer.echo(f"no validation takes: --val-fraction {val_fraction} of {takes} take(s) holds out none "
+                   "(the run reports training loss only)", err=True)
+
+
+def loss_text(loss) -> str:
+    """A loss for a summary line: 4 decimals, or ``none`` (no validation set)."""
+    return "none" if loss is None else f"{loss:.4f}"
 
 
 def load_machine_or_fail(machine: str, what: str = ""):

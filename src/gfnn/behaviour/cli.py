@@ -24,11 +24,6 @@ def _write(path: Path, text: str) -> None:
     atomic_write_text(path, text)
 
 
-def _load(machine: str):
-    """The machine, its warnings printed as ``warning: ...`` lines; exit 2 with every problem."""
-    return load_machine_or_fail(machine)
-
-
 def _is_sword(m) -> bool:
     need = {"is_close", "player_attacking", "player_attacked", "attack_finished", "hit_by_player"}
     return need <= set(m.events) and {"Defending", "Attacking"} <= set(m.states)
@@ -49,7 +44,7 @@ def show(
     """Print the machine as a Mermaid or Graphviz DOT diagram (fig. 5-5 for sword_fighting)."""
     from gfnn.behaviour.diagram import to_dot, to_mermaid
 
-    m = _load(machine)
+    m = load_machine_or_fail(machine)
     if fmt not in ("mermaid", "dot"):
         typer.echo(f"--format must be mermaid or dot, got {fmt!r}", err=True)
         raise typer.Exit(2)
@@ -102,7 +97,7 @@ def simulate(
     from gfnn.behaviour.engine import BehaviourError
     from gfnn.behaviour.simulate import SwordScenario, simulate_random, simulate_sword_fight
 
-    m = _load(machine)
+    m = load_machine_or_fail(machine)
     if not (seconds > 0 and dt > 0):
         typer.echo("--seconds and --dt must be > 0", err=True)
         raise typer.Exit(2)
@@ -154,7 +149,7 @@ def validate(
     bad = False
     for name in machines:
         try:
-            m = _load(name)
+            m = load_machine_or_fail(name)
         except typer.Exit:   # its problems are printed; go on with the next file
             bad = True
             continue

@@ -19,7 +19,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, refuse_to_replace
+from gfnn.cliutil import FORCE, loss_text, note_no_validation, refuse_to_replace
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -114,12 +114,9 @@ def train(
         cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
     except (RecordingError, ValueError) as exc:
         _fail(str(exc))
-    if not val:
-        typer.echo(f"no validation takes: --val-fraction {val_fraction} of {info.get('takes')} take(s) holds out "
-                   "none (the run reports training loss only)", err=True)
+    note_no_validation(val, val_fraction, info.get("takes"))
     _, result, path = train_gesture(tr, val, net_cfg, cfg, out_dir=out, resume=resume, meta={"data": info})
-    v = "none" if result.val_loss is None else f"{result.val_loss:.4f}"
-    typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {v}); model: {path}")
+    typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {loss_text(result.val_loss)}); model: {path}")
 
 
 def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int, label_onset: str = "windup", units: str = "cm"):

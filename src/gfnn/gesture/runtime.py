@@ -114,6 +114,11 @@ class GestureModel:
         return tuple(self.config["labels"])
 
     @property
+    def fps(self) -> float:
+        """The frame rate of the takes it was trained on (its body filter and features assume it)."""
+        return float(self.config.get("body", {}).get("fps", 90.0))
+
+    @property
     def taps(self) -> list[int]:
         return [int(w.shape[0]) for w in self.weights]
 
@@ -295,7 +300,7 @@ class GestureRecognizer:
     def __init__(self, model: GestureModel | str | os.PathLike):
         self.model = model if isinstance(model, GestureModel) else load_gesture_model(model)
         body = self.model.config.get("body", {})
-        self.fps = float(body.get("fps", 90.0))
+        self.fps = self.model.fps
         self.body = BodyFilter(fps=self.fps, tau=float(body.get("tau", TAU_THESIS)),
                                rotation=str(body.get("rotation", "yaw")))
         self.q_ref = np.asarray(body.get("q_ref", IDENTITY), dtype=np.float64)

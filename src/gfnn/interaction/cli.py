@@ -49,7 +49,7 @@ def load_fight_models(gesture_model: Optional[Path], sword_model: Optional[Path]
 
     def gesture_loader(path):
         m = load_gesture_model(path)
-        fps = float((m.config.get("body") or {}).get("fps", VR_FPS))
+        fps = m.fps
         if abs(fps - VR_FPS) > 1e-6:
             typer.echo(f"warning: --gesture-model {path} was trained on takes at {fps:g} Hz; the fight tracks at "
                        f"{VR_FPS:g} Hz, so its speed and acceleration features are off (retrain on {VR_FPS:g} Hz takes)",

@@ -58,7 +58,7 @@ from gfnn.locomotion.features import (LocomotionFeatures, LocomotionSpec, extrac
                                       input_layout, output_layout)
 
 __all__ = ["LocomotionData", "build_dataset", "load_clips", "normalization", "pooled_stats", "pooling_groups",
-           "POOLINGS", "skeleton_dict", "read_split_file",
+           "POOLINGS", "skeleton_dict", "read_split_file", "split_file_of",
            "SYNTHETIC_TEST_SEED_OFFSET"]
 
 log = logging.getLogger("gfnn.locomotion")
@@ -238,9 +238,9 @@ def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5,
     cfg.fps = spec.fps
     clips = load_dataset(cfg)
     sk = next(iter(clips.values())).skeleton
-    split_file = cfg.path / "split.json"
+    split_file = split_file_of(source)
     info = {"kind": "bvh", "path": str(cfg.path), "glob": cfg.glob}
-    if p.is_dir() and split_file.is_file():   # a bare folder that gfnn motion convert-dog wrote: its split
+    if split_file is not None:   # a bare folder that gfnn motion convert-dog wrote: its split
         train, test = read_split_file(split_file, list(clips))
         info["split_file"] = str(split_file)
     else:
@@ -248,6 +248,16 @@ def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5,
         info.update({"test_fraction": frac, "split_seed": split_seed})
     return ({n: clips[n] for n in train}, {n: clips[n] for n in test}, _spec_for(sk, roles, spec), info,
             skeleton_dict(sk))
+
+
+def split_file_of(source: str) -> Path | None:
+    """The ``split.json`` that decides a ``--data`` source's take split: a bare folder's (as
+    ``gfnn motion convert-dog`` writes it); None for the other sources (a TOML has ``[split]``)."""
+    p = Path(source)
+    if source in ("synthetic", "dog") or not p.is_dir() or (p / "dataset.toml").is_file():
+        return None
+    f = p / "split.json"
+    return f if f.is_file() else None
 
 
 def read_split_file(path: Path, names: list[str]) -> tuple[list[str], list[str]]:

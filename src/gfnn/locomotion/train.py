@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from gfnn.locomotion.dataset import LocomotionData, build_dataset, data_key, normalization
+from gfnn.locomotion.dataset import LocomotionData, build_dataset, data_key, normalization, split_file_of
 from gfnn.locomotion.features import (LocomotionSpec, future_columns, input_layout, joint_columns,
                                       output_layout)
 from gfnn.locomotion.gamma import VMAX_CM_S, locomotion_gamma
@@ -283,8 +283,8 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
         extra["generator_config_hash"] = config_hash()
     elif cfg.data != "dog":   # a BVH folder: split by the caller's seed since 2026-12-18
         extra["split_rule"] = 2
-        split_file = Path(cfg.data) / "split.json"
-        if split_file.is_file():   # a convert-dog folder's own split (since 2026-12-21)
+        split_file = split_file_of(cfg.data)
+        if split_file is not None:   # a convert-dog folder's own split (since 2026-12-21)
             extra["split_file"] = hashlib.sha256(split_file.read_bytes()).hexdigest()
     key = data_key(**cfg.data_args(), **extra)
     cache = Path(out_dir) / "data.npz" if out_dir is not None else None

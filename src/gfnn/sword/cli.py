@@ -17,7 +17,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, refuse_to_replace
+from gfnn.cliutil import FORCE, loss_text, note_no_validation, refuse_to_replace
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -85,12 +85,10 @@ def train(
         tr, val, info = _data(data, seed, val_fraction)
     except (SwordTakeError, ValueError) as exc:
         _fail(str(exc))
-    if not val:
-        typer.echo(f"no validation takes: --val-fraction {val_fraction} of {info.get('takes')} take(s) holds out "
-                   "none (the run reports training loss only)", err=True)
+    note_no_validation(val, val_fraction, info.get("takes"))
     run = train_sword(cfg, tr, out, val, resume=resume, meta={"data": info})
-    v = "none" if run["val_loss"] is None else f"{run['val_loss']:.4f}"
-    typer.echo(f"trained {run['steps']} steps (loss {run['loss']:.4f}, val {v}); model: {run['model_file']}")
+    typer.echo(f"trained {run['steps']} steps (loss {run['loss']:.4f}, val {loss_text(run['val_loss'])}); "
+               f"model: {run['model_file']}")
 
 
 @app.command()
