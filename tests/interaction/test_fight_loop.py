@@ -214,3 +214,23 @@ def test_a_fight_runs_without_torch(fight_models):
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_a_loaded_machine_is_run_without_reading_its_file_again(fight_models, fight_a, tmp_path):
+    """``simulate_fight(..., machine=m)`` runs the machine it is given (the CLI checks a
+    designer's file once and passes it on): the file may be gone by then, and the fight is the
+    one the same machine gives when it is loaded by name."""
+    from importlib import resources
+
+    g, s = fight_models
+    mine = tmp_path / "mine.toml"
+    mine.write_text(resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text())
+    m = load_machine(mine)
+    mine.unlink()
+    cfg = FightConfig(condition="A", bot="aggressive", seconds=SECONDS, seed=0, machine=str(mine))
+    with pytest.raises(FileNotFoundError):
+        simulate_fight(cfg, g, s)                       # loading by path: the file is gone
+    r = simulate_fight(cfg, g, s, machine=m)
+    assert r.summary["config"]["machine"] == str(mine)
+    assert {k: r.summary[k] for k in SPEC_KEYS} == {k: fight_a.summary[k] for k in SPEC_KEYS}
+    assert r.summary["character_attacks"] == fight_a.summary["character_attacks"]

@@ -69,7 +69,7 @@ def test_serve_takes_a_designers_machine_with_both_presets(served, tmp_path):
     mine.write_text(text)
     r = runner.invoke(app, ["serve", "--machine", str(mine)])
     assert r.exit_code == 0, r.output
-    assert served[-1][4]["machine"] == str(mine)
+    assert served[-1][4]["machine"].label == str(mine)     # the checked machine itself, not its path
     mine.write_text(text.replace("[presets.A]", "[presets.Aggressive]"))
     r = runner.invoke(app, ["serve", "--machine", str(mine)])
     assert r.exit_code == 2 and "no preset A" in r.output and len(served) == 1   # not served
@@ -82,7 +82,7 @@ def test_the_server_runs_its_machine_in_every_fight(tmp_path):
     from gfnn.web.server import _STATE, create_app
 
     app = create_app(None, None, machine="greeting")
-    assert app[_STATE].machine == "greeting"
+    assert app[_STATE].machine.label == "greeting"
 
     async def health():
         from aiohttp.test_utils import TestClient, TestServer
@@ -113,3 +113,28 @@ def test_listen_errors_hint_at_the_option_that_is_wrong():
         s.bind(("192.0.2.1", 0))          # TEST-NET-1: an address no machine here has
     assert "check --host" in listen_error("192.0.2.1", 8765, ei.value)
     assert "check --host" in listen_error("nohost.invalid", 8765, socket.gaierror(-2, "Name or service not known"))
+
+
+def test_the_server_keeps_the_machine_it_checked_when_the_file_changes(tmp_path):
+    """The machine is read once at start: a fight started after the file was broken (or
+    deleted) still runs the machine that passed the start-up check."""
+    import asyncio
+    from importlib import resources
+
+    from gfnn.web.server import _STATE, create_app
+
+    text = resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text()
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text)
+    app = create_app(None, None, machine=str(mine))
+    mine.write_text("[broken")
+    st = app[_STATE]
+    assert st.machine.label == str(mine) and "Defending" in st.machine.states
+
+    async def health():
+        from aiohttp.test_utils import TestClient, TestServer
+
+        async with TestClient(TestServer(app)) as c:
+            return await (await c.get("/health")).json()
+
+    assert asyncio.run(health())["machine"] == str(mine)

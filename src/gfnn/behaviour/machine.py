@@ -178,6 +178,12 @@ class Machine:
     def transitions(self) -> list[Transition]:
         return [t for s in self.states.values() for t in s.transitions]
 
+    @property
+    def label(self) -> str:
+        """What names this machine to ``--machine``: a shipped machine's name, else its file."""
+        shipped = _builtin_path(self.name)
+        return self.name if shipped is not None and str(shipped) == self.source else self.source
+
     def resolve_parameters(
         self, preset: str | None = None, overrides: Mapping[str, float] | None = None
     ) -> dict[str, float]:

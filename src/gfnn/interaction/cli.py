@@ -84,17 +84,18 @@ MACHINE = typer.Option("sword_fighting", "--machine",
 MAX_FIGHT_SECONDS = 86_400.0   # a simulated day: longer is a typo, not a fight
 
 
-def load_fight_machine(machine: str, conditions) -> str:
+def load_fight_machine(machine: str, conditions):
     """Validate the behaviour machine a fight will run (exit 2 naming what is wrong): it loads,
     and it has a preset for every framework condition in ``conditions`` (A and D: the
-    parameters of §5.7). Returns what :class:`FightConfig`'s ``machine`` takes."""
+    parameters of §5.7). Returns the loaded :class:`~gfnn.behaviour.Machine`, which the fight
+    runs (the file is not read again)."""
     m = load_machine_or_fail(machine, "--machine: ")
     missing = [c for c in conditions if c != "C" and c not in m.presets]
     if missing:
         _fail(f"--machine {machine}: no preset {', '.join(missing)} (condition {', '.join(missing)} runs the machine "
               f"with that preset's parameters; presets here: {', '.join(sorted(m.presets)) or 'none'}): add "
               f"[presets.{missing[0]}] (docs/behaviour.md)")
-    return str(machine)
+    return m
 
 
 def _writable(opt: str, path: Optional[Path]) -> None:
@@ -178,9 +179,9 @@ def fight(
         _writable(opt, path)
     if trace is not None and trace.suffix.lower() not in (".json", ".csv"):
         _fail(f"--trace {trace}: the trace is .json or .csv (the suffix picks the format)")
-    gm = sm = None
+    gm = sm = m = None
     if cond != "C":
-        machine = load_fight_machine(machine, [cond])
+        m = load_fight_machine(machine, [cond])
         gm, sm = load_fight_models(gesture_model, sword_model,
                                    missing=f"condition {cond} needs a trained model, and")
     elif gesture_model is not None or sword_model is not None or machine != "sword_fighting":
@@ -189,7 +190,7 @@ def fight(
     try:
         cfg = FightConfig(condition=cond, bot=bot, seconds=seconds, seed=seed, keep_trace=trace is not None,
                           machine=machine)
-        res = simulate_fight(cfg, gm, sm)
+        res = simulate_fight(cfg, gm, sm, machine=m)
     except ValueError as exc:
         _fail(str(exc))
     s = res.summary

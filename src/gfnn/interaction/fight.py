@@ -108,14 +108,14 @@ class FightResult:
 
 # ---------------------------------------------------------------------------- the loop
 
-def simulate_fight(cfg: FightConfig, gesture_model=None, sword_model=None) -> FightResult:
+def simulate_fight(cfg: FightConfig, gesture_model=None, sword_model=None, *, machine=None) -> FightResult:
     """Run one fight (see the module docstring): a :class:`~gfnn.interaction.session.FightSession`
     fed the bot's stream tick by tick, then :func:`fight_summary`. ``gesture_model`` /
     ``sword_model``: loaded models or paths; both are required for conditions A and D and
-    unused in C."""
+    unused in C. ``machine``: an already loaded behaviour machine (else ``cfg.machine`` is loaded)."""
     t_setup = time.perf_counter()
     bot = make_bot(cfg.bot, cfg.seed, cfg.seconds, distance_cm=cfg.distance_cm, dropout_rate=cfg.dropout_rate)
-    session = FightSession(cfg, gesture_model, sword_model)
+    session = FightSession(cfg, gesture_model, sword_model, machine=machine)
     T90 = min(bot.frames, int(round(cfg.seconds * VR_FPS)))
     rec = bot.recording
     P_h, P_t, P_v = bot.sword.hilt, bot.sword.tip, bot.sword.valid

@@ -147,7 +147,8 @@ class LiveFight:
     generated for ``cfg.seconds``). The fight ends after ``cfg.seconds`` (:attr:`finished`).
     """
 
-    def __init__(self, cfg: FightConfig, gesture_model=None, sword_model=None, player: HumanPlayer | None = None):
+    def __init__(self, cfg: FightConfig, gesture_model=None, sword_model=None, player: HumanPlayer | None = None,
+                 *, machine=None):
         self.cfg = cfg
         self.human = player
         self.bot: BotStream | None = None
@@ -162,7 +163,7 @@ class LiveFight:
             self.distance_cm, self.sword_cm, height = player.distance_cm, player.sword_cm, player.height_cm
             self.total_ticks = int(round(cfg.seconds * VR_FPS))
         self.session = FightSession(cfg, gesture_model, sword_model, online=True, player_height_cm=height,
-                                    keep_history=player is None)
+                                    keep_history=player is None, machine=machine)
         self._off = scene_offset(self.distance_cm)
         self._events: list[str] = []
         self._flashes: list[dict] = []

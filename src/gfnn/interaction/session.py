@@ -276,10 +276,13 @@ class FightSession:
     ``hits_landed``). ``online=True`` keeps :attr:`score` up to date every tick (the batch
     driver measures outcomes afterwards instead and leaves it off). ``keep_history=False``
     keeps only the last shown frame (a long live session; :meth:`arrays` then holds one frame).
+    ``machine``: an already loaded :class:`~gfnn.behaviour.Machine` to run instead of loading
+    ``cfg.machine`` (a server checks its machine once at start, and an edit to the file while
+    it serves does not reach the fights).
     """
 
     def __init__(self, cfg: FightConfig, gesture_model=None, sword_model=None, *, online: bool = False,
-                 player_height_cm: float = 175.0, keep_history: bool = True):
+                 player_height_cm: float = 175.0, keep_history: bool = True, machine=None):
         from gfnn.behaviour import Behaviour, GestureEvents, load_machine
         from gfnn.gesture.runtime import GestureRecognizer
         from gfnn.sword.features import SwordSpec
@@ -306,7 +309,8 @@ class FightSession:
         self.splitter = GestureEvents(min_frames=cfg.event_min_frames) if framework else None
         self.behaviour = None
         if framework:
-            self.behaviour = Behaviour(load_machine(cfg.machine), rng=np.random.default_rng(beh_ss), preset=cond,
+            m = machine if machine is not None else load_machine(cfg.machine)
+            self.behaviour = Behaviour(m, rng=np.random.default_rng(beh_ss), preset=cond,
                                        params=dict(cfg.params) or None, keep_trace=False)
         spec = SwordSpec()
         self.animator = (SwordAnimator(smodel, names, np.repeat(self.gP[None], spec.history + 1, axis=0), spec)

@@ -55,12 +55,13 @@ _log = logging.getLogger("gfnn.web")
 
 @dataclass
 class _State:
-    """The server's shared state: the loaded models and the number of running fights."""
+    """The server's shared state: the loaded models and behaviour machine (checked once, at
+    start) and the number of running fights."""
 
     gesture: object
     sword: object
     max_fights: int
-    machine: str = "sword_fighting"
+    machine: object                 # gfnn.behaviour.Machine
     fights: int = 0
     build_lock: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(1))
 
@@ -178,7 +179,8 @@ class _Connection(JsonSocket):
             return
         st.fights += 1               # reserved before the first await: concurrent starts see it
         self.holds_slot = True
-        cfg = FightConfig(condition=req.condition, bot=req.bot, seconds=req.seconds, seed=req.seed, machine=st.machine)
+        cfg = FightConfig(condition=req.condition, bot=req.bot, seconds=req.seconds, seed=req.seed,
+                          machine=st.machine.label)
         human = None
         if req.player == "human":
             human = HumanPlayer(req.hand, _HUMAN_SWORD_CM, _HUMAN_DISTANCE_CM, req.height_cm,
@@ -187,7 +189,7 @@ class _Connection(JsonSocket):
         # building a fight generates clips (and a bot's take): off the event loop, one at a
         # time (the build holds the GIL much of the time: several at once stall running fights)
         async with st.build_lock:
-            self.fight = await loop.run_in_executor(None, lambda: LiveFight(cfg, gm, sm, human))
+            self.fight = await loop.run_in_executor(None, lambda: LiveFight(cfg, gm, sm, human, machine=st.machine))
         if self.ws.closed:
             return
         await self.send(self.fight.ready_message())   # (if this raises, the handler releases the slot)
@@ -264,7 +266,7 @@ async def _health(request: web.Request) -> web.Response:
     st = request.app[_STATE]
     gm, sm = st.gesture, st.sword
     return web.json_response({"ok": True, "protocol": 1, "fights": st.fights, "max_fights": st.max_fights,
-                              "models": {"gesture": gm is not None, "sword": sm is not None}, "machine": st.machine,
+                              "models": {"gesture": gm is not None, "sword": sm is not None}, "machine": st.machine.label,
                               "conditions": list(CONDITIONS), "bots": list(BOTS)})
 
 
@@ -277,10 +279,13 @@ async def _headers(request: web.Request, handler):
 
 
 def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2,
-               machine: str = "sword_fighting") -> web.Application:
+               machine="sword_fighting") -> web.Application:
     """The application: static client, ``/ws`` and ``/health``. ``gesture_model`` /
     ``sword_model``: loaded models or paths (``None``: only condition C can be played);
-    ``machine``: the behaviour machine every framework fight runs (a shipped name or a file)."""
+    ``machine``: the behaviour machine every framework fight runs (a shipped name, a file, or a
+    loaded :class:`~gfnn.behaviour.Machine`). It is loaded here, once: editing its file while
+    the server runs does not change the fights (restart the server)."""
+    from gfnn.behaviour import Machine, load_machine
     from gfnn.interaction.session import load_models
 
     if max_fights < 1:
@@ -288,7 +293,8 @@ def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2,
     if not (STATIC_DIR / "index.html").exists():
         raise FileNotFoundError(f"the browser client is missing: {STATIC_DIR / 'index.html'} (reinstall gfnn)")
     app = web.Application(middlewares=[_headers], client_max_size=MAX_MESSAGE_BYTES)
-    app[_STATE] = _State(*load_models(gesture_model, sword_model), max_fights=int(max_fights), machine=str(machine))
+    m = machine if isinstance(machine, Machine) else load_machine(machine)
+    app[_STATE] = _State(*load_models(gesture_model, sword_model), max_fights=int(max_fights), machine=m)
     app.router.add_get("/", _index)
     app.router.add_get("/ws", _ws_handler)
     app.router.add_get("/health", _health)
@@ -297,7 +303,7 @@ def create_app(gesture_model=None, sword_model=None, *, max_fights: int = 2,
 
 
 def run(host: str = "127.0.0.1", port: int = 8765, gesture_model=None, sword_model=None, max_fights: int = 2,
-        print_fn=print, machine: str = "sword_fighting") -> None:
+        print_fn=print, machine="sword_fighting") -> None:
     """Serve until interrupted."""
     app = create_app(gesture_model, sword_model, max_fights=max_fights, machine=machine)
     msg = (f"gfnn serve: open http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}/ "
