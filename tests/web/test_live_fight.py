@@ -248,9 +248,23 @@ def test_parse_track_marks_bad_devices_untracked():
     assert not s.valid.any() and s.rejected == 3
     assert parse_track({"head": [0, 165, 0, 0, 0, 0, 1.05]}).valid[0]   # within the 0.1 tolerance
     for bad in ({"head": [1, 2, 3]}, {"head": "up"}, {"right": [0, 0, 0, "a", 0, 0, 1]},
-                {"left": [0, 0, 0, 0, 0, 0, True]}):
+                {"left": [0, 0, 0, 0, 0, 0, True]}, {}, {"t": 1.0}, {"hands": [0, 0, 0, *q]}):
         with pytest.raises(ProtocolError, match="track"):
             parse_track(bad)
+    assert not parse_track({"head": None, "left": None, "right": None}).valid.any()   # all untracked: fine
+
+
+def test_parse_track_rejects_huge_numbers_without_overflow_warnings():
+    """A 1e308 position or quaternion component is a rejected device, not a numpy overflow
+    warning in the server's log for every message."""
+    import warnings
+
+    q = [0.0, 0.0, 0.0, 1.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = parse_track({"head": [1e308, 1e308, 0, *q], "left": [0, 100, 0, 1e308, 0, 0, 1],
+                         "right": [-1e308, 0, 0, *q]})
+    assert not s.valid.any() and s.rejected == 3
 
 
 def test_rate_limiter():

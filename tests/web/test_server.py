@@ -91,10 +91,17 @@ def test_human_fight_tracks_stop_and_bad_samples(models):
                     except asyncio.TimeoutError:
                         break
                     frames.append(m)
+            await ws.send_str(json.dumps({"type": "track"}))            # names no device
             await ws.send_str(json.dumps({"type": "stop"}))
             end, seen = await _until(ws, "end")
             frames += [m for m in seen if m["type"] == "frame"]
             assert end["reason"] == "stop"
+            errors = [m["message"] for m in seen if m["type"] == "error"]
+            assert len(errors) == 1 and "names none of head, left, right" in errors[0], seen
+            for late in ("stop", "track"):                               # after the end: said so
+                await ws.send_str(json.dumps({"type": late, "head": None}))
+                m = await _recv(ws)
+                assert m["type"] == "error" and "over" in m["message"], (late, m)
             tipped = [f for f in frames if f["type"] == "frame" and f["player"]["tip"] is not None]
             assert tipped, "the server echoes the player's sword"
             # the sword: 90 cm from the right hand along its +z (scene -z)

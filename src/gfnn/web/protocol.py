@@ -125,7 +125,10 @@ def parse_start(obj: dict, bots: tuple[str, ...], conditions: tuple[str, ...] = 
 def parse_track(obj: dict) -> TrackSample:
     """Validate a ``track`` message: each device 7 numbers ``[px, py, pz, qx, qy, qz, qw]``
     (cm, scene frame) or ``null``; optional ``t``, the client's clock in seconds (finite,
-    0 to 1e9)."""
+    0 to 1e9). A message naming none of the devices is an error (``null`` says one is untracked)."""
+    if not any(name in obj for name in DEVICES):
+        raise ProtocolError(f"track names none of {', '.join(DEVICES)}: send each device's 7 numbers, or null "
+                            "for one that is not tracked")
     t = obj.get("t")
     if t is not None:
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not (math.isfinite(t) and 0 <= t <= 1e9):
@@ -149,9 +152,13 @@ def parse_track(obj: dict) -> TrackSample:
             vals.append(np.nan if x is None else float(x))
         a = np.asarray(vals)
         p, q = a[:3], a[3:]
-        n = float(np.linalg.norm(q)) if np.isfinite(q).all() else math.nan
-        if (not np.isfinite(a).all() or np.linalg.norm(p) > POSITION_LIMIT_CM
-                or not abs(n - 1.0) <= QUAT_NORM_TOL):
+        # component bounds first: the norm of a 1e308 would overflow (a warning per message)
+        if (not np.isfinite(a).all() or np.abs(p).max() > POSITION_LIMIT_CM or np.abs(q).max() > 2.0
+                or np.linalg.norm(p) > POSITION_LIMIT_CM):
+            rejected += 1
+            continue
+        n = float(np.linalg.norm(q))
+        if not abs(n - 1.0) <= QUAT_NORM_TOL:
             rejected += 1
             continue
         pos[d], rot[d], valid[d] = p, q / n, True

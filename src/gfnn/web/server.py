@@ -152,6 +152,8 @@ class _Connection(JsonSocket):
             elif t == "stop":
                 if self.fight is None:
                     raise ProtocolError("no fight to stop: send start first")
+                if self.task is not None and self.task.done():
+                    raise ProtocolError("the fight is over already: open a new WebSocket for another fight")
                 self.stopped = True
         except ProtocolError as exc:
             await self.error(str(exc))
