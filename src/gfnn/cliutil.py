@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+import warnings
 from pathlib import Path
-from typing import NoReturn
+from typing import Iterator, NoReturn
 
 import typer
 
 __all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "note_no_validation", "loss_text",
-           "FORCE"]
+           "warnings_as_lines", "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -43,22 +45,29 @@ def loss_text(loss) -> str:
     return "none" if loss is None else f"{loss:.4f}"
 
 
-def load_machine_or_fail(machine: str, what: str = ""):
-    """A behaviour machine (shipped name or file), its load warnings printed as ``warning: ...``
-    lines; a file that cannot be used prints every problem (prefixed by ``what``) and exits 2."""
-    import warnings
-
-    from gfnn.behaviour.machine import MachineError, load_machine
-
+@contextlib.contextmanager
+def warnings_as_lines() -> Iterator[None]:
+    """Print the warnings raised inside as ``warning: ...`` lines on stderr (each one, once it
+    is done; also when the block fails), not as Python's ``file:line: Category:`` text."""
     with warnings.catch_warnings(record=True) as ws:
         warnings.simplefilter("always")
         try:
-            m = load_machine(machine)
+            yield
+        finally:
+            for w in ws:
+                typer.echo(f"warning: {w.message}", err=True)
+
+
+def load_machine_or_fail(machine: str, what: str = ""):
+    """A behaviour machine (shipped name or file), its load warnings printed as ``warning: ...``
+    lines; a file that cannot be used prints every problem (prefixed by ``what``) and exits 2."""
+    from gfnn.behaviour.machine import MachineError, load_machine
+
+    with warnings_as_lines():
+        try:
+            return load_machine(machine)
         except (MachineError, FileNotFoundError) as exc:
             fail(f"{what}{exc}")
-    for w in ws:
-        typer.echo(f"warning: {w.message}", err=True)
-    return m
 
 
 def listen_error(host: str, port: int, exc: OSError) -> str:

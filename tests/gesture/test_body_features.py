@@ -287,3 +287,29 @@ def test_csv_loader_rejects_malformed_files(tmp_path):
     for name in ("cut.npz", "empty.npz"):
         with pytest.raises(RecordingError, match=rf"{name}: not a readable recording"):
             load_npz(tmp_path / name)
+
+
+def test_a_take_in_the_wrong_unit_is_warned_about(tmp_path):
+    """Hands a median 0.57 "cm" from the head are a take in metres read as cm: load_takes
+    warns and says --units m; read in metres, the same take is a person's reach (no warning).
+    The check is the head-to-hand distance, so a tracking origin above the floor does not matter."""
+    import warnings
+
+    from gfnn.gesture.dataset import load_takes
+    from gfnn.gesture.recording import RecordingWarning, scale_problem
+
+    pose_m = [0, 1.6, 0, 0, 0, 0, 1] + [0.1, 1.2, 0.4, 0, 0, 0, 1] * 2   # metres: hands 0.574 from the head
+    rows = [[i / 90, *pose_m, "none", 0] for i in range(10)]
+    (tmp_path / "take.csv").write_text(_csv(rows))
+    with pytest.warns(RecordingWarning, match=r"take\.csv: the hands are a median 0\.574 cm .* --units m"):
+        load_takes(tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        (rec,) = load_takes(tmp_path, units="m")
+    assert scale_problem(rec) is None
+    far = Recording(rec.positions * 100, rec.rotations, rec.labels, rec.progress, name="far")   # cm read as m
+    assert "far: the hands are a median 5.74e+03 cm" in scale_problem(far) and "--units cm" in scale_problem(far)
+    high = Recording(rec.positions + [0.0, -160.0, 0.0], rec.rotations, rec.labels, rec.progress)  # origin moved
+    assert scale_problem(high) is None
+    lost = Recording(rec.positions, rec.rotations, rec.labels, rec.progress, valid=np.zeros((10, 3), bool))
+    assert scale_problem(lost) is None                              # nothing tracked: nothing to judge

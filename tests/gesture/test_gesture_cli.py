@@ -117,7 +117,27 @@ def test_from_bvh(tmp_path, arms):
     r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "a.npz"), "--segments",
                             str(tmp_path / "s.csv")])
     assert r.exit_code == 0, r.output
-    assert "1 gestures" in r.output and (tmp_path / "a.npz").exists()
+    assert "1 gestures" in r.output and (tmp_path / "a.npz").exists() and "warning" not in r.output
+    r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "m.npz"), "--units", "m"])
+    assert r.exit_code == 0 and f"warning: {tmp_path / 'a.bvh'}: the hands are a median" in r.output   # cm read as m
     r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "b.npz"), "--head", "Nope"])
     assert r.exit_code == 2 and "no joint 'Nope'" in r.output and "--head" in r.output and 'KeyError' not in r.output
     assert not r.output.startswith('"')   # not a KeyError's quoted repr
+
+
+def test_train_says_when_a_take_looks_like_metres(workspace, tmp_path):
+    """A CSV take in metres read as cm trains, with a `warning:` line naming the file and --units m."""
+    from gfnn.gesture.recording import CSV_POSE_COLUMNS
+
+    takes = tmp_path / "m"
+    takes.mkdir()
+    pose = [0, 1.6, 0, 0, 0, 0, 1] + [0.1, 1.2, 0.4, 0, 0, 0, 1] * 2
+    for n in range(2):
+        rows = [[i / 90, *pose, "none"] for i in range(200)]
+        (takes / f"t{n}.csv").write_text(",".join(("t", *CSV_POSE_COLUMNS, "label")) + "\n"
+                                         + "".join(",".join(str(v) for v in r) + "\n" for r in rows))
+    r = runner.invoke(app, ["gesture", "train", "--out", str(tmp_path / "run"), "--data", str(takes),
+                            "--epochs", "1", "--hidden", "8,8", "--val-fraction", "0.5"])
+    assert r.exit_code == 0, r.output
+    assert f"warning: {takes / 't0.csv'}: the hands are a median" in r.output and "--units m" in r.output
+    assert "RecordingWarning" not in r.output

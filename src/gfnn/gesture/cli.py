@@ -19,7 +19,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, loss_text, note_no_validation, refuse_to_replace
+from gfnn.cliutil import FORCE, loss_text, note_no_validation, refuse_to_replace, warnings_as_lines
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -58,7 +58,7 @@ def from_bvh(
 ) -> None:
     """Make a tracked take (head and hands at 90 Hz) from a mocap clip, for training on your mocap."""
     from gfnn.gesture.mocap import recording_from_motion
-    from gfnn.gesture.recording import RecordingError, save_npz
+    from gfnn.gesture.recording import RecordingError, save_npz, scale_problem
     from gfnn.motion import load_bvh
     from gfnn.motion.bvh import BVHError
 
@@ -68,6 +68,8 @@ def from_bvh(
         _fail(f"{bvh}: {exc.args[0] if exc.args else exc} (pick the joints with --head, --left, --right)")
     except (RecordingError, BVHError, ValueError, OSError) as exc:
         _fail(str(exc))
+    if (problem := scale_problem(rec, where=str(bvh))) is not None:
+        typer.echo(f"warning: {problem}", err=True)
     save_npz(rec, out)
     n = len([s for s in rec.segments() if s[0] != 8])
     typer.echo(f"wrote {out}: {rec.seconds:.1f} s at {rec.fps:.0f} Hz, joints {', '.join(rec.meta['joints'])}, {n} gestures")
@@ -108,7 +110,8 @@ def train(
 
     refuse_to_replace(out, resume=resume, force=force)
     try:
-        tr, val, info = _data(data, seed, val_fraction, label_onset, units)
+        with warnings_as_lines():
+            tr, val, info = _data(data, seed, val_fraction, label_onset, units)
         sizes = tuple(int(h) for h in hidden.split(","))
         net_cfg = GestureNetConfig(hidden=sizes, arch=arch)
         cfg = GestureTrainConfig(epochs=epochs, seed=seed, num_threads=threads)
@@ -147,7 +150,8 @@ def evaluate(
 
     try:
         m = load_gesture_model(model)
-        t, i = _eval_sets(test, idle, seed, label_onset, units)
+        with warnings_as_lines():
+            t, i = _eval_sets(test, idle, seed, label_onset, units)
     except (RecordingError, ModelFileError, ValueError) as exc:
         _fail(str(exc))
     res = run(m, t, i)

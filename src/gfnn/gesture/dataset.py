@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from gfnn.gesture.augment import AugmentConfig, augment_all
-from gfnn.gesture.recording import NONE, Recording, RecordingError, load_csv, load_npz, ramp
+from gfnn.gesture.recording import (NONE, Recording, RecordingError, RecordingWarning, load_csv, load_npz, ramp,
+                                    scale_problem)
 
 
 @dataclass(frozen=True)
@@ -114,14 +116,20 @@ def procedural_data(cfg: GestureDataConfig = GestureDataConfig(), generator_cfg=
 
 
 def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
-    """Every ``*.npz`` and ``*.csv`` take in ``folder`` (sorted by name)."""
+    """Every ``*.npz`` and ``*.csv`` take in ``folder`` (sorted by name). A take whose hands are
+    not a person's reach from the head (:func:`~gfnn.gesture.recording.scale_problem`: the
+    wrong ``units``) is a :class:`~gfnn.gesture.recording.RecordingWarning`."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: not a folder of takes (*.npz, *.csv)")
     files = sorted([*folder.glob("*.npz"), *folder.glob("*.csv")])
     if not files:
         raise RecordingError(f"{folder}: no *.npz or *.csv takes found")
-    return [load_npz(f) if f.suffix == ".npz" else load_csv(f, units=units) for f in files]
+    takes = [load_npz(f) if f.suffix == ".npz" else load_csv(f, units=units) for f in files]
+    for rec in takes:
+        if (msg := scale_problem(rec)) is not None:
+            warnings.warn(msg, RecordingWarning, stacklevel=2)
+    return takes
 
 
 def split_takes(takes: list[Recording], val_fraction: float = 0.1) -> tuple[list[Recording], list[Recording]]:

@@ -47,6 +47,36 @@ class RecordingError(ValueError):
     """A recording file or array that cannot be used; the message names file and field."""
 
 
+class RecordingWarning(UserWarning):
+    """A recording that loads but looks wrong (e.g. its length unit); the message says what to check."""
+
+
+#: A hand's median distance from the head (cm) outside this range is not a person's reach:
+#: an adult's hands sit about 40-70 cm from the head (arms down, guard, strikes).
+PLAUSIBLE_REACH_CM: tuple[float, float] = (10.0, 250.0)
+
+
+def scale_problem(rec: Recording, where: str | None = None) -> str | None:
+    """What looks wrong with ``rec``'s length unit, or ``None``: the median distance of the
+    hands from the head, which does not depend on where the tracking origin is, against
+    :data:`PLAUSIBLE_REACH_CM` (a take in metres read as cm gives about 0.5). ``where`` names
+    the take in the message (default: its source file, else its name)."""
+    where = where or str(rec.meta.get("source", rec.name))
+    both = rec.valid[:, 0:1] & rec.valid[:, 1:]
+    if not both.any():
+        return None
+    d = np.linalg.norm(rec.positions[:, 1:] - rec.positions[:, 0:1], axis=-1)[both]
+    reach = float(np.median(d))
+    lo, hi = PLAUSIBLE_REACH_CM
+    if reach < lo:
+        return (f"{where}: the hands are a median {reach:.3g} cm from the head (a person's "
+                f"are about 40-70): is the take in metres? pass --units m")
+    if reach > hi:
+        return (f"{where}: the hands are a median {reach:.3g} cm from the head (a person's "
+                f"are about 40-70): is the take in cm read as metres (--units cm), or in mm?")
+    return None
+
+
 @dataclass
 class Recording:
     """One labelled take. ``T`` frames at ``fps``.
