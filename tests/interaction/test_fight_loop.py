@@ -234,3 +234,10 @@ def test_a_loaded_machine_is_run_without_reading_its_file_again(fight_models, fi
     assert r.summary["config"]["machine"] == str(mine)
     assert {k: r.summary[k] for k in SPEC_KEYS} == {k: fight_a.summary[k] for k in SPEC_KEYS}
     assert r.summary["character_attacks"] == fight_a.summary["character_attacks"]
+
+
+def test_progress_is_reported_once_per_simulated_second():
+    calls = []
+    simulate_fight(FightConfig(condition="C", bot="steady", seconds=2.5, seed=0, control_block_takes=1,
+                               control_block_take_s=5.0), progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(90, 225), (180, 225), (225, 225)]

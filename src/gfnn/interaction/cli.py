@@ -187,10 +187,23 @@ def fight(
     elif gesture_model is not None or sword_model is not None or machine != "sword_fighting":
         typer.echo("note: condition C runs no recogniser, machine or defence model: --gesture-model, "
                    "--sword-model and --machine are not used", err=True)
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
     try:
         cfg = FightConfig(condition=cond, bot=bot, seconds=seconds, seed=seed, keep_trace=trace is not None,
                           machine=machine)
-        res = simulate_fight(cfg, gm, sm, machine=m)
+        # on stderr (stdout keeps the JSON); a terminal sees the bar, a pipe or a log nothing
+        with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[shown]}"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=Console(stderr=True),
+                      transient=True) as bar:
+            task = bar.add_task(f"fight {cond} vs {bot}: building the bot and the clips", total=None, shown="")
+
+            def tick(done: int, total: int) -> None:
+                bar.update(task, description=f"fight {cond} vs {bot}", completed=done, total=total,
+                           shown=f"{done / 90:.0f}/{total / 90:.0f} simulated s")
+
+            res = simulate_fight(cfg, gm, sm, machine=m, progress=tick)
     except ValueError as exc:
         _fail(str(exc))
     s = res.summary

@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -108,11 +108,13 @@ class FightResult:
 
 # ---------------------------------------------------------------------------- the loop
 
-def simulate_fight(cfg: FightConfig, gesture_model=None, sword_model=None, *, machine=None) -> FightResult:
+def simulate_fight(cfg: FightConfig, gesture_model=None, sword_model=None, *, machine=None,
+                   progress: Callable[[int, int], None] | None = None) -> FightResult:
     """Run one fight (see the module docstring): a :class:`~gfnn.interaction.session.FightSession`
     fed the bot's stream tick by tick, then :func:`fight_summary`. ``gesture_model`` /
     ``sword_model``: loaded models or paths; both are required for conditions A and D and
-    unused in C. ``machine``: an already loaded behaviour machine (else ``cfg.machine`` is loaded)."""
+    unused in C. ``machine``: an already loaded behaviour machine (else ``cfg.machine`` is loaded).
+    ``progress(ticks_done, ticks)``: called once per simulated second and at the end."""
     t_setup = time.perf_counter()
     bot = make_bot(cfg.bot, cfg.seed, cfg.seconds, distance_cm=cfg.distance_cm, dropout_rate=cfg.dropout_rate)
     session = FightSession(cfg, gesture_model, sword_model, machine=machine)
@@ -123,6 +125,10 @@ def simulate_fight(cfg: FightConfig, gesture_model=None, sword_model=None, *, ma
     t_loop = time.perf_counter()
     for k in range(T90):
         session.tick(rec.positions[k], rec.rotations[k], rec.valid[k], P_h[k], P_t[k], P_v[k])
+        if progress is not None and (k + 1) % int(VR_FPS) == 0:
+            progress(k + 1, T90)
+    if progress is not None:
+        progress(T90, T90)
     t_loop = time.perf_counter() - t_loop
     return fight_summary(session, bot, T90, t_setup=t_setup, t_loop=t_loop)
 
