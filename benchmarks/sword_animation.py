@@ -49,17 +49,11 @@ def data_sets(seed: int = 0):
     return cfg, {s: procedural_split(cfg, s) for s in ("train", "val", "test")}
 
 
-def val_curve(folder: Path) -> list[tuple[int, float]]:
-    from gfnn.train.logs import read_log
-
-    rows = read_log(folder / "train_log.csv") if (folder / "train_log.csv").exists() else []
-    return [(int(r["step"]), float(r["val_loss"])) for r in rows if r.get("val_loss") not in (None, "", "nan")]
-
-
 def run_one(model: str, seed: int, steps: int, runs: Path, threads: int, data, reevaluate: bool = False) -> dict:
     from gfnn.runtime import load_runtime
     from gfnn.sword.evaluate import evaluate_rollouts
     from gfnn.sword.train import SwordTrainConfig, train_sword
+    from gfnn.train.logs import val_curve
 
     out = runs / model / f"seed{seed}"
     cache = out / "eval.json"

@@ -8,28 +8,19 @@ and our own entries' comparisons (:func:`extra_claims`), and the secondary compa
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from gfnn.locomotion.experiment import ENTRY_DERIVED, JUDGED_SEEDS, THESIS_TABLE_4_2
-from gfnn.train.logs import read_log
 
-__all__ = ["val_curve", "plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
+__all__ = ["plateau_schedule", "verdict", "extra_claims", "clamped_claims", "judge", "RULES",
            "E_PARTS", "FREE_CONTROL_CLAIMS", "lost_runs", "ratio_claim", "headline_claims", "HEADLINE_CLAIMS", "LOST_CM", "LOST_FRACTION", "NOT_INTERPRETABLE"]
 
 
 # ---------------------------------------------------------------------------------------
 # schedule S (protocol §4)
 # ---------------------------------------------------------------------------------------
-def val_curve(folder: str | os.PathLike) -> list[tuple[int, float]]:
-    """``(step, validation loss)`` pairs of a training folder's ``train_log.csv``."""
-    return [(int(r["step"]), float(r["val_loss"])) for r in read_log(Path(folder) / "train_log.csv")
-            if r.get("val_loss") is not None]
-
-
 def plateau_schedule(curves: Sequence[Sequence[tuple[int, float]]], unit: int = 25_000, window: int = 50_000,
                      tol: float = 0.01, max_steps: int = 300_000) -> dict[str, Any]:
     """Protocol §4: the smallest multiple ``s`` of ``unit`` after which the validation loss

@@ -81,7 +81,7 @@ def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
 
 def local_runs(root: str | os.PathLike, datasets: Sequence[str]) -> dict[str, dict]:
     """Every run folder under ``root`` with at least one evaluated setting, as ledger runs."""
-    from gfnn.locomotion.claims import val_curve
+    from gfnn.train.logs import val_curve
     from gfnn.locomotion.experiment import ENTRIES, EVAL_SETTINGS, Job, _git_commit
     from gfnn.locomotion.fingerprint import data_identity
 

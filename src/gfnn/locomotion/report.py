@@ -20,12 +20,12 @@ from typing import Sequence
 import numpy as np
 
 from gfnn.fsutil import atomic_write_text, write_json
-from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule, val_curve
+from gfnn.locomotion.claims import clamped_claims, extra_claims, judge, plateau_schedule
 from gfnn.locomotion.experts import cached_expert_usage
 from gfnn.locomotion.ledger import LEDGER_NAME, load_ledger, local_runs, merge, run_key, save_ledger
 from gfnn.locomotion.experiment import (ENTRIES, ENTRY_CONFIG, ENTRY_DATASETS, EVAL_SETTINGS, SCHEDULE_WITHDRAWN, THESIS_SEEDS,
                                         aggregate, lap_quality, measure_table_4_1, rolling_start_input)
-from gfnn.train.logs import read_log
+from gfnn.train.logs import read_log, val_curve
 
 __all__ = ["write_report", "report_markdown", "settings_summary", "crowd_check", "table_4_1", "test_error_by_speed"]
 

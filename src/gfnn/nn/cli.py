@@ -10,7 +10,7 @@ from pathlib import Path
 
 import typer
 
-app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking.")
+app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking, training curves.")
 
 
 def _fail(msg: str) -> None:
@@ -143,3 +143,26 @@ def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
                     pred.input_layout, pred.output_layout, meta)
     path = save_model(out, new, weights_dtype=pred.header.get("weights_dtype", "float32"))
     typer.echo(f"wrote {path} ({'x'.join(map(str, dense))} {mode}, {baked.num_experts} experts)")
+
+
+@app.command("curves")
+def curves_cmd(runs: list[Path] = typer.Argument(..., help="run folders (or their train_log.csv), one curve each"),
+               out: Path = typer.Option(Path("curves.png"), "--out", help="image to write (.png, .svg or .pdf)"),
+               title: str = typer.Option("", "--title", help="figure title"),
+               linear: bool = typer.Option(False, "--linear", help="linear loss axis (default: log)")) -> None:
+    """Plot the training and validation losses of run folders side by side (any trainer's train_log.csv)."""
+    from gfnn.train.plot import CurveError, load_curves, plot_curves
+
+    if out.suffix.lower() not in (".png", ".svg", ".pdf"):
+        _fail(f"--out {out}: the image is .png, .svg or .pdf (the suffix picks the format)")
+    try:
+        curves = load_curves(runs)
+        path = plot_curves(runs, out, title=title, log_y=not linear)
+    except CurveError as exc:
+        _fail(str(exc))
+    for label, c in curves.items():
+        last = f"step {int(c['step'][-1]):,}, loss {c['loss'][-1]:.4g}" if len(c["step"]) else "no training rows"
+        best = (f"lowest validation {c['val_loss'].min():.4g} at step {int(c['val_step'][c['val_loss'].argmin()]):,}"
+                if len(c["val_step"]) else "no validation rows")
+        typer.echo(f"{label}: {last}; {best}")
+    typer.echo(f"wrote {path}")

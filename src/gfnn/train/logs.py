@@ -25,7 +25,7 @@ from typing import Any, Iterable
 
 from gfnn.train.checkpoint import atomic_write_text
 
-__all__ = ["COLUMNS", "CsvLog", "TensorBoardLog", "ProgressBar", "read_log"]
+__all__ = ["COLUMNS", "CsvLog", "TensorBoardLog", "ProgressBar", "read_log", "val_curve"]
 
 log = logging.getLogger("gfnn.train")
 
@@ -60,6 +60,12 @@ def read_log(path: str | Path) -> list[dict[str, float | None]]:
             continue
         rows.append(row)
     return rows
+
+
+def val_curve(folder: str | Path) -> list[tuple[int, float]]:
+    """``(step, validation loss)`` pairs of a run folder's ``train_log.csv`` (empty without one)."""
+    return [(int(r["step"]), float(r["val_loss"])) for r in read_log(Path(folder) / "train_log.csv")
+            if r.get("val_loss") is not None]
 
 
 class CsvLog:
