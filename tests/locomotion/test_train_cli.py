@@ -519,3 +519,25 @@ def test_evaluate_cli_names_a_model_that_is_not_a_locomotion_controller(tmp_path
     r = runner.invoke(app, ["evaluate", str(tmp_path / "m.json"), "--out", str(tmp_path / "e"), "--free-minutes", "0"])
     assert r.exit_code == 2 and "cannot evaluate: " in r.output and "not a locomotion model" in r.output, r.output
     assert "gfnn locomotion train" in r.output
+
+
+def test_test_fraction_says_when_something_else_decides_the_split(tmp_path):
+    """--test-fraction is said to be unused where the data decides its own split (the run's
+    config records the argument; data.source the split used)."""
+    from gfnn.locomotion.dataset import split_decided_by
+
+    folder = _takes(tmp_path / "d", n=2)
+    assert split_decided_by(str(folder)) is None and split_decided_by("dog") is None
+    (folder / "split.json").write_text(json.dumps({"train": ["take0"], "test": ["take1"]}))
+    assert str(folder / "split.json") in split_decided_by(str(folder))
+    (folder / "dataset.toml").write_text('path = "."\n[split]\ntest_fraction = 0.5\n')
+    assert "dataset.toml's [split]" in split_decided_by(str(folder))       # the TOML wins over split.json
+    assert "dataset.toml's [split]" in split_decided_by(str(folder / "dataset.toml"))
+    assert "--test-minutes" in split_decided_by("synthetic")
+    r = runner.invoke(app, ["train", "--model", "mann8", "--steps", "1", "--out", str(tmp_path / "o"), "--minutes",
+                            "0.4", "--test-minutes", "0.2", "--hidden", "8,8", "--no-progress", "--test-fraction", "0.3"])
+    assert r.exit_code == 0, r.output
+    assert "note: --test-fraction 0.3 is not used: the synthetic data's own test set" in r.output
+    r = runner.invoke(app, ["train", "--model", "mann8", "--steps", "1", "--out", str(tmp_path / "p"), "--minutes",
+                            "0.4", "--test-minutes", "0.2", "--hidden", "8,8", "--no-progress"])
+    assert r.exit_code == 0 and "--test-fraction" not in r.output

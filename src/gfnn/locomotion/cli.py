@@ -64,8 +64,9 @@ def train(
     seed: int = typer.Option(0, help="model initialisation / batch / dropout seed"),
     seeds: str = typer.Option("", help="several seeds trained at once (e.g. 0,1,2): OUT/seed<k>/model.json"),
     data_seed: int = typer.Option(0, help="generator seed (synthetic) or split seed; KDE seed"),
-    test_fraction: float = typer.Option(0.15, help="dog or a bare BVH folder: fraction of whole takes held out "
-                                                   "(a TOML's [split] and a convert-dog folder's split.json win)"),
+    test_fraction: Optional[float] = typer.Option(None, help="dog or a bare BVH folder: fraction of whole takes held "
+                                                             "out (default 0.15; a TOML's [split] and a convert-dog "
+                                                             "folder's split.json win)"),
     minutes: float = typer.Option(20.0, help="synthetic training minutes"),
     test_minutes: float = typer.Option(3.5, help="synthetic test minutes"),
     batch_size: int = typer.Option(32, min=1, help="examples per step (thesis: 32)"),
@@ -95,8 +96,13 @@ def train(
     device: str = typer.Option("cpu", help="torch device (cpu, cuda)"),
 ):
     """Train a locomotion model and save OUT/model.json + .safetensors and OUT/run.json."""
+    from gfnn.locomotion.dataset import split_decided_by
     from gfnn.locomotion.train import LocomotionTrainConfig, train_locomotion
 
+    if test_fraction is not None and (decider := split_decided_by(data)) is not None:
+        _say(f"note: --test-fraction {test_fraction:g} is not used: {decider} decides the split "
+             "(run.json's data.source records the split used)")
+    test_fraction = 0.15 if test_fraction is None else test_fraction
     if fit_axes and a_max_deg != 180.0:
         raise typer.BadParameter("--a-max and --fit-axes exclude each other (--fit-axes takes A_max from the data)")
     if fit_envelope and (fit_axes or a_max_deg != 180.0):

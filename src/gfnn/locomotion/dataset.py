@@ -260,6 +260,21 @@ def split_file_of(source: str) -> Path | None:
     return f if f.is_file() else None
 
 
+def split_decided_by(source: str) -> str | None:
+    """What decides a ``--data`` source's split when it is not ``test_fraction`` (None: the
+    fraction does): the synthetic data's own test minutes, a dataset TOML's ``[split]`` or a
+    bare folder's ``split.json``."""
+    p = Path(source)
+    if source == "synthetic":
+        return "the synthetic data's own test set (--test-minutes)"
+    if source == "dog":
+        return None
+    if (p.is_dir() and (p / "dataset.toml").is_file()) or (p.is_file() and p.suffix == ".toml"):
+        return f"{p / 'dataset.toml' if p.is_dir() else p}'s [split] (test_fraction, seed)"
+    f = split_file_of(source)
+    return None if f is None else f"{f} (written by gfnn motion convert-dog)"
+
+
 def read_split_file(path: Path, names: list[str]) -> tuple[list[str], list[str]]:
     """``(train, test)`` take names from a ``split.json`` (``{"train": [...], "test": [...]}``, as
     ``gfnn motion convert-dog`` writes it); a take of the folder that the file does not list
