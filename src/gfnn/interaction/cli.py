@@ -41,10 +41,11 @@ def load_fight_models(gesture_model: Optional[Path], sword_model: Optional[Path]
     from gfnn.io.modelfile import ModelFileError
     from gfnn.runtime import load_runtime
     from gfnn.sword.runtime import check_sword_runtime
+    from gfnn.sword.skeleton import JOINTS
 
     def sword_loader(path):
         rt = load_runtime(path)
-        check_sword_runtime(rt)   # at start, not as every fight's internal error
+        check_sword_runtime(rt, joints=JOINTS)   # at start, not as every fight's internal error
         return rt
 
     def gesture_loader(path):

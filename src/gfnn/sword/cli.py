@@ -47,6 +47,50 @@ def generate(
     typer.echo(f"wrote {len(tk)} takes ({sum(t.num_frames for t in tk)} frames, {n} player strikes) to {out}")
 
 
+@app.command("from-bvh")
+def from_bvh(
+    character: Path = typer.Argument(..., help="the character actor's BVH (with the sword as two joints)"),
+    out: Path = typer.Argument(..., help="output take (.npz)"),
+    player: Optional[Path] = typer.Option(None, help="the player actor's BVH from the same session (needed for "
+                                                     "defence takes)"),
+    player_hilt: Optional[str] = typer.Option(None, help="the player clip's sword hilt joint"),
+    player_tip: Optional[str] = typer.Option(None, help="the player clip's sword tip joint"),
+    hilt: str = typer.Option("SwordHilt", help="the character's sword hilt joint"),
+    tip: str = typer.Option("SwordTip", help="the character's sword tip joint (a child of the hilt)"),
+    chest: str = typer.Option("Spine2", help="the character's chest joint (the sword angles' origin)"),
+    joints: str = typer.Option("", help="comma-separated character joints to keep (default: all; the model "
+                                        "wants 25, among them the hilt, tip, chest and root)"),
+    strikes: Optional[Path] = typer.Option(None, help="CSV of the player's strikes: a header row "
+                                                      "label,windup_s,cut_s,end_s, then one row per strike"),
+    kind: str = typer.Option("defence", help="defence (training data) or attack (a clip the framework replays)"),
+    units: str = typer.Option("cm", help="the BVHs' length unit: cm or m"),
+    forward: str = typer.Option("+z", help="without --player: the capture axis the character faces (+z, -z, +x, -x)"),
+) -> None:
+    """Make a sword take from two-actor mocap (character and player), for training on your own data."""
+    from gfnn.motion import load_bvh
+    from gfnn.motion.bvh import BVHError
+    from gfnn.sword.features import SwordSpec
+    from gfnn.sword.mocap import take_from_motion
+    from gfnn.sword.take import SwordTakeError, save_npz
+
+    if player is not None and (player_hilt is None or player_tip is None):
+        _fail("--player needs --player-hilt and --player-tip: the player clip's sword joints")
+    try:
+        take = take_from_motion(load_bvh(character), load_bvh(player) if player is not None else None,
+                                player_hilt=player_hilt, player_tip=player_tip, hilt=hilt, tip=tip, chest=chest,
+                                joints=[j.strip() for j in joints.split(",") if j.strip()] or None, units=units,
+                                strikes=strikes, kind=kind, forward=forward)
+    except (SwordTakeError, BVHError, ValueError, OSError) as exc:
+        _fail(str(exc))
+    save_npz(take, out)
+    j, want = len(take.skeleton), SwordSpec().joints
+    typer.echo(f"wrote {out}: {take.num_frames} frames at {take.fps:g} fps, {j} joints, {len(take.strikes)} strikes, "
+               f"player sword tracked in {take.player_valid.mean():.0%} of the frames")
+    if j != want:
+        typer.echo(f"warning: the sword model's features are sized for {want} joints and this take has {j}: "
+                   f"choose {want} with --joints to train on it", err=True)
+
+
 def _data(data: Optional[Path], seed: int, val_fraction: float):
     from gfnn.sword.dataset import SwordDataConfig, load_takes, procedural_split
 

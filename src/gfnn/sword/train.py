@@ -137,6 +137,11 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
     t0 = time.perf_counter()
+    joints = list(train_takes[0].skeleton.names) if train_takes else []
+    for t in [*train_takes, *(val_takes or [])]:
+        if list(t.skeleton.names) != joints:
+            raise ValueError(f"take {t.name!r}: its joints ({', '.join(t.skeleton.names)}) are not those of take "
+                             f"{train_takes[0].name!r} ({', '.join(joints)}): one model animates one skeleton")
     x, y = build_examples(train_takes, spec)
     ins, outs = compute_stats(x), compute_stats(y)
     gamma_fn = sword_gamma(spec)
@@ -157,7 +162,7 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
     result = train(model, data, cfg.train_config(), val_data=val, out_dir=out, resume=resume, callbacks=callbacks)
     model.eval()
     info = {"sword": {"spec": spec.to_dict(), "train": cfg.to_dict(), "train_examples": int(len(x)),
-                      "train_takes": [t.name for t in train_takes], **(meta or {})}}
+                      "train_takes": [t.name for t in train_takes], "joints": joints, **(meta or {})}}
     pred = Predictor(model, ins, outs, gamma_fn if cfg.model == "gfnn" else None,
                      input_layout(spec), output_layout(spec), meta=info)
     model_path = save_model(out / "model", pred)
