@@ -217,7 +217,10 @@ function onServerError(msg) {
   if (debug.errors.length > 50) debug.errors.shift();
   showError(`server: ${text}`);
   hud.log(`error: ${text}`, null, 'ev-error');
-  if (!app.ready) setButtons();   // start refused: let the user fix the form
+  if (!app.ready) {               // start refused: let the user fix the form
+    setButtons();
+    setStatus('start refused by the server (its message is above)', 'bad');
+  }
 }
 
 function onClose(conn, code, reason) {
