@@ -102,6 +102,10 @@ def test_bot_then_human_fight(page, server):
         pg.wait_for_timeout(15)
     pg.mouse.move(700, 300)
     pg.wait_for_timeout(700)                     # at rest: the echo catches up with the local sword
+    # (under load a stalled render loop sends no track for > 0.25 s and the server marks the
+    # player untracked until the next sample: wait for a tracked echo rather than fail on one)
+    pg.wait_for_function("__gfnn.lastFrame.player && __gfnn.lastFrame.player.hilt !== null", timeout=10000)
+    pg.wait_for_timeout(300)
     d = pg.evaluate("({n: __gfnn.frames, tracks: __gfnn.tracks, p: __gfnn.lastFrame.player,"
                     " local: __gfnn.localSword, errors: __gfnn.errors})")
     assert d["n"] > 30 and d["tracks"] > 5, d
