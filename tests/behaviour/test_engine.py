@@ -359,3 +359,18 @@ def test_failing_event_is_all_or_nothing():
     b.tick(0.1, [Event("player_attacked", {"direction": "Left"})])  # a valid strike still works
     assert b.state in ("Attacking", "Defending")
     assert any(t.target == "CounterAttack" for t in b.trace)
+
+
+def test_simulations_count_the_expressions_they_emit():
+    """The statistics list the emitted expressions by type and direction: in the sword
+    scenario the attacks are the character's attacks, and every attack enters Attacking."""
+    s, b = simulate_sword_fight("D", 60.0, seed=3)
+    attacks = {k: v for k, v in s["expressions"].items() if k.startswith("attack:")}
+    assert sum(attacks.values()) == s["character_attacks"] > 0
+    assert all(k.split(":")[1] for k in attacks)
+    entered = s["transitions"]["ProactiveAttack->Attacking"] + s["transitions"]["CounterAttack->Attacking"]
+    assert entered == s["character_attacks"]
+    left = s["transitions"]["Attacking->AttackInterrupted"] + s["transitions"]["Attacking->QuickDefence"]
+    assert s["expressions"].get("cancel_attack", 0) == left > 0      # an attack left early is cancelled
+    r, _ = simulate_random("greeting", 60.0, seed=1, event_rate=2.0)
+    assert r["expressions"] and all(isinstance(v, int) and v > 0 for v in r["expressions"].values())

@@ -124,12 +124,15 @@ def simulate(
     if as_json:
         typer.echo(json.dumps(_clean(stats), indent=2, sort_keys=True))
         return
-    typer.echo(f"machine {stats['machine']}  preset {stats['preset']}  {stats['seconds']:.1f} s  seed {seed}  "
+    typer.echo(f"machine {stats['machine']}  preset {stats['preset'] or '(defaults)'}  {stats['seconds']:.1f} s  seed {seed}  "
                f"scenario: {stats['scenario_kind']}")
     typer.echo(f"parameters: {stats['parameters']}")
     for s, v in stats["state_seconds"].items():
         typer.echo(f"  {s:<20s} {v:10.2f} s")
     for k, v in stats["transitions"].items():
+        typer.echo(f"  {k:<32s} {v:8d}")
+    typer.echo("expressions emitted:" + ("" if stats["expressions"] else " none"))
+    for k, v in stats["expressions"].items():
         typer.echo(f"  {k:<32s} {v:8d}")
     if "attacks_per_defending_second" in stats:
         lo, hi = stats["attacks_per_defending_second_ci95"]

@@ -60,8 +60,16 @@ def _wilson(k: int, n: int, z: float = 1.959964) -> list[float] | None:
     return [max(0.0, c - h), min(1.0, c + h)]
 
 
-def summarise(b: Behaviour) -> dict[str, Any]:
-    """Counts, occupancy and per-transition statistics of a finished run."""
+def expression_key(e: Expression) -> str:
+    """How :func:`summarise` counts an emitted expression: its ``type``, with its ``direction``
+    when it has one (``attack:Up-right``)."""
+    d = e.data.get("direction")
+    return e.type if d is None else f"{e.type}:{d}"
+
+
+def summarise(b: Behaviour, expressions: Counter | None = None) -> dict[str, Any]:
+    """Counts, occupancy and per-transition statistics of a finished run; ``expressions``: the
+    emitted expressions counted by :func:`expression_key`."""
     m = b.machine
     occ = b.occupancy()
     pairs = Counter((t.source, t.target) for t in m.transitions())
@@ -78,6 +86,7 @@ def summarise(b: Behaviour) -> dict[str, Any]:
         "transitions": trans,
         "declined": {k: v for k, v in b.declined_counts.items()},
         "events": {f"{s}:{e}": n for (s, e), n in sorted(b.event_counts.items(), key=str)},
+        "expressions": dict(sorted((expressions or {}).items())),
     }
 
 
@@ -107,6 +116,7 @@ def simulate_sword_fight(
     sc = scenario
     queue: list[tuple[float, int, str, dict]] = []
     seq = 0
+    emitted: Counter = Counter()
 
     def push(t: float, kind: str, payload: dict | None = None) -> None:
         nonlocal seq
@@ -149,6 +159,7 @@ def simulate_sword_fight(
                 events.append(Event(kind, payload))
         for out in b.tick(t_end - b.time, events):
             if isinstance(out, Expression):
+                emitted[expression_key(out)] += 1
                 if out.type == "attack":
                     character_attacks += 1
                     attack_token += 1
@@ -156,7 +167,7 @@ def simulate_sword_fight(
                 elif out.type == "cancel_attack":
                     attack_token += 1  # the animation module drops the pending finish
 
-    stats = summarise(b)
+    stats = summarise(b, emitted)
     defending = stats["state_seconds"].get("Defending", 0.0)
     proactive = _count(b, "Defending", "ProactiveAttack", "timer")
     # the fractions of §5.5.3 count the transitions their opportunities' events take (a designer's
@@ -234,6 +245,7 @@ def simulate_random(
     names = list(m.events)
     b.start()
     n_ticks = int(round(seconds / dt))
+    emitted: Counter = Counter()
     counts = env.poisson(event_rate * dt, size=(n_ticks, len(names))) if names else None
     for k in range(n_ticks):
         evs = []
@@ -241,7 +253,7 @@ def simulate_random(
             for j in np.flatnonzero(counts[k]):
                 for _ in range(int(counts[k, j])):
                     evs.append(Event(names[j], _random_payload(dict(m.events[names[j]].fields), env)))
-        b.tick((k + 1) * dt - b.time, evs)
-    stats = summarise(b)
+        emitted.update(expression_key(o) for o in b.tick((k + 1) * dt - b.time, evs) if isinstance(o, Expression))
+    stats = summarise(b, emitted)
     stats.update({"seed": seed, "dt": dt, "event_rate": event_rate})
     return stats, b
