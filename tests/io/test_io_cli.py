@@ -48,15 +48,15 @@ def test_cli_info_exports_and_bake(tmp_path):
     assert r.exit_code == 0, r.output
     assert load_model(tmp_path / "b4.json").model.grid_sizes == (4, 4)
     r = runner.invoke(app, ["bake", str(tmp_path / "m.json"), "--sizes", "4,4,4", "--out", str(tmp_path / "b3")])
-    assert r.exit_code == 1 and "the model's grid has 2 dimension(s)" in r.output
+    assert r.exit_code == 2 and "the model's grid has 2 dimension(s)" in r.output
 
 
 def test_cli_errors_are_clear(tmp_path):
     (tmp_path / "bad.json").write_text("{not json")
     r = runner.invoke(app, ["info", str(tmp_path / "bad.json")])
-    assert r.exit_code == 1 and "invalid JSON" in r.output
+    assert r.exit_code == 2 and "invalid JSON" in r.output
     save_model(tmp_path / "mlp", example_predictor("mlp"))
     r = runner.invoke(app, ["bake", str(tmp_path / "mlp.json"), "--sizes", "5,5", "--out", str(tmp_path / "x")])
-    assert r.exit_code == 1 and "GFNN" in r.output
+    assert r.exit_code == 2 and "GFNN" in r.output
     r = runner.invoke(app, [])
     assert "info" in r.output and "export-onnx" in r.output

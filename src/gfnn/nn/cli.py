@@ -10,12 +10,9 @@ from pathlib import Path
 
 import typer
 
+from gfnn.cliutil import fail as _fail
+
 app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking, training curves.")
-
-
-def _fail(msg: str) -> None:
-    typer.echo(f"error: {msg}", err=True)
-    raise typer.Exit(code=1)
 
 
 @app.command("info")
