@@ -143,6 +143,11 @@ def test_viewer_page(server):
             # ---------------------------------------------------------- overlay, speed
             pg.check("#opt-overlay")
             assert pg.evaluate(f"{V}.clips[1].offsetCm") == 0
+            _rendered(pg)                                    # overlaid: one anchor, two labels
+            boxes = pg.evaluate(f"JSON.parse(JSON.stringify({V}.labels))")
+            assert sorted(b["name"] for b in boxes) == ["fighter", "take"], boxes
+            lo, hi = sorted(boxes, key=lambda b: b["bottom"])
+            assert lo["bottom"] <= hi["bottom"] - hi["h"], f"the labels overlap: {boxes}"
             pg.select_option("#speed", "2")
             assert pg.evaluate(f"{V}.speed") == 2
             pg.uncheck("#opt-overlay")

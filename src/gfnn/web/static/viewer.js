@@ -275,24 +275,49 @@ class Clip {
     return box;
   }
 
-  /** The name label above the current pose. */
+  /** The name label above the current pose: its anchor in pixels (null when hidden); the
+   *  label is moved there by spreadLabels. */
   placeLabel(camera, w, h) {
     const box = this.poseBox(_box);
     if (box.isEmpty() || !this.shown) {
       this.label.style.display = 'none';
-      return;
+      return null;
     }
     if (!this.rootWorld(_c)) box.getCenter(_c);
     _c.y = box.max.y + 0.12 * Math.max(0.5, this.radiusScale);
     _c.project(camera);
     if (_c.z > 1 || _c.z < -1 || Math.abs(_c.x) > 1.2 || Math.abs(_c.y) > 1.2) {
       this.label.style.display = 'none';
-      return;
+      return null;
     }
     this.label.style.display = '';
-    const x = (_c.x * 0.5 + 0.5) * w, y = (-_c.y * 0.5 + 0.5) * h;
-    this.label.style.transform = `translate(${x.toFixed(1)}px, ${y.toFixed(1)}px) translate(-50%, -100%)`;
+    return { clip: this, x: (_c.x * 0.5 + 0.5) * w, y: (-_c.y * 0.5 + 0.5) * h };
   }
+}
+
+/** Place the shown labels at their anchors, lifting one that would overlap a label already
+ *  placed (lowest anchors first) until it clears them all: clips side by side or starting
+ *  close together keep readable names. Returns the placed boxes (for tests). */
+export function spreadLabels(anchors, gap = 2) {
+  const placed = [];
+  for (const a of anchors.filter(Boolean).sort((p, q) => q.y - p.y || p.x - q.x)) {
+    const wd = a.clip.label.offsetWidth || 60, ht = a.clip.label.offsetHeight || 16;
+    let bottom = a.y;
+    for (let moved = true; moved;) {
+      moved = false;
+      for (const b of placed) {
+        const overlapX = Math.abs(a.x - b.x) < (wd + b.w) / 2 + gap;
+        const overlapY = bottom > b.bottom - b.h - gap && bottom - ht < b.bottom + gap;
+        if (overlapX && overlapY) {
+          bottom = b.bottom - b.h - gap;
+          moved = true;
+        }
+      }
+    }
+    placed.push({ x: a.x, bottom, w: wd, h: ht, name: a.clip.name });
+    a.clip.label.style.transform = `translate(${a.x.toFixed(1)}px, ${bottom.toFixed(1)}px) translate(-50%, -100%)`;
+  }
+  return placed;
 }
 
 const _a = new THREE.Vector3();
@@ -710,7 +735,7 @@ function loop() {
   }
   arena.render();
   const w = arena.container.clientWidth, h = arena.container.clientHeight;
-  for (const c of ok) c.placeLabel(arena.orbitCamera, w, h);
+  debug.labels = spreadLabels(ok.map((c) => c.placeLabel(arena.orbitCamera, w, h)));
   updateReadouts();
   debug.rendered++;
 }
