@@ -22,9 +22,13 @@ def test_fight_json_bvh_and_trace(fight_models, tmp_path):
     g, s = fight_models
     bvh, trace = tmp_path / "fight.bvh", tmp_path / "trace.csv"
     r = _run("--condition", "D", "--bot", "feinter", "--seconds", 5, "--seed", 3, "--json",
-             "--gesture-model", g, "--sword-model", s, "--bvh", bvh, "--trace", trace)
+             "--gesture-model", g, "--sword-model", s, "--bvh", bvh, "--trace", trace, "--take", tmp_path / "f.npz")
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
+    from gfnn.sword.take import load_npz
+
+    tk = load_npz(tmp_path / "f.npz")             # the character and the player's sword, for gfnn view
+    assert tk.num_frames == 150 and tk.player_valid.any() and len(tk.skeleton) == 25
     for k in SPEC_KEYS:
         assert k in out
     assert out["condition"] == "D" and out["bot"] == "feinter" and out["seed"] == 3
@@ -114,6 +118,8 @@ def test_fight_checks_models_and_outputs_before_it_runs(fight_models, tmp_path):
     assert r.exit_code == 0, r.output
     r = _run("--condition", "C", "--seconds", 2, "--bvh", "/proc/x.bvh")
     assert r.exit_code == 2 and "--bvh /proc/x.bvh: cannot" in r.output
+    r = _run("--condition", "C", "--seconds", 2, "--take", tmp_path / "t.bvh")
+    assert r.exit_code == 2 and "--take" in r.output and ".npz" in r.output
     r = _run("--condition", "C", "--seconds", 2, "--trace", tmp_path / "t.txt")
     assert r.exit_code == 2 and ".json or .csv" in r.output
     r = _run("--condition", "C", "--seconds", "1e9")

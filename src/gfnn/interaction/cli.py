@@ -1,7 +1,7 @@
 """``gfnn fight``: a headless bot fight through the whole framework (thesis §5.2, §5.7).
 
     gfnn fight --condition {C,A,D} --bot NAME --seconds S --seed N --json
-               [--gesture-model M.json] [--sword-model M.json] [--bvh OUT.bvh] [--trace OUT.csv|.json]
+               [--gesture-model M.json] [--sword-model M.json] [--bvh OUT.bvh] [--take OUT.npz] [--trace OUT.csv|.json]
 
 Contract (SPEC.md): the JSON has at least ``player_strikes`` (recognised), ``blocked_fraction``,
 ``character_attacks``, ``hits_taken``, ``hits_landed``. Models default to the files shipped in
@@ -158,6 +158,8 @@ def fight(
     sword_model: Optional[Path] = typer.Option(None, "--sword-model",
                                                help="defence animation model (.json); default: the shipped model"),
     bvh: Optional[Path] = typer.Option(None, "--bvh", help="write the character's animation (30 fps) as BVH"),
+    take: Optional[Path] = typer.Option(None, "--take", help="write the fight as a sword take (.npz: the character "
+                                                            "and the player's sword, 30 fps; gfnn view shows both)"),
     trace: Optional[Path] = typer.Option(None, "--trace", help="write a per-tick (90 Hz) trace: .json or .csv"),
     out: Optional[Path] = typer.Option(None, "--out", help="also write the JSON here"),
     machine: str = MACHINE,
@@ -176,8 +178,10 @@ def fight(
         _fail(f"--bot: unknown bot {bot!r}; choose one of: {', '.join(BOTS)}")
     if not 0 < seconds <= MAX_FIGHT_SECONDS:
         _fail(f"--seconds must be in (0, {MAX_FIGHT_SECONDS:g}], got {seconds}")
-    for opt, path in (("--bvh", bvh), ("--trace", trace), ("--out", out)):
+    for opt, path in (("--bvh", bvh), ("--take", take), ("--trace", trace), ("--out", out)):
         _writable(opt, path)
+    if take is not None and take.suffix.lower() != ".npz":
+        _fail(f"--take {take}: a sword take is an .npz file")
     if trace is not None and trace.suffix.lower() not in (".json", ".csv"):
         _fail(f"--trace {trace}: the trace is .json or .csv (the suffix picks the format)")
     gm = sm = m = None
@@ -218,6 +222,10 @@ def fight(
         from gfnn.sword.take import to_motion
 
         save_bvh(to_motion(res.to_take()), bvh)
+    if take is not None:
+        from gfnn.sword.take import save_npz
+
+        save_npz(res.to_take(), take)
     if trace is not None:
         _write_trace(trace, res.trace)
     text = json.dumps(json_clean(s), indent=1)
