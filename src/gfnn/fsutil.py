@@ -1,5 +1,5 @@
 """Atomic, durable file writes used everywhere gfnn writes results, models or checkpoints,
-and the one UTF-8 text reader the user-facing loaders share.
+and the one UTF-8 text (and CSV) reader the user-facing loaders share.
 
 A write goes to a temporary file in the destination folder, is flushed and fsync'ed, then
 renamed over the destination with :func:`os.replace`, so a reader (or a crash) sees either
@@ -10,12 +10,13 @@ alone would make files 0600). Pure standard library: importable by the numpy run
 from __future__ import annotations
 
 import contextlib
+import csv
 import hashlib
 import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TypeVar
 
@@ -83,6 +84,24 @@ def read_text(path: str | os.PathLike, error: Callable[[str], Exception] = Value
         return Path(path).read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise error(f"{path}: not UTF-8 text (byte {exc.start}); save the {what} as UTF-8") from None
+
+
+def read_csv_rows(path: str | os.PathLike, columns: Sequence[str], error: Callable[[str], Exception] = ValueError,
+                  hint: str = "") -> list[tuple[int, dict]]:
+    """The rows of a user's CSV file with a header row, as ``(line number, {column: cell})``
+    (:func:`read_text`: UTF-8, byte order mark dropped). A file that cannot be read, or whose
+    header lacks one of ``columns``, raises ``error(message)`` naming the file (and line 1 and
+    the columns wanted; ``hint`` is added to that message)."""
+    try:
+        reader = csv.DictReader(read_text(path, error=error, what="CSV").splitlines())
+        rows = [(reader.line_num, r) for r in reader]
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc})") from None
+    if not set(columns) <= set(reader.fieldnames or ()):
+        got = ",".join(reader.fieldnames or ())
+        raise error(f"{path}: line 1: the header must name the columns {','.join(columns)} (got {got[:60]!r})"
+                    + (f"; {hint}" if hint else ""))
+    return rows
 
 
 def json_clean(x):

@@ -139,6 +139,19 @@ def test_the_cli_writes_a_take_that_trains(tmp_path):
     assert r.exit_code == 0 and "sized for 25 joints and this take has 26" in r.output
 
 
+@pytest.mark.parametrize("text,frames,match", [
+    ("label,windup_s,cut_s,end_s\nUp,0.1,0.2,0.3\nsideways,0.1,0.2,0.3\n", None, r"s\.csv: line 3: column 'label'"),
+    ("label,windup_s,cut_s,end_s\nUp,0.1,0.2,5.0\n", 30, r"line 2: the strike ends at 5 s, after the clip"),
+    ("label,windup_s,cut_s,end_s\nnone,0.1,0.2,0.3\n", None, "needs a direction"),
+    ("label,windup_s,cut_s,end_s\nUp,0.3,0.2,0.4\n", None, r"line 2: need 0 <= windup_s <= cut_s <= end_s"),
+    ("start,end\n0,1\n", None, "line 1: the header must name the columns label,windup_s,cut_s,end_s"),
+])
+def test_strike_file_errors_name_the_line(tmp_path, text, frames, match):
+    (tmp_path / "s.csv").write_text(text)
+    with pytest.raises(SwordTakeError, match=match):
+        read_strikes(tmp_path / "s.csv", frames=frames)
+
+
 def test_errors_name_the_joint_or_line(tmp_path):
     take = toy_take(0, frames=30)
     char, pl = capture(take)
@@ -157,19 +170,6 @@ def test_errors_name_the_joint_or_line(tmp_path):
         take_from_motion(char, pl, **kw, units="mm")
     alone = take_from_motion(char, None, **kw, kind="attack", forward="-z")
     assert not alone.player_valid.any() and alone.kind == "attack"
-    bad = tmp_path / "s.csv"
-    bad.write_text("label,windup_s,cut_s,end_s\nUp,0.1,0.2,0.3\nsideways,0.1,0.2,0.3\n")
-    with pytest.raises(SwordTakeError, match=r"s\.csv: line 3: column 'label'"):
-        read_strikes(bad)
-    bad.write_text("label,windup_s,cut_s,end_s\nUp,0.1,0.2,5.0\n")
-    with pytest.raises(SwordTakeError, match=r"line 2: the strike ends at 5 s, after the clip"):
-        read_strikes(bad, frames=30)
-    bad.write_text("label,windup_s,cut_s,end_s\nnone,0.1,0.2,0.3\n")
-    with pytest.raises(SwordTakeError, match="needs a direction"):
-        read_strikes(bad)
-    bad.write_text("start,end\n0,1\n")
-    with pytest.raises(SwordTakeError, match="line 1: the header must name"):
-        read_strikes(bad)
     r = runner.invoke(app, ["sword", "from-bvh", str(tmp_path / "none.bvh"), str(tmp_path / "o.npz")])
     assert r.exit_code == 2 and "none.bvh" in r.output and "Traceback" not in r.output
 

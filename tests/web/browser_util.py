@@ -91,3 +91,13 @@ def watch_problems(pg) -> list[str]:
     pg.on("console", lambda m: pg.problems.append(f"console.{m.type}: {m.text}") if m.type == "error" else None)
     pg.on("pageerror", lambda e: pg.problems.append(f"page error: {e}"))
     return pg.problems
+
+
+def open_fight_page(browser, url: str):
+    """The live fight's page of the server at ``url`` (low quality, watched for problems), once
+    its WebSocket is open."""
+    pg = browser.new_page(viewport={"width": 1200, "height": 700})
+    watch_problems(pg)
+    pg.goto(f"{url}/static/index.html?quality=low")
+    pg.wait_for_function("window.__gfnn && window.__gfnn.connection() === 'open'", timeout=15000)
+    return pg

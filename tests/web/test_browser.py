@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
 sync_api = pytest.importorskip("playwright.sync_api", reason="the python playwright package is not installed")
 
-from browser_util import SKIP_NO_CHROMIUM, BackgroundServer, launch, watch_problems  # noqa: E402
+from browser_util import SKIP_NO_CHROMIUM, BackgroundServer, launch, open_fight_page  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(180), SKIP_NO_CHROMIUM]
 
@@ -45,10 +45,7 @@ def server():
 def page(server):
     with sync_api.sync_playwright() as p:
         browser = launch(p)
-        pg = browser.new_page(viewport={"width": 1200, "height": 700})
-        watch_problems(pg)
-        pg.goto(f"{server.url}/static/index.html?quality=low")
-        pg.wait_for_function("window.__gfnn && window.__gfnn.connection() === 'open'", timeout=15000)
+        pg = open_fight_page(browser, server.url)
         yield pg
         browser.close()
 

@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
 sync_api = pytest.importorskip("playwright.sync_api", reason="the python playwright package is not installed")
 
-from browser_util import SKIP_NO_CHROMIUM, BackgroundServer, launch, watch_problems  # noqa: E402
+from browser_util import SKIP_NO_CHROMIUM, BackgroundServer, launch, open_fight_page  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120), SKIP_NO_CHROMIUM]
 
@@ -22,10 +22,7 @@ def test_a_refused_start_says_so_in_the_status():
     try:
         with sync_api.sync_playwright() as p:
             browser = launch(p)
-            pg = browser.new_page(viewport={"width": 1200, "height": 700})
-            watch_problems(pg)
-            pg.goto(f"{srv.url}/static/index.html?quality=low")
-            pg.wait_for_function("window.__gfnn && window.__gfnn.connection() === 'open'", timeout=15000)
+            pg = open_fight_page(browser, srv.url)
             pg.select_option("select[name=player]", "bot")
             pg.select_option("select[name=condition]", "A")
             pg.click("#btn-start")

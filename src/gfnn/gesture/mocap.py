@@ -22,14 +22,13 @@ source.
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS, parse_direction
-from gfnn.fsutil import read_text
+from gfnn.fsutil import read_csv_rows
 from gfnn.gesture.recording import FPS, NONE, Recording, RecordingError, ramp
 from gfnn.motion import quat as Q
 
@@ -63,15 +62,8 @@ def _facing(left: np.ndarray, right: np.ndarray) -> np.ndarray:
 def read_segments(path: str | Path) -> list[tuple[float, float, int]]:
     """``start_s,end_s,label`` rows (header required) -> ``[(start, end, label index)]``."""
     path = Path(path)
-    try:
-        reader = csv.DictReader(read_text(path, error=RecordingError, what="CSV").splitlines())
-        rows = [(reader.line_num, r) for r in reader]
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot read ({exc})") from None
-    if not {"start_s", "end_s", "label"} <= set(reader.fieldnames or ()):
-        got = ",".join(reader.fieldnames or ())
-        raise RecordingError(f"{path}: line 1: the header must name the columns start_s,end_s,label (got "
-                             f"{got[:60]!r}); add that header row above the segments") from None
+    rows = read_csv_rows(path, ("start_s", "end_s", "label"), error=RecordingError,
+                         hint="add that header row above the segments")
     out = []
     for i, r in rows:
         try:

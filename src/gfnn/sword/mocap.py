@@ -29,7 +29,6 @@ above the floor is not checked here.
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 from typing import Sequence
@@ -37,7 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS, parse_direction
-from gfnn.fsutil import read_text
+from gfnn.fsutil import read_csv_rows
 from gfnn.motion import quat as Q
 from gfnn.motion.skeleton import Motion, Skeleton
 from gfnn.sword.features import CHEST
@@ -86,16 +85,8 @@ def read_strikes(path: str | Path, fps: float = FPS, frames: int | None = None) 
     """``label,windup_s,cut_s,end_s`` rows (header required; seconds from the clip's first
     frame; ``label`` a strike direction such as ``Up-right``) -> strikes at ``fps``; errors
     name the file and line."""
-    path = Path(path)
-    try:
-        reader = csv.DictReader(read_text(path, error=SwordTakeError, what="CSV").splitlines())
-        rows = [(reader.line_num, r) for r in reader]
-    except OSError as exc:
-        raise SwordTakeError(f"{path}: cannot read ({exc})") from None
     cols = ("label", "windup_s", "cut_s", "end_s")
-    if not set(cols) <= set(reader.fieldnames or ()):
-        raise SwordTakeError(f"{path}: line 1: the header must name the columns {','.join(cols)} (got "
-                             f"{','.join(reader.fieldnames or ())[:60]!r})")
+    rows = read_csv_rows(path, cols, error=SwordTakeError, hint="add that header row above the strikes")
     out = []
     for line, r in rows:
         try:
