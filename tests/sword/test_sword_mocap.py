@@ -5,6 +5,8 @@ saved as BVH and converted back, is the take again."""
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,7 +35,7 @@ def _world(p):
 def capture(take, units="m"):
     """(character, player) motions of ``take`` in a capture frame: yawed 70 degrees, shifted,
     in ``units``, the sword joints named as a rig might, a finger joint added under LeftHand;
-    the player stands 3 m in front of the character's mean root."""
+    the player stands 3 m in front of the character's body centroid."""
     s = 0.01 if units == "m" else 1.0
     sk = take.skeleton
     names = [RIG.get(n, n) for n in sk.names] + ["LeftFinger"]
@@ -44,8 +46,8 @@ def capture(take, units="m"):
     finger = gpos[:, lh] + Q.qrot(grot[:, lh], np.array([8.0, 0.0, 0.0]))
     char = Motion.from_global(skel, 30.0, np.concatenate([gpos, finger[:, None]], 1) * s,
                               np.concatenate([grot, grot[:, lh:lh + 1]], 1), name="fighter")
-    root = take.positions[:, 0].mean(0)
-    hips = np.broadcast_to([root[0], 100.0, root[2] + 300.0], take.player_hilt.shape)
+    c = _expected_shift(take)
+    hips = np.broadcast_to([c[0], 100.0, c[2] + 300.0], take.player_hilt.shape)
     pg = np.stack([_world(hips)[0], _world(take.player_hilt)[0], _world(take.player_tip)[0]], 1)
     pl = Motion.from_global(Skeleton(["PHips", "PHilt", "PTip"], [-1, 0, 1], np.zeros((3, 3))), 30.0, pg * s,
                             np.tile([0.0, 0.0, 0.0, 1.0], (len(pg), 3, 1)), name="player")
@@ -53,8 +55,9 @@ def capture(take, units="m"):
 
 
 def _expected_shift(take):
-    root = take.positions[:, 0].mean(0)
-    return np.array([root[0], 0.0, root[2]])
+    body = [i for i, n in enumerate(take.skeleton.names) if n not in ("SwordHilt", "SwordTip")]
+    c = take.positions[:, body].reshape(-1, 3).mean(0)      # the body centroid over the take
+    return np.array([c[0], 0.0, c[2]])
 
 
 def _check_same(back, take):
@@ -184,3 +187,40 @@ def test_one_model_is_trained_on_one_skeleton(tmp_path):
     b = replace(toy_take(1, frames=60), skeleton=Skeleton(["Pelvis", *sk.names[1:]], sk.parents, sk.offsets))
     with pytest.raises(ValueError, match=r"take 'toy1': its joints \(Pelvis, .*one model animates one skeleton"):
         train_sword(SwordTrainConfig(steps=1), [a], tmp_path, val_takes=[b])
+
+
+BANDAI = Path(os.environ.get("GFNN_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data")) / "bvh" / "bandai"
+
+
+@pytest.mark.skipif(not BANDAI.exists(), reason=f"real mocap not found at {BANDAI} (set GFNN_DATA)")
+def test_real_bvh_clips_convert(tmp_path):
+    """Two real clips (Bandai Namco, CC BY-NC; a rig whose root is a floor marker, 6 channels
+    on every joint): a slash as the character, its forearm and hand standing in for the sword,
+    and a punch moved 2.5 m along the capture's +x as the player. The character then faces
+    the player (the player's body on +z), every kept bone keeps its length, the toes left out
+    hand nothing down, and the take saves and loads."""
+    from gfnn.sword.take import save_npz
+
+    char = load_bvh(BANDAI / "dataset-1_slash_normal_001.bvh")
+    pl = load_bvh(BANDAI / "dataset-1_punch_normal_001.bvh")
+    pl.positions[:, 0] += [250.0, 0.0, 0.0]                       # joint_Root: the player stands at +x
+    keep = [n for n in char.skeleton.names if not n.startswith("Toes")]
+    take = take_from_motion(char, pl, player_hilt="LowerArm_R", player_tip="Hand_R", hilt="LowerArm_R",
+                            tip="Hand_R", chest="Chest", joints=keep)
+    assert len(take.skeleton) == 20 and take.num_frames == min(char.num_frames, pl.num_frames)
+    assert np.isfinite(take.positions).all() and take.player_valid.all()
+    # the player's body, in the character frame, straight ahead (+z) at about 2.5 m
+    pbody = [i for i, n in enumerate(pl.skeleton.names) if n not in ("LowerArm_R", "Hand_R")]
+    _, pg = pl.resample(30.0).global_transforms()
+    yaw = math.radians(take.meta["frame"]["yaw_deg"])
+    assert abs(take.meta["frame"]["yaw_deg"] + 90) < 10                         # +x turned to +z
+    r = np.array([0.0, math.sin(yaw / 2), 0.0, math.cos(yaw / 2)])
+    ahead = Q.qrot(r, pg[: take.num_frames, pbody].reshape(-1, 3).mean(0) - take.meta["frame"]["origin_cm"])
+    assert abs(ahead[0]) < 1e-6 and 200 < ahead[2] < 300, ahead
+    # bones keep their lengths frame by frame
+    src = char.global_positions()[: take.num_frames][:, [char.skeleton.names.index(n) for n in keep]]
+    par = take.skeleton.parents
+    np.testing.assert_allclose(np.linalg.norm(take.positions[:, 1:] - take.positions[:, par[1:]], axis=-1),
+                               np.linalg.norm(src[:, 1:] - src[:, par[1:]], axis=-1), atol=1e-6)
+    back = load_npz(save_npz(take, tmp_path / "slash.npz"))
+    np.testing.assert_allclose(back.positions, take.positions)

@@ -15,10 +15,14 @@ tracked. :func:`take_from_motion` turns such a capture, as BVH clips read by
    :data:`~gfnn.sword.take.SWORD_HILT` and its child :data:`~gfnn.sword.take.SWORD_TIP`:
    ``hilt``/``tip``/``chest`` name the rig's joints that play those parts (renamed).
 3. **The character frame** (module docstring of :mod:`gfnn.sword.take`): fixed for the take,
-   origin on the floor (``y = 0`` of the capture) under the mean position of the character's
-   root, ``+z`` the mean horizontal direction from the character's root to the player's
-   (the character faces the player), ``+x`` its left. Without a player clip (an attack clip
-   on its own), ``forward`` names the capture axis the character faces.
+   origin on the floor (``y = 0`` of the capture) under the character's body centroid (the
+   mean over the take of its joints other than the sword's: a rig whose root joint is a
+   marker on the floor is centred on the body all the same), ``+z`` the horizontal direction
+   from that centroid to the player's (the player clip's joints other than its sword's, or
+   its sword when that is all it has): the character faces the player; ``+x`` its left.
+   Without a player clip (an attack clip on its own), ``forward`` names the capture axis the
+   character faces. ``meta["frame"]`` records the transform: a capture point ``p`` is
+   ``R_y(yaw_deg) (p - origin_cm)`` in the take (cm).
 4. **The player's sword**: two joints of the player clip (``player_hilt``, ``player_tip``),
    in the same frame; a frame where either is not finite is untracked.
 5. **Strikes** (optional): :func:`read_strikes` reads ``label,windup_s,cut_s,end_s`` rows.
@@ -170,17 +174,21 @@ def take_from_motion(character: Motion, player: Motion | None = None, *, player_
         pl = player.resample(FPS)
         _, ppos = pl.global_transforms()
         T = min(T, len(ppos))
-        ph, pt, proot = ppos[:T, ih] * scale, ppos[:T, it] * scale, ppos[:T, 0] * scale
+        body = [j for j in range(len(player.skeleton)) if j not in (ih, it)] or [ih, it]
+        ph, pt, pbody = ppos[:T, ih] * scale, ppos[:T, it] * scale, ppos[:T, body] * scale
     gpos, grot = gpos[:T], grot[:T]
     if T < 2:
         raise SwordTakeError(f"{src}: fewer than two frames at {FPS:g} fps")
-    origin = np.array([gpos[:, 0, 0].mean(), 0.0, gpos[:, 0, 2].mean()])
+    body = [i for i, n in enumerate(sub.names) if n not in (SWORD_HILT, SWORD_TIP)]
+    centre = gpos[:, body].reshape(-1, 3).mean(0)
+    origin = np.array([centre[0], 0.0, centre[2]])
     if player is not None:
-        d = np.nanmean(proot, axis=0) - origin
+        d = np.nanmean(pbody.reshape(-1, 3), axis=0) - origin
         d[1] = 0.0
         if not np.isfinite(d).all() or np.linalg.norm(d) < 1.0:
-            raise SwordTakeError(f"{src}: the player's root is not beside the character's (horizontal distance "
-                                 f"{np.linalg.norm(d):.3g} cm): are both clips of one capture session?")
+            raise SwordTakeError(f"{src}: the player is not beside the character (their body centroids are "
+                                 f"{np.linalg.norm(d):.3g} cm apart horizontally): are both clips of one capture "
+                                 "session, in its coordinates?")
     else:
         d = np.asarray(FORWARD_AXES[forward])
     r = _yaw_to_z(d)
@@ -197,5 +205,6 @@ def take_from_motion(character: Motion, player: Motion | None = None, *, player_
     meta = {"source": "mocap", "character": character.name, "player": None if player is None else player.name,
             "source_fps": character.fps, "units": units, "joints": [sk.names[k] for k in keep],
             "roles": {SWORD_HILT: hilt, SWORD_TIP: tip, CHEST: chest},
-            "frame": {"origin_cm": origin.tolist(), "forward": "toward the player" if player is not None else forward}}
+            "frame": {"origin_cm": origin.tolist(), "yaw_deg": math.degrees(2 * math.atan2(r[1], r[3])),
+                      "forward": "toward the player" if player is not None else forward}}
     return SwordTake(sub, pos, rot, ph, pt, valid, st, kind, FPS, name or character.name or "mocap", meta)
