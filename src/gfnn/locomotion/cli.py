@@ -65,7 +65,7 @@ def train(
     seeds: str = typer.Option("", help="several seeds trained at once (e.g. 0,1,2): OUT/seed<k>/model.json"),
     data_seed: int = typer.Option(0, help="generator seed (synthetic) or split seed; KDE seed"),
     test_fraction: Optional[float] = typer.Option(None, help="dog or a bare BVH folder: fraction of whole takes held "
-                                                             "out (default 0.15; a TOML's [split] and a convert-dog "
+                                                             "out (default 0.15; a TOML's split table and a convert-dog "
                                                              "folder's split.json win)"),
     minutes: float = typer.Option(20.0, help="synthetic training minutes"),
     test_minutes: float = typer.Option(3.5, help="synthetic test minutes"),
