@@ -10,7 +10,7 @@ from typing import Iterator, NoReturn
 import typer
 
 __all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "note_no_validation", "loss_text",
-           "warnings_as_lines", "FORCE"]
+           "warnings_as_lines", "int_list", "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -38,6 +38,22 @@ def note_no_validation(val, val_fraction: float, takes) -> None:
     if not val:
         typer.echo(f"no validation takes: --val-fraction {val_fraction} of {takes} take(s) holds out none "
                    "(the run reports training loss only)", err=True)
+
+
+def int_list(text: str, what: str, *, positive: bool = True, sizes: bool = True) -> tuple[int, ...]:
+    """``"512,512"`` or (``sizes``) ``"3x3"`` -> ``(512, 512)`` / ``(3, 3)``; any piece that is not
+    an integer (``"8,x"``, ``"5,"``) is a usage error naming the option (exit 2), never silently
+    dropped. ``positive=False`` admits 0 (seeds)."""
+    import re
+
+    pieces = re.split(r"\s*[,x]\s*" if sizes else r"\s*,\s*", text.strip())
+    try:
+        vals = tuple(int(p) for p in pieces)
+    except ValueError:
+        raise typer.BadParameter(f"{what}: expected comma-separated integers, got {text!r}") from None
+    if min(vals) < (1 if positive else 0):
+        raise typer.BadParameter(f"{what}: expected {'positive' if positive else 'non-negative'} integers, got {text!r}")
+    return vals
 
 
 def loss_text(loss) -> str:

@@ -226,5 +226,17 @@ def test_cli_smoke(tmp_path):
     out = json.loads((tmp_path / "synthetic.json").read_text())
     assert [m["grid"] for m in out["problems"]["ackley_small"]["models"]] == [[1, 1], [2, 2]]
     assert out["problems"]["ackley_small"]["models"][1]["steps"] == 5
+    assert "mean |error| on the held-out test sample" in r.output
+    cmd = out["meta"]["command"] if "meta" in out else out["command"]
+    assert "--grids 1,2" in cmd and "--minmax-seeds none" in cmd and f"--data {tmp_path / 'd'}" in cmd
+    # the same folder with other settings trains again (it had kept the 5-step records)
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["synthetic", "--problem", "ackley_small", "--steps", "7", "--seeds",
+                                 "0", "--minmax-seeds", "none", "--grids", "1,2", "--out", str(tmp_path), "--data",
+                                 str(tmp_path / "d")])
+    assert r.exit_code == 0 and "other settings" in r.output, r.output
+    out = json.loads((tmp_path / "synthetic.json").read_text())
+    assert [m["steps"] for m in out["problems"]["ackley_small"]["models"]] == [7, 7]
     bad = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["synthetic", "--problem", "nope", "--out", str(tmp_path)])
     assert bad.exit_code != 0
+    bad = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["synthetic", "--grids", "x", "--out", str(tmp_path)])
+    assert bad.exit_code == 2 and "grid sides must be integers" in bad.output

@@ -102,3 +102,22 @@ def test_raw_export_from_predictor_layout_doc(tmp_path):
     assert np.frombuffer(raw, "<f4")[0] == W[e, i, o] == pred.model.layers[0].weight[e, i, o].item()
     assert man["grid"]["sizes"] == [5, 7] and man["grid"]["mode"] == "linear"
     assert "weights_f16.bin" not in man["files"]
+
+
+@pytest.mark.parametrize("kind", ["cubic", "mann"])
+def test_raw_export_is_the_same_bytes_every_time(tmp_path, kind):
+    """Engine importers hard-code offsets or cache by hash: the export of one model is the same
+    bytes each time, from the file or from the predictor, in the architecture's order (layers,
+    then gating, then norms; safetensors' own read order is not stable)."""
+    from gfnn.io.modelfile import expected_tensors, read_model_file
+
+    pred = example_predictor(kind)
+    save_model(tmp_path / "m", pred)
+    want = list(expected_tensors(read_model_file(tmp_path / "m.json")[0]["model"]))
+    assert list(read_model_file(tmp_path / "m.json")[1]) == want
+    runs = [export_bin(tmp_path / "m.json", tmp_path / f"a{i}", float16=True) for i in range(3)]
+    runs.append(export_bin(pred, tmp_path / "p", float16=True))
+    blobs = [(m.parent / "weights_f32.bin").read_bytes() + (m.parent / "weights_f16.bin").read_bytes() for m in runs]
+    assert all(b == blobs[0] for b in blobs)
+    names = [[t["name"] for t in json.loads(m.read_text())["tensors"]] for m in runs]
+    assert all(n == want for n in names)

@@ -5,6 +5,7 @@ Each command lives in its own function below; heavy imports happen inside them.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
@@ -66,24 +67,40 @@ def synthetic(
     if data is None:
         data = (root / "benchmarks" / "data" / "synthetic") if root else out / "data"
     jobs = default_jobs(probs, steps, seed_list, mm, mm)
-    sides = {int(g) for g in _split(grids)}
+    try:
+        sides = {int(g) for g in _split(grids)}
+    except ValueError:
+        raise typer.BadParameter(f"grid sides must be integers, got {' '.join(grids)!r}", param_hint="--grids") from None
     if sides:
         jobs = [j for j in jobs if j.grid[0] in sides]
         if not jobs:
             raise typer.BadParameter(f"no Table 3-1/3-3 model has a grid side in {sorted(sides)}", param_hint="--grids")
     jobs_dir = out / "jobs"
     jobs_dir.mkdir(parents=True, exist_ok=True)
-    meta = {"command": "gfnn bench synthetic " + " ".join(
-        [*(f"--problem {p}" for p in probs), f"--steps {steps}", f"--seeds {','.join(map(str, seed_list))}"]),
-        "git_commit": git_commit(root), "machine": machine(), "steps": steps}
+    opts = [*(f"--problem {p}" for p in probs), f"--steps {steps}", f"--seeds {','.join(map(str, seed_list))}"]
+    if minmax_seeds:
+        opts.append(f"--minmax-seeds {','.join(_split(minmax_seeds))}")
+    if sides:
+        opts.append(f"--grids {','.join(map(str, sorted(sides)))}")
+    opts += [f"--out {out}", f"--threads {threads}"] + (["--compile"] if compile else []) + \
+        ([f"--data {data}"] if data != (root / "benchmarks" / "data" / "synthetic" if root else out / "data") else [])
+    meta = {"command": "gfnn bench synthetic " + " ".join(opts),
+            "git_commit": git_commit(root), "machine": machine(), "steps": steps}
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
     with Progress(*cols) as bar:
         total = bar.add_task("all jobs", total=len(jobs))
         for job in jobs:
             rec_path = jobs_dir / f"{job.name}.json"
             if rec_path.exists():
-                bar.advance(total)
-                continue
+                try:
+                    same = json.loads(rec_path.read_text()).get("job") == json.loads(json.dumps(job.to_dict()))
+                except (OSError, ValueError):
+                    same = False                   # a damaged record: run the job again
+                if same:                           # done with these settings: resume past it
+                    bar.advance(total)
+                    continue
+                bar.console.print(f"{job.name}: its record in {jobs_dir} has other settings (steps, seeds): "
+                                  "training it again")
             t = bar.add_task(f"{job.name} ({sum(1 for _ in job.replicas_spec())} runs)", total=job.steps)
             rec = run_job(job, data, out / "pred", progress=lambda s, _t=t: bar.update(_t, completed=s), compile=compile)
             write_json_atomic(rec_path, rec)
@@ -92,9 +109,13 @@ def synthetic(
             bar.advance(total)
     res = aggregate(jobs_dir, data, jobs, meta)
     write_json_atomic(out / "synthetic.json", res)
+    typer.echo("mean |error| on the held-out test sample, per grid (thesis's value in brackets where it gives one):")
     for name, pe in res["problems"].items():
-        typer.echo(f"{name}: " + ", ".join(f"{m['grid'][0]}x{m['grid'][1]} {m['mean']:.4g}" for m in pe["models"]))
-    typer.echo(f"wrote {out / 'synthetic.json'}")
+        typer.echo(f"  {name}: " + ", ".join(
+            f"{m['grid'][0]}x{m['grid'][1]} {m['mean']:.4g}" + (f" [{m['thesis']['mean']:.4g}]" if (m.get("thesis") or {}).get("mean") is not None else "")
+            for m in pe["models"]))
+    typer.echo(f"wrote {out / 'synthetic.json'} (job records in {jobs_dir}, dense-grid predictions in {out / 'pred'}; "
+               "docs/results/synthetic.md explains them)")
 
 
 # --------------------------------------------------------------------------------------

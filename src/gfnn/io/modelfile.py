@@ -288,7 +288,7 @@ def read_model_file(path: str | os.PathLike, verify: bool = True) -> tuple[dict,
             raise ModelFileError(spath, name, "contains NaN or Inf")
     if (arrays["input_norm.std"] <= 0).any() or (arrays["output_norm.std"] <= 0).any():
         raise ModelFileError(spath, "normalization std", "std must be > 0")
-    return h, arrays
+    return h, {name: arrays[name] for name in expect}   # the architecture's order (safetensors' is not stable)
 
 
 # --------------------------------------------------------------------------------------

@@ -55,12 +55,12 @@ def _pack(items: list[tuple[str, np.ndarray]], dtype: str) -> tuple[bytes, dict[
 
 def export_bin(model_file_or_predictor, out_dir: str | os.PathLike, float16: bool = False) -> Path:
     """Write the raw export into ``out_dir``; returns the manifest path."""
-    from gfnn.io.modelfile import atomic_write_bytes, is_expert_weight
+    from gfnn.io.modelfile import atomic_write_bytes, expected_tensors, is_expert_weight
 
     header, arrays = _arrays_and_header(model_file_or_predictor)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(arrays)  # file order == the model file's tensor order (layers, gating, norms)
+    names = list(expected_tensors(header["model"]))   # the architecture's order: layers, gating, norms
     f32 = [(n, arrays[n].astype(np.float32)) for n in names]
     data32, where32 = _pack(f32, "float32")
     files = {"weights_f32.bin": data32}

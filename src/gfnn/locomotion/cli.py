@@ -24,7 +24,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, fail, listen_error, refuse_to_replace
+from gfnn.cliutil import FORCE, fail, int_list, listen_error, refuse_to_replace
 from gfnn.fsutil import atomic_write_text
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
@@ -41,16 +41,6 @@ START_ASSIST = typer.Option(0.0, min=0.0, help="cm/s requested for 0.5 s when a 
                             "not the synthetic MANN 8: docs/results/locomotion_start_assist.md)")
 BLAS_THREADS = typer.Option(1, min=0, help="OpenBLAS threads for the per-frame inference (1 is fastest frame by "
                                            "frame; 0: leave the library's default)")
-
-
-def _ints(text: str, what: str) -> tuple[int, ...]:
-    try:
-        vals = tuple(int(v) for v in text.replace("x", ",").split(",") if v.strip())
-    except ValueError:
-        raise typer.BadParameter(f"{what}: expected comma-separated integers, got {text!r}") from None
-    if not vals or min(vals) < 1:
-        raise typer.BadParameter(f"{what}: expected positive integers, got {text!r}")
-    return vals
 
 
 @app.command()
@@ -113,14 +103,14 @@ def train(
             minutes=minutes,
             test_minutes=test_minutes, batch_size=batch_size, lr=lr, l2=l2, grid_smoothness=grid_smoothness,
             dropout=dropout,
-            hidden=_ints(hidden, "--hidden"), grid=_ints(grid, "--grid"), periodic_direction=periodic_direction,
+            hidden=int_list(hidden, "--hidden"), grid=int_list(grid, "--grid"), periodic_direction=periodic_direction,
             v_max=v_max, a_max=math.pi if a_max_deg == 180.0 else math.radians(a_max_deg), fit_axes=fit_axes, fit_envelope=fit_envelope,
             restructure=restructure, kde_n=kde_n, pooling=pooling, mirror=mirror,
             val_every=val_every, checkpoint_every=checkpoint_every, log_every=log_every,
             num_threads=threads, progress=progress, device=device)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
-    seed_list = _ints_or_zero(seeds) if seeds else None
+    seed_list = _ints_or_zero(seeds, "--seeds") if seeds else None
     refuse_to_replace(*([out / f"seed{s}" for s in seed_list] if seed_list else [out]), resume=resume, force=force)
     _say(f"preparing the {data} data (features, grid coordinates{', KDE restructuring' if cfg.use_restructure else ''};"
          f" cached in {out / 'data.npz'})...")
@@ -178,7 +168,7 @@ def bake(
     """Bake a cubic GFNN to a denser linear/constant grid (eq. 3.9-3.10)."""
     from gfnn.locomotion.train import bake_model_file
 
-    s = _ints(sizes, "--sizes")
+    s = int_list(sizes, "--sizes")
     p = bake_model_file(model_file, s[0] if len(s) == 1 else s, mode, out)
     typer.echo(str(p))
 
@@ -298,11 +288,9 @@ def _controller(model_file: Path, config, blas_threads: int = 0):
         raise typer.BadParameter(str(exc)) from None
 
 
-def _ints_or_zero(text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise typer.BadParameter(f"expected comma-separated integers, got {text!r}") from None
+def _ints_or_zero(text: str, what: str = "seeds") -> list[int]:
+    """Comma-separated seeds (``""``: none)."""
+    return list(int_list(text, what, positive=False, sizes=False)) if text.strip() else []
 
 
 @app.command("data")

@@ -11,6 +11,7 @@ from pathlib import Path
 import typer
 
 from gfnn.cliutil import fail as _fail
+from gfnn.cliutil import int_list
 
 app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking, training curves.")
 
@@ -115,10 +116,7 @@ def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
     from gfnn.nn.bake import bake
     from gfnn.nn.predictor import Predictor
 
-    try:
-        dense = tuple(int(s) for s in sizes.replace("x", ",").split(",") if s.strip())
-    except ValueError:
-        _fail(f"--sizes must be comma-separated integers, got {sizes!r}")
+    dense = int_list(sizes, "--sizes")
     try:
         pred = load_model(file)
     except ModelFileError as exc:
