@@ -60,3 +60,28 @@ def test_cli_errors_are_clear(tmp_path):
     assert r.exit_code == 2 and "GFNN" in r.output
     r = runner.invoke(app, [])
     assert "info" in r.output and "export-onnx" in r.output
+
+
+def test_cli_names_bad_options_and_outputs(tmp_path):
+    """Review 3: an opset out of range, a folder as the .onnx, a file as the .bin folder, '5,x'
+    or a size-1 grid in --sizes, a run folder and a gesture model given as a model file."""
+    save_model(tmp_path / "m", example_predictor("cubic"))
+    m = str(tmp_path / "m.json")
+    (tmp_path / "dir.onnx").mkdir()
+    (tmp_path / "file").write_text("x")
+    for args, needle in ((["export-onnx", m, "--opset", "21", "--out", str(tmp_path / "a.onnx")], "--opset 21: opset must be"),
+                         (["export-onnx", m, "--out", str(tmp_path / "dir.onnx")], "a folder; give the .onnx"),
+                         (["export-bin", m, "--out", str(tmp_path / "file")], "a file; give the folder"),
+                         (["bake", m, "--sizes", "5,x", "--out", str(tmp_path / "b")], "expected comma-separated integers"),
+                         (["bake", m, "--sizes", "1", "--out", str(tmp_path / "b")], "holds one expert")):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 2 and needle in " ".join(r.output.split()), (args, r.output)
+        assert r.exception is None or isinstance(r.exception, SystemExit), r.exception
+    assert not (tmp_path / "a.onnx").exists() and not (tmp_path / "b.json").exists()
+    r = runner.invoke(app, ["bake", m, "--sizes", "2,2", "--out", str(tmp_path / "c")])
+    assert r.exit_code == 0 and "coarser than the model's grid" in r.output
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.json").write_text('{"format": "gfnn-gesture", "format_version": 1}')
+    r = runner.invoke(app, ["info", str(run)])
+    assert r.exit_code == 2 and "a gesture recogniser" in r.output and "gfnn gesture export" in r.output

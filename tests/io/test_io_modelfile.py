@@ -159,7 +159,7 @@ def test_directories_in_place_of_files(saved):
         load_model(jpath)
     jpath.unlink()
     jpath.mkdir()
-    with pytest.raises(ModelFileError, match=r"m\.json: model header is not a file"):
+    with pytest.raises(ModelFileError, match=r"m\.json: a folder without model\.json"):
         load_model(jpath)
 
 
@@ -209,8 +209,16 @@ def test_wrong_dtype_missing_and_extra_tensors(saved):
 
 
 def test_missing_files(tmp_path, saved):
-    with pytest.raises(ModelFileError, match="not found"):
+    with pytest.raises(ModelFileError, match=r"absent\.json: no such model file"):
         load_model(tmp_path / "absent")
+    run = tmp_path / "run"                            # a run folder: its model.json
+    run.mkdir()
+    with pytest.raises(ModelFileError, match=r"run: a folder without model\.json"):
+        load_model(run)
+    jpath, _ = saved
+    (run / "model.json").write_bytes(jpath.read_bytes())       # (its header names m.safetensors)
+    (run / "m.safetensors").write_bytes(jpath.with_suffix(".safetensors").read_bytes())
+    assert load_model(run).in_features == load_model(jpath).in_features
     (tmp_path / "m.onnx").write_bytes(b"\x08\x07")   # an export handed back: said so, not "m.onnx.json not found"
     with pytest.raises(ModelFileError, match=r"m\.onnx: not a gfnn model file \(a \.onnx file\)"):
         load_model(tmp_path / "m.onnx")

@@ -148,6 +148,8 @@ def test_errors_name_line_and_problem():
     _bad(SMALL.replace("CHANNELS 3 Xrotation", "CHANNELS 4 Xrotation"), "unknown channel 'End' on 'Head' .*line 12 declares 4",
          line=13)
     _bad(SMALL.replace("CHANNELS 1 Xrotation", "CHANNELS 9 Xrotation"), "9 channels", line=22)
+    _bad(SMALL.replace("CHANNELS 3 Xrotation", "CHANNELS 2 Xrotation"), r"after 'Head''s 2 declared channels "
+         r"\(CHANNELS count too small\?\)")
     _bad(SMALL.replace("CHANNELS 1 Xrotation", "CHANNELS x Xrotation"), "not an integer")
     # absurd or inconsistent frame counts: no allocation happens, the count is checked first
     _bad(SMALL.replace("Frames: 2", "Frames: 999999999999"), "exceeds the limit")

@@ -115,7 +115,33 @@ def test_cli_convert_dog_without_data(tmp_path):
     from gfnn.motion.cli import app
     r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["convert-dog", "--out", str(tmp_path / "o"),
                                  "--data", str(tmp_path / "nothing" / "dog")])
-    assert r.exit_code == 1 and "not found" in r.output
+    assert r.exit_code == 2 and "no such folder" in r.output and not (tmp_path / "o").exists()
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["convert-dog", "--out", str(tmp_path / "o"),
+                                 "--test-fraction", "1.5"])
+    assert r.exit_code == 2 and "--test-fraction" in r.output and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["contacts", "{x}", "--start", "100"], "past the end"),
+    (["contacts", "{x}", "--seconds", "-1"], "--seconds > 0"),
+    (["contacts", "{x}", "--units-per-cm", "0"], "must be > 0"),
+    (["render", "{x}", "--start", "100"], "past the end"),
+    (["render", "{x}", "--fps", "0"], "--fps"),
+    (["render", "{dir}"], "is a folder"),
+    (["contacts", "{dir}"], "is a folder"),
+])
+def test_cli_bad_windows_and_inputs_are_usage_errors(tmp_path, args, needle):
+    """An empty time window, a zero rate or scale, a folder named like a clip: exit 2 and a
+    message, not a traceback, a NaN contact fraction or an empty plot."""
+    from gfnn.motion.cli import app
+
+    x = save_bvh(random_motion(T=12, seed=0), tmp_path / "x.bvh")
+    (tmp_path / "d.bvh").mkdir()
+    args = [a.format(x=x, dir=tmp_path / "d.bvh") for a in args]
+    out = tmp_path / ("o.gif" if args[0] == "render" else "o.png")
+    r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*args, "--out", str(out)])
+    assert r.exit_code == 2 and needle in " ".join(r.output.split()), r.output
+    assert not out.exists() and r.exception is None or isinstance(r.exception, SystemExit)
 
 
 def test_render_cli_rejects_bad_output_cleanly(tmp_path):

@@ -125,7 +125,9 @@ def validate_header(h: Any, path) -> dict:
         raise ModelFileError(path, None, "header is not a JSON object")
     fmt = _req(h, "format", str, path)
     if fmt != FORMAT:
-        raise ModelFileError(path, "format", f"expected {FORMAT!r}, got {fmt!r}")
+        hint = {"gfnn-gesture": ": a gesture recogniser, which has its own file (`gfnn gesture export` makes its "
+                                "ONNX; docs/gesture.md)"}.get(fmt, "")
+        raise ModelFileError(path, "format", f"expected {FORMAT!r}, got {fmt!r}{hint}")
     ver = _req(h, "format_version", int, path)
     if ver > FORMAT_VERSION or ver < 1:
         raise ModelFileError(path, "format_version", f"version {ver} is not supported (this gfnn reads <= {FORMAT_VERSION})")
@@ -223,13 +225,21 @@ def validate_header(h: Any, path) -> dict:
 # reading (torch-free)
 # --------------------------------------------------------------------------------------
 def read_header(path: str | os.PathLike) -> tuple[dict, Path, Path]:
-    jpath, _ = model_paths(path)
+    """The validated header of a model file given as its ``.json``, its ``.safetensors``, its
+    stem, or a run folder holding ``model.json``."""
+    p = Path(path)
+    if p.is_dir():
+        if not (p / "model.json").is_file():
+            raise ModelFileError(p, None, "a folder without model.json: give the model file (or a run folder "
+                                 "that a trainer wrote)")
+        p = p / "model.json"
+    jpath, _ = model_paths(p)
     if not jpath.exists():
-        p = Path(path)
         if p.is_file() and p.suffix.lower() in (".onnx", ".bin", ".npz", ".pt", ".pth", ".ckpt", ".bvh"):
             raise ModelFileError(p, None, f"not a gfnn model file (a {p.suffix} file): give the model's .json "
                                  "header (or its .safetensors, or the stem)")
-        raise ModelFileError(jpath, None, "model header not found")
+        raise ModelFileError(jpath, None, "no such model file (give the model's .json, its .safetensors or "
+                             "the stem, or a run folder holding model.json)")
     if not jpath.is_file():
         raise ModelFileError(jpath, None, "model header is not a file")
     try:

@@ -225,6 +225,9 @@ def _parse_hierarchy(tk: _Tokens):
                 return names, parents, offsets, channels, end_sites
             if t.upper() == "ROOT":
                 raise tk.err("more than one ROOT is not supported")
+            if t.lower() in _CHANNELS and channels and channels[-1] is not None:
+                raise tk.err(f"unexpected {t!r} in the hierarchy: a channel name after {names[-1]!r}'s "
+                             f"{len(channels[-1])} declared channels (CHANNELS count too small?)")
             raise tk.err(f"unexpected {t!r} in the hierarchy")
         if not stack:
             raise tk.err("JOINT after the root was closed")

@@ -25,6 +25,8 @@ def load_clip(path: Path, fps: float | None = None):
     p = Path(path)
     if not p.exists():
         raise typer.BadParameter(f"{p} does not exist")
+    if p.is_dir():
+        raise typer.BadParameter(f"{p} is a folder: give one clip file (gfnn view plays a folder)")
     name = p.name.lower()
     try:
         if name.endswith(".bvh"):
@@ -36,6 +38,8 @@ def load_clip(path: Path, fps: float | None = None):
             return dog.load_joint_pos(p, fps=fps or 24.0)
     except ValueError as exc:  # BVHError included: it names the file and line
         raise typer.BadParameter(str(exc)) from None
+    except OSError as exc:
+        raise typer.BadParameter(f"{p}: cannot read ({exc.strerror or exc})") from None
     raise typer.BadParameter(f"{p}: expected .bvh, .npz (dog take) or *_joint_pos.txt")
 
 
@@ -62,6 +66,18 @@ def _feet_option(feet: str | None, names: list[str]) -> list[str]:
     if missing or not out:
         raise typer.BadParameter(f"feet {missing or out} not in the skeleton; joints: {names}")
     return out
+
+
+def _window(m, start: float, seconds: float) -> tuple[int, int]:
+    """Frames ``[a, b)`` of ``start`` and ``seconds`` in clip ``m``; a usage error (exit 2) when
+    the window is empty or the numbers are not usable."""
+    if not (start >= 0 and seconds > 0):
+        raise typer.BadParameter(f"--start must be >= 0 and --seconds > 0, got {start:g} and {seconds:g}")
+    a = int(round(start * m.fps))
+    if a >= m.num_frames:
+        raise typer.BadParameter(f"--start {start:g} s is at or past the end of {m.name or 'the clip'} "
+                                 f"({m.num_frames} frames, {m.num_frames / m.fps:.2f} s)")
+    return a, min(m.num_frames, a + max(1, int(round(seconds * m.fps))))
 
 
 def _labels(feet: list[str]) -> list[str]:
@@ -94,8 +110,10 @@ def render(
         raise typer.BadParameter(f"{out}: the output must end in .gif or .mp4", param_hint="--out")
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise typer.BadParameter(f"{out}: MP4 needs ffmpeg on PATH; write a .gif instead", param_hint="--out")
+    if not (fps > 0 and units_per_cm > 0):
+        raise typer.BadParameter(f"--fps and --units-per-cm must be > 0, got {fps:g} and {units_per_cm:g}")
     m = load_clip(clip)
-    m = m.trim(int(round(start * m.fps)))
+    m = m.trim(_window(m, start, seconds)[0])
     names = m.skeleton.names
     try:
         f = _feet_option(feet, names)
@@ -123,11 +141,12 @@ def contacts(
     """Foot-contact timeline of CLIP (like thesis fig. 4-1) to a PNG."""
     from gfnn.motion.render import foot_contacts, plot_contacts
 
+    if not units_per_cm > 0:
+        raise typer.BadParameter(f"must be > 0 (0.01 for metres), got {units_per_cm:g}", param_hint="--units-per-cm")
     m = load_clip(clip)
+    a, b = _window(m, start, seconds)
     f = _feet_option(feet, m.skeleton.names)
     c = foot_contacts(m, f, units_per_cm=units_per_cm)
-    a = int(round(start * m.fps))
-    b = a + int(round(seconds * m.fps))
     h = m.global_positions()[a:b][:, m.skeleton.indices(f), 1] if heights else None
     duty = c[a:b].mean(0)
     unit = "file units" if clip.name.lower().endswith(".bvh") else "cm"
@@ -148,14 +167,25 @@ def convert_dog_cmd(
     seed: int = typer.Option(0, help="seed of the take split"),
 ) -> None:
     """Convert the real dog clips (deduplicated) to BVH (cm, y up) with a take split."""
+    from gfnn.cliutil import fail
     from gfnn.motion.dog import convert_dog
 
+    if not 0 <= test_fraction < 1:
+        raise typer.BadParameter(f"must be in [0, 1), got {test_fraction:g}", param_hint="--test-fraction")
+    if not fps > 0:
+        raise typer.BadParameter(f"must be > 0, got {fps:g}", param_hint="--fps")
+    if data is not None and not data.is_dir():
+        fail(f"--data {data}: no such folder (the dog data: joint_pos/ and npz/ inside)")
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out}: a file, not a folder")
     typer.echo(f"reading and converting the dog clips to {fps:g} fps BVH...", err=True)
+    existed = out.exists()
     try:
         paths = convert_dog(out, data, fps=fps, test_fraction=test_fraction, seed=seed)
-    except FileNotFoundError as exc:
-        typer.echo(str(exc), err=True)
-        raise typer.Exit(1) from None
+    except (FileNotFoundError, ValueError) as exc:
+        if not existed and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()                          # no empty folder left behind
+        fail(str(exc))
     typer.echo(f"wrote {len(paths)} BVH files and split.json to {out}")
 
 

@@ -60,11 +60,18 @@ def export_onnx_cmd(file: Path = typer.Argument(..., help="model file"),
 
     from gfnn.io import ModelFileError, export_onnx, load_model
 
+    if out.is_dir():
+        _fail(f"--out {out}: a folder; give the .onnx file to write")
     try:
         pred = load_model(file)
     except ModelFileError as exc:
         _fail(str(exc))
-    path = export_onnx(pred, out, opset=opset)
+    try:
+        path = export_onnx(pred, out, opset=opset)
+    except ValueError as exc:             # an opset outside the supported range
+        _fail(f"--opset {opset}: {exc}")
+    except OSError as exc:
+        _fail(f"--out {out}: cannot write ({exc.strerror or exc})")
     msg = f"wrote {path} (opset {opset})"
     if check:
         import onnxruntime as ort
@@ -97,10 +104,14 @@ def export_bin_cmd(file: Path = typer.Argument(..., help="model file"),
     """Export raw little-endian .bin tensors + manifest.json for engine runtimes."""
     from gfnn.io import ModelFileError, export_bin
 
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: a file; give the folder to write the .bin files and manifest.json into")
     try:
         path = export_bin(file, out, float16=float16)
     except ModelFileError as exc:
         _fail(str(exc))
+    except OSError as exc:
+        _fail(f"--out {out}: cannot write ({exc.strerror or exc})")
     man = json.loads(path.read_text())
     sizes = ", ".join(f"{f} {v['bytes']:,} B" for f, v in man["files"].items())
     typer.echo(f"wrote {path} ({len(man['tensors'])} tensors; {sizes})")
@@ -109,7 +120,8 @@ def export_bin_cmd(file: Path = typer.Argument(..., help="model file"),
 @app.command("bake")
 def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
              sizes: str = typer.Option(..., "--sizes", help="dense grid sizes, e.g. 5,5 (one number: every dimension)"),
-             mode: str = typer.Option("linear", "--mode", help="linear or constant"),
+             mode: str = typer.Option("linear", "--mode", help="linear or constant (the runtimes of eq. 3.9-3.10); "
+                                                               "cubic resamples the cubic grid itself"),
              out: Path = typer.Option(..., "--out", help="output model file")) -> None:
     """Bake a cubic GFNN into a denser linear/constant grid (eq. 3.9-3.10) and save it."""
     from gfnn.io import ModelFileError, load_model, save_model
@@ -129,6 +141,12 @@ def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
     elif len(dense) != k:
         _fail(f"--sizes {sizes}: the model's grid has {k} dimension(s) ({'x'.join(map(str, pred.model.grid_sizes))}); "
               f"give {k} sizes or one for all")
+    if min(dense) < 2:
+        _fail(f"--sizes {sizes}: a dimension of size 1 holds one expert, which ignores that grid coordinate; give >= 2")
+    if any(d < s for d, s in zip(dense, pred.model.grid_sizes)):
+        typer.echo(f"note: --sizes {'x'.join(map(str, dense))} is coarser than the model's grid "
+                   f"({'x'.join(map(str, pred.model.grid_sizes))}) in some dimension: the bake loses detail "
+                   "(the thesis bakes denser grids)", err=True)
     try:
         baked = bake(pred.model, dense, mode)
     except (ValueError, TypeError) as exc:

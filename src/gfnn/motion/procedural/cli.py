@@ -28,8 +28,13 @@ def generate(
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from gfnn.cliutil import fail
     from gfnn.motion.procedural.generator import generate as _gen
 
+    if not minutes > 0:
+        raise typer.BadParameter(f"must be > 0, got {minutes:g}", param_hint="--minutes")
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out}: a file, not a folder (the BVH, labels and metadata go into the folder)")
     t0 = time.perf_counter()
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn()) as prog:
         task = prog.add_task("generating", total=1.0)
