@@ -132,3 +132,38 @@ def test_view_cli_takes_a_folder_for_its_clips(tmp_path, sword_take, monkeypatch
     (tmp_path / "empty").mkdir()
     r = CliRunner().invoke(app, ["view", str(tmp_path / "empty")])
     assert r.exit_code == 2 and "a folder with no .bvh or .npz files" in r.output
+
+
+def test_view_cli_skips_a_folders_other_npz_files(tmp_path, sword_take, monkeypatch):
+    """The folder `gfnn motion generate` writes holds a labels .npz beside the BVH: it is
+    skipped with a warning (the whole folder was refused); a file named on the command line
+    that is not a clip is still an error."""
+    from typer.testing import CliRunner
+
+    import gfnn.web.viewer as viewer
+    from gfnn.cli import app
+
+    pytest.importorskip("aiohttp")
+    save_bvh(to_motion(sword_take), tmp_path / "clip.bvh")
+    np.savez(tmp_path / "clip_labels.npz", contacts=np.zeros((4, 4)))
+    shown = {}
+    monkeypatch.setattr(viewer, "run_viewer", lambda clips, *a, **k: shown.setdefault("names", [c.name for c in clips]))
+    r = CliRunner().invoke(app, ["view", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    assert shown["names"] == ["clip"] and f"warning: skipped {tmp_path / 'clip_labels.npz'}" in r.output
+    r = CliRunner().invoke(app, ["view", str(tmp_path / "clip_labels.npz")])
+    assert r.exit_code == 2 and "cannot view" in r.output
+
+
+def test_a_dog_mocap_npz_plays(tmp_path):
+    """A dog take (positions, global quaternions, bone names: the real data's npz) plays in cm."""
+    from gfnn.motion.dog import DOG_JOINTS, DOG_PARENTS
+
+    T, J = 5, len(DOG_JOINTS)
+    rng = np.random.default_rng(0)
+    pos = np.cumsum(rng.normal(0, 0.05, (T, J, 3)), axis=0).astype(np.float32) + [0, 0.5, 0]
+    np.savez(tmp_path / "D1_test.npz", positions=pos, quaternions=np.tile([0, 0, 0, 1.0], (T, J, 1)).astype(np.float32),
+             bone_names=np.array(DOG_JOINTS), parent_indices=np.array(DOG_PARENTS, np.int32), framerate=np.array(60.0),
+             name=np.array("D1_test"))
+    clip = load_clip(tmp_path / "D1_test.npz")
+    assert clip.fps == 60.0 and clip.positions.shape == (T, J, 3)

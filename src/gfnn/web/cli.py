@@ -77,21 +77,27 @@ def view(
         _fail(f"--units must be auto, cm or m, got {units!r}")
     if not 0 < port < 65536:
         _fail(f"--port must be in 1-65535, got {port}")
-    paths: list[Path] = []
+    paths: list[tuple[Path, bool]] = []          # (file, named on the command line)
     for f in files:
         if f.is_dir():
             inside = sorted(q for q in f.iterdir() if q.suffix.lower() in (".bvh", ".npz") and q.is_file())
             if not inside:
                 _fail(f"cannot view: {f}: a folder with no .bvh or .npz files")
-            paths.extend(inside)
+            paths.extend((q, False) for q in inside)
         else:
-            paths.append(f)
+            paths.append((f, True))
     if len(paths) > _MAX_VIEW_CLIPS:
         _fail(f"cannot view: {len(paths)} clips; at most {_MAX_VIEW_CLIPS} play side by side (name the files)")
-    try:
-        clips = [load_clip(f, units) for f in paths]
-    except (ValueError, OSError) as exc:
-        _fail(f"cannot view: {exc}")
+    clips = []
+    for f, named in paths:
+        try:
+            clips.append(load_clip(f, units))
+        except (ValueError, OSError) as exc:
+            if named:
+                _fail(f"cannot view: {exc}")
+            typer.echo(f"warning: skipped {f}: {exc}", err=True)   # a folder's other files (e.g. labels)
+    if not clips:
+        _fail(f"cannot view: none of the {len(paths)} files in {', '.join(map(str, files))} is a clip")
     try:
         run_viewer(clips, host, port, print_fn=typer.echo)
     except FileNotFoundError as exc:

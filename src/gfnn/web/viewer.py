@@ -71,9 +71,21 @@ def _scale(units: str, positions: np.ndarray, path: Path) -> tuple[float, str]:
     return (100.0, "m") if extent < _METRE_EXTENT else (1.0, "cm")
 
 
+def _npz_fields(path: Path) -> set[str]:
+    """The array names in an ``.npz`` (empty when it is not a readable archive)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            return {n.removesuffix(".npy") for n in z.namelist()}
+    except (OSError, zipfile.BadZipFile):
+        return set()
+
+
 def load_clip(path, units: str = "auto") -> ViewClip:
-    """Load a BVH file or a sword take (``.npz``) for viewing; raises ``ValueError`` naming
-    the file for anything it cannot play."""
+    """Load a BVH file, a sword take (``.npz``) or a dog mocap take (``.npz`` with positions,
+    quaternions and bone names) for viewing; raises ``ValueError`` naming the file for
+    anything it cannot play."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
@@ -83,6 +95,10 @@ def load_clip(path, units: str = "auto") -> ViewClip:
         from gfnn.motion import load_bvh
 
         motion = load_bvh(path)
+    elif suffix == ".npz" and _npz_fields(path) >= {"positions", "quaternions", "bone_names"}:
+        from gfnn.motion.dog import load_npz as load_dog_npz     # a dog mocap take (cm, its own rate)
+
+        motion = load_dog_npz(path, fps=None)
     elif suffix == ".npz":
         from gfnn.sword.take import load_npz, to_motion
 
