@@ -18,7 +18,7 @@ app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw expo
 
 @app.command("info")
 def info(file: Path = typer.Argument(..., help="model file (.json, .safetensors or stem)"),
-         as_json: bool = typer.Option(False, "--json", help="print the header as JSON")) -> None:
+         as_json: bool = typer.Option(False, "--json", help="print as JSON: the header's format, model, gamma, layout and meta, the parameter count, tensor bytes and shapes")) -> None:
     """Validate a model file and describe it (architecture, grid, gamma, layouts, sizes)."""
     from gfnn.io.modelfile import ModelFileError, expected_tensors, read_model_file
 
@@ -160,7 +160,8 @@ def bake_cmd(file: Path = typer.Argument(..., help="cubic GFNN model file"),
 
 @app.command("curves")
 def curves_cmd(runs: list[Path] = typer.Argument(..., help="run folders (or their train_log.csv), one curve each"),
-               out: Path = typer.Option(Path("curves.png"), "--out", help="image to write (.png, .svg or .pdf)"),
+               out: Path = typer.Option(Path("curves.png"), "--out", help="image to write (.png, .svg or .pdf; default: "
+                                                                          "curves.png in the current folder)"),
                title: str = typer.Option("", "--title", help="figure title"),
                linear: bool = typer.Option(False, "--linear", help="linear loss axis (default: log)")) -> None:
     """Plot the training and validation losses of run folders side by side (any trainer's train_log.csv)."""

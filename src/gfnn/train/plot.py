@@ -74,10 +74,12 @@ def plot_curves(folders: Sequence[str | Path], out: str | Path, *, title: str = 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
     for n, (label, c) in enumerate(curves.items()):
         colour = f"C{n % 10}"
-        if len(c["step"]):
-            axes[0].plot(c["step"], c["loss"], color=colour, lw=1.0, label=label)
+        if len(c["step"]):      # (a run of a few rows gets markers: one row is no line)
+            axes[0].plot(c["step"], c["loss"], color=colour, lw=1.0, label=label,
+                         marker="o" if len(c["step"]) <= 3 else None, ms=4)
         if len(c["val_step"]):
-            axes[1].plot(c["val_step"], c["val_loss"], color=colour, lw=1.2,
+            axes[1].plot(c["val_step"], c["val_loss"], color=colour, lw=1.2, marker="o" if len(c["val_step"]) <= 3 else None,
+                         ms=4,
                          label=f"{label} (lowest {c['val_loss'].min():.4g} at step {int(c['val_step'][c['val_loss'].argmin()]):,})")
     axes[0].set_title("training data loss (mean over each logging window)", fontsize=9)
     axes[1].set_title("validation loss", fontsize=9)
