@@ -31,13 +31,13 @@ def _split(values: list[str] | None) -> list[str]:
 @app.command("synthetic")
 def synthetic(
     problem: list[str] = typer.Option(
-        None, "--problem", "-p",
+        None, "--problem", "-p", metavar="NAME[,NAME...]",
         help="rosenbrock, ackley, ackley_small, ackley_revised (repeat or comma-separate; default all)"),
     steps: int = typer.Option(100_000, "--steps", help="training steps per model (thesis: 100 000)"),
-    seeds: list[str] = typer.Option(None, "--seeds", help="seeds (repeat or comma-separate; default 0,1,2)"),
+    seeds: list[str] = typer.Option(None, "--seeds", metavar="SEED[,SEED...]", help="seeds (repeat or comma-separate; default 0,1,2)"),
     minmax_seeds: list[str] = typer.Option(
-        None, "--minmax-seeds", help="seeds of the min-max gamma variant (default: first seed; 'none' to skip)"),
-    grids: list[str] = typer.Option(None, "--grids", help="only these grid sides, e.g. 1,5 (1 = the MLP; default all)"),
+        None, "--minmax-seeds", metavar="SEED[,SEED...]|none", help="seeds of the min-max gamma variant (default: first seed; 'none' to skip)"),
+    grids: list[str] = typer.Option(None, "--grids", metavar="SIDE[,SIDE...]", help="only these grid sides, e.g. 1,5 (1 = the MLP; default all)"),
     out: Path = typer.Option(Path("runs/bench/synthetic"), "--out", help="folder for synthetic.json and job records"),
     data: Path = typer.Option(None, "--data", help="stored datasets (default: the repo's benchmarks/data/synthetic)"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
