@@ -10,7 +10,7 @@ from typing import Iterator, NoReturn
 import typer
 
 __all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "note_no_validation", "loss_text",
-           "warnings_as_lines", "int_list", "FORCE"]
+           "warnings_as_lines", "int_list", "output_file", "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -38,6 +38,16 @@ def note_no_validation(val, val_fraction: float, takes) -> None:
     if not val:
         typer.echo(f"no validation takes: --val-fraction {val_fraction} of {takes} take(s) holds out none "
                    "(the run reports training loss only)", err=True)
+
+
+def output_file(path: Path, opt: str, *suffixes: str) -> None:
+    """Stop (exit 2) before any work when ``path``, a file a command will write, is an existing
+    folder or (given ``suffixes``) does not end in one of them."""
+    path = Path(path)
+    if path.is_dir():
+        fail(f"{opt} {path}: a folder; give the file to write (e.g. {path / ('out' + (suffixes[0] if suffixes else ''))})")
+    if suffixes and path.suffix.lower() not in suffixes:
+        fail(f"{opt} {path}: the file must end in {' or '.join(suffixes)}")
 
 
 def int_list(text: str, what: str, *, positive: bool = True, sizes: bool = True) -> tuple[int, ...]:

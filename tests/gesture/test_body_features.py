@@ -313,3 +313,19 @@ def test_a_take_in_the_wrong_unit_is_warned_about(tmp_path):
     assert scale_problem(high) is None
     lost = Recording(rec.positions, rec.rotations, rec.labels, rec.progress, valid=np.zeros((10, 3), bool))
     assert scale_problem(lost) is None                              # nothing tracked: nothing to judge
+
+
+def test_a_dropped_csv_row_is_named_with_its_fix(tmp_path):
+    """A row missing from a 90 Hz CSV (a dropped tracking frame) is an uneven step: the error
+    says how many frames are missing and that empty pose cells stand for them; an irregular
+    step asks for resampling."""
+    pose = [0, 160, 0, 0, 0, 0, 1] + [10, 120, 40, 0, 0, 0, 1] * 2
+    rows = [[i / 90, *pose, "none", 0] for i in range(12) if i != 6]
+    p = tmp_path / "take.csv"
+    p.write_text(_csv(rows))
+    with pytest.raises(RecordingError, match=r"line 8: uneven time step .*about 1 missing frame\(s\) here: add"):
+        load_csv(p)
+    rows = [[i / 90 + (0.004 if i == 6 else 0), *pose, "none", 0] for i in range(12)]
+    p.write_text(_csv(rows))
+    with pytest.raises(RecordingError, match="resample the recording"):
+        load_csv(p)

@@ -91,7 +91,7 @@ def test_errors_are_clear(workspace, tmp_path):
                             str(tmp_path / "empty")])
     assert r.exit_code == 2 and "no *.npz or *.csv" in r.output
     r = runner.invoke(app, ["gesture", "evaluate", str(tmp_path / "missing.json")])
-    assert r.exit_code == 2 and "not found" in r.output
+    assert r.exit_code == 2 and "no such model file" in r.output
     r = runner.invoke(app, ["gesture", "evaluate", str(workspace / "run" / "model.json"), "--label-onset", "later"])
     assert r.exit_code == 2 and "label_onset" in r.output
     r = runner.invoke(app, ["gesture", "train", "--out", str(tmp_path / "y"), "--data", str(workspace / "takes"),
@@ -117,7 +117,8 @@ def test_from_bvh(tmp_path, arms):
     r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "a.npz"), "--segments",
                             str(tmp_path / "s.csv")])
     assert r.exit_code == 0, r.output
-    assert "1 gestures" in r.output and (tmp_path / "a.npz").exists() and "warning" not in r.output
+    assert "1 gesture" in r.output and "1 gestures" not in r.output and (tmp_path / "a.npz").exists()
+    assert "warning" not in r.output
     r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "m.npz"), "--units", "m"])
     assert r.exit_code == 0 and f"warning: {tmp_path / 'a.bvh'}: the hands are a median" in r.output   # cm read as m
     r = runner.invoke(app, ["gesture", "from-bvh", str(tmp_path / "a.bvh"), str(tmp_path / "b.npz"), "--head", "Nope"])
@@ -141,3 +142,18 @@ def test_train_says_when_a_take_looks_like_metres(workspace, tmp_path):
     assert r.exit_code == 0, r.output
     assert f"warning: {takes / 't0.csv'}: the hands are a median" in r.output and "--units m" in r.output
     assert "RecordingWarning" not in r.output
+
+
+def test_a_run_folder_and_output_paths(workspace, tmp_path):
+    """Review 4: the gesture commands take the run folder as the model, as fight does; an
+    output path that is a folder or has the wrong suffix is named before any work."""
+    run = workspace / "run"
+    r = runner.invoke(app, ["gesture", "evaluate", str(run), "--test", str(workspace / "takes"), "--json"])
+    assert r.exit_code == 0, r.output
+    (tmp_path / "d").mkdir()
+    for args, needle in ((["export", str(run), "--onnx", str(tmp_path / "d")], "a folder; give the file"),
+                         (["export", str(run), "--onnx", str(tmp_path / "m.bin")], "must end in .onnx"),
+                         (["plot", str(run), str(next((workspace / "takes").glob("*.npz"))), "--out", str(tmp_path / "d")],
+                          "a folder; give the file")):
+        r = runner.invoke(app, ["gesture", *args])
+        assert r.exit_code == 2 and needle in r.output, (args, r.output)

@@ -168,7 +168,7 @@ def test_model_file_errors_name_the_field(trained, tmp_path):
     p.write_text(json.dumps(h))
     with pytest.raises(ModelFileError, match="model.kernel"):
         load_gesture_model(p, verify=False)
-    with pytest.raises(ModelFileError, match="not found"):
+    with pytest.raises(ModelFileError, match="no such model file"):
         load_gesture_model(tmp_path / "nothing")
 
 

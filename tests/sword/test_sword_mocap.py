@@ -136,10 +136,10 @@ def test_the_cli_writes_a_take_that_trains(tmp_path):
     assert rt.header["meta"]["sword"]["joints"] == list(JOINTS)          # the toy rig is the thesis's
     check_sword_runtime(rt, joints=JOINTS)
     other = ["Pelvis" if j == "Hips" else j for j in JOINTS]
-    with pytest.raises(ValueError, match=r"trained on another skeleton \(joints Hips vs Pelvis"):
+    with pytest.raises(ValueError, match=r"trained on another skeleton \(25 joints against the character's 25; Hips vs Pelvis"):
         check_sword_runtime(rt, joints=other)
     r = runner.invoke(app, [*args[:3], str(tmp_path / "all.npz"), *args[4:]])      # the finger kept: 26 joints
-    assert r.exit_code == 0 and "sized for 25 joints and this take has 26" in r.output
+    assert r.exit_code == 0 and "this rig (26 joints)" in r.output and "refuse it" in r.output
 
 
 @pytest.mark.parametrize("text,frames,match", [
@@ -224,3 +224,61 @@ def test_real_bvh_clips_convert(tmp_path):
                                np.linalg.norm(src[:, 1:] - src[:, par[1:]], axis=-1), atol=1e-6)
     back = load_npz(save_npz(take, tmp_path / "slash.npz"))
     np.testing.assert_allclose(back.positions, take.positions)
+
+
+def test_a_rig_of_other_joints_trains_evaluates_and_rolls_out(tmp_path):
+    """Review 4: a rig without the thesis's 25 joints trained nowhere (the features were sized
+    for 25). Now the training takes' joint count sizes the model, evaluate and rollout read it
+    from the model file, and a take of another skeleton is named, not a traceback."""
+    take = toy_take(4, frames=120)
+    char, pl = capture(take)
+    save_bvh(char, tmp_path / "f.bvh")
+    save_bvh(pl, tmp_path / "p.bvh")
+    data = tmp_path / "takes"
+    data.mkdir()
+    keep = ",".join(n for n in char.skeleton.names if n not in ("LeftFinger", "HeadEnd", "LeftToeBase"))
+    base = ["sword", "from-bvh", str(tmp_path / "f.bvh")]
+    rig = ["--player", str(tmp_path / "p.bvh"), "--player-hilt", "PHilt", "--player-tip", "PTip", "--hilt", "Blade",
+           "--tip", "BladeEnd", "--chest", "Chest", "--units", "m"]
+    r = runner.invoke(app, [*base, str(data / "t.npz"), *rig, "--joints", keep])
+    assert r.exit_code == 0 and "23 joints" in r.output and "refuse it" in r.output, r.output
+    assert load_npz(data / "t.npz").name == "t"                      # named after the file written
+    r = runner.invoke(app, ["sword", "train", "--data", str(data), "--out", str(tmp_path / "run"), "--steps", "2",
+                            "--val-fraction", "0", "--model", "mlp"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["sword", "evaluate", str(tmp_path / "run"), "--test", str(data), "--json"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["sword", "rollout", str(tmp_path / "run"), str(data / "t.npz"), str(tmp_path / "r.bvh")])
+    assert r.exit_code == 0 and load_bvh(tmp_path / "r.bvh").num_joints == 23, r.output
+    # a take of the thesis's skeleton against the 23-joint model: named
+    save_npz_take = tmp_path / "full.npz"
+    r = runner.invoke(app, [*base, str(save_npz_take), *rig, "--joints",
+                            ",".join(n for n in char.skeleton.names if n != "LeftFinger")])
+    assert r.exit_code == 0
+    r = runner.invoke(app, ["sword", "rollout", str(tmp_path / "run"), str(save_npz_take), str(tmp_path / "x.bvh")])
+    assert r.exit_code == 2 and "is not of the skeleton" in r.output and "23 joints" in r.output
+
+
+def test_sword_commands_name_bad_takes_and_outputs(tmp_path):
+    take = toy_take(5, frames=60)
+    char, pl = capture(take)
+    save_bvh(char, tmp_path / "f.bvh")
+    save_bvh(pl, tmp_path / "p.bvh")
+    (tmp_path / "dir").mkdir()
+    rig = ["--player", str(tmp_path / "p.bvh"), "--player-hilt", "PHilt", "--player-tip", "PTip", "--hilt", "Blade",
+           "--tip", "BladeEnd", "--chest", "Chest"]
+    for out, needle in ((tmp_path / "dir", "a folder; give the file"), (tmp_path / "t.bvh", "must end in .npz")):
+        r = runner.invoke(app, ["sword", "from-bvh", str(tmp_path / "f.bvh"), str(out), *rig, "--units", "m"])
+        assert r.exit_code == 2 and needle in r.output, r.output
+    r = runner.invoke(app, ["sword", "from-bvh", str(tmp_path / "f.bvh"), str(tmp_path / "big.npz"), *rig])
+    assert r.exit_code == 0 and "tall at its first frame" in r.output and "--units m" in r.output   # metres read as cm
+    attack = tmp_path / "atk"
+    attack.mkdir()
+    r = runner.invoke(app, ["sword", "from-bvh", str(tmp_path / "f.bvh"), str(attack / "a.npz"), "--hilt", "Blade",
+                            "--tip", "BladeEnd", "--chest", "Chest", "--units", "m", "--kind", "attack"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["sword", "train", "--data", str(attack), "--out", str(tmp_path / "run"), "--steps", "1"])
+    assert r.exit_code == 2 and "a.npz: an attack clip" in r.output and "Traceback" not in r.output
+    r = runner.invoke(app, ["sword", "train", "--data", str(attack), "--out", str(tmp_path / "run"), "--steps", "1",
+                            "--val-fraction", "-0.5"])
+    assert r.exit_code == 2 and "--val-fraction must be in [0, 1)" in r.output

@@ -19,7 +19,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, loss_text, note_no_validation, refuse_to_replace, warnings_as_lines
+from gfnn.cliutil import FORCE, loss_text, note_no_validation, output_file, refuse_to_replace, warnings_as_lines
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -62,6 +62,7 @@ def from_bvh(
     from gfnn.motion import load_bvh
     from gfnn.motion.bvh import BVHError
 
+    output_file(out, "out", ".npz")
     try:
         rec = recording_from_motion(load_bvh(bvh), head, left, right, units=units, segments=segments)
     except KeyError as exc:   # a --head/--left/--right joint the clip lacks (str() of a KeyError is its repr)
@@ -72,7 +73,8 @@ def from_bvh(
         typer.echo(f"warning: {problem}", err=True)
     save_npz(rec, out)
     n = len([s for s in rec.segments() if s[0] != 8])
-    typer.echo(f"wrote {out}: {rec.seconds:.1f} s at {rec.fps:.0f} Hz, joints {', '.join(rec.meta['joints'])}, {n} gestures")
+    typer.echo(f"wrote {out}: {rec.seconds:.1f} s at {rec.fps:.0f} Hz, joints {', '.join(rec.meta['joints'])}, "
+               f"{n} gesture{'' if n == 1 else 's'}")
 
 
 def _data(data: Optional[Path], seed: int, val_fraction: float, label_onset: str = "windup", units: str = "cm"):
@@ -148,6 +150,8 @@ def evaluate(
     from gfnn.gesture.runtime import load_gesture_model
     from gfnn.io.modelfile import ModelFileError
 
+    if out is not None:
+        output_file(out, "--out", ".json")
     try:
         m = load_gesture_model(model)
         with warnings_as_lines():
@@ -180,6 +184,7 @@ def export(
     from gfnn.gesture.export import export_gesture_onnx
     from gfnn.io.modelfile import ModelFileError
 
+    output_file(onnx, "--onnx", ".onnx")
     try:
         p = export_gesture_onnx(model, onnx, opset)
     except (ModelFileError, ValueError) as exc:
@@ -191,21 +196,25 @@ def export(
 def plot(
     model: Path = typer.Argument(..., help="model.json of a trained recogniser"),
     take: Path = typer.Argument(..., help="a take (.npz or .csv)"),
-    out: Path = typer.Option(Path("gesture_take.png"), help="output PNG"),
+    out: Path = typer.Option(Path("gesture_take.png"), help="output image (.png, .jpg, .svg or .pdf)"),
     seconds: float = typer.Option(20.0, help="plot the first this many seconds"),
+    units: str = typer.Option("cm", help="length unit of a CSV take, cm or m (.npz takes are cm)"),
 ) -> None:
     """Timeline of true vs recognised gestures and progress for one take."""
     from gfnn.gesture.evaluate import predict_take
     from gfnn.gesture.plots import plot_take
-    from gfnn.gesture.recording import RecordingError, load_csv, load_npz
+    from gfnn.gesture.recording import RecordingError, load_csv, load_npz, scale_problem
     from gfnn.gesture.runtime import load_gesture_model
     from gfnn.io.modelfile import ModelFileError
 
+    output_file(out, "--out", ".png", ".jpg", ".jpeg", ".svg", ".pdf")
     try:
         m = load_gesture_model(model)
-        rec = load_npz(take) if take.suffix == ".npz" else load_csv(take)
+        rec = load_npz(take) if take.suffix == ".npz" else load_csv(take, units=units)
     except (RecordingError, ModelFileError) as exc:
         _fail(str(exc))
+    if (problem := scale_problem(rec)) is not None:
+        typer.echo(f"warning: {problem}", err=True)
     pred, _, prog = predict_take(m, rec)
     plot_take(rec, pred, prog, out, seconds=seconds)
     typer.echo(f"wrote {out}")

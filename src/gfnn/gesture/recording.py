@@ -319,8 +319,11 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     step = float(np.median(dt))
     if np.any(np.abs(dt - step) > 0.1 * step):
         i = int(np.flatnonzero(np.abs(dt - step) > 0.1 * step)[0])
-        raise RecordingError(f"{path}: line {lines[i + 1]}: uneven time step ({dt[i]:.5f} s, median {step:.5f} s); "
-                             "resample the recording to a fixed rate first")
+        k = dt[i] / step
+        hint = (f"about {round(k) - 1} missing frame(s) here: add that many rows with empty pose cells"
+                if k > 1.5 and abs(k - round(k)) < 0.1 else "resample the recording to a fixed rate first")
+        raise RecordingError(f"{path}: line {lines[i + 1]}: uneven time step ({dt[i]:.5f} s, median {step:.5f} s, "
+                             f"within 10 % wanted); {hint}")
     rate = float(fps) if fps is not None else 1.0 / step
     if fps is None and abs(rate - round(rate)) < 1e-3 * rate:
         rate = float(round(rate))  # 90 Hz, not 90.00000000004 from the timestamps' rounding

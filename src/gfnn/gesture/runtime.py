@@ -40,7 +40,7 @@ from gfnn.fsutil import atomic_write_bytes
 from gfnn.gesture.arch import ARCHITECTURES, layer_geometry, receptive_field
 from gfnn.gesture.body import TAU_THESIS, BodyFilter
 from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, features_from_body, hand_in_body
-from gfnn.io.modelfile import ModelFileError, model_paths, sha256_file
+from gfnn.io.modelfile import ModelFileError, model_file_of, model_paths, sha256_file
 
 FORMAT = "gfnn-gesture"
 FORMAT_VERSION = 1
@@ -145,14 +145,15 @@ class GestureModel:
 
 
 def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureModel:
-    """Read and validate a gesture model file (``.json``, ``.safetensors`` or the stem)."""
+    """Read and validate a gesture model file (``.json``, ``.safetensors``, the stem, or a run
+    folder holding ``model.json``)."""
     from safetensors.numpy import load_file
 
-    jpath, spath = model_paths(path)
+    jpath, spath = model_paths(model_file_of(path))
     try:
         header = json.loads(jpath.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ModelFileError(jpath, None, "header file not found") from None
+        raise ModelFileError(jpath, None, "no such model file (give the model's .json, or its run folder)") from None
     except (OSError, ValueError) as exc:  # ValueError: bad JSON or bytes that are not UTF-8
         raise ModelFileError(jpath, None, f"not a readable JSON header ({exc})") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:

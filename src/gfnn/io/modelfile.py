@@ -224,15 +224,22 @@ def validate_header(h: Any, path) -> dict:
 # --------------------------------------------------------------------------------------
 # reading (torch-free)
 # --------------------------------------------------------------------------------------
-def read_header(path: str | os.PathLike) -> tuple[dict, Path, Path]:
-    """The validated header of a model file given as its ``.json``, its ``.safetensors``, its
-    stem, or a run folder holding ``model.json``."""
+def model_file_of(path: str | os.PathLike) -> Path:
+    """``path``, or for a run folder its ``model.json`` (a folder without one is a
+    :class:`ModelFileError`). Every model loader (gfnn, gesture) takes either."""
     p = Path(path)
     if p.is_dir():
         if not (p / "model.json").is_file():
             raise ModelFileError(p, None, "a folder without model.json: give the model file (or a run folder "
                                  "that a trainer wrote)")
-        p = p / "model.json"
+        return p / "model.json"
+    return p
+
+
+def read_header(path: str | os.PathLike) -> tuple[dict, Path, Path]:
+    """The validated header of a model file given as its ``.json``, its ``.safetensors``, its
+    stem, or a run folder holding ``model.json``."""
+    p = model_file_of(path)
     jpath, _ = model_paths(p)
     if not jpath.exists():
         if p.is_file() and p.suffix.lower() in (".onnx", ".bin", ".npz", ".pt", ".pth", ".ckpt", ".bvh"):

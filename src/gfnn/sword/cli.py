@@ -17,7 +17,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, loss_text, note_no_validation, refuse_to_replace
+from gfnn.cliutil import FORCE, loss_text, note_no_validation, output_file, refuse_to_replace
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -58,8 +58,8 @@ def from_bvh(
     hilt: str = typer.Option("SwordHilt", help="the character's sword hilt joint"),
     tip: str = typer.Option("SwordTip", help="the character's sword tip joint (a child of the hilt)"),
     chest: str = typer.Option("Spine2", help="the character's chest joint (the sword angles' origin)"),
-    joints: str = typer.Option("", help="comma-separated character joints to keep (default: all; the model "
-                                        "wants 25, among them the hilt, tip, chest and root)"),
+    joints: str = typer.Option("", help="comma-separated character joints to keep (default: all; among them the "
+                                        "hilt, tip, chest and root; the fight's fighter has the thesis's 25)"),
     strikes: Optional[Path] = typer.Option(None, help="CSV of the player's strikes: a header row "
                                                       "label,windup_s,cut_s,end_s, then one row per strike"),
     kind: str = typer.Option("defence", help="defence (training data) or attack (a clip the framework replays)"),
@@ -69,26 +69,53 @@ def from_bvh(
     """Make a sword take from two-actor mocap (character and player), for training on your own data."""
     from gfnn.motion import load_bvh
     from gfnn.motion.bvh import BVHError
-    from gfnn.sword.features import SwordSpec
-    from gfnn.sword.mocap import take_from_motion
+    from gfnn.sword.mocap import height_problem, take_from_motion
+    from gfnn.sword.skeleton import JOINTS
     from gfnn.sword.take import SwordTakeError, save_npz
 
+    output_file(out, "--out", ".npz")
     if player is not None and (player_hilt is None or player_tip is None):
         _fail("--player needs --player-hilt and --player-tip: the player clip's sword joints")
     try:
-        take = take_from_motion(load_bvh(character), load_bvh(player) if player is not None else None,
-                                player_hilt=player_hilt, player_tip=player_tip, hilt=hilt, tip=tip, chest=chest,
-                                joints=[j.strip() for j in joints.split(",") if j.strip()] or None, units=units,
-                                strikes=strikes, kind=kind, forward=forward)
+        char = load_bvh(character)
+        pl = load_bvh(player) if player is not None else None
+        take = take_from_motion(char, pl, player_hilt=player_hilt, player_tip=player_tip, hilt=hilt, tip=tip,
+                                chest=chest, joints=[j.strip() for j in joints.split(",") if j.strip()] or None,
+                                units=units, strikes=strikes, kind=kind, forward=forward, name=out.stem)
     except (SwordTakeError, BVHError, ValueError, OSError) as exc:
         _fail(str(exc))
+    if (problem := height_problem(take, where=str(character))) is not None:
+        typer.echo(f"warning: {problem}", err=True)
     save_npz(take, out)
-    j, want = len(take.skeleton), SwordSpec().joints
-    typer.echo(f"wrote {out}: {take.num_frames} frames at {take.fps:g} fps, {j} joints, {len(take.strikes)} strikes, "
-               f"player sword tracked in {take.player_valid.mean():.0%} of the frames")
-    if j != want:
-        typer.echo(f"warning: the sword model's features are sized for {want} joints and this take has {j}: "
-                   f"choose {want} with --joints to train on it", err=True)
+    j = len(take.skeleton)
+    cut = ""
+    if pl is not None and abs(char.num_frames / char.fps - pl.num_frames / pl.fps) > 1.0 / take.fps:
+        cut = (f" (cut to the shorter clip: the character's is {char.num_frames / char.fps:.2f} s, the player's "
+               f"{pl.num_frames / pl.fps:.2f} s)")
+    typer.echo(f"wrote {out}: {take.num_frames} frames at {take.fps:g} fps{cut}, {j} joints, "
+               f"{_count(len(take.strikes), 'strike')}, player sword tracked in {take.player_valid.mean():.0%} of "
+               "the frames")
+    if list(take.skeleton.names) != list(JOINTS):
+        typer.echo(f"note: a model trained on this rig ({j} joints) trains, evaluates and rolls out on its takes; "
+                   f"gfnn fight and gfnn serve play the thesis's {len(JOINTS)}-joint fighter and refuse it", err=True)
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _spec_checked(model_path, rt, takes) -> "SwordSpec":
+    """The spec model ``rt`` was trained with, after checking that ``takes`` are of its skeleton
+    (exit 2 naming the take and the model otherwise)."""
+    from gfnn.sword.features import SwordSpec
+
+    spec = SwordSpec.of_model(rt)
+    trained = (((getattr(rt, "header", None) or {}).get("meta") or {}).get("sword") or {}).get("joints")
+    for t in takes:
+        if len(t.skeleton) != spec.joints or (trained and list(t.skeleton.names) != list(trained)):
+            _fail(f"take {t.name!r} ({len(t.skeleton)} joints) is not of the skeleton {model_path} was trained on "
+                  f"({spec.joints} joints{': ' + ', '.join(trained[:4]) + ', ...' if trained else ''})")
+    return spec
 
 
 def _data(data: Optional[Path], seed: int, val_fraction: float):
@@ -118,10 +145,13 @@ def train(
     val_fraction: float = typer.Option(0.1, help="with --data: share of takes held out for validation"),
 ) -> None:
     """Train the defence model with the thesis's settings (Adam 1e-4, dropout 0.3, L2 100, eq. 5.11)."""
+    from gfnn.sword.features import SwordSpec
     from gfnn.sword.take import SwordTakeError
     from gfnn.sword.train import SwordTrainConfig, train_sword
 
     refuse_to_replace(out, resume=resume, force=force)
+    if not 0 <= val_fraction < 1:
+        _fail(f"--val-fraction must be in [0, 1), got {val_fraction:g}")
     try:
         cfg = SwordTrainConfig(model=model, steps=steps, seed=seed, num_threads=threads,
                                checkpoint_every=min(5000, steps), val_every=min(5000, steps),
@@ -130,7 +160,11 @@ def train(
     except (SwordTakeError, ValueError) as exc:
         _fail(str(exc))
     note_no_validation(val, val_fraction, info.get("takes"))
-    run = train_sword(cfg, tr, out, val, resume=resume, meta={"data": info})
+    spec = SwordSpec(joints=len(tr[0].skeleton))       # the thesis's 25, or your rig's (docs/sword.md)
+    try:
+        run = train_sword(cfg, tr, out, val, spec=spec, resume=resume, meta={"data": info})
+    except (SwordTakeError, ValueError) as exc:      # e.g. a take too short for one example
+        _fail(str(exc))
     typer.echo(f"trained {run['steps']} steps (loss {run['loss']:.4f}, val {loss_text(run['val_loss'])}); "
                f"model: {run['model_file']}")
 
@@ -150,12 +184,14 @@ def evaluate(
     from gfnn.sword.evaluate import evaluate_rollouts
     from gfnn.sword.take import SwordTakeError
 
+    if out is not None:
+        output_file(out, "--out", ".json")
     try:
         m = load_runtime(model)
         takes = load_takes(test) if test else procedural_split(SwordDataConfig(seed=seed), "test")
     except (SwordTakeError, ModelFileError, ValueError) as exc:
         _fail(str(exc))
-    res = evaluate_rollouts(m, takes)
+    res = evaluate_rollouts(m, takes, spec=_spec_checked(model, m, takes))
     if out:
         write_json(out, res)
     if as_json:
@@ -188,12 +224,18 @@ def rollout(
     from gfnn.sword.runtime import rollout as run
     from gfnn.sword.take import SwordTake, SwordTakeError, load_npz, to_motion
 
+    output_file(out, "out", ".bvh")
     try:
         m = load_runtime(model)
         tk = load_npz(take)
     except (SwordTakeError, ModelFileError, ValueError) as exc:
         _fail(str(exc))
-    res = run(m, [tk])
+    if not tk.player_valid.any():
+        _fail(f"{take}: the player's sword is never tracked: nothing drives the defence (a {tk.kind} clip?)")
+    try:
+        res = run(m, [tk], spec=_spec_checked(model, m, [tk]))
+    except ValueError as exc:                          # e.g. a take too short to start from
+        _fail(f"{take}: {exc}")
     syn = SwordTake(tk.skeleton, res.positions[0], np.asarray(res.rotations[0]), tk.player_hilt, tk.player_tip,
                     tk.player_valid, tk.strikes, tk.kind, tk.fps, f"{tk.name}_synthesised", tk.meta)
     save_bvh(to_motion(syn), out)

@@ -76,12 +76,26 @@ def procedural_split(cfg: SwordDataConfig, split: str) -> list[SwordTake]:
 
 
 def load_takes(folder: str | Path) -> list[SwordTake]:
-    """Every ``*.npz`` take in ``folder`` (sorted by name); errors name the file."""
+    """Every ``*.npz`` take in ``folder`` (sorted by name), checked as the training and
+    evaluation data they are: defence takes whose player's sword is tracked somewhere, all of
+    one skeleton. Errors name the file."""
     folder = Path(folder)
     if not folder.is_dir():
         raise SwordTakeError(f"{folder}: no such folder (give the folder of .npz takes: gfnn sword generate, "
-                             "or your own as gfnn.sword.take.SwordTake)")
+                             "gfnn sword from-bvh, or your own as gfnn.sword.take.SwordTake)")
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise SwordTakeError(f"{folder}: no .npz takes found")
-    return [load_npz(f) for f in files]
+    takes = []
+    for f in files:
+        t = load_npz(f)
+        if t.kind != "defence":
+            raise SwordTakeError(f"{f}: {'an' if t.kind[0] in 'aeiou' else 'a'} {t.kind} clip; training and evaluation use defence takes (a character "
+                                 "defending against a tracked player): move it out of the folder")
+        if not t.player_valid.any():
+            raise SwordTakeError(f"{f}: the player's sword is never tracked, so the take gives no example")
+        if takes and list(t.skeleton.names) != list(takes[0].skeleton.names):
+            raise SwordTakeError(f"{f}: its skeleton ({len(t.skeleton)} joints) is not that of {files[0].name} "
+                                 f"({len(takes[0].skeleton)} joints): one model animates one skeleton")
+        takes.append(t)
+    return takes

@@ -74,6 +74,19 @@ class SwordSpec:
         return {"step": self.step, "joints": self.joints, "box_size_cm": list(self.box_size_cm),
                 "box_near_cm": self.box_near_cm, "grid": list(self.grid)}
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "SwordSpec":
+        """The spec :meth:`to_dict` wrote (a model file's ``meta.sword.spec``)."""
+        return cls(step=int(d["step"]), joints=int(d["joints"]), box_size_cm=tuple(float(v) for v in d["box_size_cm"]),
+                   box_near_cm=float(d["box_near_cm"]), grid=tuple(int(v) for v in d["grid"]))
+
+    @classmethod
+    def of_model(cls, rt) -> "SwordSpec":
+        """The spec a defence model was trained with (its file's ``meta.sword.spec``; the thesis's
+        when the file does not record one)."""
+        d = (((getattr(rt, "header", None) or {}).get("meta") or {}).get("sword") or {}).get("spec")
+        return cls.from_dict(d) if d else cls()
+
 
 def input_layout(spec: SwordSpec = SwordSpec()) -> FeatureLayout:
     j = spec.joints

@@ -46,11 +46,31 @@ from gfnn.motion.skeleton import Motion, Skeleton
 from gfnn.sword.features import CHEST
 from gfnn.sword.take import FPS, KINDS, SWORD_HILT, SWORD_TIP, Strike, SwordTake, SwordTakeError
 
-__all__ = ["take_from_motion", "read_strikes", "subset_skeleton", "FORWARD_AXES"]
+__all__ = ["take_from_motion", "read_strikes", "subset_skeleton", "height_problem", "FORWARD_AXES",
+           "PLAUSIBLE_HEIGHT_CM"]
 
 #: ``forward`` choices: the capture axis the character faces when no player clip gives it.
 FORWARD_AXES: dict[str, tuple[float, float, float]] = {
     "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0)}
+
+
+#: A fighter's height (the body's vertical extent at the first frame, cm) outside this range is
+#: not a person's: the take's ``units`` are probably wrong.
+PLAUSIBLE_HEIGHT_CM: tuple[float, float] = (50.0, 300.0)
+
+
+def height_problem(take: SwordTake, where: str | None = None) -> str | None:
+    """What looks wrong with a converted take's length unit, or ``None``: the vertical extent
+    of the character's body (its joints other than the sword's) at the first frame against
+    :data:`PLAUSIBLE_HEIGHT_CM` (a cm clip read as metres is 100 times too tall)."""
+    body = [i for i, n in enumerate(take.skeleton.names) if n not in (SWORD_HILT, SWORD_TIP)]
+    y = take.positions[0, body, 1]
+    h = float(y.max() - y.min())
+    lo, hi = PLAUSIBLE_HEIGHT_CM
+    if lo <= h <= hi:
+        return None
+    hint = "is the clip in metres? pass --units m" if h < lo else "is the clip in cm read as metres (--units cm)?"
+    return f"{where or take.name}: the character is {h:.4g} cm tall at its first frame (a person: 100-200): {hint}"
 
 
 def subset_skeleton(sk: Skeleton, keep: Sequence[int]) -> Skeleton:

@@ -112,6 +112,14 @@ def check_sword_runtime(rt, spec: SwordSpec = SwordSpec(), joints=None) -> None:
     in its file by ``gfnn sword train``; a file without the record is not checked)."""
     from gfnn.sword.features import input_layout
 
+    header = getattr(rt, "header", None) or {}
+    trained = ((header.get("meta") or {}).get("sword") or {}).get("joints")
+    if joints is not None and trained and list(trained) != list(joints):
+        diff = [f"{a} vs {b}" for a, b in zip(trained, joints) if a != b][:3]
+        raise ValueError(f"the defence model was trained on another skeleton ({len(trained)} joints against the "
+                         f"character's {len(joints)}{'; ' + ', '.join(diff) if diff else ''}{'...' if len(diff) == 3 else ''}"
+                         "; the model's vs the character's): this character needs a "
+                         "model trained on its own skeleton (e.g. `gfnn sword generate` takes for the fight's fighter)")
     n_in, n_out = input_layout(spec).size, output_layout(spec).size
     got = (getattr(rt, "in_features", None), getattr(rt, "out_features", None))
     if got != (n_in, n_out):
@@ -121,13 +129,6 @@ def check_sword_runtime(rt, spec: SwordSpec = SwordSpec(), joints=None) -> None:
     if getattr(rt, "kind", None) == "gfnn" and (gamma is None or getattr(gamma, "external", False)):
         raise ValueError("a GFNN defence model needs its built-in grid coordinate (the minmax of eq. 5.10) in the "
                          "model file; this one expects gamma from outside (train one with `gfnn sword train`)")
-    header = getattr(rt, "header", None) or {}
-    trained = ((header.get("meta") or {}).get("sword") or {}).get("joints")
-    if joints is not None and trained and list(trained) != list(joints):
-        diff = [f"{a} vs {b}" for a, b in zip(trained, joints) if a != b][:3]
-        raise ValueError(f"the defence model was trained on another skeleton (joints {', '.join(diff) or 'differ in number'}"
-                         f"{'...' if len(diff) == 3 else ''}: the model's vs the character's): this character needs a "
-                         "model trained on its own skeleton (e.g. `gfnn sword generate` takes for the fight's fighter)")
 
 
 class SwordAnimator:

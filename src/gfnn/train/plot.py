@@ -88,6 +88,7 @@ def plot_curves(folders: Sequence[str | Path], out: str | Path, *, title: str = 
                      va="center", transform=axes[1].transAxes, fontsize=9, color="0.4")
     for ax in axes:
         ax.set_xlabel("optimizer step")
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))   # steps are whole numbers
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda x, _: f"{x:,.0f}"))
         if log_y and ax.lines:
             ax.set_yscale("log")
