@@ -142,6 +142,7 @@ def test_train_says_when_a_take_looks_like_metres(workspace, tmp_path):
     assert r.exit_code == 0, r.output
     assert f"warning: {takes / 't0.csv'}: the hands are a median" in r.output and "--units m" in r.output
     assert "RecordingWarning" not in r.output
+    assert "hold no strike at all" in r.output                 # the takes are idle only: said so
 
 
 def test_a_run_folder_and_output_paths(workspace, tmp_path):

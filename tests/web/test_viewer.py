@@ -167,3 +167,13 @@ def test_a_dog_mocap_npz_plays(tmp_path):
              name=np.array("D1_test"))
     clip = load_clip(tmp_path / "D1_test.npz")
     assert clip.fps == 60.0 and clip.positions.shape == (T, J, 3)
+
+
+def test_a_gesture_take_is_named_as_such(tmp_path):
+    from gfnn.gesture.procedural import generate_dataset
+    from gfnn.gesture.recording import save_npz as save_gesture
+
+    rec = generate_dataset(0, 1, 2.0)[0]
+    save_gesture(rec, tmp_path / "g.npz")
+    with pytest.raises(ValueError, match=r"g\.npz: a tracked gesture take .*gfnn gesture plot"):
+        load_clip(tmp_path / "g.npz")

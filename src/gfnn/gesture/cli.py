@@ -120,8 +120,30 @@ def train(
     except (RecordingError, ValueError) as exc:
         _fail(str(exc))
     note_no_validation(val, val_fraction, info.get("takes"))
+    if data is not None:
+        _note_missing_classes(tr)
     _, result, path = train_gesture(tr, val, net_cfg, cfg, out_dir=out, resume=resume, meta={"data": info})
     typer.echo(f"trained {result.step} steps (loss {result.loss:.4f}, val {loss_text(result.val_loss)}); model: {path}")
+
+
+def _note_missing_classes(takes) -> None:
+    """Say on stderr which strike directions the training takes never show (the class-weighted
+    loss gives them weight 0: the recogniser cannot learn them)."""
+    import numpy as np
+
+    from gfnn.gesture.recording import LABELS, NONE
+
+    seen = np.zeros(len(LABELS), dtype=bool)
+    for r in takes:
+        seen[np.unique(r.labels)] = True
+    missing = [LABELS[k] for k in range(len(LABELS)) if k != NONE and not seen[k]]
+    if len(missing) == len(LABELS) - 1:
+        typer.echo("warning: the training takes hold no strike at all (every frame is No gesture): the recogniser "
+                   "will learn nothing but No gesture; check the label/button columns", err=True)
+    elif missing:
+        typer.echo(f"warning: the training takes show no {', '.join(missing)} strike: the recogniser cannot learn "
+                   f"{'it' if len(missing) == 1 else 'them'} (the class-weighted loss gives a missing class weight 0)",
+                   err=True)
 
 
 def _eval_sets(test: Optional[Path], idle: Optional[Path], seed: int, label_onset: str = "windup", units: str = "cm"):

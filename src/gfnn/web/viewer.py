@@ -99,6 +99,9 @@ def load_clip(path, units: str = "auto") -> ViewClip:
         from gfnn.motion.dog import load_npz as load_dog_npz     # a dog mocap take (cm, its own rate)
 
         motion = load_dog_npz(path, fps=None)
+    elif suffix == ".npz" and _npz_fields(path) >= {"labels", "progress", "valid"}:
+        raise ValueError(f"{path}: a tracked gesture take (head and hands), not a clip: `gfnn gesture plot MODEL "
+                         f"{path.name}` draws it; the viewer plays BVH, sword takes and dog takes")
     elif suffix == ".npz":
         from gfnn.sword.take import load_npz, to_motion
 
