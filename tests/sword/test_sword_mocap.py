@@ -145,7 +145,7 @@ def test_the_cli_writes_a_take_that_trains(tmp_path):
 @pytest.mark.parametrize("text,frames,match", [
     ("label,windup_s,cut_s,end_s\nUp,0.1,0.2,0.3\nsideways,0.1,0.2,0.3\n", None, r"s\.csv: line 3: column 'label'"),
     ("label,windup_s,cut_s,end_s\nUp,0.1,0.2,5.0\n", 30, r"line 2: the strike ends at 5 s, after the clip"),
-    ("label,windup_s,cut_s,end_s\nnone,0.1,0.2,0.3\n", None, "needs a direction"),
+    ("label,windup_s,cut_s,end_s\nnone,0.1,0.2,0.3\n", None, r"a strike direction, one of Up, .*Up-left; got .none."),
     ("label,windup_s,cut_s,end_s\nUp,0.3,0.2,0.4\n", None, r"line 2: need 0 <= windup_s <= cut_s <= end_s"),
     ("start,end\n0,1\n", None, "line 1: the header must name the columns label,windup_s,cut_s,end_s"),
 ])

@@ -39,7 +39,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gfnn.behaviour.directions import LABELS, parse_direction
+from gfnn.behaviour.directions import DISPLAY, LABELS, parse_direction
 from gfnn.fsutil import read_csv_rows
 from gfnn.motion import quat as Q
 from gfnn.motion.skeleton import Motion, Skeleton
@@ -121,10 +121,11 @@ def read_strikes(path: str | Path, fps: float = FPS, frames: int | None = None) 
             raise SwordTakeError(f"{path}: line {line}: need 0 <= windup_s <= cut_s <= end_s, got {w}, {c}, {e}")
         try:
             label = LABELS.index(parse_direction(r["label"] or ""))
-        except ValueError as exc:
-            raise SwordTakeError(f"{path}: line {line}: column 'label': {exc}") from None
-        if label == len(LABELS) - 1:
-            raise SwordTakeError(f"{path}: line {line}: a strike needs a direction, got {r['label']!r}")
+        except ValueError:
+            label = -1
+        if not 0 <= label < len(LABELS) - 1:            # a typo, or No gesture: a strike has a direction
+            raise SwordTakeError(f"{path}: line {line}: column 'label': a strike direction, one of "
+                                 f"{', '.join(DISPLAY[k] for k in LABELS[:-1])}; got {r['label']!r}")
         s = Strike(label, int(round(w * fps)), int(round(c * fps)), int(round(e * fps)))
         if frames is not None and s.end >= frames:
             raise SwordTakeError(f"{path}: line {line}: the strike ends at {e:g} s, after the clip "
