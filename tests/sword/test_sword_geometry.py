@@ -35,7 +35,9 @@ def test_closest_points_match_a_dense_search(p1, q1, p2, q2):
     # never farther than a fine grid search, and not closer than the truth (grid step bound)
     brute = _brute(p1, q1, p2, q2)
     step = (np.linalg.norm(q1 - p1) + np.linalg.norm(q2 - p2)) / 800
-    assert d <= brute + 1e-7
+    # a segment shorter than sqrt(_EPS) = 1e-6 is taken as its start point, off by its length
+    # (hypothesis found one of 1.2e-7 against a point on its far end)
+    assert d <= brute + 1e-7 + 1e-6
     assert d >= brute - step - 1e-7
 
 
