@@ -40,14 +40,26 @@ def note_no_validation(val, val_fraction: float, takes) -> None:
                    "(the run reports training loss only)", err=True)
 
 
-def output_file(path: Path, opt: str, *suffixes: str) -> None:
-    """Stop (exit 2) before any work when ``path``, a file a command will write, is an existing
-    folder or (given ``suffixes``) does not end in one of them."""
+def output_file(path: Path | None, opt: str, *suffixes: str) -> None:
+    """Stop (exit 2) before any work, not after it, when ``path`` (a file a command will write;
+    ``None``: not asked for) is an existing folder, does not end in one of ``suffixes`` (when
+    given), or cannot be written: a trial file is made and removed beside it (permission bits
+    alone do not tell, e.g. under /proc), creating its folder."""
+    import tempfile
+
+    if path is None:
+        return
     path = Path(path)
     if path.is_dir():
         fail(f"{opt} {path}: a folder; give the file to write (e.g. {path / ('out' + (suffixes[0] if suffixes else ''))})")
     if suffixes and path.suffix.lower() not in suffixes:
         fail(f"{opt} {path}: the file must end in {' or '.join(suffixes)}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".probe"):
+            pass
+    except OSError as exc:
+        fail(f"{opt} {path}: cannot write there ({exc.strerror or exc})")
 
 
 def int_list(text: str, what: str, *, positive: bool = True, sizes: bool = True) -> tuple[int, ...]:

@@ -19,7 +19,7 @@ from typing import Optional
 import typer
 
 from gfnn.cliutil import fail as _fail
-from gfnn.cliutil import load_machine_or_fail
+from gfnn.cliutil import load_machine_or_fail, output_file
 from gfnn.fsutil import atomic_write_text, json_clean
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -62,8 +62,6 @@ def load_fight_models(gesture_model: Optional[Path], sword_model: Optional[Path]
             ("--gesture-model", gesture_model, DEFAULT_GESTURE, gesture_loader, "gfnn gesture train"),
             ("--sword-model", sword_model, DEFAULT_SWORD, sword_loader, "gfnn sword train")):
         path = given if given is not None else default
-        if given is not None and path.is_dir() and (path / "model.json").is_file():   # a run folder
-            path = path / "model.json"
         if given is None and not path.exists():
             if missing is not None:
                 _fail(f"{missing} no default model is installed at {path}; "
@@ -97,23 +95,6 @@ def load_fight_machine(machine: str, conditions):
               f"with that preset's parameters; presets here: {', '.join(sorted(m.presets)) or 'none'}): add "
               f"[presets.{missing[0]}] (docs/behaviour.md)")
     return m
-
-
-def _writable(opt: str, path: Optional[Path]) -> None:
-    """Fail before a long run, not after it, when an output path cannot be written (a trial
-    file is made and removed beside it: permission bits alone do not tell, e.g. under /proc)."""
-    import tempfile
-
-    if path is None:
-        return
-    if path.is_dir():
-        _fail(f"{opt} {path}: a folder; give a file name")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".probe"):
-            pass
-    except OSError as exc:
-        _fail(f"{opt} {path}: cannot write there ({exc.strerror or exc})")
 
 
 def _write_trace(path: Path, rows: list[dict]) -> None:
@@ -178,12 +159,10 @@ def fight(
         _fail(f"--bot: unknown bot {bot!r}; choose one of: {', '.join(BOTS)}")
     if not 0 < seconds <= MAX_FIGHT_SECONDS:
         _fail(f"--seconds must be in (0, {MAX_FIGHT_SECONDS:g}], got {seconds}")
-    for opt, path in (("--bvh", bvh), ("--take", take), ("--trace", trace), ("--out", out)):
-        _writable(opt, path)
-    if take is not None and take.suffix.lower() != ".npz":
-        _fail(f"--take {take}: a sword take is an .npz file")
-    if trace is not None and trace.suffix.lower() not in (".json", ".csv"):
-        _fail(f"--trace {trace}: the trace is .json or .csv (the suffix picks the format)")
+    output_file(bvh, "--bvh")
+    output_file(take, "--take", ".npz")                 # a sword take
+    output_file(trace, "--trace", ".json", ".csv")      # the suffix picks the trace's format
+    output_file(out, "--out")
     gm = sm = m = None
     if cond != "C":
         m = load_fight_machine(machine, [cond])

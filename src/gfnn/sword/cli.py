@@ -107,10 +107,10 @@ def _count(n: int, word: str) -> str:
 def _spec_checked(model_path, rt, takes) -> "SwordSpec":
     """The spec model ``rt`` was trained with, after checking that ``takes`` are of its skeleton
     (exit 2 naming the take and the model otherwise)."""
-    from gfnn.sword.features import SwordSpec
+    from gfnn.sword.features import SwordSpec, sword_meta
 
     spec = SwordSpec.of_model(rt)
-    trained = (((getattr(rt, "header", None) or {}).get("meta") or {}).get("sword") or {}).get("joints")
+    trained = sword_meta(rt).get("joints")
     for t in takes:
         if len(t.skeleton) != spec.joints or (trained and list(t.skeleton.names) != list(trained)):
             _fail(f"take {t.name!r} ({len(t.skeleton)} joints) is not of the skeleton {model_path} was trained on "

@@ -41,7 +41,7 @@ from gfnn.motion import quat as Q
 from gfnn.sword.geometry import closest_points
 from gfnn.sword.take import SwordTake
 
-__all__ = ["SwordSpec", "input_layout", "output_layout", "take_examples", "build_examples",
+__all__ = ["SwordSpec", "sword_meta", "input_layout", "output_layout", "take_examples", "build_examples",
            "input_vector", "gamma_columns", "gamma_box", "sword_gamma", "CHEST"]
 
 #: Joint the player-sword angles are measured from (our reading of "from the point of view
@@ -84,8 +84,14 @@ class SwordSpec:
     def of_model(cls, rt) -> "SwordSpec":
         """The spec a defence model was trained with (its file's ``meta.sword.spec``; the thesis's
         when the file does not record one)."""
-        d = (((getattr(rt, "header", None) or {}).get("meta") or {}).get("sword") or {}).get("spec")
+        d = sword_meta(rt).get("spec")
         return cls.from_dict(d) if d else cls()
+
+
+def sword_meta(rt) -> dict:
+    """What ``gfnn sword train`` recorded in a defence model's file (``meta.sword``: the spec,
+    the joint names, the training settings); ``{}`` for a file without it."""
+    return ((getattr(rt, "header", None) or {}).get("meta") or {}).get("sword") or {}
 
 
 def input_layout(spec: SwordSpec = SwordSpec()) -> FeatureLayout:

@@ -110,10 +110,9 @@ def check_sword_runtime(rt, spec: SwordSpec = SwordSpec(), joints=None) -> None:
     thesis's character), for a grid model a built-in grid coordinate (eq. 5.10), and, given
     ``joints`` (the character's joint names), the skeleton the model was trained on (recorded
     in its file by ``gfnn sword train``; a file without the record is not checked)."""
-    from gfnn.sword.features import input_layout
+    from gfnn.sword.features import input_layout, sword_meta
 
-    header = getattr(rt, "header", None) or {}
-    trained = ((header.get("meta") or {}).get("sword") or {}).get("joints")
+    trained = sword_meta(rt).get("joints")
     if joints is not None and trained and list(trained) != list(joints):
         diff = [f"{a} vs {b}" for a, b in zip(trained, joints) if a != b][:3]
         raise ValueError(f"the defence model was trained on another skeleton ({len(trained)} joints against the "
