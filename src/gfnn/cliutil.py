@@ -53,7 +53,8 @@ def output_file(path: Path | None, opt: str, *suffixes: str) -> None:
     if path.is_dir():
         fail(f"{opt} {path}: a folder; give the file to write (e.g. {path / ('out' + (suffixes[0] if suffixes else ''))})")
     if suffixes and path.suffix.lower() not in suffixes:
-        fail(f"{opt} {path}: the file must end in {' or '.join(suffixes)}")
+        listed = ", ".join(suffixes[:-1]) + (" or " if len(suffixes) > 1 else "") + suffixes[-1]
+        fail(f"{opt} {path}: the file must end in {listed}")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".probe"):

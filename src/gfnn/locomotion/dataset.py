@@ -216,9 +216,9 @@ def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5,
     from gfnn.motion.dataset import DatasetConfig, JointRoles, load_dataset, split_by_take
 
     p = Path(source)
-    if p.is_dir() and (p / "dataset.toml").is_file():
-        p = p / "dataset.toml"
-    if p.is_file() and p.suffix == ".toml":
+    toml = dataset_toml_of(source)
+    if toml is not None:
+        p = toml
         cfg = DatasetConfig.from_toml(p)
         # a TOML without [roles] (or with only the defaults) on the dog's skeleton uses the dog's
         roles = None if cfg.roles == JointRoles() else cfg.roles
@@ -250,11 +250,22 @@ def load_clips(source: str, *, minutes: float = 20.0, test_minutes: float = 3.5,
             skeleton_dict(sk))
 
 
+def dataset_toml_of(source: str) -> Path | None:
+    """The dataset TOML a ``--data`` source names: the file itself, or a folder's
+    ``dataset.toml``; None for the other sources."""
+    p = Path(source)
+    if source in ("synthetic", "dog"):
+        return None
+    if p.is_dir() and (p / "dataset.toml").is_file():
+        return p / "dataset.toml"
+    return p if p.is_file() and p.suffix == ".toml" else None
+
+
 def split_file_of(source: str) -> Path | None:
     """The ``split.json`` that decides a ``--data`` source's take split: a bare folder's (as
     ``gfnn motion convert-dog`` writes it); None for the other sources (a TOML has ``[split]``)."""
     p = Path(source)
-    if source in ("synthetic", "dog") or not p.is_dir() or (p / "dataset.toml").is_file():
+    if source in ("synthetic", "dog") or not p.is_dir() or dataset_toml_of(source) is not None:
         return None
     f = p / "split.json"
     return f if f.is_file() else None
@@ -264,13 +275,10 @@ def split_decided_by(source: str) -> str | None:
     """What decides a ``--data`` source's split when it is not ``test_fraction`` (None: the
     fraction does): the synthetic data's own test minutes, a dataset TOML's ``[split]`` or a
     bare folder's ``split.json``."""
-    p = Path(source)
     if source == "synthetic":
         return "the synthetic data's own test set (--test-minutes)"
-    if source == "dog":
-        return None
-    if (p.is_dir() and (p / "dataset.toml").is_file()) or (p.is_file() and p.suffix == ".toml"):
-        return f"{p / 'dataset.toml' if p.is_dir() else p}'s [split] (test_fraction, seed)"
+    if (toml := dataset_toml_of(source)) is not None:
+        return f"{toml}'s [split] (test_fraction, seed)"
     f = split_file_of(source)
     return None if f is None else f"{f} (written by gfnn motion convert-dog)"
 

@@ -105,10 +105,10 @@ def render(
 
     from gfnn.motion.render import foot_contacts, render_clip
 
-    suffix = out.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise typer.BadParameter(f"{out}: the output must end in .gif or .mp4", param_hint="--out")
-    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+    from gfnn.cliutil import output_file
+
+    output_file(out, "--out", ".gif", ".mp4")
+    if out.suffix.lower() == ".mp4" and shutil.which("ffmpeg") is None:
         raise typer.BadParameter(f"{out}: MP4 needs ffmpeg on PATH; write a .gif instead", param_hint="--out")
     if not (fps > 0 and units_per_cm > 0):
         raise typer.BadParameter(f"--fps and --units-per-cm must be > 0, got {fps:g} and {units_per_cm:g}")

@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 
 from gfnn.cliutil import fail as _fail
-from gfnn.cliutil import int_list
+from gfnn.cliutil import int_list, output_file
 
 app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking, training curves.")
 
@@ -167,8 +167,7 @@ def curves_cmd(runs: list[Path] = typer.Argument(..., help="run folders (or thei
     """Plot the training and validation losses of run folders side by side (any trainer's train_log.csv)."""
     from gfnn.train.plot import CurveError, load_curves, plot_curves
 
-    if out.suffix.lower() not in (".png", ".svg", ".pdf"):
-        _fail(f"--out {out}: the image is .png, .svg or .pdf (the suffix picks the format)")
+    output_file(out, "--out", ".png", ".svg", ".pdf")     # the suffix picks the format
     try:
         curves = load_curves(runs)
         path = plot_curves(runs, out, title=title, log_y=not linear)

@@ -90,16 +90,17 @@ def load_clip(path, units: str = "auto") -> ViewClip:
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     suffix = path.suffix.lower()
+    fields = _npz_fields(path) if suffix == ".npz" else set()
     segments: list[dict] = []
     if suffix == ".bvh":
         from gfnn.motion import load_bvh
 
         motion = load_bvh(path)
-    elif suffix == ".npz" and _npz_fields(path) >= {"positions", "quaternions", "bone_names"}:
+    elif fields >= {"positions", "quaternions", "bone_names"}:
         from gfnn.motion.dog import load_npz as load_dog_npz     # a dog mocap take (cm, its own rate)
 
         motion = load_dog_npz(path, fps=None)
-    elif suffix == ".npz" and _npz_fields(path) >= {"labels", "progress", "valid"}:
+    elif fields >= {"labels", "progress", "valid"}:
         raise ValueError(f"{path}: a tracked gesture take (head and hands), not a clip: `gfnn gesture plot MODEL "
                          f"{path.name}` draws it; the viewer plays BVH, sword takes and dog takes")
     elif suffix == ".npz":
