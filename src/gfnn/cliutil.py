@@ -10,7 +10,7 @@ from typing import Iterator, NoReturn
 import typer
 
 __all__ = ["fail", "refuse_to_replace", "load_machine_or_fail", "listen_error", "note_no_validation", "loss_text",
-           "warnings_as_lines", "int_list", "output_file", "FORCE"]
+           "warnings_as_lines", "int_list", "output_file", "raw_export", "FORCE"]
 
 FORCE = typer.Option(False, help="train afresh into an --out that already holds a trained model "
                                  "(its checkpoints are removed, its model replaced at the end)")
@@ -61,6 +61,29 @@ def output_file(path: Path | None, opt: str, *suffixes: str) -> None:
             pass
     except OSError as exc:
         fail(f"{opt} {path}: cannot write there ({exc.strerror or exc})")
+
+
+def raw_export(export, model: Path, out: Path, float16: bool) -> dict:
+    """Run a raw ``.bin`` exporter (``export(model, out, float16=)`` returning the manifest path:
+    :func:`gfnn.io.export_bin`, :func:`gfnn.gesture.export.export_gesture_bin`) into the folder
+    ``out`` and return the manifest; a file at ``out``, a bad model or an unwritable folder
+    stop with exit 2. Prints ``wrote ...`` with the files' sizes."""
+    import json
+
+    from gfnn.io.modelfile import ModelFileError
+
+    if out.exists() and not out.is_dir():
+        fail(f"--out {out}: a file; give the folder to write the .bin files and manifest.json into")
+    try:
+        path = export(model, out, float16=float16)
+    except ModelFileError as exc:
+        fail(str(exc))
+    except OSError as exc:
+        fail(f"--out {out}: cannot write ({exc.strerror or exc})")
+    man = json.loads(path.read_text())
+    sizes = ", ".join(f"{f} {v['bytes']:,} B" for f, v in man["files"].items())
+    typer.echo(f"wrote {path} ({len(man['tensors'])} tensors; {sizes})")
+    return man
 
 
 def int_list(text: str, what: str, *, positive: bool = True, sizes: bool = True) -> tuple[int, ...]:

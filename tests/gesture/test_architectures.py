@@ -135,6 +135,12 @@ def test_onnx_equals_numpy(trained, tmp_path):
     np.testing.assert_allclose(y[:, 9], prog, atol=1e-5)
 
 
+def test_raw_export_reference_reader(trained, tmp_path):
+    from raw_reader import check_raw_export
+
+    check_raw_export(trained[3], tmp_path, wander(150, 21))
+
+
 def test_arch_in_the_file_is_checked_and_old_files_are_dilated(trained, tmp_path):
     arch, _, _, path = trained
     d = tmp_path / "m"

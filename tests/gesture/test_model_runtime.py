@@ -254,3 +254,43 @@ def test_model_file_rejects_bad_fields(trained, tmp_path):
     p.write_text(json.dumps(h))
     with pytest.raises(ModelFileError, match="model.body.fps"):
         load_gesture_model(p, verify=False)
+
+
+def test_raw_export_reference_reader(trained, tmp_path):
+    from raw_reader import check_raw_export
+
+    check_raw_export(trained[2], tmp_path, wander(150, 21))
+
+
+def test_cli_export_bin(trained, tmp_path):
+    from typer.testing import CliRunner
+
+    from gfnn.cli import app
+
+    _, _, path = trained
+    runner = CliRunner()
+    res = runner.invoke(app, ["gesture", "export-bin", str(path.parent), "--out", str(tmp_path / "raw")])
+    assert res.exit_code == 0, res.output
+    assert "last 64 feature frames" in res.output and (tmp_path / "raw" / "manifest.json").is_file()
+    (tmp_path / "file").write_text("x")
+    res = runner.invoke(app, ["gesture", "export-bin", str(path), "--out", str(tmp_path / "file")])
+    assert res.exit_code == 2 and "a file; give the folder" in res.output
+    res = runner.invoke(app, ["model", "export-bin", str(path), "--out", str(tmp_path / "m")])
+    assert res.exit_code == 2 and "gfnn gesture export-bin" in res.output
+
+
+def test_raw_export_refuses_a_damaged_model(trained, tmp_path):
+    import shutil
+
+    from gfnn.gesture.export import export_gesture_bin
+
+    _, _, path = trained
+    d = tmp_path / "copy"
+    shutil.copytree(path.parent, d, ignore=shutil.ignore_patterns("checkpoints"))
+    s = d / "model.safetensors"
+    data = bytearray(s.read_bytes())
+    data[-1] ^= 1
+    s.write_bytes(bytes(data))
+    with pytest.raises(ModelFileError, match="sha256"):
+        export_gesture_bin(d / "model.json", tmp_path / "out")
+    assert not (tmp_path / "out" / "manifest.json").exists()

@@ -19,7 +19,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, loss_text, note_no_validation, output_file, refuse_to_replace, warnings_as_lines
+from gfnn.cliutil import FORCE, loss_text, note_no_validation, output_file, raw_export, refuse_to_replace, warnings_as_lines
 from gfnn.cliutil import fail as _fail
 from gfnn.fsutil import json_clean, write_json
 
@@ -212,6 +212,19 @@ def export(
     except (ModelFileError, ValueError) as exc:
         _fail(str(exc))
     typer.echo(f"wrote {p}")
+
+
+@app.command("export-bin")
+def export_bin(
+    model: Path = typer.Argument(..., help="model.json of a trained recogniser (or its run folder)"),
+    out: Path = typer.Option(..., "--out", help="output folder"),
+    float16: bool = typer.Option(False, "--float16", help="also write float16 layer weights"),
+) -> None:
+    """Raw little-endian .bin tensors + manifest.json, for engines that run the layers by hand."""
+    from gfnn.gesture.export import export_gesture_bin
+
+    man = raw_export(export_gesture_bin, model, out, float16)
+    typer.echo(f"  {len(man['layers'])} layers; an engine keeps the last {man['receptive_field']} feature frames")
 
 
 @app.command()

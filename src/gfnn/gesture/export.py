@@ -8,6 +8,12 @@ single-frame MLP, ``gfnn.gesture.receptive_field`` in the metadata). An engine
 keeps the last R feature frames and reads the last row; the numpy runtime's
 :class:`~gfnn.gesture.runtime.GestureRecognizer` is the reference (tested equal).
 Ops: Conv (dilated), Tanh, Sigmoid, ReduceMax, Sub, Div, Clip, Concat, Transpose.
+
+:func:`export_gesture_bin` writes the same weights as raw little-endian ``.bin`` tensors and a
+``manifest.json`` (format ``gfnn-gesture-raw``; the packing of :mod:`gfnn.io.raw_export`) for
+engines that run the convolution stack by hand: per layer its taps, dilation, sizes and
+activation, the normalisation and clip, the receptive field and the output heads
+(docs/gesture.md, "Raw export"; ``tests/gesture/test_gesture_raw.py`` has a reference reader).
 """
 
 from __future__ import annotations
@@ -39,6 +45,45 @@ def to_torch(model: GestureModel):
         net.mean.copy_(torch.as_tensor(model.mean, dtype=torch.float32))
         net.std.copy_(torch.as_tensor(model.std, dtype=torch.float32))
     return net.eval()
+
+
+RAW_FORMAT = "gfnn-gesture-raw"
+RAW_VERSION = 1
+
+
+def export_gesture_bin(model: GestureModel | str | os.PathLike, out_dir: str | os.PathLike,
+                       float16: bool = False) -> Path:
+    """Write ``weights_f32.bin`` (``layer{i}.weight (taps, D_in, D_out)``, ``layer{i}.bias``, then
+    ``input.mean``, ``input.std``; ``float16``: the layer weights again in ``weights_f16.bin``) and
+    ``manifest.json`` into ``out_dir``; returns the manifest path."""
+    from gfnn.gesture.features import LAYOUT
+    from gfnn.io.raw_export import write_raw
+
+    if not isinstance(model, GestureModel):
+        model = load_gesture_model(model)
+    n = len(model.weights)
+    arrays = [a for i in range(n) for a in ((f"layer{i}.weight", model.weights[i]), (f"layer{i}.bias", model.biases[i]))]
+    arrays += [("input.mean", model.mean), ("input.std", model.std)]
+    layers = [{"weight": f"layer{i}.weight", "bias": f"layer{i}.bias", "taps": int(w.shape[0]), "dilation": int(d),
+               "in": int(w.shape[1]), "out": int(w.shape[2]), "activation": "tanh" if i < n - 1 else "none"}
+              for i, (w, d) in enumerate(zip(model.weights, model.dilations))]
+    strikes = list(model.labels[:-1])
+    manifest = {
+        "format": RAW_FORMAT,
+        "format_version": RAW_VERSION,
+        "order": "C (row-major); layer weights W[j][i][o] (tap j, input i, output o), biases b[o]",
+        "model": model.config,
+        "receptive_field": model.receptive_field,
+        "input": {"features": model.config["in_features"], "clip": float(model.config["clip"]),
+                  "mean": model.mean.astype(float).tolist(), "std": model.std.astype(float).tolist(),
+                  "normalise": "xn = clip((x - mean) / std, -clip, clip)"},
+        "layers": layers,
+        "outputs": {"logits": [*strikes, "progress"], "scores": [*model.labels, "progress"],
+                    "heads": "c = sigmoid(logits[:S]); scores = (c, 1 - max(c)); progress = sigmoid(logits[S])"},
+        "layout": json.loads(LAYOUT.to_json()),
+        "meta": model.meta,
+    }
+    return write_raw(out_dir, arrays, manifest, tuple(name for name, _ in arrays if name.endswith(".weight") and float16))
 
 
 def export_gesture_onnx(model: GestureModel | str | os.PathLike, path: str | os.PathLike, opset: int = 15) -> Path:

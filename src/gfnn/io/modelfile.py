@@ -126,7 +126,7 @@ def validate_header(h: Any, path) -> dict:
     fmt = _req(h, "format", str, path)
     if fmt != FORMAT:
         hint = {"gfnn-gesture": ": a gesture recogniser, which has its own file (`gfnn gesture export` makes its "
-                                "ONNX; docs/gesture.md)"}.get(fmt, "")
+                                "ONNX, `gfnn gesture export-bin` its raw weights; docs/gesture.md)"}.get(fmt, "")
         raise ModelFileError(path, "format", f"expected {FORMAT!r}, got {fmt!r}{hint}")
     ver = _req(h, "format_version", int, path)
     if ver > FORMAT_VERSION or ver < 1:

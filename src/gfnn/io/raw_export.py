@@ -53,30 +53,46 @@ def _pack(items: list[tuple[str, np.ndarray]], dtype: str) -> tuple[bytes, dict[
     return bytes(buf), where
 
 
-def export_bin(model_file_or_predictor, out_dir: str | os.PathLike, float16: bool = False) -> Path:
-    """Write the raw export into ``out_dir``; returns the manifest path."""
-    from gfnn.io.modelfile import atomic_write_bytes, expected_tensors, is_expert_weight
+def write_raw(out_dir: str | os.PathLike, arrays: list[tuple[str, np.ndarray]], manifest: dict,
+              float16_names: tuple[str, ...] = ()) -> Path:
+    """Pack ``arrays`` (name, array; in that order) into ``weights_f32.bin`` and the tensors named
+    in ``float16_names`` again into ``weights_f16.bin``; write them and ``manifest.json``
+    (``manifest`` plus ``byte_order``, ``alignment``, ``tensors`` and ``files``), the manifest
+    last, every file atomically. The one writer of both raw formats (models and recognisers)."""
+    from gfnn.fsutil import atomic_write_bytes
 
-    header, arrays = _arrays_and_header(model_file_or_predictor)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(expected_tensors(header["model"]))   # the architecture's order: layers, gating, norms
-    f32 = [(n, arrays[n].astype(np.float32)) for n in names]
-    data32, where32 = _pack(f32, "float32")
+    data32, where32 = _pack([(n, np.asarray(a, np.float32)) for n, a in arrays], "float32")
     files = {"weights_f32.bin": data32}
     where16: dict[str, tuple[int, int]] = {}
-    if float16:
-        data16, where16 = _pack([(n, arrays[n]) for n in names if is_expert_weight(n)], "float16")
+    if float16_names:
+        data16, where16 = _pack([(n, a) for n, a in arrays if n in float16_names], "float16")
         files["weights_f16.bin"] = data16
     tensors = []
-    for n in names:
+    for n, a in arrays:
         off, nb = where32[n]
-        t = {"name": n, "shape": list(arrays[n].shape), "dtype": "float32", "file": "weights_f32.bin",
+        t = {"name": n, "shape": list(np.shape(a)), "dtype": "float32", "file": "weights_f32.bin",
              "offset": off, "nbytes": nb}
         if n in where16:
             o16, n16 = where16[n]
             t["float16"] = {"dtype": "float16", "file": "weights_f16.bin", "offset": o16, "nbytes": n16}
         tensors.append(t)
+    full = {**manifest, "byte_order": "little", "alignment": ALIGN, "tensors": tensors,
+            "files": {f: {"bytes": len(b), "sha256": hashlib.sha256(b).hexdigest()} for f, b in files.items()}}
+    for fname, b in files.items():
+        atomic_write_bytes(out / fname, b)
+    mpath = out / "manifest.json"
+    atomic_write_bytes(mpath, (json.dumps(full, indent=1) + "\n").encode("utf-8"))
+    return mpath
+
+
+def export_bin(model_file_or_predictor, out_dir: str | os.PathLike, float16: bool = False) -> Path:
+    """Write the raw export into ``out_dir``; returns the manifest path."""
+    from gfnn.io.modelfile import expected_tensors, is_expert_weight
+
+    header, arrays = _arrays_and_header(model_file_or_predictor)
+    names = list(expected_tensors(header["model"]))   # the architecture's order: layers, gating, norms
     cfg = header["model"]
     grid = None
     if cfg["type"] == "gfnn":
@@ -91,8 +107,6 @@ def export_bin(model_file_or_predictor, out_dir: str | os.PathLike, float16: boo
     manifest = {
         "format": RAW_FORMAT,
         "format_version": RAW_VERSION,
-        "byte_order": "little",
-        "alignment": ALIGN,
         "order": "C (row-major); expert weights W[e][i][o], biases b[e][o]",
         "model": cfg,
         "activation": cfg.get("activation", "relu"),
@@ -100,12 +114,7 @@ def export_bin(model_file_or_predictor, out_dir: str | os.PathLike, float16: boo
         "gamma": header.get("gamma"),
         "layout": header["layout"],
         "normalization": norm,
-        "tensors": tensors,
-        "files": {f: {"bytes": len(b), "sha256": hashlib.sha256(b).hexdigest()} for f, b in files.items()},
         "source": {k: header.get(k) for k in ("format_version", "gfnn_version", "created")},
     }
-    for fname, b in files.items():
-        atomic_write_bytes(out / fname, b)
-    mpath = out / "manifest.json"
-    atomic_write_bytes(mpath, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
-    return mpath
+    return write_raw(out_dir, [(n, arrays[n]) for n in names], manifest,
+                     tuple(n for n in names if float16 and is_expert_weight(n)))

@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 
 from gfnn.cliutil import fail as _fail
-from gfnn.cliutil import int_list, output_file
+from gfnn.cliutil import int_list, output_file, raw_export
 
 app = typer.Typer(no_args_is_help=True, help="Model files: info, ONNX / raw exports, baking, training curves.")
 
@@ -102,19 +102,9 @@ def export_bin_cmd(file: Path = typer.Argument(..., help="model file"),
                    out: Path = typer.Option(..., "--out", help="output folder"),
                    float16: bool = typer.Option(False, "--float16", help="also write float16 expert weights")) -> None:
     """Export raw little-endian .bin tensors + manifest.json for engine runtimes."""
-    from gfnn.io import ModelFileError, export_bin
+    from gfnn.io import export_bin
 
-    if out.exists() and not out.is_dir():
-        _fail(f"--out {out}: a file; give the folder to write the .bin files and manifest.json into")
-    try:
-        path = export_bin(file, out, float16=float16)
-    except ModelFileError as exc:
-        _fail(str(exc))
-    except OSError as exc:
-        _fail(f"--out {out}: cannot write ({exc.strerror or exc})")
-    man = json.loads(path.read_text())
-    sizes = ", ".join(f"{f} {v['bytes']:,} B" for f, v in man["files"].items())
-    typer.echo(f"wrote {path} ({len(man['tensors'])} tensors; {sizes})")
+    raw_export(export_bin, file, out, float16)
 
 
 @app.command("bake")
