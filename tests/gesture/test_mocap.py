@@ -44,6 +44,25 @@ def test_segments_label_with_linear_progress(tmp_path, arms):
         read_segments(p)
 
 
+def test_a_folder_mixing_mocap_and_tracked_takes_is_warned_about(tmp_path, arms):
+    """Mocap takes express device rotations against the first frame, tracked ones as the
+    devices report them: a folder holding both trains, with a warning naming one of each."""
+    import warnings
+
+    from gfnn.gesture.dataset import load_takes
+    from gfnn.gesture.procedural import generate_take
+    from gfnn.gesture.recording import RecordingWarning, save_npz
+
+    save_npz(recording_from_motion(arms(T=60), units="cm"), tmp_path / "a_mocap.npz")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(load_takes(tmp_path)) == 1                       # one source: no warning
+    save_npz(generate_take(np.random.default_rng(0), 2.0), tmp_path / "b_tracked.npz")
+    with pytest.warns(RecordingWarning, match=r"1 take\(s\) from motion capture \(e\.g\. a_mocap\.npz\) beside 1 from "
+                                               r"tracked devices \(e\.g\. b_tracked\.npz\).*one source"):
+        assert len(load_takes(tmp_path)) == 2
+
+
 def test_segments_file_errors_name_the_physical_line(tmp_path):
     """Infinite times, non-UTF-8 bytes are named errors; blank lines do not shift the line
     numbers; a byte order mark is not part of the first column's name."""

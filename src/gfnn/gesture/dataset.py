@@ -118,7 +118,8 @@ def procedural_data(cfg: GestureDataConfig = GestureDataConfig(), generator_cfg=
 def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
     """Every ``*.npz`` and ``*.csv`` take in ``folder`` (sorted by name). A take whose hands are
     not a person's reach from the head (:func:`~gfnn.gesture.recording.scale_problem`: the
-    wrong ``units``) is a :class:`~gfnn.gesture.recording.RecordingWarning`."""
+    wrong ``units``) is a :class:`~gfnn.gesture.recording.RecordingWarning`, and so is a folder
+    mixing takes converted from motion capture (``meta.source == "mocap"``) with tracked ones."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: not a folder of takes (*.npz, *.csv)")
@@ -129,6 +130,15 @@ def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
     for rec in takes:
         if (msg := scale_problem(rec)) is not None:
             warnings.warn(msg, RecordingWarning, stacklevel=2)
+    kinds: dict[str, list[str]] = {}
+    for f, rec in zip(files, takes):
+        kinds.setdefault("motion capture" if rec.meta.get("source") == "mocap" else "tracked devices", []).append(f.name)
+    if len(kinds) > 1:
+        mocap, tracked = kinds["motion capture"], kinds["tracked devices"]
+        warnings.warn(f"{folder}: {len(mocap)} take(s) from motion capture (e.g. {mocap[0]}) beside {len(tracked)} "
+                      f"from tracked devices (e.g. {tracked[0]}); their device rotations are expressed differently "
+                      "(docs/gesture.md, 'From motion capture'): train on takes of one source", RecordingWarning,
+                      stacklevel=2)
     return takes
 
 
