@@ -315,6 +315,31 @@ def test_a_take_in_the_wrong_unit_is_warned_about(tmp_path):
     assert scale_problem(lost) is None                              # nothing tracked: nothing to judge
 
 
+def test_a_button_csv_missing_its_button_column_is_warned_about(tmp_path):
+    """A button-scheme take names the gesture shown on every frame; without its ``button``
+    column every frame reads as a strike, and load_takes says what to add. With the column
+    (or idle frames labelled 'none'), or under 2 s, nothing is said."""
+    import warnings
+
+    from gfnn.gesture.dataset import load_takes
+    from gfnn.gesture.recording import RecordingWarning
+
+    pose = [0, 160, 0, 0, 0, 0, 1] + [10, 120, 40, 0, 0, 0, 1] * 2
+    rows = [[i / 90, *pose, "Up", int(90 <= i < 150)] for i in range(270)]           # 3 s, one strike
+    (tmp_path / "take.csv").write_text(_csv(rows))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        (rec,) = load_takes(tmp_path)
+    assert (rec.labels == NONE).sum() == 210
+    (tmp_path / "take.csv").write_text(_csv([r[:-1] for r in rows], cols=("t", *CSV_POSE_COLUMNS, "label")))
+    with pytest.warns(RecordingWarning, match=r"take\.csv: every frame of its 3\.0 s is labelled a strike.*'button' column"):
+        load_takes(tmp_path)
+    (tmp_path / "take.csv").write_text(_csv([r[:-1] for r in rows[:120]], cols=("t", *CSV_POSE_COLUMNS, "label")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_takes(tmp_path)                                                         # 1.3 s: too short to judge
+
+
 def test_a_dropped_csv_row_is_named_with_its_fix(tmp_path):
     """A row missing from a 90 Hz CSV (a dropped tracking frame) is an uneven step: the error
     says how many frames are missing and that empty pose cells stand for them; an irregular

@@ -119,7 +119,9 @@ def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
     """Every ``*.npz`` and ``*.csv`` take in ``folder`` (sorted by name). A take whose hands are
     not a person's reach from the head (:func:`~gfnn.gesture.recording.scale_problem`: the
     wrong ``units``) is a :class:`~gfnn.gesture.recording.RecordingWarning`, and so is a folder
-    mixing takes converted from motion capture (``meta.source == "mocap"``) with tracked ones."""
+    mixing takes converted from motion capture (``meta.source == "mocap"``) with tracked ones,
+    and a take of 2 s or more without a No-gesture frame (a button-scheme CSV missing its
+    ``button`` column reads that way)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: not a folder of takes (*.npz, *.csv)")
@@ -127,9 +129,14 @@ def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
     if not files:
         raise RecordingError(f"{folder}: no *.npz or *.csv takes found")
     takes = [load_npz(f) if f.suffix == ".npz" else load_csv(f, units=units) for f in files]
-    for rec in takes:
+    for f, rec in zip(files, takes):
         if (msg := scale_problem(rec)) is not None:
             warnings.warn(msg, RecordingWarning, stacklevel=2)
+        if rec.seconds >= 2.0 and not (rec.labels == NONE).any():
+            warnings.warn(f"{f}: every frame of its {rec.seconds:.1f} s is labelled a strike (no No-gesture frame): "
+                          "label the idle frames 'none', or, if 'label' names the gesture shown while a button marks "
+                          "when it is performed, add that 'button' column (docs/gesture.md)", RecordingWarning,
+                          stacklevel=2)
     kinds: dict[str, list[str]] = {}
     for f, rec in zip(files, takes):
         kinds.setdefault("motion capture" if rec.meta.get("source") == "mocap" else "tracked devices", []).append(f.name)
