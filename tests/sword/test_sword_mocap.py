@@ -148,11 +148,18 @@ def test_the_cli_writes_a_take_that_trains(tmp_path):
     ("label,windup_s,cut_s,end_s\nnone,0.1,0.2,0.3\n", None, r"a strike direction, one of Up, .*Up-left; got .none."),
     ("label,windup_s,cut_s,end_s\nUp,0.3,0.2,0.4\n", None, r"line 2: need 0 <= windup_s <= cut_s <= end_s"),
     ("start,end\n0,1\n", None, "line 1: the header must name the columns label,windup_s,cut_s,end_s"),
+    ("label,windup_s,cut_s,end_s\nUp,2.0,2.2,2.5\nDown,0.5,0.7,2.1\n", None,
+     r"line 2: the strike from 2 s starts before the one of line 3 \(0\.5-2\.1 s\) ends"),
 ])
 def test_strike_file_errors_name_the_line(tmp_path, text, frames, match):
     (tmp_path / "s.csv").write_text(text)
     with pytest.raises(SwordTakeError, match=match):
         read_strikes(tmp_path / "s.csv", frames=frames)
+
+
+def test_strikes_are_sorted_and_may_touch(tmp_path):
+    (tmp_path / "s.csv").write_text("label,windup_s,cut_s,end_s\nDown,1.0,1.2,1.5\nUp,0.5,0.7,1.0\n")
+    assert [(s.label, s.windup, s.end) for s in read_strikes(tmp_path / "s.csv")] == [(0, 15, 30), (4, 30, 45)]
 
 
 def test_errors_name_the_joint_or_line(tmp_path):

@@ -107,8 +107,8 @@ def _yaw_to_z(direction: np.ndarray) -> np.ndarray:
 
 def read_strikes(path: str | Path, fps: float = FPS, frames: int | None = None) -> list[Strike]:
     """``label,windup_s,cut_s,end_s`` rows (header required; seconds from the clip's first
-    frame; ``label`` a strike direction such as ``Up-right``) -> strikes at ``fps``; errors
-    name the file and line."""
+    frame; ``label`` a strike direction such as ``Up-right``) -> strikes at ``fps``, sorted by
+    windup; strikes may touch but not overlap. Errors name the file and line."""
     cols = ("label", "windup_s", "cut_s", "end_s")
     rows = read_csv_rows(path, cols, error=SwordTakeError, hint="add that header row above the strikes")
     out = []
@@ -130,8 +130,13 @@ def read_strikes(path: str | Path, fps: float = FPS, frames: int | None = None) 
         if frames is not None and s.end >= frames:
             raise SwordTakeError(f"{path}: line {line}: the strike ends at {e:g} s, after the clip "
                                  f"({frames / fps:.2f} s long)")
-        out.append(s)
-    return sorted(out, key=lambda s: s.windup)
+        out.append((s, line, w, e))
+    out.sort(key=lambda o: o[0].windup)
+    for (s0, l0, w0, e0), (s1, l1, w1, _) in zip(out, out[1:]):
+        if s1.windup < s0.end:                           # one sword, one strike at a time
+            raise SwordTakeError(f"{path}: line {l1}: the strike from {w1:g} s starts before the one of line {l0} "
+                                 f"({w0:g}-{e0:g} s) ends; strikes may touch but not overlap")
+    return [o[0] for o in out]
 
 
 def take_from_motion(character: Motion, player: Motion | None = None, *, player_hilt: str | None = None,
