@@ -78,46 +78,58 @@ def show(
 @app.command()
 def simulate(
     preset: Optional[str] = typer.Option(None, help="parameter preset (sword fighting: A or D; default: the machine defaults)"),
-    seconds: float = typer.Option(600.0, help="simulated seconds"),
+    seconds: Optional[float] = typer.Option(None, help="simulated seconds (default 600; with --events, 1 s past the last event)"),
     seed: int = typer.Option(0, help="random seed (environment and behaviour)"),
     as_json: bool = typer.Option(False, "--json", help="print the statistics as JSON"),
     machine: str = typer.Option("sword_fighting", help="shipped machine name or file"),
     dt: float = typer.Option(1.0 / 90.0, help="tick length in seconds (default 1/90: the VR frame rate)"),
     event_rate: float = typer.Option(1.0, min=0.0, help="per-event Poisson rate for non-sword machines"),
+    events: Optional[Path] = typer.Option(None, "--events", help="your own scenario: a CSV of timed events "
+                                          "(t,event and a column per payload field) instead of the built-in one"),
     trace_out: Optional[Path] = typer.Option(None, "--trace", help="write the trace as JSON lines"),
 ) -> None:
-    """Run a machine against a random event stream and report its rates.
+    """Run a machine against an event stream and report its rates.
 
-    A machine with the sword fight's events (is_close, player_attacking, player_attacked,
-    attack_finished, hit_by_player) and states Defending and Attacking runs the scripted sword
-    scenario; any other machine runs against independent Poisson events (--event-rate). The
-    output says which."""
+    With --events, the machine runs your CSV of timed events. Otherwise a machine with the sword
+    fight's events (is_close, player_attacking, player_attacked, attack_finished, hit_by_player)
+    and states Defending and Attacking runs the scripted sword scenario, and any other machine
+    runs against independent Poisson events (--event-rate). The output says which."""
     from dataclasses import replace
 
     from gfnn.behaviour.engine import BehaviourError
-    from gfnn.behaviour.simulate import SwordScenario, simulate_random, simulate_sword_fight
+    from gfnn.behaviour.simulate import (EventScriptError, SwordScenario, read_event_script, simulate_random,
+                                         simulate_script, simulate_sword_fight)
 
     m = load_machine_or_fail(machine)
-    if not (seconds > 0 and dt > 0):
+    if not ((seconds is None or seconds > 0) and dt > 0):
         typer.echo("--seconds and --dt must be > 0", err=True)
         raise typer.Exit(2)
     keep = trace_out is not None
-    sword = _is_sword(m)
+    sword = events is None and _is_sword(m)
     try:
-        if sword:
+        if events is not None:
+            script = read_event_script(events, m)
+            stats, b = simulate_script(m, script, seconds, seed, preset=preset, dt=dt, keep_trace=keep)
+            kind = f"event script {events} ({stats['script_events_delivered']} of {len(script)} events delivered)"
+        elif sword:
             stats, b = simulate_sword_fight(
-                preset, seconds, seed, machine=m, scenario=replace(SwordScenario(), dt=dt), keep_trace=keep
+                preset, seconds or 600.0, seed, machine=m, scenario=replace(SwordScenario(), dt=dt), keep_trace=keep
             )
+            kind = "sword fight"
         else:
-            stats, b = simulate_random(m, seconds, seed, preset=preset, event_rate=event_rate, dt=dt, keep_trace=keep)
-    except (ValueError, BehaviourError) as exc:   # a bad parameter, or a guard that fails as it runs
+            stats, b = simulate_random(m, seconds or 600.0, seed, preset=preset, event_rate=event_rate, dt=dt,
+                                       keep_trace=keep)
+            kind = f"random events ({event_rate:g} per second each)"
+    except (EventScriptError, ValueError, BehaviourError) as exc:   # a bad script or parameter, a failing guard
         typer.echo(str(exc), err=True)
         raise typer.Exit(2) from None
-    stats["scenario_kind"] = "sword fight" if sword else f"random events ({event_rate:g} per second each)"
+    stats["scenario_kind"] = kind
     stats["command"] = (
         f"gfnn behaviour simulate --machine {machine}" + (f" --preset {preset}" if preset else "")
-        + f" --seconds {seconds:g} --seed {seed}" + ("" if dt == 1.0 / 90.0 else f" --dt {dt!r}")
-        + ("" if sword or event_rate == 1.0 else f" --event-rate {event_rate!r}") + (" --json" if as_json else "")
+        + ("" if seconds is None else f" --seconds {seconds:g}") + f" --seed {seed}"
+        + ("" if dt == 1.0 / 90.0 else f" --dt {dt!r}") + ("" if events is None else f" --events {events}")
+        + ("" if sword or events is not None or event_rate == 1.0 else f" --event-rate {event_rate!r}")
+        + (" --json" if as_json else "")
     )
     if keep:
         _write(trace_out, "".join(json.dumps(_clean(e.to_dict())) + "\n" for e in b.trace))

@@ -11,6 +11,11 @@ while the character attacks hits it with ``hit_probability`` (*Hit by player*).
 Everything ticks at ``dt`` (default 1/90 s, the VR rate of §5.4.2). The environment and
 the behaviour draw from two independent streams spawned from ``seed``.
 
+:func:`simulate_random` runs any machine against independent Poisson streams of its declared
+events; :func:`simulate_script` against a designer's own timed event list
+(:func:`read_event_script`: a CSV of ``t,event`` and one column per payload field), the way to
+try a machine on a scenario of one's choosing.
+
 Reported rates: ``attacks_per_defending_second`` counts only proactive (Random timer)
 attacks and divides by the exact time spent in Defending; by eq. 5.9 and the memorylessness
 of the exponential it estimates lambda_A even though other events interrupt the wait.
@@ -28,11 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from gfnn.behaviour.directions import STRIKES
+from gfnn.behaviour.directions import STRIKES, parse_direction
 from gfnn.behaviour.engine import Behaviour, Event, Expression
 from gfnn.behaviour.machine import Machine, load_machine
 
-__all__ = ["SwordScenario", "simulate_sword_fight", "simulate_random", "summarise"]
+__all__ = ["SwordScenario", "simulate_sword_fight", "simulate_random", "simulate_script", "read_event_script",
+           "EventScriptError", "summarise"]
 
 
 @dataclass(frozen=True)
@@ -139,7 +145,7 @@ def simulate_sword_fight(
     character_attacks = 0
     hits = 0
     n_ticks = int(round(seconds / sc.dt))
-    b.start()
+    emitted.update(expression_key(o) for o in b.start() if isinstance(o, Expression))   # the initial state's
     for k in range(n_ticks):
         t_end = (k + 1) * sc.dt
         events: list[Event] = []
@@ -243,9 +249,8 @@ def simulate_random(
     env = np.random.default_rng(env_ss)
     b = Behaviour(m, rng=np.random.default_rng(beh_ss), preset=preset, keep_trace=keep_trace)
     names = list(m.events)
-    b.start()
+    emitted: Counter = Counter(expression_key(o) for o in b.start() if isinstance(o, Expression))
     n_ticks = int(round(seconds / dt))
-    emitted: Counter = Counter()
     counts = env.poisson(event_rate * dt, size=(n_ticks, len(names))) if names else None
     for k in range(n_ticks):
         evs = []
@@ -256,4 +261,124 @@ def simulate_random(
         emitted.update(expression_key(o) for o in b.tick((k + 1) * dt - b.time, evs) if isinstance(o, Expression))
     stats = summarise(b, emitted)
     stats.update({"seed": seed, "dt": dt, "event_rate": event_rate})
+    return stats, b
+
+
+class EventScriptError(ValueError):
+    """A bad event script; the message names the file, line and column."""
+
+
+_TRUE, _FALSE = ("1", "true", "yes"), ("0", "false", "no")
+
+
+def _cell(path, line: int, col: str, typ, text: str):
+    """One payload cell read as the machine declares its field (``unit``, ``float``, ``int``,
+    ``bool``, ``direction``, or a list of choices; anything else stays text)."""
+    where = f"{path}: line {line}: column {col!r}"
+    if typ in ("unit", "float"):
+        try:
+            v = float(text)
+        except ValueError:
+            raise EventScriptError(f"{where}: not a number: {text!r}") from None
+        if not math.isfinite(v) or (typ == "unit" and not 0.0 <= v <= 1.0):
+            raise EventScriptError(f"{where}: must be {'in [0, 1]' if typ == 'unit' else 'finite'}, got {text!r}")
+        return v
+    if typ == "int":
+        try:
+            return int(text)
+        except ValueError:
+            raise EventScriptError(f"{where}: not a whole number: {text!r}") from None
+    if typ == "bool":
+        if text.lower() not in _TRUE + _FALSE:
+            raise EventScriptError(f"{where}: must be true or false (or 1 / 0), got {text!r}")
+        return text.lower() in _TRUE
+    if typ == "direction":
+        try:
+            return parse_direction(text)
+        except ValueError as exc:
+            raise EventScriptError(f"{where}: {exc}") from None
+    if isinstance(typ, list):
+        for choice in typ:
+            if text == str(choice):
+                return choice
+        raise EventScriptError(f"{where}: {text!r} is not one of {', '.join(map(str, typ))}")
+    return text
+
+
+def read_event_script(path, machine: Machine) -> list[tuple[float, Event]]:
+    """A timed event list for ``machine`` from CSV: a header row ``t,event`` then one column per
+    payload field the events use (e.g. ``direction``, ``progress``); each row is one event at
+    ``t`` seconds (non-decreasing, >= 0), its payload the non-empty cells of the fields its
+    event declares (cells of other events' fields must be empty). Every value is checked
+    against the machine's declaration; errors name the file, line and column."""
+    from gfnn.fsutil import read_csv_rows
+
+    rows = read_csv_rows(path, ("t", "event"), error=EventScriptError,
+                         hint="then one column per payload field, e.g. t,event,direction,progress")
+    declared = {k for spec in machine.events.values() for k in spec.fields}
+    out: list[tuple[float, Event]] = []
+    last = 0.0
+    for line, r in rows:
+        if None in r or None in r.values():
+            raise EventScriptError(f"{path}: line {line}: the row's cells do not match the header's columns")
+        extra = [c for c in r if c not in ("t", "event") and c not in declared]
+        if extra:
+            raise EventScriptError(f"{path}: line 1: column {extra[0]!r} is no field of the machine's events "
+                                   f"(fields: {', '.join(sorted(declared)) or 'none'})")
+        try:
+            t = float(r["t"])
+        except ValueError:
+            raise EventScriptError(f"{path}: line {line}: column 't' is not a number: {r['t']!r}") from None
+        if not (math.isfinite(t) and t >= last):
+            raise EventScriptError(f"{path}: line {line}: column 't' must be finite, >= 0 and not before "
+                                   f"the row above ({last:g} s), got {r['t']!r}")
+        last = t
+        name = r["event"].strip()
+        spec = machine.events.get(name)
+        if spec is None:
+            raise EventScriptError(f"{path}: line {line}: column 'event': {name!r} is not declared by "
+                                   f"{machine.name} (events: {', '.join(machine.events)})")
+        payload = {}
+        for col, text in r.items():
+            if col in ("t", "event") or not text.strip():
+                continue
+            if col not in spec.fields:
+                raise EventScriptError(f"{path}: line {line}: column {col!r}: event {name!r} has no such field "
+                                       f"(its fields: {', '.join(spec.fields) or 'none'}); leave the cell empty")
+            payload[col] = _cell(path, line, col, spec.fields[col], text.strip())
+        out.append((t, Event(name, payload)))
+    if not out:
+        raise EventScriptError(f"{path}: no events (a header row, then one row per event)")
+    return out
+
+
+def simulate_script(
+    machine: Machine | str,
+    script: list[tuple[float, Event]],
+    seconds: float | None = None,
+    seed: int = 0,
+    *,
+    preset: str | None = None,
+    dt: float = 1.0 / 90.0,
+    keep_trace: bool = False,
+) -> tuple[dict[str, Any], Behaviour]:
+    """``machine`` against a timed event list (:func:`read_event_script`) for ``seconds``
+    (default: one second past the last event). An event at ``t`` arrives with the first tick
+    that reaches ``t``; the behaviour draws from ``seed``."""
+    m = load_machine(machine) if isinstance(machine, str) else machine
+    if seconds is None:
+        seconds = script[-1][0] + 1.0 if script else 1.0
+    b = Behaviour(m, rng=np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1]), preset=preset,
+                  keep_trace=keep_trace)
+    emitted: Counter = Counter(expression_key(o) for o in b.start() if isinstance(o, Expression))
+    n_ticks = max(1, int(math.ceil(seconds / dt - 1e-9)))
+    times = np.array([t for t, _ in script])
+    due = np.searchsorted(times, (np.arange(n_ticks) + 1) * dt + 1e-9, side="right")  # events up to each tick
+    j = 0
+    for k in range(n_ticks):
+        evs = [e for _, e in script[j: due[k]]]
+        j = int(due[k])
+        emitted.update(expression_key(o) for o in b.tick((k + 1) * dt - b.time, evs) if isinstance(o, Expression))
+    stats = summarise(b, emitted)
+    stats.update({"seed": seed, "dt": dt, "script_events": len(script), "script_events_delivered": j})
     return stats, b
