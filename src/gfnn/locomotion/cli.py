@@ -81,7 +81,8 @@ def train(
     val_every: int = typer.Option(5_000, help="steps between validation losses (train_log.csv)"),
     checkpoint_every: int = typer.Option(5_000, help="steps between checkpoints (what --resume continues from)"),
     log_every: int = typer.Option(500, help="steps between training-loss rows in train_log.csv"),
-    threads: int = typer.Option(1, help="torch threads (0: torch default)"),
+    threads: int = typer.Option(0, min=0, help="torch threads (0: torch's default, every core; 1 for trainings "
+                                "side by side, as locomotion experiment runs them)"),
     progress: bool = typer.Option(True, help="progress bar"),
     device: str = typer.Option("cpu", help="torch device (cpu, cuda)"),
 ):
