@@ -155,7 +155,13 @@ def normalize_grid_spec(
 ) -> tuple[tuple[int, ...], tuple[bool, ...]]:
     """Validate grid sizes and periodicity flags; broadcast a single bool to every dim."""
     if isinstance(sizes, (int, np.integer)):
-        sizes = (int(sizes),)
+        sizes = (sizes,)
+    if isinstance(sizes, (str, bytes)) or not hasattr(sizes, "__iter__"):
+        raise ValueError(f"grid sizes must be a sequence of whole numbers, got {sizes!r}")
+    sizes = tuple(sizes)
+    for k, n in enumerate(sizes):   # 2.5 is no grid size (int() would truncate it); True is no count
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)):
+            raise ValueError(f"grid size of dimension {k} must be a whole number, got {n!r}")
     sizes = tuple(int(n) for n in sizes)
     if len(sizes) == 0:
         raise ValueError("grid sizes must name at least one dimension")
@@ -164,6 +170,12 @@ def normalize_grid_spec(
             raise ValueError(f"grid size of dimension {k} must be >= 1, got {n}")
     if isinstance(periodic, (bool, np.bool_)):
         periodic = (bool(periodic),) * len(sizes)
+    if isinstance(periodic, (str, bytes)) or not hasattr(periodic, "__iter__"):
+        raise ValueError(f"periodic must be a bool or one bool per dimension, got {periodic!r}")
+    periodic = tuple(periodic)
+    for k, p in enumerate(periodic):
+        if not (isinstance(p, (bool, np.bool_)) or (isinstance(p, (int, np.integer)) and p in (0, 1))):
+            raise ValueError(f"periodic flag of dimension {k} must be True or False, got {p!r}")
     periodic = tuple(bool(p) for p in periodic)
     if len(periodic) != len(sizes):
         raise ValueError(
@@ -302,8 +314,9 @@ def sparse_grid_weights(gamma, sizes, periodic, mode: str = "cubic"):
         ik = start[:, None] + xp.arange(m, like=gamma)[None, :]
         if p:
             ik = ik % n
-        idx = (idx[:, :, None] * n + ik[:, None, :]).reshape(B, -1)
-        w = (w[:, :, None] * wk[:, None, :]).reshape(B, -1)
+        A = idx.shape[1] * ik.shape[1]   # explicit: reshape(0, -1) is ambiguous for an empty batch
+        idx = (idx[:, :, None] * n + ik[:, None, :]).reshape(B, A)
+        w = (w[:, :, None] * wk[:, None, :]).reshape(B, A)
     return idx, w
 
 

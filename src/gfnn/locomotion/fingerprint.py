@@ -39,7 +39,9 @@ SKETCH_VERSION = 1
 #: sketch by <= 2.2e-7; even that plus an absolute noise of 3e-7 of the median column's magnitude
 #: on every value (exact zeros included) by <= 1.6e-5. Real changes move it by more: one example
 #: scaled by 1% >= 1.3e-4, one column scaled by 0.1% >= 6.4e-5, shifted by 1% of its sd >= 2.6e-4,
-#: two examples swapped >= 3.5e-3 (tests/locomotion/test_fingerprint.py)
+#: two examples swapped >= 3.5e-3. On other arrays a 0.1% rescale of one column can stay under
+#: the tolerance (4 of 2 262 columns of the test's synthetic features: each column meets only 8
+#: random directions); 1% moved it by >= 6e-5 on all of them (tests/locomotion/test_fingerprint.py)
 SKETCH_ATOL = 2e-5
 _K = 8  # random directions per sketch part
 

@@ -30,11 +30,10 @@ def bake(model: GFNN, dense_sizes: Sequence[int] | int, mode: str = "linear") ->
         raise ValueError(f"mode must be 'linear', 'constant' or 'cubic', got {mode!r}")
     if isinstance(dense_sizes, int):
         dense_sizes = (dense_sizes,) * len(model.grid_sizes)
+    if hasattr(dense_sizes, "__len__") and len(dense_sizes) != len(model.grid_sizes):
+        raise ValueError(f"dense grid {tuple(dense_sizes)} has {len(dense_sizes)} dimensions, the model's grid "
+                         f"{model.grid_sizes} has {len(model.grid_sizes)} (or give one size for every dimension)")
     sizes, periodic = normalize_grid_spec(dense_sizes, model.periodic)
-    if len(sizes) != len(model.grid_sizes):
-        raise ValueError(
-            f"dense grid has {len(sizes)} dimensions, the model's grid has {len(model.grid_sizes)}"
-        )
     ref = model.layers[0].weight
     c = torch.as_tensor(knots(sizes, periodic), dtype=torch.float64)
     # (E', E) exact cubic weights of each baked point; computed in float64
@@ -63,11 +62,17 @@ def bake(model: GFNN, dense_sizes: Sequence[int] | int, mode: str = "linear") ->
 
 @torch.no_grad()
 def bake_error(model: GFNN, baked: GFNN, x: torch.Tensor, gamma: torch.Tensor) -> dict:
-    """Accuracy loss of a baked model against the cubic one on given inputs."""
+    """Accuracy loss of a baked model against the cubic one on inputs ``x (B, D)`` and
+    ``gamma (B, K)``, both in eval mode (dropout off; each model's mode is restored)."""
+    modes = model.training, baked.training
     model.eval()
     baked.eval()
-    y0 = model(x, gamma)
-    y1 = baked(x, gamma)
+    try:
+        y0 = model(x, gamma)
+        y1 = baked(x, gamma)
+    finally:
+        model.train(modes[0])
+        baked.train(modes[1])
     d = (y1 - y0).abs()
     scale = y0.std(dim=0).clamp_min(1e-12)
     return {

@@ -3,8 +3,9 @@
 Two things are reported for every model:
 
 1. **One consistent convention** (:func:`cost`): 2 flops per multiply-add, 1 per lone add
-   or multiply; activations, gating softmax and gamma functions counted separately as
-   ``aux``. A base network with weight count ``W`` and bias count ``B`` costs
+   or multiply; activations and the gamma function (e.g. eq. 4.1-4.3) are not counted (they
+   are per-unit or per-input costs that do not depend on the grid), the MANN gating softmax
+   is (``3 E``, in ``flops_blend``). A base network with weight count ``W`` and bias count ``B`` costs
    ``F_MLP = 2 W + B``. The expert blend is what the library actually runs: the active
    experts' outputs blended per layer, ``A`` expert evaluations plus ``(2A - 1)`` flops per
    output unit, where ``A = prod(min(N_k, 4))`` (cubic), ``prod(min(N_k, 2))`` (linear), 1
@@ -108,6 +109,10 @@ def cost(model) -> Cost:
     """Cost of a gfnn model (GFNN in any mode, MANN, MLP) under our one convention."""
     from gfnn.nn.models import GFNN, MANN, MLP  # torch only when given a torch model
 
+    if not isinstance(model, (GFNN, MANN, MLP)):
+        hint = (" (a loaded runtime: cost its torch model, gfnn.io.load_model(path).model)"
+                if hasattr(model, "predict") else "")
+        raise TypeError(f"cost needs a gfnn GFNN, MANN or MLP, got {type(model).__name__}{hint}")
     dims = layer_dims(model.in_features, model.hidden, model.out_features)
     W, B = base_counts(dims)
     T = W + B

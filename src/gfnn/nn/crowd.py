@@ -65,6 +65,9 @@ class CrowdRuntime:
                  block: int = 1024):
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
+        if not hasattr(predictor, "kind") or not hasattr(predictor, "model"):
+            raise TypeError(f"CrowdRuntime needs a Predictor (the model with its normalisation and gamma: "
+                            f"gfnn.io.load_model(path), or CrowdRuntime.load(path)), got {type(predictor).__name__}")
         self.predictor = predictor.eval()
         self.kind = predictor.kind
         self.dtype = DTYPES[dtype]
@@ -79,7 +82,8 @@ class CrowdRuntime:
         if self.kind == "gfnn" and model.active_experts < E and E > max_experts:
             raise ValueError(f"the crowd runtime evaluates every expert; this grid has {E} experts of which only "
                              f"{model.active_experts} are active per character (max_experts={max_experts}): use "
-                             "gfnn.runtime (numpy, grouped sparse experts) for large baked grids")
+                             "gfnn.runtime (numpy, grouped sparse experts) for grids with more experts than "
+                             "are active, baked or not, or raise max_experts")
         self.layers = []
         with torch.no_grad():
             for L in model.layers:
@@ -135,6 +139,8 @@ class CrowdRuntime:
             gamma = np.asarray(gamma, dtype=np.float32)
             if gamma.ndim != 2 or gamma.shape[0] != x.shape[0]:
                 raise ValueError(f"gamma must have shape ({x.shape[0]}, K), got {gamma.shape}")
+        if x.shape[0] == 0:   # no character this frame
+            return np.zeros((0, p.out_features), np.float32)
         x, gamma = self._guard.check(x, gamma)
         if x.shape[0] > self.block:  # blocks keep each product's output in cache
             return np.concatenate([self._forward(x[i : i + self.block],

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -74,9 +75,35 @@ class ExpertLinear(nn.Module):
         return f"experts={self.num_experts}, in={self.in_features}, out={self.out_features}"
 
 
-def _check_x(x: torch.Tensor, in_features: int, who: str) -> None:
+def _check_x(x: torch.Tensor, in_features: int, who: str, dtype: torch.dtype | None = None,
+             name: str = "x") -> None:
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"{who} expects {name} as a torch tensor, got {type(x).__module__}.{type(x).__name__} "
+                        f"(torch.as_tensor({name}, dtype=torch.float32); the numpy runtime, gfnn.runtime, takes arrays)")
     if x.ndim != 2 or x.shape[1] != in_features:
-        raise ValueError(f"{who} expects x of shape (batch, {in_features}), got {tuple(x.shape)}")
+        raise ValueError(f"{who} expects {name} of shape (batch, {in_features}), got {tuple(x.shape)}")
+    if dtype is not None and x.dtype != dtype:
+        raise TypeError(f"{who}: {name} is {x.dtype} but the model's weights are {dtype} "
+                        f"({name}.to({dtype}), or build the model with dtype={x.dtype})")
+
+
+def _sizes(value, what: str, allow_empty: bool = True) -> tuple[int, ...]:
+    """Layer widths as a tuple of whole numbers >= 1 (an int alone is refused: (8,) is one layer)."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{what} must be a sequence of layer widths, e.g. (512, 512) or (8,); got {value!r}")
+    out = tuple(value)
+    for v in out:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{what} must hold whole numbers >= 1, got {value!r}")
+    if not out and not allow_empty:
+        raise ValueError(f"{what} must name at least one layer, got {value!r}")
+    return tuple(int(v) for v in out)
+
+
+def _count(value, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{what} must be a whole number >= 1, got {value!r}")
+    return int(value)
 
 
 class _ExpertStack(nn.Module):
@@ -86,8 +113,8 @@ class _ExpertStack(nn.Module):
         super().__init__()
         if not 0.0 <= dropout < 1.0:
             raise ValueError(f"dropout is a drop probability in [0, 1), got {dropout}")
-        self.in_features, self.out_features = int(in_features), int(out_features)
-        self.hidden = tuple(int(h) for h in hidden)
+        self.in_features, self.out_features = _count(in_features, "in_features"), _count(out_features, "out_features")
+        self.hidden = _sizes(hidden, "hidden")
         self.activation, self.dropout = activation, float(dropout)
         self._act = _activation(activation)
         dims = (self.in_features, *self.hidden, self.out_features)
@@ -113,6 +140,8 @@ class GFNN(_ExpertStack):
     ``forward(x, gamma)``: x (B, in_features), gamma (B, K) grid coordinates in [0, 1]
     (non-periodic dimensions are clamped, periodic ones wrap).
     """
+
+    takes_gamma = True    # :func:`gfnn.train.default_forward` passes batch["gamma"]
 
     def __init__(
         self,
@@ -169,10 +198,16 @@ class GFNN(_ExpertStack):
         return Mixture(self.num_experts, w.to(self.layers[0].weight.dtype), idx)
 
     def forward(self, x: torch.Tensor, gamma: torch.Tensor, strategy: str | None = None):
-        _check_x(x, self.in_features, "GFNN")
+        _check_x(x, self.in_features, "GFNN", self.layers[0].weight.dtype)
+        if gamma is None:
+            raise TypeError("GFNN needs gamma, the grid coordinates (batch, K); a model without them is an MLP")
+        _check_x(gamma, len(self.grid_sizes), "GFNN", name="gamma")
         if gamma.shape[0] != x.shape[0]:
             raise ValueError(f"gamma has {gamma.shape[0]} rows but x has {x.shape[0]}")
-        if self.num_experts == 1:
+        if self.num_experts == 1:   # one expert: its weight is 1 wherever gamma is, but gamma must still be valid
+            if gamma.is_floating_point() and not bool(torch.isfinite(gamma).all()):
+                bad = int((~torch.isfinite(gamma).all(1)).nonzero()[0, 0])
+                raise ValueError(f"gamma row {bad} is not finite (NaN or Inf): {gamma[bad].tolist()}")
             return self.run(x, None)
         return self.run(x, self.mixture(gamma), strategy or self.strategy)
 
@@ -220,8 +255,10 @@ class MLP(_ExpertStack):
     ):
         super().__init__(1, in_features, out_features, hidden, activation, dropout, dtype)
 
+    takes_gamma = False   # :func:`gfnn.train.default_forward` calls it as model(x) whatever the batch holds
+
     def forward(self, x: torch.Tensor):
-        _check_x(x, self.in_features, "MLP")
+        _check_x(x, self.in_features, "MLP", self.layers[0].weight.dtype)
         return self.run(x, None)
 
     def config(self) -> dict:
@@ -256,8 +293,7 @@ class MANN(_ExpertStack):
         strategy: str = "auto",
         dtype: torch.dtype | None = None,
     ):
-        if num_experts < 1:
-            raise ValueError(f"num_experts must be >= 1, got {num_experts}")
+        _count(num_experts, "num_experts")
         gf = [int(i) for i in gating_features]
         if not gf:
             raise ValueError("MANN needs at least one gating feature index")
@@ -281,8 +317,13 @@ class MANN(_ExpertStack):
         logits = self.gating(x.index_select(1, self.gating_index))
         return Mixture(self.num_experts, torch.softmax(logits, dim=1))
 
+    takes_gamma = False   # its gating network reads x: :func:`gfnn.train.default_forward` calls model(x)
+
     def forward(self, x: torch.Tensor, strategy: str | None = None):
-        _check_x(x, self.in_features, "MANN")
+        _check_x(x, self.in_features, "MANN", self.layers[0].weight.dtype)
+        if strategy is not None and not isinstance(strategy, str):
+            raise TypeError(f"MANN takes no gamma (its gating network reads x[:, gating_features]): call mann(x); "
+                            f"got a {type(strategy).__name__} as its strategy")
         return self.run(x, self.mixture(x), strategy or self.strategy)
 
     def config(self) -> dict:

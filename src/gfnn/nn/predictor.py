@@ -164,8 +164,16 @@ class Predictor(nn.Module):
             x_norm = self.input_norm(x_raw)
         return self.gamma_fn(x_raw, x_norm)
 
+    def _tensor(self, a):
+        """A numpy array (or list) as a tensor in the model's dtype; tensors pass unchanged."""
+        if a is None or isinstance(a, torch.Tensor):
+            return a
+        return torch.as_tensor(np.asarray(a, dtype=np.float64), dtype=self.input_norm.mean.dtype)
+
     def inputs(self, x_raw: torch.Tensor, gamma=None):
-        """``(x_norm, gamma)`` for training in normalised space."""
+        """``(x_norm, gamma)`` for training in normalised space (numpy arrays are accepted and
+        returned as tensors)."""
+        x_raw, gamma = self._tensor(x_raw), self._tensor(gamma)
         x_norm = self.input_norm(x_raw)
         return x_norm, self.grid_coordinates(x_raw, x_norm, gamma)
 
@@ -177,6 +185,7 @@ class Predictor(nn.Module):
         return self.model(x_norm)
 
     def forward(self, x_raw: torch.Tensor, gamma=None, strategy: str | None = None) -> torch.Tensor:
+        x_raw, gamma = self._tensor(x_raw), self._tensor(gamma)
         if x_raw.ndim != 2 or x_raw.shape[1] != self.in_features:
             raise ValueError(f"expected x of shape (batch, {self.in_features}), got {tuple(x_raw.shape)}")
         x_norm, g = self.inputs(x_raw, gamma)

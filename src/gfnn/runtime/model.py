@@ -196,10 +196,12 @@ class RuntimeModel:
         return mlp_forward(self.layers, x_norm, self.activation, idx, w)
 
     def predict(self, x, gamma=None) -> np.ndarray:
-        """Raw input x (D,) or (B, D) (and gamma (K,) / (B, K) for "external") -> raw y.
+        """Raw input x (D,) or (B, D) (and gamma (K,) / (B, K) for "external") -> raw y
+        (B = 0 gives an empty (0, O) result).
 
         A ``gamma`` given to a model whose gamma function is computed from ``x`` overrides
-        that function (e.g. a controller that clamps the grid coordinates)."""
+        that function (e.g. a controller that clamps the grid coordinates); an MLP or MANN
+        ignores a given ``gamma`` (they have no grid)."""
         x = np.asarray(x, dtype=np.float32)
         single = x.ndim == 1
         if single:
@@ -212,6 +214,8 @@ class RuntimeModel:
                 gamma = gamma[None]
             if gamma.ndim != 2 or gamma.shape[0] != x.shape[0]:
                 raise ValueError(f"gamma must have shape ({x.shape[0]}, K), got {gamma.shape}")
+        if x.shape[0] == 0:   # no character this frame: nothing to run (the kernels assume rows)
+            return np.zeros((0, self.out_features), np.float32)
         x, gamma = self._guard.check(x, gamma)
         x_norm = self.input_stats.apply(x)
         idx, w = self.expert_weights(x, x_norm, gamma)

@@ -14,11 +14,11 @@ from gfnn.train.checkpoint import CheckpointError, latest_checkpoint, load_check
 from gfnn.train.config import ConfigError, TrainConfig, load_config, resolve_config
 from gfnn.train.trainer import (BatchSampler, Callback, TrainResult, default_forward,
                                 evaluate, l2_penalty, make_loss, regularised_parameters,
-                                train)
+                                restore_model, train)
 
 __all__ = [
     "TrainConfig", "ConfigError", "load_config", "resolve_config",
     "train", "TrainResult", "Callback", "BatchSampler", "evaluate", "default_forward",
     "make_loss", "regularised_parameters", "l2_penalty",
-    "CheckpointError", "latest_checkpoint", "load_checkpoint",
+    "CheckpointError", "latest_checkpoint", "load_checkpoint", "restore_model",
 ]

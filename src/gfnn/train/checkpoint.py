@@ -134,9 +134,16 @@ def latest_checkpoint(out_dir: str | Path) -> Path | None:
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:
-    """Load a checkpoint from its ``.json`` (or an out dir: the latest one), verifying the
-    format and the sha256 of the tensors file. Raises :class:`CheckpointError`."""
+    """Load a checkpoint from its ``.json`` or ``.safetensors`` (``TrainResult.checkpoint``),
+    from a run folder or its ``checkpoints/`` folder or ``latest.json`` (the latest one),
+    verifying the format and the sha256 of the tensors file. Raises :class:`CheckpointError`."""
     path = Path(path)
+    if path.suffix == ".safetensors":       # the tensors of step-N: its metadata sits beside it
+        path = path.with_suffix(".json")
+    elif path.name == LATEST:
+        path = path.parent.parent
+    elif path.is_dir() and path.name == CKPT_DIR and not (path / CKPT_DIR).exists():
+        path = path.parent
     if path.is_dir() or path.suffix != ".json":
         found = latest_checkpoint(path)
         if found is None:

@@ -93,6 +93,9 @@ class TrainConfig:
             if not cond:
                 out.append((name, msg))
 
+        typed = _type_problems(self)
+        if typed:   # the range checks below would compare strings or truncate 1.5 steps
+            return typed
         need(self.steps >= 0, "steps", f"must be >= 0, got {self.steps}")
         need(self.batch_size >= 1, "batch_size", f"must be >= 1, got {self.batch_size}")
         need(self.lr > 0, "lr", f"must be > 0, got {self.lr}")
@@ -149,6 +152,26 @@ class TrainConfig:
     def replace(self, **changes: Any) -> "TrainConfig":
         """A copy with ``changes`` applied (validated)."""
         return self.from_dict({**self.to_dict(), **changes}, source="override")
+
+
+def _type_problems(cfg: "TrainConfig") -> list[tuple[str, str]]:
+    """Fields whose value is not of the declared kind (a whole number, a finite number,
+    true/false, a string): what a direct ``TrainConfig(...)`` call could pass unchecked."""
+    import numbers
+
+    out = []
+    for f in fields(cfg):
+        v = getattr(cfg, f.name)
+        kind = type(f.default) if f.default is not dataclasses.MISSING else None
+        if kind is bool and not isinstance(v, bool):
+            out.append((f.name, f"must be True or False, got {v!r}"))
+        elif kind is int and (isinstance(v, bool) or not isinstance(v, numbers.Integral)):
+            out.append((f.name, f"must be a whole number, got {v!r}"))
+        elif kind is float and (isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)):
+            out.append((f.name, f"must be a finite number, got {v!r}"))
+        elif kind is str and not isinstance(v, str):
+            out.append((f.name, f"must be a string, got {v!r}"))
+    return out
 
 
 def _where(source: str, text: str | None, key: str) -> str:
@@ -221,7 +244,8 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
     """Read a :class:`TrainConfig` from TOML.
 
     With ``section="train"`` the file holds ``[train]`` (other tables, e.g. ``[model]``, are
-    ignored); a missing table gives the defaults. Errors name the file, line and field.
+    ignored); a missing table gives the defaults, but training options written above it (at
+    the top level) are an error. Errors name the file, line and field.
     """
     path = Path(path)
     text = read_text(path, error=ConfigError)
@@ -230,10 +254,16 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     if section is not None:
+        top = data
         for part in section.split("."):
             data = data.get(part, {})
             if not isinstance(data, Mapping):
                 raise ConfigError(f"{path}: [{section}] must be a table")
+        known = {f.name for f in fields(TrainConfig)}
+        stray = [k for k, v in top.items() if k in known and not isinstance(v, Mapping)]
+        if stray:   # options above the table would otherwise be dropped without a word
+            raise ConfigError(f"{_where(str(path), text, stray[0])}: training options go in the [{section}] table "
+                              f"(found {', '.join(repr(k) for k in stray)} outside it): add a [{section}] line above them")
     return TrainConfig.from_dict(data, source=str(path), text=text)
 
 

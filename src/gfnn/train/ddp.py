@@ -54,6 +54,8 @@ def active() -> bool:
 
 
 def rank() -> int:
+    """This process's rank in the active process group; 0 when none is active (also after
+    :func:`gfnn.train.train` left the group it joined: see :func:`is_main`)."""
     return dist.get_rank() if active() else 0
 
 
@@ -62,7 +64,12 @@ def world_size() -> int:
 
 
 def is_main() -> bool:
-    return rank() == 0
+    """True on the process that should write results: rank 0 of the active group, or, with no
+    group active (before or after ``train``, which joins and leaves the group itself), the
+    process torchrun launched as ``RANK`` 0 (every process when not launched by torchrun)."""
+    if active():
+        return rank() == 0
+    return int(os.environ.get("RANK", "0")) == 0
 
 
 def barrier() -> None:

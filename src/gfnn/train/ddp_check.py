@@ -9,8 +9,7 @@ bit-identical. Rank 0 prints one JSON line::
 
 Usage (CPU, gloo)::
 
-    .venv/bin/torchrun --standalone --nproc_per_node=2 -m gfnn.train.ddp_check \
-        --steps 20 --out runs/ddp_check
+    .venv/bin/torchrun --standalone --nproc_per_node=2 -m gfnn.train.ddp_check --steps 20 --out runs/ddp_check
 
 Without torchrun it runs as a single process (world size 1), which gives the reference for
 "a 2-process step equals a 1-process step on the same global batch" up to float rounding.

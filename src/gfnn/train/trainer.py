@@ -55,7 +55,7 @@ from gfnn.train.logs import CsvLog, ProgressBar, TensorBoardLog
 from gfnn.train.memory import retain_freed_memory
 
 __all__ = ["train", "TrainResult", "Callback", "BatchSampler", "regularised_parameters",
-           "l2_penalty", "default_forward", "make_loss", "make_adam", "evaluate"]
+           "l2_penalty", "default_forward", "make_loss", "make_adam", "evaluate", "restore_model"]
 
 log = logging.getLogger("gfnn.train")
 
@@ -109,19 +109,39 @@ class TrainResult:
 # -- pieces ----------------------------------------------------------------------------------
 
 def default_forward(model: nn.Module, batch: Batch) -> torch.Tensor:
-    """``model(x, gamma)`` when the batch has ``"gamma"`` (GFNN), else ``model(x)``."""
-    if "gamma" in batch:
+    """``model(x, gamma)`` when the batch has ``"gamma"`` (GFNN), else ``model(x)``. A model
+    whose class says ``takes_gamma = False`` (MANN, MLP) is called as ``model(x)`` either way,
+    so one data dict serves GFNN and its baselines."""
+    inner = getattr(model, "module", model)   # the model inside a DDP wrapper
+    takes = getattr(inner, "takes_gamma", None)
+    if "gamma" in batch and takes is not False:
         return model(batch["x"], batch["gamma"])
+    if takes is True:   # a GFNN without its grid coordinates
+        raise ValueError(f"{type(inner).__name__} needs the grid coordinates: the data has no 'gamma' "
+                         f"(add data['gamma'], shape (N, K)); it holds {sorted(batch)}")
     return model(batch["x"])
+
+
+def _check_shapes(pred: torch.Tensor, y: torch.Tensor) -> None:
+    if pred.shape != y.shape:   # broadcasting (B, 1) against (B,) would train on a (B, B) mean
+        raise ValueError(f"the prediction has shape {tuple(pred.shape)} but the target batch['y'] {tuple(y.shape)}: "
+                         f"give y one row per example and one column per model output, e.g. y.reshape(-1, "
+                         f"{pred.shape[-1] if pred.ndim > 1 else 1})")
 
 
 def make_loss(name: str) -> LossFn:
     """``"mse"``: mean squared error over batch and outputs; ``"sse"``: squared error summed
     over the output vector (eq. 4.6, 5.11), averaged over the batch. Target: ``batch["y"]``."""
     if name == "mse":
-        return lambda pred, batch: torch.mean((pred - batch["y"]) ** 2)
+        def mse(pred, batch):
+            _check_shapes(pred, batch["y"])
+            return torch.mean((pred - batch["y"]) ** 2)
+        return mse
     if name == "sse":
-        return lambda pred, batch: ((pred - batch["y"]) ** 2).flatten(1).sum(1).mean()
+        def sse(pred, batch):
+            _check_shapes(pred, batch["y"])
+            return ((pred - batch["y"]) ** 2).flatten(1).sum(1).mean()
+        return sse
     raise ConfigError(f"TrainConfig.loss: unknown loss {name!r}")
 
 
@@ -237,6 +257,28 @@ def _as_tensors(data: Mapping[str, Any], what: str) -> Batch:
     return out
 
 
+def _prepare(tensors: Batch, model: nn.Module, what: str, need_y: bool) -> Batch:
+    """Floating tensors in the model's dtype (numpy's float64 default would fail in the first
+    matrix product); ``x``, ``gamma`` and ``y`` finite, else a ValueError naming the row; ``y``
+    present when the default loss needs it."""
+    if need_y and "y" not in tensors:
+        raise ValueError(f"{what} has no 'y' (the default loss compares the prediction with {what}['y']); "
+                         f"it holds {sorted(tensors)}")
+    dtype = next((p.dtype for p in model.parameters() if p.is_floating_point()), None)
+    out: Batch = {}
+    for k, t in tensors.items():
+        if dtype is not None and t.is_floating_point() and t.dtype != dtype:
+            t = t.to(dtype)
+        if k in ("x", "gamma", "y") and t.is_floating_point():
+            ok = torch.isfinite(t.reshape(len(t), -1)).all(1)
+            if not bool(ok.all()):
+                i = int((~ok).nonzero()[0, 0])
+                raise ValueError(f"{what}[{k!r}] row {i} is not finite (NaN or Inf): fix or drop that example "
+                                 f"({int((~ok).sum())} such row(s))")
+        out[k] = t
+    return out
+
+
 def _take(data: Batch, idx: torch.Tensor, device: torch.device) -> Batch:
     return {k: v[idx].to(device, non_blocking=True) for k, v in data.items()}
 
@@ -248,7 +290,7 @@ def evaluate(model: nn.Module, data: Mapping[str, Any], *, forward: ForwardFn | 
     evaluates its shard and the result is the global mean. Restores the previous mode."""
     forward = forward or default_forward
     loss_fn = make_loss(loss) if isinstance(loss, str) else loss
-    tensors = _as_tensors(data, "val_data")
+    tensors = _prepare(_as_tensors(data, "val_data"), model, "val_data", isinstance(loss, str))
     n = next(iter(tensors.values())).shape[0]
     device = next(model.parameters()).device
     was_training = model.training
@@ -296,6 +338,7 @@ def train(model: nn.Module, data: Mapping[str, Any], config: TrainConfig | None 
     """
     cfg = config or TrainConfig()
     forward = forward or default_forward
+    default_loss = loss is None
     loss_fn = loss or make_loss(cfg.loss)
     out = Path(out_dir) if out_dir is not None else None
     if resume and out is None:
@@ -307,7 +350,7 @@ def train(model: nn.Module, data: Mapping[str, Any], config: TrainConfig | None 
 
     owns_group = ddp.init_distributed()
     try:
-        return _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
+        return _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks, default_loss)
     finally:
         if owns_group:
             import torch.distributed as dist
@@ -315,17 +358,17 @@ def train(model: nn.Module, data: Mapping[str, Any], config: TrainConfig | None 
             dist.destroy_process_group()
 
 
-def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks) -> TrainResult:
+def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks, default_loss=True) -> TrainResult:
     rank, world = ddp.rank(), ddp.world_size()
     main = rank == 0
     if cfg.batch_size % world:
         raise ConfigError(f"TrainConfig.batch_size: {cfg.batch_size} is not divisible by the "
                           f"{world} processes (the global batch is split evenly)")
     shard = slice(rank * cfg.batch_size // world, (rank + 1) * cfg.batch_size // world)
-    tensors = _as_tensors(data, "data")
+    tensors = _prepare(_as_tensors(data, "data"), model, "data", default_loss)
     n = next(iter(tensors.values())).shape[0]
     if val_data is not None:
-        _as_tensors(val_data, "val_data")
+        val_data = _prepare(_as_tensors(val_data, "val_data"), model, "val_data", default_loss)
     device = next(model.parameters()).device
 
     params = [p for p in model.parameters() if p.requires_grad]
@@ -357,7 +400,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
     ck_path = latest_checkpoint(out) if (resume and out is not None) else None
     if ck_path is not None:
         ck = load_checkpoint(ck_path)
-        _check_resume(ck.meta, cfg, names, world)
+        _check_resume(ck.meta, cfg, names, world, _model_config(model))
         _restore_model(model, ck.tensors)
         opt_tensors, opt_meta = ck.tensors, ck.meta["optimizer"]
         saved_groups = opt_meta.get("group_names") or [list(ck.meta["param_names"])]  # older: one group
@@ -436,6 +479,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks)
             ten[f"rng/cuda/rank{r}"] = st
         meta = {
             "config": cfg.to_dict(),
+            "model_config": _model_config(model),
             "world_size": world,
             "param_names": names,
             "optimizer": {"name": opt_name, **opt_meta, "group_names": group_names,
@@ -563,7 +607,33 @@ def _smooth_value(smooth: Callable[[], torch.Tensor] | None, cfg: TrainConfig) -
         return float(cfg.grid_smoothness * smooth())
 
 
-def _check_resume(meta: Mapping[str, Any], cfg: TrainConfig, names: list[str], world: int) -> None:
+def _model_config(model: nn.Module) -> dict | None:
+    """The model's ``config()`` (GFNN, MANN, MLP and the other gfnn models have one) as JSON
+    data, or None: what a resume checks beside the parameter shapes."""
+    fn = getattr(model, "config", None)
+    if not callable(fn):
+        return None
+    try:
+        import json
+
+        return json.loads(json.dumps(fn()))
+    except (TypeError, ValueError):   # a user's config() that is not JSON data: not checked
+        return None
+
+
+def _config_diff(saved: dict | None, now: dict | None) -> str | None:
+    """``"key: checkpoint A vs now B, ..."`` where two model configs differ; None where they
+    agree or one is unknown (a checkpoint written before configs were recorded)."""
+    if saved is None or now is None or saved == now:
+        return None
+    keys = [k for k in sorted(set(saved) | set(now), key=str) if saved.get(k) != now.get(k)]
+    return ", ".join(f"{k}: checkpoint {saved.get(k)!r} vs now {now.get(k)!r}" for k in keys[:6])
+
+
+def _check_resume(meta: Mapping[str, Any], cfg: TrainConfig, names: list[str], world: int,
+                  model_config: dict | None = None) -> None:
+    if (detail := _config_diff(meta.get("model_config"), model_config)) is not None:
+        raise CheckpointError(f"cannot resume: the model is configured otherwise than the checkpoint's ({detail})")
     saved = meta.get("config", {})
     now = cfg.to_dict()
     # a field added after a checkpoint was written: that run trained as the field's value below
@@ -577,6 +647,21 @@ def _check_resume(meta: Mapping[str, Any], cfg: TrainConfig, names: list[str], w
     if meta.get("world_size", 1) != world:
         log.warning("resuming a %s-process checkpoint with %d processes: batches are the same, "
                     "float summation order is not", meta.get("world_size"), world)
+
+
+def restore_model(model: nn.Module, checkpoint) -> int:
+    """Load a checkpoint's model weights into ``model`` (built as it was for the training) and
+    return the checkpoint's step: the way to use a run's weights before (or without) its
+    final model file. ``checkpoint``: anything :func:`~gfnn.train.checkpoint.load_checkpoint`
+    takes (a run folder: its latest checkpoint) or a loaded ``Checkpoint``. A model of other
+    shapes, or configured otherwise (``config()``), raises :class:`CheckpointError`."""
+    from gfnn.train.checkpoint import Checkpoint
+
+    ck = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
+    if (detail := _config_diff(ck.meta.get("model_config"), _model_config(model))) is not None:
+        raise CheckpointError(f"{ck.path}: the model is configured otherwise than the checkpoint's ({detail})")
+    _restore_model(model, ck.tensors)
+    return ck.step
 
 
 def _restore_model(model: nn.Module, tensors: Mapping[str, torch.Tensor]) -> None:
