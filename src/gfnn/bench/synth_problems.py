@@ -20,12 +20,13 @@ Readings of the text (see ``docs/results/synthetic.md``):
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from gfnn.fsutil import atomic_path
 
 Region = tuple[tuple[float, float], tuple[float, float]]
 
@@ -143,11 +144,8 @@ def dataset_path(root: Path | str, name: str, seed: int) -> Path:
 
 def save_dataset(path: Path | str, data: dict[str, np.ndarray]) -> None:
     """Atomic ``.npz`` write (float64 arrays; no pickle)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **{k: np.asarray(v, dtype=np.float64) for k, v in data.items()})
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez_compressed(tmp, **{k: np.asarray(v, dtype=np.float64) for k, v in data.items()})
 
 
 def load_dataset(path: Path | str) -> dict[str, np.ndarray]:

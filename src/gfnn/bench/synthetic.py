@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_path, atomic_write_text
 from gfnn.bench.synth_problems import (
     PROBLEMS,
     Problem,
@@ -294,9 +295,8 @@ def run_job(job: Job, data_root: Path | str | None, pred_dir: Path | str | None 
             pred_dir = Path(pred_dir)
             pred_dir.mkdir(parents=True, exist_ok=True)
             f = pred_dir / f"{r.tag['problem']}__{r.tag['gamma']}__{job.grid[0]}x{job.grid[1]}__seed{r.tag['seed']}.npy"
-            tmp = f.with_name(f.name + ".tmp.npy")
-            np.save(tmp, ev.pop("_dense_pred"))
-            os.replace(tmp, f)
+            with atomic_path(f, suffix=".npy") as tmp:
+                np.save(tmp, ev.pop("_dense_pred"))
         records.append({**r.tag, "final_train_mse": mse, **ev})
     return {"job": job.to_dict(), "seconds": info["seconds"], "replicas": info["replicas"],
             "torch_threads": torch.get_num_threads(), "compiled": bool(compile), "finished": _now(), "records": records}
@@ -521,11 +521,8 @@ def time_models(steps: int = 1500, warmup: int = 100, data_root=None) -> list[di
 
 
 def write_json_atomic(path: Path | str, obj) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=False) + "\n")
-    os.replace(tmp, path)
+    """``obj`` as indented JSON, atomically (:func:`gfnn.fsutil.atomic_write_text`; NaN kept)."""
+    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=False) + "\n")
 
 
 def repo_root() -> Path | None:

@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from gfnn.fsutil import atomic_path
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
@@ -687,9 +688,10 @@ def _evaluate_job(model_file, out, free_minutes, free_seeds, max_seconds, name, 
     if plots:
         plot_path(out / "path.png", trajectories={name: np.stack([f.root for f in frames])})
         plot_speed(out / "speed.png", {name: r})
-    np.savez(out / "evaluation_lap.npz", progress=r["progress"], path_error=r["path_error"],
-             requested_speed=r["requested_speed"], actual_speed=r["actual_speed"],
-             roots=np.stack([f.root for f in frames]))
+    with atomic_path(out / "evaluation_lap.npz", suffix=".npz") as tmp:
+        np.savez(tmp, progress=r["progress"], path_error=r["path_error"],
+                 requested_speed=r["requested_speed"], actual_speed=r["actual_speed"],
+                 roots=np.stack([f.root for f in frames]))
     c_free = Controller(rt, config=cfg, gamma_support=gamma_support) if free_minutes > 0 else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)

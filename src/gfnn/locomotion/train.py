@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from gfnn.fsutil import atomic_write_text
 from gfnn.locomotion.dataset import LocomotionData, build_dataset, data_key, normalization, split_file_of
 from gfnn.locomotion.features import (LocomotionSpec, future_columns, input_layout, joint_columns,
                                       output_layout)
@@ -336,10 +337,7 @@ def prepare_training_data(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike
 
 
 def _atomic_json(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=str) + "\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(obj, indent=1, default=str) + "\n")   # default=str: paths
 
 
 def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, resume: bool = False,

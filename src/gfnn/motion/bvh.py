@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -470,17 +469,8 @@ def save_bvh(motion: Motion, path: str | os.PathLike, order: str = "ZYX",
     order; a skeleton whose joint order is not depth-first reads back with reordered
     joints.
     """
+    from gfnn.fsutil import atomic_write_text
+
     path = Path(path)
-    text = dumps_bvh(motion, order=order, precision=precision, positions=positions)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, dumps_bvh(motion, order=order, precision=precision, positions=positions))
     return path

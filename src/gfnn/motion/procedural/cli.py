@@ -46,14 +46,15 @@ def generate(
         prog.update(task, completed=0.7, description="writing" + (" BVH" if bvh else ""))
         paths = res.save(out, stem=stem, bvh=bvh)
         if stats:
+            from gfnn.fsutil import atomic_write_text
             from gfnn.motion.procedural.reference import compare
             from gfnn.motion.procedural.stats import motion_stats
 
             prog.update(task, completed=0.85, description="gait statistics")
             st = motion_stats(res.motion)
             p = Path(out) / f"{stem}_gait_stats.json"
-            p.write_text(json.dumps({"config_hash": res.config_hash, "seed": seed,
-                                     "stats": st, "checks": compare(st)}, indent=1))
+            atomic_write_text(p, json.dumps({"config_hash": res.config_hash, "seed": seed,
+                                             "stats": st, "checks": compare(st)}, indent=1))
             paths["stats"] = p
         prog.update(task, completed=1.0, description="done")
     dt = time.perf_counter() - t0

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, uniform_filter1d
 
-from gfnn.fsutil import canonical_json
+from gfnn.fsutil import atomic_path, atomic_write_text, canonical_json
 from gfnn.motion import quat as Q
 from gfnn.motion.procedural import ik
 from gfnn.motion.procedural.gaits import (GAITS, LABEL_NAMES, Gait, gait_duty, gait_frequency,
@@ -142,8 +142,6 @@ class GeneratedMotion:
     def save(self, out_dir: str | Path, stem: str = "procedural_dog", bvh: bool = True
              ) -> dict[str, Path]:
         """Write ``<stem>.bvh`` (optional), ``<stem>_labels.npz`` and ``<stem>.json``."""
-        import os
-
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         paths: dict[str, Path] = {}
@@ -151,22 +149,17 @@ class GeneratedMotion:
             from gfnn.motion.bvh import save_bvh
 
             p = out / f"{stem}.bvh"
-            tmp = out / f".{stem}.bvh.tmp"
-            save_bvh(self.motion, tmp)
-            os.replace(tmp, p)
+            save_bvh(self.motion, p)      # atomic itself
             paths["bvh"] = p
         p = out / f"{stem}_labels.npz"
-        tmp = out / f".{stem}_labels.tmp.npz"
-        np.savez_compressed(tmp, **self.labels.to_arrays())
-        os.replace(tmp, p)
+        with atomic_path(p, suffix=".npz") as tmp:
+            np.savez_compressed(tmp, **self.labels.to_arrays())
         paths["labels"] = p
         meta = {"seed": self.seed, "fps": self.motion.fps, "frames": self.motion.num_frames,
                 "config_hash": self.config_hash, "config": json.loads(config_json(self.config)),
                 "feet": list(FEET), "gait_names": list(self.labels.gait_names)}
         p = out / f"{stem}.json"
-        tmp = out / f".{stem}.json.tmp"
-        tmp.write_text(json.dumps(meta, indent=1))
-        os.replace(tmp, p)
+        atomic_write_text(p, json.dumps(meta, indent=1))
         paths["json"] = p
         return paths
 
