@@ -522,7 +522,10 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks,
             step += 1
             lval = float(data_loss.detach())
             if not math.isfinite(lval):
-                raise FloatingPointError(f"training loss is {lval} at step {step}")
+                where = (f"; {last_ckpt.name} holds the weights of the last checkpoint before it "
+                         f"(gfnn.train.restore_model)" if last_ckpt is not None else "")
+                raise FloatingPointError(f"training loss is {lval} at step {step}: the data are finite (checked), so the "
+                                         f"optimisation diverged (try a lower lr, or grad_clip){where}")
             win_loss += lval
             win_steps += 1
             win_samples += cfg.batch_size
