@@ -129,6 +129,7 @@ def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
     if not files:
         raise RecordingError(f"{folder}: no *.npz or *.csv takes found")
     takes = [load_npz(f) if f.suffix == ".npz" else load_csv(f, units=units) for f in files]
+    kinds: dict[str, list[str]] = {}
     for f, rec in zip(files, takes):
         if (msg := scale_problem(rec)) is not None:
             warnings.warn(msg, RecordingWarning, stacklevel=2)
@@ -137,8 +138,6 @@ def load_takes(folder: str | Path, units: str = "cm") -> list[Recording]:
                           "label the idle frames 'none', or, if 'label' names the gesture shown while a button marks "
                           "when it is performed, add that 'button' column (docs/gesture.md)", RecordingWarning,
                           stacklevel=2)
-    kinds: dict[str, list[str]] = {}
-    for f, rec in zip(files, takes):
         kinds.setdefault("motion capture" if rec.meta.get("source") == "mocap" else "tracked devices", []).append(f.name)
     if len(kinds) > 1:
         mocap, tracked = kinds["motion capture"], kinds["tracked devices"]

@@ -13,7 +13,7 @@ Ops: Conv (dilated), Tanh, Sigmoid, ReduceMax, Sub, Div, Clip, Concat, Transpose
 ``manifest.json`` (format ``gfnn-gesture-raw``; the packing of :mod:`gfnn.io.raw_export`) for
 engines that run the convolution stack by hand: per layer its taps, dilation, sizes and
 activation, the normalisation and clip, the receptive field and the output heads
-(docs/gesture.md, "Raw export"; ``tests/gesture/test_gesture_raw.py`` has a reference reader).
+(docs/gesture.md, "Raw export"; ``tests/gesture/raw_reader.py`` is a reader written from it).
 """
 
 from __future__ import annotations
