@@ -91,6 +91,13 @@ def _wait(pg, js: str, timeout: float = 10000) -> None:
     pg.wait_for_function(js, timeout=timeout)
 
 
+def _wait_text(pg, selector: str, text: str, timeout: float = 5000) -> None:
+    """Wait until the first element matching ``selector`` contains ``text`` (HUD text is redrawn
+    from the animation loop, which SwiftShader on a loaded machine runs at a few frames a second)."""
+    pg.wait_for_function("([s, t]) => { const e = document.querySelector(s); return !!e && e.textContent.includes(t); }",
+                         arg=[selector, text], timeout=timeout)
+
+
 def _angle(a: float, b: float) -> float:
     return abs(math.atan2(math.sin(a - b), math.cos(a - b)))
 
@@ -186,7 +193,8 @@ def test_play_page(server):
             pg.keyboard.up("w")
             _wait(pg, f"{P}.lastControl.speed === 0", 5000)
             _wait(pg, f"{P}.frame.characters.every((c) => c.requested[1] === 0)", 5000)
-            assert "stand" in pg.inner_text("#request-readout")
+            # the readout is the HUD's, redrawn at most every 100 ms from the animation loop: wait for it
+            _wait_text(pg, "#request-readout", "stand")
 
             # ---------------------------------------------------------- Space pauses and resumes
             pg.keyboard.press("Space")
@@ -209,8 +217,8 @@ def test_play_page(server):
                   " Number.isFinite(c.path_error) && Number.isFinite(c.laps))", 5000)
             _wait(pg, f"{P}.characters.every((c) => c.pathVisible)", 5000)
             _wait(pg, "document.querySelector('#cards .card.path') !== null", 5000)
-            assert "cm" in cards.nth(0).locator(".path-only").first.inner_text()
-            assert "path mode" in pg.inner_text("#request-readout")
+            _wait_text(pg, "#cards .card .path-only", "cm")
+            _wait_text(pg, "#request-readout", "path mode")
             pg.click("#btn-stick")
             _wait(pg, f"{P}.frame.mode === 'stick' && {P}.frame.characters.every((c) => !('path_error' in c))", 5000)
             _wait(pg, f"{P}.characters.every((c) => !c.pathVisible)", 5000)
