@@ -137,7 +137,8 @@ def test_toml_options_outside_the_train_table_are_an_error(tmp_path):
     with pytest.raises(ConfigError, match=r"c\.toml:2: field 'steps': training options go in the \[train\] table"):
         load_config(p)
     p.write_text("[model]\nhidden = [8]\n")
-    assert load_config(p) == TrainConfig()                     # no table, nothing misplaced: defaults
+    with pytest.warns(UserWarning, match=r"c\.toml: no \[train\] table: the training defaults are used"):
+        assert load_config(p) == TrainConfig()                 # no table, nothing misplaced: defaults
     p.write_text("[train]\nsteps = 10\n")
     assert load_config(p).steps == 10
 

@@ -22,6 +22,7 @@ import dataclasses
 import math
 import re
 import sys
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -244,8 +245,8 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
     """Read a :class:`TrainConfig` from TOML.
 
     With ``section="train"`` the file holds ``[train]`` (other tables, e.g. ``[model]``, are
-    ignored); a missing table gives the defaults, but training options written above it (at
-    the top level) are an error. Errors name the file, line and field.
+    ignored); a missing table gives the defaults with a warning naming the file, and training
+    options written above it (at the top level) are an error. Errors name the file, line and field.
     """
     path = Path(path)
     text = read_text(path, error=ConfigError)
@@ -254,8 +255,9 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     if section is not None:
-        top = data
+        top, missing = data, False
         for part in section.split("."):
+            missing = missing or part not in data
             data = data.get(part, {})
             if not isinstance(data, Mapping):
                 raise ConfigError(f"{path}: [{section}] must be a table")
@@ -264,6 +266,8 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
         if stray:   # options above the table would otherwise be dropped without a word
             raise ConfigError(f"{_where(str(path), text, stray[0])}: training options go in the [{section}] table "
                               f"(found {', '.join(repr(k) for k in stray)} outside it): add a [{section}] line above them")
+        if missing:   # e.g. a model-only file passed as the training config
+            warnings.warn(f"{path}: no [{section}] table: the training defaults are used", stacklevel=2)
     return TrainConfig.from_dict(data, source=str(path), text=text)
 
 
