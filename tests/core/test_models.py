@@ -129,6 +129,8 @@ def test_gradients_reach_active_experts_only():
 def test_pfnn_is_periodic_4():
     p = PFNN(5, 2, (8, 8))
     assert p.grid_sizes == (4,) and p.periodic == (True,)
+    assert isinstance(p, PFNN) and isinstance(p, GFNN) and p.config()["type"] == "gfnn"
+    assert PFNN(5, 2, (8,), control_points=6).grid_sizes == (6,)
     x = torch.randn(3, 5)
     torch.testing.assert_close(p(x, torch.full((3, 1), 0.2)), p(x, torch.full((3, 1), 1.2)))
 

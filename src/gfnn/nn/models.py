@@ -228,17 +228,23 @@ class GFNN(_ExpertStack):
         return f"grid={self.grid_sizes}, periodic={self.periodic}, mode={self.mode}"
 
 
-def PFNN(
-    in_features: int,
-    out_features: int,
-    hidden: Sequence[int] = (512, 512),
-    activation: str = "elu",
-    dropout: float = 0.0,
-    **kwargs,
-) -> GFNN:
+class PFNN(GFNN):
     """Phase-functioned network (Holden et al. 2017; thesis eq. 2.5): a GFNN on one periodic
-    dimension of four control points. Call it with the phase as gamma, shape (B, 1)."""
-    return GFNN(in_features, out_features, hidden, (4,), (True,), activation, dropout, **kwargs)
+    dimension of ``control_points`` (4) experts. Call it with the phase as gamma, shape (B, 1),
+    in [0, 1) per cycle. It is a :class:`GFNN` in every respect (saved, loaded, baked and
+    exported as one: a model file records ``type = "gfnn"`` with ``grid_sizes = [4]``)."""
+
+    def __init__(
+        self,
+        in_features: int,
+        out_features: int,
+        hidden: Sequence[int] = (512, 512),
+        activation: str = "elu",
+        dropout: float = 0.0,
+        control_points: int = 4,
+        **kwargs,
+    ):
+        super().__init__(in_features, out_features, hidden, (control_points,), (True,), activation, dropout, **kwargs)
 
 
 class MLP(_ExpertStack):
