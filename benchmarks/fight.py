@@ -116,8 +116,8 @@ def page(res: dict) -> str:
                          f" | {_c(r['counter_share'])} | {_c(r['cancelled_share'])} | {r['rejected_frames']} | "
                          f"{_c(r['compute_s_per_simulated_s'], 3)} |")
     lines += ["", "C has no recogniser (its recognised strikes are 0 by construction) and no behaviour machine: "
-              "it plays blocking clips chosen by the player's sword position and attacks on a fixed timer "
-              "(0.3 / s).", ""]
+              "it plays blocking clips chosen by the player's sword position and attacks at random times, "
+              "0.3 per second of the time it plays no clip (exponential waits), so 6-10 a minute here.", ""]
     if DISCUSSION.exists():
         lines += [DISCUSSION.read_text().rstrip(), ""]
     return "\n".join(lines) + "\n"
