@@ -6,6 +6,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +17,18 @@ from gfnn.bench.timing import interleaved_calls
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
+
+
+def command() -> str:
+    """The command line as one can paste it at the repository root: the script's path relative to
+    the root (whatever folder it ran from) and each argument shell-quoted (a ``--note`` sentence
+    stays one argument)."""
+    script = Path(sys.argv[0])
+    try:
+        script = script.resolve().relative_to(ROOT)
+    except ValueError:
+        pass
+    return shlex.join(["python", str(script), *sys.argv[1:]])
 
 
 def metadata(seeds=None) -> dict:
@@ -35,7 +48,7 @@ def metadata(seeds=None) -> dict:
     import torch
 
     return {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
+        "command": command(),
         "git_commit": commit,
         "git_dirty": dirty,
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

@@ -68,6 +68,14 @@ def cost_section() -> list[str]:
     return L
 
 
+def _where_run(cmd: str) -> str:
+    """A recorded command as one pastes it at the repository root: older runs recorded the script's
+    bare name, as run from ``benchmarks/``."""
+    if " benchmarks/" in cmd or cmd.startswith("benchmarks/"):
+        return f"`{cmd}`"
+    return f"in `benchmarks/`: `{cmd}`"
+
+
 def main():
     core = json.loads((RES / "core.json").read_text())
     tr = json.loads((RES / "core_training.json").read_text()) if (RES / "core_training.json").exists() else None
@@ -80,7 +88,7 @@ def main():
           "(latency, crowds, float16) and `../.venv/bin/python core_training.py` (training throughput, strategies); "
           "this page: `../.venv/bin/python core_report.py`."
           + "".join(f" The {sec} section was re-measured alone "
-                    f"(`{core[f'meta_{sec}'].get('command', f'python core.py --only {sec}')}`) at commit "
+                    f"({_where_run(core[f'meta_{sec}'].get('command', f'python core.py --only {sec}'))}) at commit "
                     f"`{core[f'meta_{sec}']['git_commit'][:10]}`, {core[f'meta_{sec}']['date']}."
                     for sec in ("latency", "crowds") if f"meta_{sec}" in core)
           + " The runs of this page's benchmarks were made with the issue-5 training runs paused (SIGSTOP; "

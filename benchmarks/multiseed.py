@@ -139,6 +139,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     retain_freed_memory()
+    meta = metadata(seeds=[0])   # before the readings: its date and load average are the start's
     rows = []
     for name, make in MODELS.items():
         diff = check_same_gradients(name)
@@ -157,7 +158,6 @@ def main(argv=None) -> None:
             print(f"{name:15s} S={S}: sequential {rows[-1]['ms_per_seed_step']['sequential']:.1f} ms, "
                   f"vmap {rows[-1]['ms_per_seed_step']['vmap']:.1f} ms per seed-step; "
                   f"speed-up {r['ratio']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]", flush=True)
-    meta = metadata(seeds=[0])
     meta["machine"]["load_avg_at_end"] = os.getloadavg()
     out = {"meta": meta, "rows": rows}
     write_json(RESULTS / "multiseed.json", out)
