@@ -8,7 +8,7 @@ opened with ``?quality=low`` (no shadows, no antialiasing) to keep the render lo
 
 What it checks: a bot fight (condition A, steady, 5 s) streams frames into the HUD, shows a
 behaviour state and ends with the summary panel and its ``player_strikes``; a human fight
-(condition D, 4 s) driven by the mouse sends ``track`` messages and the server echoes the
+(condition D, 8 s) driven by the mouse sends ``track`` messages and the server echoes the
 player's sword, equal to the sword the client draws from its own input (same hand
 convention and blade length); no console error or page error at any point.
 ``GFNN_SCREENSHOT=path.png`` saves a screenshot of the bot fight.
@@ -89,7 +89,7 @@ def test_bot_then_human_fight(page, server):
     assert '"player_strikes"' in pg.text_content("#summary-json")
 
     # ------------------------------------------------------------------ human fight, mouse
-    _start(pg, "human", "D", 4)
+    _start(pg, "human", "D", 8)          # long enough that the echo check below runs mid-fight under load
     assert pg.evaluate("__gfnn.view()") == "first"
     t0 = time.monotonic()
     i = 0
@@ -102,7 +102,16 @@ def test_bot_then_human_fight(page, server):
     # (under load a stalled render loop sends no track for > 0.25 s and the server marks the
     # player untracked until the next sample: wait for a tracked echo rather than fail on one)
     pg.wait_for_function("__gfnn.lastFrame.player && __gfnn.lastFrame.player.hilt !== null", timeout=10000)
-    pg.wait_for_timeout(300)
+    # ... and for the echo to reach the resting sword: under load the frames lag the samples by more
+    # than the 300 ms a quiet machine needs (the asserts below then say how far apart they are)
+    try:
+        pg.wait_for_function(
+            "(() => { const e = __gfnn.lastFrame.player, l = __gfnn.localSword;"
+            " if (!e || !l || !e.hilt || !e.tip || !l.hilt || !l.tip) return false;"
+            " const d = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);"
+            " return d(e.hilt, l.hilt) < 2 && d(e.tip, l.tip) < 2; })()", timeout=10000)
+    except sync_api.TimeoutError:
+        pass
     d = pg.evaluate("({n: __gfnn.frames, tracks: __gfnn.tracks, p: __gfnn.lastFrame.player,"
                     " local: __gfnn.localSword, errors: __gfnn.errors})")
     assert d["n"] > 30 and d["tracks"] > 5, d

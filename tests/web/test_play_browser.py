@@ -126,8 +126,10 @@ def test_play_page(server):
             problems = watch_problems(pg)
             pg.goto(f"{server.url}/?quality=low")
             assert pg.url.endswith("/static/play.html?quality=low"), pg.url
+            # a rig shows once the loop has posed it, which needs two frames (it interpolates between
+            # them): under load the page may render several times before the second frame arrives
             _wait(pg, f"{P} && {P}.frame && {P}.rendered > 2 && {P}.characters.length === 2"
-                  f" && {P}.characters.every((c) => c.built)", 30000)
+                  f" && {P}.characters.every((c) => c.built) && [0, 1].every((k) => {P}.rig(k).group.visible)", 30000)
 
             # ---------------------------------------------------------- ready: rigs, labels, cards
             ready = pg.evaluate(f"{P}.ready")
