@@ -8,7 +8,7 @@ opened with ``?quality=low`` (no shadows, no antialiasing) to keep the render lo
 
 What it checks: a bot fight (condition A, steady, 5 s) streams frames into the HUD, shows a
 behaviour state and ends with the summary panel and its ``player_strikes``; a human fight
-(condition D, 8 s) driven by the mouse sends ``track`` messages and the server echoes the
+(condition D, 12 s) driven by the mouse sends ``track`` messages and the server echoes the
 player's sword, equal to the sword the client draws from its own input (same hand
 convention and blade length); no console error or page error at any point.
 ``GFNN_SCREENSHOT=path.png`` saves a screenshot of the bot fight.
@@ -89,7 +89,7 @@ def test_bot_then_human_fight(page, server):
     assert '"player_strikes"' in pg.text_content("#summary-json")
 
     # ------------------------------------------------------------------ human fight, mouse
-    _start(pg, "human", "D", 8)          # long enough that the echo check below runs mid-fight under load
+    _start(pg, "human", "D", 12)         # long enough that the echo check below runs mid-fight under load
     assert pg.evaluate("__gfnn.view()") == "first"
     t0 = time.monotonic()
     i = 0
@@ -99,21 +99,24 @@ def test_bot_then_human_fight(page, server):
         pg.wait_for_timeout(15)
     pg.mouse.move(700, 300)
     pg.wait_for_timeout(700)                     # at rest: the echo catches up with the local sword
-    # (under load a stalled render loop sends no track for > 0.25 s and the server marks the
-    # player untracked until the next sample: wait for a tracked echo rather than fail on one)
-    pg.wait_for_function("__gfnn.lastFrame.player && __gfnn.lastFrame.player.hilt !== null", timeout=10000)
-    # ... and for the echo to reach the resting sword: under load the frames lag the samples by more
-    # than the 300 ms a quiet machine needs (the asserts below then say how far apart they are)
+    # Wait for a frame whose echo is tracked and at the resting sword. Under load a stalled render
+    # loop sends no track for > 0.25 s (the server then marks the player untracked until the next
+    # sample) and the frames lag the samples by more than a quiet machine's 300 ms; the fight lasts
+    # 12 s so that this runs mid-fight. On a timeout the asserts below say what the echo was.
+    snap = None   # the echo and the local sword of the frame that met the condition, read together
     try:
-        pg.wait_for_function(
+        snap = pg.wait_for_function(
             "(() => { const e = __gfnn.lastFrame.player, l = __gfnn.localSword;"
             " if (!e || !l || !e.hilt || !e.tip || !l.hilt || !l.tip) return false;"
             " const d = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);"
-            " return d(e.hilt, l.hilt) < 2 && d(e.tip, l.tip) < 2; })()", timeout=10000)
+            " return d(e.hilt, l.hilt) < 2 && d(e.tip, l.tip) < 2 ? {p: e, local: l} : false; })()",
+            timeout=15000).json_value()
     except sync_api.TimeoutError:
         pass
     d = pg.evaluate("({n: __gfnn.frames, tracks: __gfnn.tracks, p: __gfnn.lastFrame.player,"
                     " local: __gfnn.localSword, errors: __gfnn.errors})")
+    if snap is not None:
+        d.update(snap)
     assert d["n"] > 30 and d["tracks"] > 5, d
     assert d["errors"] == [], d["errors"]
     echo = d["p"]
@@ -121,7 +124,7 @@ def test_bot_then_human_fight(page, server):
     for key in ("hilt", "tip"):
         dist = math.dist(echo[key], d["local"][key])
         assert dist < 2.0, f"the server's {key} is {dist:.1f} cm from the client's: {echo[key]} vs {d['local'][key]}"
-    pg.wait_for_selector("#summary:not([hidden])", timeout=15000)
+    pg.wait_for_selector("#summary:not([hidden])", timeout=30000)
     end = pg.evaluate("__gfnn.end")
     assert end["reason"] == "time" and end["summary"]["player"] == "human"
     assert end["summary"]["robustness"]["samples_received"] > 5
