@@ -86,8 +86,14 @@ def ratio_ci(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) ->
     return {"ratio": float(np.median(r)), "ci95": [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))], "rounds": len(r)}
 
 
-def mean_ci(values) -> dict:
-    """Mean, sample sd and a 95 % t-interval of the non-None ``values`` (across seeds)."""
+def mean_ci(values, lower: float | None = None, upper: float | None = None) -> dict:
+    """Mean, sample sd and a 95 % t-interval of the non-None ``values`` (across seeds).
+
+    ``lower``/``upper``: the range the quantity cannot leave (0 for a mean distance or a count,
+    0 and 1 for a rate). With three seeds and a wide spread the symmetric t-interval reaches
+    past it; it is then cut at the bound, and ``ci95_clipped`` says so (a page marks the cut
+    end), rather than printing a negative distance.
+    """
     v = np.asarray([x for x in values if x is not None], float)
     if len(v) == 0:
         return {"mean": None, "sd": None, "ci95": None, "n": 0}
@@ -97,7 +103,29 @@ def mean_ci(values) -> dict:
 
     sd = float(v.std(ddof=1))
     h = float(stats.t.ppf(0.975, len(v) - 1) * sd / np.sqrt(len(v)))
-    return {"mean": float(v.mean()), "sd": sd, "ci95": [float(v.mean() - h), float(v.mean() + h)], "n": len(v)}
+    lo, hi = float(v.mean() - h), float(v.mean() + h)
+    out = {"mean": float(v.mean()), "sd": sd, "ci95": [lo, hi], "n": len(v)}
+    if lower is not None or upper is not None:
+        cut = [lower is not None and lo < lower, upper is not None and hi > upper]
+        out["ci95"] = [lower if cut[0] else lo, upper if cut[1] else hi]
+        out["ci95_clipped"] = cut
+    return out
+
+
+def ci_text(a: dict, nd: int = 3) -> str:
+    """``[lo, hi]`` of a :func:`mean_ci` result, an end cut at the quantity's bound marked with a
+    dagger (the page explains it)."""
+    cut = a.get("ci95_clipped") or [False, False]
+    lo, hi = (f"{x:.{nd}f}" + ("†" if c else "") for x, c in zip(a["ci95"], cut))
+    return f"[{lo}, {hi}]"
+
+
+def rebuilt_text(meta: dict) -> str:
+    """The sentence a page adds after its "Made by" when ``meta.rebuilt`` says its tables were
+    aggregated again from the JSON's stored records (``--from-json``), empty otherwise."""
+    r = meta.get("rebuilt")
+    return "" if not r else (f" The tables and claims were rebuilt from that JSON's stored records by "
+                             f"`{r['command']}` at commit `{r['git_commit'][:10]}` on {r['date']}.")
 
 
 def worker_share(spec: str) -> tuple[int, int]:

@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/gesture.py [--epochs 100] [--seeds 0,1,2] [--runs runs/gesture_bench]
     .venv/bin/python benchmarks/gesture.py --report-only      # rebuild JSON + page from finished runs
+    .venv/bin/python benchmarks/gesture.py --from-json        # same, from the JSON's per-seed records
     .venv/bin/python benchmarks/gesture.py --label-onset cut --seeds 0   # the label-onset amendment
     .venv/bin/python benchmarks/gesture.py --arch window --epochs 300 --seeds 0   # the architecture amendment
 
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, write_json
+from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, rebuilt_text, write_json
 from gfnn.behaviour.directions import DISPLAY, LABELS
 
 PAGE = ROOT / "docs" / "results" / "gesture.md"
@@ -98,7 +99,7 @@ def aggregate(evals: list[dict]) -> dict:
         name = DISPLAY[k]
         row = {"id": k}
         for m in ("precision", "recall", "most_correct"):
-            agg = _mean_ci([e["classes"][name][m] for e in evals])
+            agg = _mean_ci([e["classes"][name][m] for e in evals], lower=0.0, upper=1.0)
             row[m] = agg["mean"]
             row[f"{m}_across_seeds"] = agg
         row["examples"] = evals[0]["classes"][name]["examples"]
@@ -109,7 +110,8 @@ def aggregate(evals: list[dict]) -> dict:
         classes[name] = row
     out = {"classes": classes}
     for key in ("progress_mae_mid", "false_triggers_per_idle_min", "frame_accuracy", "strike_direction_accuracy"):
-        agg = _mean_ci([e[key] for e in evals])
+        # an error, a rate per minute or a share: the t-interval is cut at 0 (a share also at 1)
+        agg = _mean_ci([e[key] for e in evals], lower=0.0, upper=1.0 if key.endswith("accuracy") else None)
         out[key] = agg["mean"]
         out[f"{key}_across_seeds"] = agg
     return out
@@ -193,7 +195,8 @@ def page(res: dict, discussion: Path = DISCUSSION) -> str:
         f"{res['meta']['date']} ({res['meta']['machine']['cpu']}); each seed's run was made by "
         f"`python benchmarks/gesture.py{_onset_flag(res)} --epochs {res['schedule']['epochs']} --seeds N` "
         "(resumable; one torch thread each, beside other jobs). Protocol (fixed before the runs): "
-        "[gesture_protocol.md](gesture_protocol.md). Code: `gfnn.gesture` ([docs/gesture.md](../gesture.md)).",
+        "[gesture_protocol.md](gesture_protocol.md). Code: `gfnn.gesture` ([docs/gesture.md](../gesture.md))."
+        + rebuilt_text(res["meta"]),
         "",
         f"Training seeds finished: {', '.join(str(s) for s in res['seeds_finished'])} (evaluated at commit "
         f"{', '.join(sorted({str(e.get('evaluated_at_commit', '?'))[:10] for e in res['per_seed']}))}) "
@@ -268,6 +271,26 @@ def page(res: dict, discussion: Path = DISCUSSION) -> str:
     return "\n".join(lines) + "\n"
 
 
+def rebuild_from_json(out: dict) -> int:
+    """Aggregate the per-seed records stored in the variant's JSON again (new aggregation or page
+    code) without its runs; ``meta.rebuilt`` records the rebuild."""
+    path = out["json"]
+    if not path.exists():
+        raise SystemExit(f"{path}: no results to rebuild from (run the benchmark first)")
+    res = json.loads(path.read_text())
+    evals = res.get("per_seed") or []
+    if not evals:
+        raise SystemExit(f"{path}: field 'per_seed' is empty")
+    res.update(aggregate(evals))
+    res["claims"] = claims(res)
+    res["meta"]["rebuilt"] = metadata(res["meta"].get("seeds"))
+    write_json(path, res)
+    if out["page"] is not None:
+        out["page"].write_text(page(res, out["discussion"]))
+    print(f"rebuilt {path.relative_to(ROOT)}" + (f" and {out['page'].relative_to(ROOT)}" if out["page"] else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--epochs", type=int, default=None,
@@ -282,7 +305,12 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true", help="only seeds already evaluated")
     ap.add_argument("--reevaluate", action="store_true", help="evaluate finished runs again (new evaluation code)")
     ap.add_argument("--no-page", action="store_true", help="skip the JSON and page (tests)")
+    ap.add_argument("--from-json", action="store_true",
+                    help="rebuild the aggregates, claims and page from the committed JSON's per-seed records "
+                         "(no runs folder needed; the figures are kept)")
     args = ap.parse_args(argv)
+    if args.from_json:
+        return rebuild_from_json(outputs(args.label_onset, args.arch))
     from gfnn.gesture.dataset import GestureDataConfig, procedural_data
 
     if args.epochs is None:

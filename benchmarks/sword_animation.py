@@ -8,6 +8,7 @@ and cached as ``eval.json``; the page and JSON aggregate what is there.
     python benchmarks/sword_animation.py --steps 60000 --seeds 0,1,2 [--models gfnn,mlp,mann]
     python benchmarks/sword_animation.py --worker 1/2 ...        # every 2nd job, from the 2nd
     python benchmarks/sword_animation.py --report-only            # rebuild page and JSON
+    python benchmarks/sword_animation.py --from-json              # same, from the JSON's per-run records
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, worker_share, write_json  # noqa: E402
+from _common import RESULTS, ROOT, ci_text, mean_ci as _mean_ci, metadata, rebuilt_text, worker_share, write_json  # noqa: E402
 
 from gfnn.locomotion.claims import verdict  # noqa: E402
 from gfnn.locomotion.evaluate import bootstrap_ratio  # noqa: E402
@@ -89,7 +90,8 @@ def aggregate(evals: list[dict]) -> dict:
         ev = sorted([e for e in evals if e["model"] == m], key=lambda e: e["seed"])
         if not ev:
             continue
-        row = {k: _mean_ci([e[k] for e in ev]) for k in KEYS}
+        # every key is a distance, a count or a rate: the t-interval is cut at 0 (and a rate at 1)
+        row = {k: _mean_ci([e[k] for e in ev], lower=0.0, upper=1.0 if k == "block_rate" else None) for k in KEYS}
         # SPEC keys: the across-seed means
         row.update({"pose_difference_mean": row["pose_difference_mean"]["mean"], "block_rate": row["block_rate"]["mean"],
                     "across_seeds": {k: row.pop(k) for k in list(row)}})
@@ -221,8 +223,12 @@ def _agg_cell(row, key, nd=3):
     if a["sd"] is not None:
         s += f" ± {a['sd']:.{nd}f}"
     if a["ci95"] is not None:
-        s += f" [{a['ci95'][0]:.{nd}f}, {a['ci95'][1]:.{nd}f}]"
+        s += " " + ci_text(a, nd)
     return s
+
+
+def _any_clipped(ms: dict) -> bool:
+    return any(any(a.get("ci95_clipped") or ()) for row in ms.values() for a in row["across_seeds"].values())
 
 
 def page(res: dict) -> str:
@@ -233,7 +239,7 @@ def page(res: dict) -> str:
         f"({res['meta']['machine']['cpu']}); each run was made by `python benchmarks/sword_animation.py --steps "
         f"{res['schedule']['steps']} --seeds N --models M` (resumable, one torch thread). Protocol (fixed before the "
         "runs): [sword_animation_protocol.md](sword_animation_protocol.md). Code: `gfnn.sword` "
-        "([docs/sword.md](../sword.md)).", "",
+        "([docs/sword.md](../sword.md))." + rebuilt_text(res["meta"]), "",
         f"Data: procedural defence takes (`gfnn.sword.procedural`, generator hash `{res['data']['protocol']['generator_hash']}`, "
         f"protocol hash `{res['data']['protocol_hash']}`): {res['data']['train_frames']} training frames "
         f"({res['data']['protocol']['train_takes']} takes), {res['data']['test_frames']} test frames "
@@ -248,7 +254,8 @@ def page(res: dict) -> str:
         "## Pose difference of free rollouts (eq. 5.12, m²)", "",
         "Each test take is rolled out from its first 7 recorded poses with the recorded player's sword as input; "
         "every predicted frame is compared with the recording. Ours: mean ± sd across training seeds "
-        "[95 % t-interval across seeds].", "",
+        "[95 % t-interval across seeds" + ("; \u2020: the interval reached past 0 (three seeds, wide spread) and is "
+                                           "cut there" if _any_clipped(ms) else "") + "].", "",
         "| model | parameters | mean | sd (over frames) | median | one-step mean (teacher forced) | rejected frames |",
         "|---|---|---|---|---|---|---|",
         f"| thesis GFNN | - | {THESIS['pose_difference_mean']} | {THESIS['pose_difference_sd']} | "
@@ -295,6 +302,24 @@ def page(res: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def rebuild_from_json(json_path: Path, page_path: Path) -> int:
+    """Aggregate the per-run records stored in ``json_path`` again (new aggregation or page code,
+    e.g. the cut intervals) without the runs; ``meta.rebuilt`` records the rebuild."""
+    if not json_path.exists():
+        raise SystemExit(f"{json_path}: no results to rebuild from (run the benchmark first)")
+    res = json.loads(json_path.read_text())
+    evals = res.get("per_run") or []
+    if not evals:
+        raise SystemExit(f"{json_path}: field 'per_run' is empty")
+    res["models"] = aggregate(evals)
+    res["claims"] = claims(evals, res["models"])
+    res["meta"]["rebuilt"] = metadata(res["meta"].get("seeds"))
+    write_json(json_path, res)
+    page_path.write_text(page(res))
+    print(f"rebuilt {json_path.relative_to(ROOT)} and {page_path.relative_to(ROOT)} from its per-run records")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=60_000)
@@ -306,8 +331,13 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true", help="only runs already evaluated")
     ap.add_argument("--reevaluate", action="store_true", help="evaluate finished runs again (new evaluation code)")
     ap.add_argument("--no-page", action="store_true", help="skip the JSON and page (tests)")
+    ap.add_argument("--from-json", action="store_true",
+                    help="rebuild the tables, claims and page from the committed JSON's per-run records "
+                         "(no runs folder needed; the figures are kept)")
     a = ap.parse_args(argv)
     seeds = [int(s) for s in a.seeds.split(",") if s != ""]
+    if a.from_json:
+        return rebuild_from_json(JSON, PAGE)
     models = [m for m in a.models.split(",") if m]
     bad = [m for m in models if m not in MODELS]
     if bad:

@@ -41,9 +41,35 @@ def test_aggregate_means_and_intervals_over_seeds(gb, one_eval):
     r = agg["classes"]["Up"]["recall_across_seeds"]
     assert r["n"] == 2 and r["mean"] == pytest.approx(0.6) and r["sd"] == pytest.approx(np.sqrt(0.02))
     assert r["ci95"][0] < 0.6 < r["ci95"][1]
+    assert r["ci95"] == [0.0, 1.0] and r["ci95_clipped"] == [True, True]   # two seeds: t reaches past both ends
     assert agg["classes"]["No gesture"]["thesis"]["precision"] == 0.928
     single = gb.aggregate([one_eval])
     assert single["classes"]["Up"]["recall_across_seeds"]["ci95"] is None  # no interval from one seed
+
+
+def test_rebuild_from_json_aggregates_the_stored_seeds_again(gb, one_eval, tmp_path):
+    import json
+
+    a, b = copy.deepcopy(one_eval), copy.deepcopy(one_eval)
+    b["seed"] = 1
+    a["false_triggers_per_idle_min"], b["false_triggers_per_idle_min"] = 0.0, 0.5
+    stale = {"meta": gb.metadata([0, 1]), "per_seed": [a, b], "claims": None}
+    out = {"json": tmp_path / "g.json", "page": None, "discussion": None}
+    out["json"].write_text(json.dumps(stale))
+    gb.ROOT = tmp_path
+    try:
+        assert gb.rebuild_from_json(out) == 0
+    finally:
+        from conftest import BENCH
+        gb.ROOT = BENCH.parent
+    res = json.loads(out["json"].read_text())
+    ft = res["false_triggers_per_idle_min_across_seeds"]
+    assert ft["mean"] == pytest.approx(0.25) and ft["ci95"][0] == 0.0 and ft["ci95_clipped"][0]
+    assert res["claims"] == gb.claims(gb.aggregate([a, b]))
+    assert res["meta"]["rebuilt"]["git_commit"]
+    out["json"].write_text(json.dumps({**stale, "per_seed": []}))
+    with pytest.raises(SystemExit, match="per_seed"):
+        gb.rebuild_from_json(out)
 
 
 def test_claims_follow_the_numbers(gb, one_eval):

@@ -48,3 +48,41 @@ def test_smoothness_entry_uses_the_gfnn_with_the_penalty(sb):
     kind, extra = sb.ENTRIES["gfnn_smooth"]
     assert kind == "gfnn" and extra == {"grid_smoothness": 10_000.0}
     assert set(sb.MATRIX) == {"gfnn", "mlp", "mann"}
+
+
+def test_rebuild_from_json_aggregates_the_stored_runs_again(sb, tmp_path):
+    """``--from-json``: the stored per-run records give the same models and claims, intervals of a
+    quantity that cannot be negative are cut at 0 and marked on the page, and the rebuild is
+    named after the original "Made by"."""
+    import json
+
+    evals = [_eval("gfnn", s, v) for s, v in enumerate((0.1, 0.2, 4.0))]       # wide: the interval reaches < 0
+    evals += [_eval("mlp", s, 0.5 + 0.01 * s) for s in range(3)]
+    models = sb.aggregate(evals)
+    assert models["gfnn"]["across_seeds"]["pose_difference_mean"]["ci95"][0] == 0.0
+    meta = sb.metadata([0, 1, 2])
+    res = {"meta": meta, "schedule": {"steps": 10, "batch_size": 32, "thesis_steps": 300_000},
+           "data": {"protocol": {"generator_hash": "h", "train_takes": 1, "test_takes": 1}, "protocol_hash": "p",
+                    "train_frames": 1, "test_frames": 1, "fps": 30.0}, "thesis": sb.THESIS,
+           "defence_reference": {"block_rate_recorded": 0.5, "block_rate_frozen": 0.1, "threatening_strikes": 2,
+                                 "strikes": 3},
+           "models": {}, "claims": [], "per_run": evals, "figures": {"histogram": "docs/results/x/histogram.png",
+                                                                     "val_curves": "docs/results/x/val.png"}}
+    js, pg = tmp_path / "s.json", tmp_path / "s.md"
+    js.write_text(json.dumps(res))
+    sb.ROOT = tmp_path                          # relative names in the printout
+    try:
+        assert sb.rebuild_from_json(js, pg) == 0
+    finally:
+        from conftest import BENCH
+        sb.ROOT = BENCH.parent
+    out = json.loads(js.read_text())
+    assert out["models"]["gfnn"]["pose_difference_mean"] == pytest.approx(np.mean([0.1, 0.2, 4.0]))
+    assert [c["verdict"] for c in out["claims"]] == [c["verdict"] for c in sb.claims(evals, models)]
+    assert out["meta"]["rebuilt"]["command"] and out["meta"]["command"] == meta["command"]
+    text = pg.read_text()
+    assert "[0.000\u2020, " in text and "cut there" in text and "were rebuilt from that JSON" in text
+    empty = tmp_path / "e.json"
+    empty.write_text(json.dumps({**res, "per_run": []}))
+    with pytest.raises(SystemExit, match="per_run"):
+        sb.rebuild_from_json(empty, pg)
