@@ -120,6 +120,18 @@ def ci_text(a: dict, nd: int = 3) -> str:
     return f"[{lo}, {hi}]"
 
 
+def stored_records(path: Path, field: str) -> tuple[dict, list]:
+    """A results JSON and its stored per-run records (``field``), for a ``--from-json`` rebuild;
+    exits naming the file and field when either is missing."""
+    if not path.exists():
+        raise SystemExit(f"{path}: no results to rebuild from (run the benchmark first)")
+    res = json.loads(path.read_text())
+    records = res.get(field) or []
+    if not records:
+        raise SystemExit(f"{path}: field {field!r} is missing or empty")
+    return res, records
+
+
 def rebuilt_text(meta: dict) -> str:
     """The sentence a page adds after its "Made by" when ``meta.rebuilt`` says its tables were
     aggregated again from the JSON's stored records (``--from-json``), empty otherwise."""

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, rebuilt_text, write_json
+from _common import RESULTS, ROOT, mean_ci as _mean_ci, metadata, rebuilt_text, stored_records, write_json
 from gfnn.behaviour.directions import DISPLAY, LABELS
 
 PAGE = ROOT / "docs" / "results" / "gesture.md"
@@ -275,12 +275,7 @@ def rebuild_from_json(out: dict) -> int:
     """Aggregate the per-seed records stored in the variant's JSON again (new aggregation or page
     code) without its runs; ``meta.rebuilt`` records the rebuild."""
     path = out["json"]
-    if not path.exists():
-        raise SystemExit(f"{path}: no results to rebuild from (run the benchmark first)")
-    res = json.loads(path.read_text())
-    evals = res.get("per_seed") or []
-    if not evals:
-        raise SystemExit(f"{path}: field 'per_seed' is empty")
+    res, evals = stored_records(path, "per_seed")
     res.update(aggregate(evals))
     res["claims"] = claims(res)
     res["meta"]["rebuilt"] = metadata(res["meta"].get("seeds"))

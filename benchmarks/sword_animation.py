@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, ROOT, ci_text, mean_ci as _mean_ci, metadata, rebuilt_text, worker_share, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    RESULTS, ROOT, ci_text, mean_ci as _mean_ci, metadata, rebuilt_text, stored_records, worker_share, write_json)
 
 from gfnn.locomotion.claims import verdict  # noqa: E402
 from gfnn.locomotion.evaluate import bootstrap_ratio  # noqa: E402
@@ -305,12 +306,7 @@ def page(res: dict) -> str:
 def rebuild_from_json(json_path: Path, page_path: Path) -> int:
     """Aggregate the per-run records stored in ``json_path`` again (new aggregation or page code,
     e.g. the cut intervals) without the runs; ``meta.rebuilt`` records the rebuild."""
-    if not json_path.exists():
-        raise SystemExit(f"{json_path}: no results to rebuild from (run the benchmark first)")
-    res = json.loads(json_path.read_text())
-    evals = res.get("per_run") or []
-    if not evals:
-        raise SystemExit(f"{json_path}: field 'per_run' is empty")
+    res, evals = stored_records(json_path, "per_run")
     res["models"] = aggregate(evals)
     res["claims"] = claims(evals, res["models"])
     res["meta"]["rebuilt"] = metadata(res["meta"].get("seeds"))
