@@ -144,6 +144,11 @@ def test_mann_gating_is_softmax_over_selected_features():
     x2 = x.clone()
     x2[:, [0, 2, 3, 5]] = torch.randn(9, 4)  # non-gating features change: weights don't
     torch.testing.assert_close(m.mixture(x2).weights, mix.weights)
+    # eq. 3.1: exactly the softmax of the gating MLP on columns 1 and 4, not merely a partition
+    m.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(m.mixture(x).weights, torch.softmax(m.gating(x[:, [1, 4]]), dim=1))
+    assert mix.weights.std(1).min() > 1e-4        # the weights vary across experts (not uniform)
 
 
 def test_dropout_is_drop_probability():

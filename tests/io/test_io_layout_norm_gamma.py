@@ -29,9 +29,12 @@ def test_layout_offsets_slices_names_roundtrip():
     assert len(set(g[4:10])) == 1 and len(set(g)) == 4 + 1 + 1
 
 
-@pytest.mark.parametrize("blocks", [[("a", 0)], [("a", 2), ("a", 1)], [("1bad", 2)], [("a", 2.5)]])
-def test_layout_rejects_bad_blocks(blocks):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize("blocks,match", [([("a", 0)], r"block 0 \('a'\): size must be a positive integer, got 0"),
+                                          ([("a", 2), ("a", 1)], "block 1: duplicate name 'a'"),
+                                          ([("1bad", 2)], "block 0: invalid name '1bad'"),
+                                          ([("a", 2.5)], "positive integer, got 2.5")])
+def test_layout_rejects_bad_blocks(blocks, match):
+    with pytest.raises(ValueError, match=match):
         FeatureLayout(blocks)
 
 

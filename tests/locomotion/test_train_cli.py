@@ -503,7 +503,7 @@ def test_train_cli_refuses_to_replace_a_model_and_reports_bad_data_in_one_line(t
                                "Zposition\n End Site\n {\n OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 1\n"
                                "Frame Time: 0.04\n0 0\n")
     r = runner.invoke(app, ["train", "--data", str(bad), "--out", str(tmp_path / "new"), "--steps", "2"])
-    assert r.exit_code == 2 and r.exception is None or isinstance(r.exception, SystemExit)
+    assert r.exit_code == 2 and (r.exception is None or isinstance(r.exception, SystemExit))
     last = r.output.strip().splitlines()[-1]
     assert last.startswith("cannot train: ") and "a.bvh, line 14" in last and "Traceback" not in r.output
     assert not (tmp_path / "new").exists()

@@ -20,7 +20,7 @@ def test_world_matrix():
     np.testing.assert_allclose(m @ [1, 0, 0], [0, 0, 1])
     assert np.linalg.det(m) == pytest.approx(1)
     assert np.linalg.det(world_matrix("+y", "+z", right_handed=False)) == pytest.approx(-1)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="must be different axes"):
         world_matrix("+y", "-y")
 
 

@@ -217,7 +217,8 @@ def test_cli_generate(tmp_path):
     for args, needle in ((["--out", str(tmp_path / "z"), "--minutes", "0"], "must be > 0"),
                          (["--out", str(tmp_path / "procedural_dog.bvh")], "a file, not a folder")):
         r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["generate", *args])
-        assert r.exit_code == 2 and needle in r.output and r.exception is None or isinstance(r.exception, SystemExit)
+        assert r.exit_code == 2 and needle in r.output, r.output
+        assert r.exception is None or isinstance(r.exception, SystemExit)
 
 
 def test_stats_reproduce_reference_on_real_data():

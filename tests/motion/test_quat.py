@@ -72,8 +72,8 @@ def test_axis_angle_and_bad_orders(rots):
     assert same_rot(q, rots.as_quat())
     axis, a = Q.q_to_axis_angle(q)
     np.testing.assert_allclose(axis * a[:, None], rv, atol=1e-9)
-    for bad in ["XYX", "XY", "XyZ", "ABC"]:
-        with pytest.raises(ValueError):
+    for bad, why in [("XYX", "distinct axes"), ("XY", "3 letters"), ("XyZ", "mixes upper"), ("ABC", "x, y or z")]:
+        with pytest.raises(ValueError, match=why):
             Q.q_from_euler(np.zeros(3), bad)
 
 

@@ -106,7 +106,8 @@ def test_cli_render_and_contacts(tmp_path):
     assert (tmp_path / "x.gif").exists()
     r = CliRunner(env={"COLUMNS": "200"}).invoke(app, ["contacts", str(p), "--out", str(tmp_path / "d.png"),
                                  "--feet", "Nope"])
-    assert r.exit_code != 0
+    assert r.exit_code == 2 and "Nope" in r.output, r.output     # a usage error naming the joint, not a traceback
+    assert isinstance(r.exception, SystemExit) and not (tmp_path / "d.png").exists()
     assert guess_feet(["Hips", "Foot_L", "Toes_L", "Foot_R", "Toes_R"]) == ["Toes_L", "Toes_R"]
     assert guess_feet(["Hips", "LeftFoot", "RightFoot"]) == ["LeftFoot", "RightFoot"]
 
@@ -141,7 +142,8 @@ def test_cli_bad_windows_and_inputs_are_usage_errors(tmp_path, args, needle):
     out = tmp_path / ("o.gif" if args[0] == "render" else "o.png")
     r = CliRunner(env={"COLUMNS": "200"}).invoke(app, [*args, "--out", str(out)])
     assert r.exit_code == 2 and needle in " ".join(r.output.split()), r.output
-    assert not out.exists() and r.exception is None or isinstance(r.exception, SystemExit)
+    assert not out.exists()
+    assert r.exception is None or isinstance(r.exception, SystemExit)
 
 
 def test_render_cli_rejects_bad_output_cleanly(tmp_path):

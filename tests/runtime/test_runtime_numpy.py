@@ -129,15 +129,17 @@ def test_nonfinite_input_raise_and_hold():
         ext.predict(x)
 
 
-@settings(max_examples=6, deadline=None)
+@pytest.mark.parametrize("kind", ["cubic", "linear", "constant", "mann", "mlp"])
+@settings(max_examples=4, deadline=None)
 @given(
-    kind=st.sampled_from(["cubic", "linear", "constant", "mann", "mlp"]),
     hidden=st.lists(st.integers(1, 12), min_size=0, max_size=2),
     grid=st.lists(st.integers(1, 5), min_size=1, max_size=2),
-    activation=st.sampled_from(["relu", "elu"]),
+    activation=st.sampled_from(["relu", "elu", "tanh", "identity"]),
     seed=st.integers(0, 1000),
 )
 def test_torch_numpy_onnx_agree_random_architectures(tmp_path_factory, kind, hidden, grid, activation, seed):
+    """Every model kind (parametrised, so none is left undrawn), random widths, grids and
+    activations: torch, the numpy runtime and onnxruntime give the same outputs."""
 
     pred = example_predictor(kind, in_features=6, out_features=3, hidden=hidden, grid=grid,
                              baked=[n + 2 for n in grid], experts=3, activation=activation, seed=seed)

@@ -47,8 +47,15 @@ def test_torchrun_two_processes_agree(tmp_path, capsys):
     assert [r.split(",")[0] for r in rows[1:]] == ["5", "10", "12"]
     assert sorted(p.name for p in (tmp_path / "out" / "checkpoints").glob("*.json")) == [
         "latest.json", "step-00000010.json", "step-00000012.json"]
-    # global batch = config batch: 2 x 16 rows with averaged gradients == 1 x 32 rows
-    assert _json_line(capsys.readouterr().out)["world_size"] == 1
+    # global batch = config batch: 2 x 16 rows with averaged gradients == 1 x 32 rows.
+    # Sharded: at step 1 (same parameters everywhere) the ranks' losses differ, each on its own
+    # 16 rows, and their mean is the 1-process loss on all 32; so the replicas' agreement
+    # below is the gradient all-reduce, not two processes doing the same thing alone.
+    ref = _json_line(capsys.readouterr().out)
+    assert ref["world_size"] == 1 and len(ref["first_losses"]) == 1
+    l0, l1 = res["first_losses"]
+    assert abs(l0 - l1) > 1e-4 * max(abs(l0), abs(l1))
+    assert (l0 + l1) / 2 == pytest.approx(ref["first_losses"][0], rel=1e-6)
     single = load_file(tmp_path / "one" / "rank0.safetensors")
     for k in r0:
         torch.testing.assert_close(r0[k], single[k], rtol=0, atol=1e-5)

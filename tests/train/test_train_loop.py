@@ -238,17 +238,30 @@ def test_literal_sum_reading_collapses_weights_mean_does_not():
 
 
 def test_grad_clip_limits_update():
+    """The gradient the optimizer steps with has norm <= grad_clip (read in a step pre-hook,
+    so a clip applied after the step would be caught), and without the clip it is far larger."""
+    from torch.optim.optimizer import register_optimizer_step_pre_hook
+
     data = make_data(64)
     data = {"x": data["x"], "y": data["y"] * 1e6}
-    seen = []
 
-    class Spy(Callback):
-        def on_step(self, step, loss):
-            seen.append(torch.sqrt(sum((p.grad ** 2).sum() for p in m.parameters())).item())
+    def norms_at_step(clip):
+        seen = []
 
-    m = make_model(0)
-    train(m, data, TrainConfig(steps=3, grad_clip=1.0, **FAST), callbacks=[Spy()])
-    assert max(seen) <= 1.0 + 1e-5
+        def hook(opt, args, kwargs):
+            seen.append(torch.sqrt(sum((p.grad ** 2).sum() for g in opt.param_groups for p in g["params"]
+                                       if p.grad is not None)).item())
+
+        handle = register_optimizer_step_pre_hook(hook)
+        try:
+            train(make_model(0), data, TrainConfig(steps=3, grad_clip=clip, **FAST))
+        finally:
+            handle.remove()
+        assert len(seen) == 3
+        return seen
+
+    assert max(norms_at_step(1.0)) <= 1.0 + 1e-5
+    assert min(norms_at_step(0.0)) > 10.0                # 0 = off
 
 
 def test_tensorboard_optional(tmp_path, caplog):

@@ -5,7 +5,12 @@ Trains a small MLP with dropout on a synthetic 2-D regression through
 library's own), then all-gathers every parameter and checks that the replicas are
 bit-identical. Rank 0 prints one JSON line::
 
-    {"world_size": 2, "steps": 20, "agree": true, "max_abs_diff": 0.0, ...}
+    {"world_size": 2, "steps": 20, "agree": true, "max_abs_diff": 0.0, "first_losses": [...], ...}
+
+``first_losses`` is every rank's data loss of step 1, on its own shard of the global batch:
+with identical initial parameters the ranks' losses differ (each saw other rows) and their
+mean is the single-process loss of step 1 (the whole global batch), which shows the batch was
+sharded; replicas that then stay identical show that the gradients were all-reduced.
 
 Usage (CPU, gloo)::
 
@@ -42,7 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from safetensors.torch import save_file
 
-    from gfnn.train import TrainConfig, ddp, train
+    from gfnn.train import Callback, TrainConfig, ddp, train
+
+    class FirstLoss(Callback):
+        value = float("nan")
+
+        def on_step(self, step: int, loss: float) -> None:
+            if step == 1:
+                self.value = loss
 
     torch.set_num_threads(1)
     owns = ddp.init_distributed()
@@ -58,8 +70,10 @@ def main(argv: list[str] | None = None) -> int:
                           lr=1e-3, l2=0.1, progress=False, log_every=args.log_every,
                           val_every=args.val_every,
                           checkpoint_every=10)
+        first = FirstLoss()
         res = train(model, {"x": x, "y": y}, cfg, val_data={"x": x[:256], "y": y[:256]},
-                    out_dir=args.out, resume=args.resume)
+                    out_dir=args.out, resume=args.resume, callbacks=[first])
+        first_losses = [float(t) for t in ddp.all_gather_tensor(torch.tensor([first.value], dtype=torch.float64))]
         flat = torch.cat([p.detach().reshape(-1) for p in model.parameters()])
         gathered = ddp.all_gather_tensor(flat)
         diff = max(float((t - gathered[0]).abs().max()) for t in gathered)
@@ -71,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         if ddp.is_main():
             print(json.dumps({"world_size": res.world_size, "steps": res.step,
                               "start_step": res.start_step, "agree": agree,
-                              "max_abs_diff": diff, "loss": res.loss,
+                              "max_abs_diff": diff, "first_losses": first_losses, "loss": res.loss,
                               "val_loss": res.val_loss, "optimizer": res.optimizer}), flush=True)
         return 0 if agree else 1
     finally:
