@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
 import os
 
 import numpy as np
@@ -126,7 +127,8 @@ def check_same_gradients(name: str, S: int = 2) -> float:
     worst = 0.0
     for k, stacked in vstep.params.items():
         ref = torch.stack([dict(m.named_parameters())[k[len(prefix):]].grad for m in models])
-        worst = max(worst, float((stacked.grad - ref).abs().max() / ref.abs().max()))
+        rel = float((stacked.grad - ref).abs().max() / ref.abs().max())
+        worst = max(worst, rel if math.isfinite(rel) else math.inf)   # a NaN gradient is the worst case
     return worst
 
 

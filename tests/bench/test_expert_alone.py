@@ -23,14 +23,22 @@ def test_shares_match_the_torch_model_at_each_knot(ea, tmp_path):
             layer.bias.normal_()
     save_model(tmp_path / "m", model)
     header, arrays = read_model_file(tmp_path / "m.json")
-    x = np.random.default_rng(1).normal(size=(50, 5)).astype(np.float32)
+    # the raw inputs are normalised first: a file with non-trivial statistics (mean 3, std 2)
+    arrays = {**arrays, "input_norm.mean": np.full(5, 3.0, np.float32), "input_norm.std": np.full(5, 2.0, np.float32)}
+    x = np.random.default_rng(1).normal(3.0, 2.0, size=(50, 5)).astype(np.float32)
+    xn = (x - 3.0) / 2.0
     r = ea.expert_alone(header, arrays, x)
     assert r["frames"] == 50 and r["knot_weight_max_off"] < 1e-6
     knots = torch.as_tensor(grid_knots((3, 3), (False, False)), dtype=torch.float32)
     b_last = arrays["model.layers.2.bias"]
     for e in range(9):
         with torch.no_grad():
-            y = model(torch.from_numpy(x), knots[e].expand(50, 2)).numpy()
+            y = model(torch.from_numpy(xn), knots[e].expand(50, 2)).numpy()
+        w0 = (xn.astype(np.float64) @ arrays["model.layers.0.weight"][e].astype(np.float64))
+        assert r["rms_wh"][0][e] == pytest.approx(float(np.sqrt(np.mean(w0 ** 2))), rel=1e-4)
+        for i in (0, 1):
+            b = arrays[f"model.layers.{i}.bias"][e].astype(np.float64)
+            assert r["rms_b"][i][e] == pytest.approx(float(np.sqrt(np.mean(b ** 2))), rel=1e-6)
         wh = y - b_last[e]     # the output layer's weight part alone
         assert r["rms_wh"][2][e] == pytest.approx(float(np.sqrt(np.mean(wh.astype(np.float64) ** 2))), rel=1e-4)
         assert r["rms_b"][2][e] == pytest.approx(float(np.sqrt(np.mean(b_last[e].astype(np.float64) ** 2))), rel=1e-6)

@@ -29,7 +29,8 @@ def test_verdict_rule_and_the_four_predictions(ga):
                               ("window", "strike_recall"): +1, ("window", "min_val_loss"): -1}
     assert ga.welch([1.0], [0.0, 1.0]) is None
     lo, hi = ga.welch([1.0, 1.1, 0.9], [0.0, 0.1, -0.1])
-    assert 0.5 < lo < 1.0 < hi < 1.5
+    # difference 1, each sd 0.1 over 3 seeds: se 0.0816, Welch df 4, t 2.776 -> 1 +- 0.2267
+    assert [lo, hi] == pytest.approx([0.7733, 1.2267], abs=1e-3)
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +76,11 @@ def test_compare_and_page(ga, runs):
     assert r["verdict"] == ga.verdict(r["bootstrap_ci95"], -1)
     per = res["architectures"]["frame"]["metrics"]["progress_mae_mid"]["per_seed"]
     assert r["frame"] == pytest.approx(np.mean(list(per.values())))   # the seed mean on all players
+    per_d = res["architectures"]["dilated"]["metrics"]["progress_mae_mid"]["per_seed"]
+    assert r["dilated"] == pytest.approx(np.mean(list(per_d.values())))
+    assert r["difference"] == pytest.approx(r["dilated"] - r["frame"])          # dilated minus baseline
+    assert np.mean(r["t_ci95"]) == pytest.approx(r["difference"])              # the t interval around it
+    assert r["bootstrap_ci95"][0] <= r["bootstrap_ci95"][1]
     comp = res["compute"]
     assert comp["frame"]["taps"] == [1, 1, 1] and comp["dilated"]["dilations"] == [1, 4, 16]
     assert comp["frame"]["multiply_adds"] < comp["dilated"]["multiply_adds"]

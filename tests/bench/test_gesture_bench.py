@@ -78,9 +78,15 @@ def test_claims_follow_the_numbers(gb, one_eval):
         agg["classes"][k].update(recall=0.9, precision=0.7, most_correct=1.0)
     agg["classes"]["No gesture"].update(precision=0.95, recall=0.75, most_correct=0.9)
     assert all(c["holds"] for c in gb.claims(agg))
-    agg["classes"]["Left"]["recall"] = 0.5
-    held = {c["claim"][:20]: c["holds"] for c in gb.claims(agg)}
-    assert held["every strike class r"] is False
+    # each statement broken alone, by one class: that statement, and only it, stops holding
+    for k, change, broken in [("Left", {"recall": 0.5, "precision": 0.4}, 0),  # one class below 0.82 recall
+                              ("Up", {"most_correct": 0.9}, 1),             # one class not 100 % mostly right
+                              ("Down", {"precision": 0.95}, 2),             # one class precision > recall
+                              ("No gesture", {"precision": 0.70}, 3),       # No gesture precision < recall
+                              ("No gesture", {"most_correct": 0.80}, 4)]:   # No gesture stretches < 85 %
+        one = copy.deepcopy(agg)
+        one["classes"][k].update(change)
+        assert [c["holds"] for c in gb.claims(one)] == [i != broken for i in range(5)], (k, change)
 
 
 def test_page_has_the_thesis_table_beside_ours(gb, one_eval):
@@ -93,6 +99,12 @@ def test_page_has_the_thesis_table_beside_ours(gb, one_eval):
     res["claims"] = gb.claims(res)
     text = gb.page(res)
     assert "| No gesture | 125 /" in text and "0.928" in text and "0.747" in text
+    up = next(ln for ln in text.splitlines() if ln.startswith("| Up |"))      # our cells beside the thesis's
+    for m in ("precision", "recall"):
+        assert f"{res['classes']['Up'][f'{m}_across_seeds']['mean']:.3f}" in up
+    for c in res["claims"]:                                                  # each statement's yes / no
+        row = next(ln for ln in text.splitlines() if ln.startswith(f"| {c['claim']} |"))
+        assert row.endswith(f"| {'yes' if c['holds'] else 'no'} |")
     assert "(gesture/progress.png)" in text and "holds here" in text
     assert f"| direct (thesis) | {one_eval['events']['strikes']} |" in text  # the behaviour-event rows
     assert "| 5-frame debounce (ours) |" in text

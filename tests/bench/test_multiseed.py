@@ -15,6 +15,13 @@ def test_vmap_gradients_equal_separate_models(multiseed, name):
     assert multiseed.check_same_gradients(name, S=2) < 1e-5
 
 
+def test_gradient_check_fails_on_nan(multiseed, monkeypatch):
+    """A NaN gradient on either side is the worst difference (inf), never 0 (NaN compares false)."""
+    loss = multiseed._seed_loss
+    monkeypatch.setattr(multiseed, "_seed_loss", lambda *a: loss(*a) * float("nan"))
+    assert multiseed.check_same_gradients("mann8", S=2) == float("inf")
+
+
 def test_vmap_dropout_differs_per_seed(multiseed):
     # two identical models on identical inputs: with dropout drawn per seed the stacked
     # outputs differ, so the seeds are not trained on one shared mask

@@ -31,7 +31,9 @@ def test_ship_gesture_and_sword(bench_script, tmp_path, monkeypatch):
     out_s = ship.ship_sword(tmp_path / "s" / "model.json")
     a, b = load_gesture_model(gpath), load_gesture_model(out_g)
     assert all(np.array_equal(x, y) for x, y in zip(a.weights, b.weights))
-    assert b.meta["shipped_from"]["sha256"]
+    from gfnn.io.modelfile import model_paths, sha256_file
+
+    assert b.meta["shipped_from"]["sha256"] == sha256_file(model_paths(gpath)[1])   # the source's weights
     x, _, _ = take_examples(takes[1])
     y0 = load_runtime(tmp_path / "s" / "model.json").predict(x[:8])
     y1 = load_runtime(out_s).predict(x[:8])

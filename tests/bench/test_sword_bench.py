@@ -42,12 +42,39 @@ def test_aggregate_and_statements(sb):
     bad = [_eval("gfnn", s, 0.4, tip_share=7.0) for s in range(3)]
     cl2 = sb.claims(bad, sb.aggregate(bad))
     assert next(c for c in cl2 if c["rule"] == "order")["verdict"] == "not reproduced"
+    # an elbow above a wrist, or a bone outside the table as large as the smallest in it: not reproduced
+    for change in ({"bones": {"Left elbow": 9.5}}, {"rest": 5.5}):
+        bad = [_eval("gfnn", s, 0.4) for s in range(3)]
+        for e in bad:
+            for b, share in change.get("bones", {}).items():
+                e["bones"][b]["ratio_pct"] = share
+            if "rest" in change:
+                e["rest_of_bones_max"]["ratio_pct"] = change["rest"]
+        order = next(c for c in sb.claims(bad, sb.aggregate(bad)) if c["rule"] == "order")
+        assert order["verdict"] == "not reproduced", change
 
 
-def test_smoothness_entry_uses_the_gfnn_with_the_penalty(sb):
+def test_smoothness_entry_uses_the_gfnn_with_the_penalty(sb, monkeypatch, tmp_path):
     kind, extra = sb.ENTRIES["gfnn_smooth"]
     assert kind == "gfnn" and extra == {"grid_smoothness": 10_000.0}
     assert set(sb.MATRIX) == {"gfnn", "mlp", "mann"}
+    # the run trains with that penalty (and the plain GFNN without it)
+    from types import SimpleNamespace
+
+    import gfnn.sword.train as st
+
+    seen = {}
+
+    def fake_train(cfg, *a, **k):
+        seen[cfg.model, cfg.grid_smoothness] = True
+        raise KeyboardInterrupt                                # stop before the evaluation
+
+    monkeypatch.setattr(st, "train_sword", fake_train)
+    data = (SimpleNamespace(to_dict=dict, hash=lambda: "h"), {"train": [], "val": []})
+    for entry in ("gfnn_smooth", "gfnn"):
+        with pytest.raises(KeyboardInterrupt):
+            sb.run_one(entry, 0, 10, tmp_path, 1, data)
+    assert set(seen) == {("gfnn", 10_000.0), ("gfnn", 0.0)}
 
 
 def test_rebuild_from_json_aggregates_the_stored_runs_again(sb, tmp_path):

@@ -285,6 +285,16 @@ def test_standstill_start_test_reports_the_reached_speed_per_request(tiny_runtim
     assert all(0.0 <= v <= 1.0 for v in r["glide_fraction"].values())
     # the test restarts from the start pose for every request: same request, same answer
     assert start_test(c, speeds=(150,), seconds=1.0, tail_s=0.5)["reached_cm_s"]["150"] == r["reached_cm_s"]["150"]
+    # the reached speed is the root's measured speed, not the request: a model scripted to walk
+    # at 60 cm/s whatever it is asked reaches 60 under every request
+    model = _Scripted(rt, c.spec)
+    model.speed = 60.0
+    lenient = dict(diverge_bone_ratio=(0.0, 1e9), diverge_joint_radius=1e9, diverge_root_speed=1e9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        got = start_test(Controller(model, config=ControllerConfig(**lenient)), speeds=(0, 150), seconds=1.0,
+                         tail_s=0.5)["reached_cm_s"]
+    assert got == pytest.approx({"0": 60.0, "150": 60.0}, rel=1e-3)
 
 
 def test_gamma_clamp_keeps_the_grid_coordinate_inside_the_data_support(tiny_runtime, small_data):

@@ -7,12 +7,21 @@ def test_train_config_passes_every_shared_field_to_the_core_trainer():
     from gfnn.locomotion.train import LocomotionTrainConfig
     from gfnn.train import TrainConfig
 
-    c = LocomotionTrainConfig(steps=123, lr=0.5, l2=0.25, seed=7, val_every=11, checkpoint_every=13, log_every=3)
-    t = c.train_config()
     shared = {f.name for f in fields(TrainConfig)} & {f.name for f in fields(LocomotionTrainConfig)}
     assert {"steps", "batch_size", "lr", "l2", "l2_reading", "loss", "seed", "num_threads"} <= shared
-    assert all(getattr(t, n) == getattr(c, n) for n in shared)
-    assert (t.steps, t.lr, t.l2, t.seed, t.val_every) == (123, 0.5, 0.25, 7, 11)
+    # every shared field set away from its default (and from the core trainer's), so a field
+    # that is not passed on shows as the default arriving
+    other = dict(steps=123, batch_size=8, lr=0.5, l2=0.25, l2_reading="sum", grid_smoothness=3.0, loss="mse",
+                 seed=7, log_every=3, val_every=11, checkpoint_every=13, progress=False, num_threads=2)
+    assert set(other) == shared, "a new shared field: give it a non-default value here"
+    d_loc, d_core = LocomotionTrainConfig(), TrainConfig()
+    # each field differs from the core's default in at least one of the two configs below
+    assert all(v != getattr(d_loc, n) for n, v in other.items())
+    assert all(v != getattr(d_core, n) or getattr(d_loc, n) != getattr(d_core, n) for n, v in other.items())
+    t = LocomotionTrainConfig(**other).train_config()
+    assert {n: getattr(t, n) for n in shared} == other
+    t0 = d_loc.train_config()
+    assert {n: getattr(t0, n) for n in shared} == {n: getattr(d_loc, n) for n in shared}
 
 
 def test_rolling_start_is_the_example_closest_to_straight_motion_at_the_speed(small_data):
