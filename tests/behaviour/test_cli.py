@@ -31,7 +31,7 @@ def test_simulate_text_and_errors(tmp_path):
     r = runner.invoke(app, ["simulate", "--preset", "A", "--seconds", "60"])
     assert r.exit_code == 0 and "proactive attacks per Defending second" in r.stdout
     r = runner.invoke(app, ["simulate", "--preset", "Z", "--seconds", "10"])
-    assert r.exit_code == 2
+    assert r.exit_code == 2 and "unknown preset 'Z' (known: A, D)" in r.output, r.output
     tr = tmp_path / "trace.jsonl"
     r = runner.invoke(app, ["simulate", "--machine", "greeting", "--seconds", "30", "--trace", str(tr), "--json"])
     assert r.exit_code == 0, r.output
@@ -47,8 +47,10 @@ def test_show_formats(tmp_path):
     out = tmp_path / "g.mmd"
     r = runner.invoke(app, ["show", "greeting", "--simulate", "20", "-o", str(out)])
     assert r.exit_code == 0 and "class " in out.read_text()
-    assert runner.invoke(app, ["show", "--active", "Nowhere"]).exit_code == 2
-    assert runner.invoke(app, ["show", "--format", "png"]).exit_code == 2
+    r = runner.invoke(app, ["show", "--active", "Nowhere"])
+    assert r.exit_code == 2 and "unknown state 'Nowhere' (states: Walking," in r.output, r.output
+    r = runner.invoke(app, ["show", "--format", "png"])
+    assert r.exit_code == 2 and "--format must be mermaid or dot, got 'png'" in r.output, r.output
 
 
 def test_validate(tmp_path):
@@ -114,11 +116,13 @@ def test_simulate_names_a_guard_that_fails_as_it_runs_and_the_scenario(tmp_path)
                 'on = "player_attacked"\nprobability = "p_C"\nguard = "event.progress / 0 > 1"\n')
     r = runner.invoke(app, ["simulate", "--machine", str(p), "--preset", "D", "--seconds", "60"])
     assert r.exit_code == 2 and "Traceback" not in r.output and "╭" not in r.output, r.output
+    said = " ".join(r.output.split())          # the guard's place in the file, its text and the error
+    assert "guard" in said and "event.progress / 0 > 1" in said and "division by zero" in said, said
     r = runner.invoke(app, ["simulate", "--machine", "greeting", "--seconds", "20", "--json"])
     d = json.loads(r.stdout)
     assert d["scenario_kind"].startswith("random events") and "--preset" not in d["command"]   # not "--preset None"
     r = runner.invoke(app, ["simulate", "--machine", "greeting", "--seconds", "20", "--event-rate", "-1"])
-    assert r.exit_code == 2
+    assert r.exit_code == 2 and "--event-rate" in r.output, r.output
 
 
 def test_validate_reports_a_text_probability_and_every_problem_at_once(tmp_path):

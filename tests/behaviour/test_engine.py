@@ -351,11 +351,21 @@ def test_failing_event_is_all_or_nothing():
     b = Behaviour(load_machine("sword_fighting"), preset="D", seed=0)
     b.tick(0.1, ["is_close"])
     assert b.state == "Defending"
-    before = (list(b.trace), b.time)
+
+    def snapshot():   # everything a later tick or the statistics read
+        return (b.state, b.time, b.time_in_state, list(b.trace), b.pending_timers(), dict(b.variables),
+                b.occupancy(), dict(b.event_counts), dict(b.transition_counts), dict(b.declined_counts),
+                b.rng.bit_generator.state)
+
+    b.tick(0.5)                         # some time in Defending: a proactive-attack timer is pending
+    before = snapshot()
+    assert before[4], "the test needs a pending timer to check it is kept"
+    with pytest.raises(BehaviourError, match="cannot counter 'No gesture'"):   # delivered now (dt 0): the
+        b.dispatch(Event("player_attacked", {"direction": "No gesture"}))        # tick's time step is not undone
+    assert snapshot() == before         # state, timers, counts, RNG: as before the failed event
     with pytest.raises(BehaviourError, match="cannot counter 'No gesture'"):
         b.tick(0.1, [Event("player_attacked", {"direction": "No gesture"})])
-    assert b.state == "Defending"
-    assert list(b.trace) == before[0]
+    assert b.state == "Defending" and list(b.trace) == before[3]
     b.tick(0.1, [Event("player_attacked", {"direction": "Left"})])  # a valid strike still works
     assert b.state in ("Attacking", "Defending")
     assert any(t.target == "CounterAttack" for t in b.trace)

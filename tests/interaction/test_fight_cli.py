@@ -97,6 +97,7 @@ def test_fight_runs_a_designers_machine_and_names_a_missing_preset(fight_models,
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)
     assert out["config"]["machine"] == str(mine) and f"--machine {mine}" in out["command"]
+    assert out["state_seconds"]["Guarding"] > 0 and "Defending" not in out["state_seconds"]   # ran the edited one
     assert f"--gesture-model {g}" in out["command"] and f"--sword-model {s}" in out["command"]   # re-runnable
     nop = tmp_path / "nopreset.toml"
     nop.write_text(text.replace("[presets.D]", "[presets.Defensive]"))

@@ -103,6 +103,18 @@ def test_a_player_at_another_rate_and_a_longer_clip_are_resampled_and_cut():
                             chest="Chest", joints=[n for n in char.skeleton.names if n != "LeftFinger"])
     assert back.num_frames == 60 and back.meta["source_fps"] == 120.0
     np.testing.assert_allclose(back.positions, take.positions - _expected_shift(take), atol=0.05)
+    # the player captured at 90 fps and stopped early: resampled to 30 fps, and both clips cut
+    # to the shorter one (45 frames), the shift taken over what is kept
+    pl90 = pl.trim(0, 45).resample(90.0)
+    cut = take_from_motion(char, pl90, player_hilt="PHilt", player_tip="PTip", hilt="Blade", tip="BladeEnd",
+                           chest="Chest", joints=[n for n in char.skeleton.names if n != "LeftFinger"])
+    assert cut.num_frames == 45
+    body = [i for i, n in enumerate(take.skeleton.names) if n not in ("SwordHilt", "SwordTip")]
+    c = take.positions[:45, body].reshape(-1, 3).mean(0)
+    shift = np.array([c[0], 0.0, c[2]])
+    np.testing.assert_allclose(cut.positions, take.positions[:45] - shift, atol=0.05)
+    np.testing.assert_allclose(cut.player_hilt, take.player_hilt[:45] - shift, atol=0.05)
+    np.testing.assert_allclose(cut.player_tip, take.player_tip[:45] - shift, atol=0.05)
 
 
 def test_the_cli_writes_a_take_that_trains(tmp_path):

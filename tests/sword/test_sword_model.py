@@ -222,10 +222,11 @@ def test_evaluation_of_the_recorded_motion_itself(toy_takes):
             rot = Q.q_to_6d(self.take.rotations[np.minimum(f + 1, self.take.num_frames - 1)])
             return np.concatenate([nxt.reshape(len(f), -1), vel.reshape(len(f), -1), rot.reshape(len(f), -1)], 1)
 
-    tk = toy_takes[2]
+    tk = toy_takes[0]                      # one blocked strike and one miss in its recording
     res = evaluate_rollouts(Oracle(tk), [tk])
     assert res["pose_difference_mean"] < 1e-6 and res["one_step_mean"] < 1e-6
-    assert res["block_rate"] == res["block_rate_recorded"] or res["threatening_strikes"] == 0
+    assert res["threatening_strikes"] == 1 and res["outcomes"]["model"] == res["outcomes"]["recorded"]
+    assert res["block_rate"] == res["block_rate_recorded"] == 1.0      # the recording replayed blocks as it did
     assert set(res["bones"]) == {"Sword tip", "Left wrist", "Right wrist", "Left elbow", "Right elbow"}
 
 

@@ -20,6 +20,7 @@ import math
 import os
 import time
 
+import numpy as np
 import pytest
 
 pytest.importorskip("aiohttp", reason="the [web] extra (aiohttp) is not installed")
@@ -79,6 +80,19 @@ def test_bot_then_human_fight(page, server):
     assert state not in ("", "–"), "no behaviour state shown"
     d = pg.evaluate("({f: __gfnn.lastFrame, n: __gfnn.frames, r: __gfnn.ready})")
     assert d["r"]["condition"] == "A" and len(d["f"]["character"]) == len(d["r"]["skeleton"]["names"]) == 25
+    # the drawn character, not only the messages: the rig is built, shown, and posed where the
+    # server's frames put the fighter (read in one go with the newest frame; the page plays the
+    # frames back a little behind, so the centroids agree to a few cm, not exactly)
+    rig = pg.evaluate("(() => { const c = __gfnn.arena.character;"
+                      " return {visible: c.group.visible, names: c.names, shown: c.joints.filter((s) => s.mesh.visible)"
+                      ".map((s) => [s.j, ...s.mesh.position.toArray()]), frame: __gfnn.lastFrame.character}; })()")
+    assert rig["visible"] and rig["names"] == d["r"]["skeleton"]["names"]
+    js = np.asarray(rig["shown"], dtype=float)
+    idx, shown = js[:, 0].astype(int), js[:, 1:] * 100.0            # metres in the scene -> cm
+    assert len(shown) >= 20 and np.isfinite(shown).all(), rig
+    off = np.linalg.norm(shown - np.asarray(rig["frame"], dtype=float)[idx], axis=1)
+    assert np.median(off) < 30.0, off                               # each joint near the frame's joint
+    assert np.ptp(shown[:, 1]) > 100.0                              # a standing fighter's height, not a dot
     if os.environ.get("GFNN_SCREENSHOT"):
         pg.screenshot(path=os.environ["GFNN_SCREENSHOT"])
     pg.wait_for_selector("#summary:not([hidden])", timeout=15000)

@@ -75,8 +75,54 @@ def test_serve_takes_a_designers_machine_with_both_presets(served, tmp_path):
     assert r.exit_code == 2 and "no preset A" in r.output and len(served) == 1   # not served
 
 
-def test_the_server_runs_its_machine_in_every_fight(tmp_path):
-    """create_app(machine=...) keeps the machine for its fights (FightConfig.machine) and /health says which."""
+def _states_of_a_fight(app, seconds: float = 1.5) -> tuple[set[str], dict]:
+    """The behaviour states the frames of one short bot fight (condition A) report, and what
+    /health says (one event loop: an aiohttp app serves in one)."""
+    import asyncio
+    import json
+
+    from ws_util import recv_json, start_client
+
+    async def go():
+        client = await start_client(app)
+        try:
+            health = await (await client.get("/health")).json()
+            ws = await client.ws_connect("/ws")
+            await ws.send_str(json.dumps({"type": "start", "player": "bot", "condition": "A", "bot": "aggressive",
+                                          "seed": 1, "seconds": seconds}))
+            assert (await recv_json(ws, 60))["type"] == "ready"
+            states = set()
+            while True:
+                m = await recv_json(ws, 15)
+                if m["type"] == "frame":
+                    states.add(m["state"])
+                elif m["type"] == "end":
+                    return states, health
+        finally:
+            await client.close()
+    return asyncio.run(go())
+
+
+@pytest.fixture(scope="module")
+def fight_models():
+    from gfnn.interaction.cli import DEFAULT_GESTURE, DEFAULT_SWORD
+    from gfnn.interaction.session import load_models
+
+    return load_models(DEFAULT_GESTURE, DEFAULT_SWORD)
+
+
+def _renamed_machine(tmp_path):
+    from importlib import resources
+
+    text = resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text()
+    mine = tmp_path / "mine.toml"
+    mine.write_text(text.replace("Defending", "Guarding"))       # renamed everywhere: still a sword machine
+    return mine
+
+
+def test_the_server_runs_its_machine_in_every_fight(tmp_path, fight_models):
+    """create_app(machine=...) keeps the machine for its fights (FightConfig.machine) and /health
+    says which: a fight's frames report the edited machine's states, not the shipped one's."""
     import asyncio
 
     from gfnn.web.server import _STATE, create_app
@@ -91,6 +137,10 @@ def test_the_server_runs_its_machine_in_every_fight(tmp_path):
             return await (await c.get("/health")).json()
 
     assert asyncio.run(health())["machine"] == "greeting"
+    mine = _renamed_machine(tmp_path)
+    states, health = _states_of_a_fight(create_app(*fight_models, machine=str(mine)))
+    assert "Guarding" in states and "Defending" not in states, states
+    assert health["machine"] == str(mine)
 
 
 def test_listen_errors_hint_at_the_option_that_is_wrong():
@@ -115,26 +165,15 @@ def test_listen_errors_hint_at_the_option_that_is_wrong():
     assert "check --host" in listen_error("nohost.invalid", 8765, socket.gaierror(-2, "Name or service not known"))
 
 
-def test_the_server_keeps_the_machine_it_checked_when_the_file_changes(tmp_path):
-    """The machine is read once at start: a fight started after the file was broken (or
-    deleted) still runs the machine that passed the start-up check."""
-    import asyncio
-    from importlib import resources
-
+def test_the_server_keeps_the_machine_it_checked_when_the_file_changes(tmp_path, fight_models):
+    """The machine is read once at start: a fight started after the file was broken still
+    runs the machine that passed the start-up check."""
     from gfnn.web.server import _STATE, create_app
 
-    text = resources.files("gfnn.behaviour").joinpath("machines/sword_fighting.toml").read_text()
-    mine = tmp_path / "mine.toml"
-    mine.write_text(text)
-    app = create_app(None, None, machine=str(mine))
+    mine = _renamed_machine(tmp_path)
+    app = create_app(*fight_models, machine=str(mine))
     mine.write_text("[broken")
     st = app[_STATE]
-    assert st.machine.label == str(mine) and "Defending" in st.machine.states
-
-    async def health():
-        from aiohttp.test_utils import TestClient, TestServer
-
-        async with TestClient(TestServer(app)) as c:
-            return await (await c.get("/health")).json()
-
-    assert asyncio.run(health())["machine"] == str(mine)
+    assert st.machine.label == str(mine) and "Guarding" in st.machine.states
+    states, health = _states_of_a_fight(app)           # a fight started after the file broke
+    assert health["machine"] == str(mine) and "Guarding" in states and "Defending" not in states

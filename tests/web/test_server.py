@@ -116,6 +116,35 @@ def test_human_fight_tracks_stop_and_bad_samples(models):
     _run(go())
 
 
+def test_a_burst_past_the_rate_limit_is_dropped_and_counted(models):
+    """240 messages a second (docs/live.md): a burst of 600 track samples is cut to what the
+    token bucket allows, the rest dropped without a reply and counted in the summary."""
+    from gfnn.web.protocol import MAX_MESSAGES_PER_S
+
+    async def go():
+        client = await _client(create_app(*models))
+        try:
+            ws = await client.ws_connect("/ws")
+            await ws.send_str(json.dumps({"type": "start", "player": "human", "condition": "C", "seconds": 30}))
+            assert (await _recv(ws, 60))["type"] == "ready"
+            q = [0.0, 1.0, 0.0, 0.0]
+            track = json.dumps({"type": "track", "head": [0, 175, 0, 0, 0, 0, 1], "left": [20, 110, -35, *q],
+                                "right": [20, 120, -40, *q]})
+            for _ in range(600):
+                await ws.send_str(track)
+            await asyncio.sleep(1.0)                        # the bucket refills
+            await ws.send_str(json.dumps({"type": "stop"}))
+            end, _ = await _until(ws, "end")
+            live, rob = end["summary"]["live"], end["summary"]["robustness"]
+            assert live["dropped_messages"] > 0
+            assert rob["samples_received"] + live["dropped_messages"] == 600       # each one accounted for
+            assert rob["samples_received"] < 600 and rob["samples_received"] >= MAX_MESSAGES_PER_S
+            await ws.close()
+        finally:
+            await client.close()
+    _run(go())
+
+
 def test_malformed_messages_get_errors_then_a_close(models):
     async def go():
         client = await _client(create_app(*models))
@@ -248,15 +277,20 @@ def test_hostile_numbers_and_a_failing_fight(models, monkeypatch):
         client = await _client(create_app(*models))
         try:
             ws = await client.ws_connect("/ws")
-            for text in ['{"type": "start", "seed": ' + "9" * 400 + "}",
-                         '{"type": "start", "seed": ' + "9" * 5000 + "}",
-                         '{"type": "start", "seconds": 1e400}',
-                         '{"type": "track", "t": -1}']:
+            for text, why in [('{"type": "start", "seed": ' + "9" * 400 + "}", "more than 15 digits"),
+                              ('{"type": "start", "seed": ' + "9" * 5000 + "}", "more than 15 digits"),
+                              ('{"type": "start", "seconds": 1e400}', "start.seconds must be a number")]:
                 await ws.send_str(text)
                 m = await _recv(ws)
-                assert m["type"] == "error", (text[:40], m)
+                assert m["type"] == "error" and why in m["message"], (text[:40], m)   # the protocol's own check
             await ws.send_str(json.dumps({"type": "start", "player": "human", "condition": "C", "seconds": 5}))
             assert (await _recv(ws, 60))["type"] == "ready"      # the connection survived
+            head = [0, 175, 0, 0, 0, 0, 1]
+            for t in (-1, 1e400, "soon"):                        # a track's clock out of range, inside a fight
+                await ws.send_str(json.dumps({"type": "track", "t": t, "head": head}).replace("Infinity", "1e400"))
+                while (m := await _recv(ws))["type"] == "frame":
+                    pass
+                assert m["type"] == "error" and "track.t must be the client's clock" in m["message"], (t, m)
             await ws.close()
 
             def boom(self, now=0.0):

@@ -167,6 +167,9 @@ def test_a_dog_mocap_npz_plays(tmp_path):
              name=np.array("D1_test"))
     clip = load_clip(tmp_path / "D1_test.npz")
     assert clip.fps == 60.0 and clip.positions.shape == (T, J, 3)
+    # metres in the file, cm on screen: the root (the joints follow from the take's rotations)
+    assert clip.units == "cm"
+    np.testing.assert_allclose(clip.positions[:, 0], pos[:, 0] * 100.0, rtol=1e-5, atol=1e-3)
 
 
 def test_a_gesture_take_is_named_as_such(tmp_path):
