@@ -69,6 +69,32 @@ def test_ready_then_paced_frames_that_follow_the_stick(factory):
     asyncio.run(go())
 
 
+def test_a_burst_past_the_rate_limit_is_dropped_and_counted(factory):
+    """120 messages a second: of a burst of 400 stick requests most are dropped, counted in the
+    frames, without a reply."""
+    from gfnn.web.play import MAX_PLAY_MESSAGES_PER_S
+
+    async def go():
+        client = await _client(create_play_app(factory))
+        try:
+            ws = await client.ws_connect("/ws")
+            assert (await _recv(ws))["type"] == "ready"
+            assert (await _next(ws, "frame"))["dropped_messages"] == 0
+            for k in range(400):
+                await ws.send_str(json.dumps({"type": "control", "direction": 0.0, "speed": float(k)}))
+            t0, dropped, kinds = time.monotonic(), 0, set()
+            while dropped == 0 and time.monotonic() - t0 < 10.0:    # frames queued before the burst count 0
+                m = await _recv(ws)
+                kinds.add(m["type"])
+                dropped = m.get("dropped_messages", 0)
+            assert 0 < dropped <= 400 - MAX_PLAY_MESSAGES_PER_S, dropped
+            assert kinds == {"frame"}                                 # no reply to a dropped (or valid) message
+            await ws.close()
+        finally:
+            await client.close()
+    asyncio.run(go())
+
+
 def test_mode_reset_pause_and_malformed_messages(factory):
     async def go():
         client = await _client(create_play_app(factory))

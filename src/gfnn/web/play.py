@@ -6,7 +6,8 @@ One WebSocket (``/ws``) per viewer; each gets its own :class:`gfnn.locomotion.pl
 (its own controllers on the shared, stateless numpy runtimes) and is paced at the models'
 frame rate (24 fps): the server sends ``ready`` (skeletons, lanes, the evaluation path) and
 then one ``frame`` per model frame. Client messages (JSON text, at most 1 KiB, at most 120
-per second; 50 malformed ones close the socket with code 1008):
+per second, extra ones dropped and counted in each frame's ``dropped_messages``; 50 malformed
+ones close the socket with code 1008):
 
 * ``{"type": "control", "direction": rad, "speed": cm/s}``: the stick's request (world
   direction, 0 = +z, + towards +x). ``null`` or absurd numbers reach the controllers, which
@@ -140,6 +141,7 @@ class _Viewer(JsonSocket):
                 t0 += behind - _MAX_BEHIND_S
             msg = s.step()
             msg["lag_s"] = round(self.lag_s, 3)
+            msg["dropped_messages"] = self.limiter.dropped     # past the rate limit, in all
             await self.send(msg)
             n += 1
             await asyncio.sleep(max(0.0, t0 + n * dt - time.monotonic()))
