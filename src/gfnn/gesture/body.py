@@ -110,13 +110,14 @@ def body_frame(head_pos, head_rot, valid=None, fps: float = 90.0, tau: float = T
     if not np.asarray(valid).any():
         rot[..., 3] = 1.0
     cols = _heading_columns(rot, rotation)
-    origin = _smooth(pos, alpha_from_tau(tau, fps))
-    cols = _smooth(cols, alpha_from_tau(tau if tau_rot is None else tau_rot, fps))
+    origin = ema(pos, alpha_from_tau(tau, fps))
+    cols = ema(cols, alpha_from_tau(tau if tau_rot is None else tau_rot, fps))
     return origin, _frame_from_columns(cols)
 
 
-def _smooth(x: np.ndarray, a: float) -> np.ndarray:
-    """``y_0 = x_0``, ``y_t = (1 - a) y_{t-1} + a x_t`` along axis 0."""
+def ema(x: np.ndarray, a: float) -> np.ndarray:
+    """Causal exponential moving average along axis 0: ``y_0 = x_0``,
+    ``y_t = (1 - a) y_{t-1} + a x_t`` (one ``lfilter`` call; also the sword generator's)."""
     if a >= 1.0:
         return x.copy()
     zi = ((1.0 - a) * x[0])[None]

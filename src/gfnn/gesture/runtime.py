@@ -305,6 +305,8 @@ class GestureRecognizer:
         self.body = BodyFilter(fps=self.fps, tau=float(body.get("tau", TAU_THESIS)),
                                rotation=str(body.get("rotation", "yaw")))
         self.q_ref = np.asarray(body.get("q_ref", IDENTITY), dtype=np.float64)
+        # each layer's taps as one (k * D_in, D_out) matrix: a frame is one product per layer
+        self._wflat = [w.reshape(-1, w.shape[-1]) for w in self.model.weights]
         self.reset()
 
     def reset(self) -> None:
@@ -348,11 +350,11 @@ class GestureRecognizer:
                     v = np.tanh(v)
         v = h
         n = len(m.weights)
-        for i, (w, b, d) in enumerate(zip(m.weights, m.biases, m.dilations)):
+        for i, (wf, b, d) in enumerate(zip(self._wflat, m.biases, m.dilations)):
             ring = self._hist[i]
             ring[:-1] = ring[1:]
             ring[-1] = v
-            v = b + sum(ring[j * d] @ w[j] for j in range(w.shape[0]))   # taps spaced d apart
+            v = b + ring[::d].reshape(-1) @ wf            # the k taps spaced d apart, in one product
             if i < n - 1:
                 v = np.tanh(v)
         return v

@@ -39,6 +39,7 @@ list drops the npz copies, and :func:`dog_split` splits whole takes, never frame
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import zipfile
@@ -110,6 +111,13 @@ def read_joint_pos(path: str | Path) -> np.ndarray:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a text clip (byte {exc.start} is not UTF-8)") from None
+    n = 3 * len(DOG_JOINTS)
+    try:   # the fast path: one vectorised parse; any problem re-reads line by line to name it
+        a = np.loadtxt(io.StringIO(text.replace(",", " ")), dtype=np.float64, ndmin=2, comments=None)
+    except ValueError:
+        a = None
+    if a is not None and a.shape[0] > 0 and a.shape[1] == n and np.isfinite(a).all():
+        return a.reshape(len(a), len(DOG_JOINTS), 3)
     rows = []
     for i, line in enumerate(text.splitlines(), 1):
         toks = [t for t in line.replace(",", " ").split()]

@@ -59,6 +59,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from gfnn.behaviour.directions import ANGLES_DEG, STRIKES
 from gfnn.fsutil import canonical_json
+from gfnn.gesture.body import ema
 from gfnn.gesture.procedural import StrikeGeneratorConfig, generate_take_with_truth
 from gfnn.motion import quat as Q
 from gfnn.motion.procedural.ik import frame_rotation, rotate_about, two_bone
@@ -384,15 +385,9 @@ def _lowpass(rng: np.random.Generator, T: int, dim: int, sigma_frames: float, sd
 
 
 def _ema(x: np.ndarray, alpha: float) -> np.ndarray:
-    """Causal exponential moving average along axis 0 (starts at ``x[0]``)."""
-    x = np.asarray(x, dtype=np.float64)
-    y = np.empty_like(x)
-    acc = x[0].copy()
-    b = 1.0 - alpha
-    for t in range(len(x)):
-        acc = b * acc + alpha * x[t]
-        y[t] = acc
-    return y
+    """Causal exponential moving average along axis 0 (starts at ``x[0]``): the gesture body
+    filter's :func:`gfnn.gesture.body.ema`, in float64."""
+    return ema(np.asarray(x, dtype=np.float64), alpha)
 
 
 def _fill(x: np.ndarray, valid: np.ndarray) -> np.ndarray:
