@@ -104,6 +104,42 @@ def read_csv_rows(path: str | os.PathLike, columns: Sequence[str], error: Callab
     return rows
 
 
+def read_npz(path: str | os.PathLike, error: Callable[[str], Exception] = ValueError,
+             what: str = ".npz file") -> dict:
+    """Every array of a user's ``.npz`` (``allow_pickle=False``), read into memory.
+
+    A file that is not a zip archive (numpy would then try it as a pickle and suggest
+    ``allow_pickle=True``), a damaged archive, or a field holding Python objects raises
+    ``error(message)`` naming the file; a missing file raises ``FileNotFoundError``.
+    """
+    import zipfile
+
+    import numpy as np
+
+    path = Path(path)
+    with open(path, "rb") as f:           # FileNotFoundError / PermissionError pass through
+        magic = f.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise error(f"{path}: not a readable {what} (not a zip archive of arrays: it starts with {magic!r})")
+    out, objects = {}, None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            for k in z.files:
+                try:
+                    out[k] = z[k]
+                except ValueError as exc:
+                    if "pickle" not in str(exc):
+                        raise
+                    objects = k
+                    break
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise error(f"{path}: not a readable {what} ({str(exc)[:160]})") from None
+    if objects is not None:
+        raise error(f"{path}: field {objects!r} holds Python objects; a {what} of plain arrays "
+                    "(numbers, strings, booleans) is expected")
+    return out
+
+
 def json_clean(x):
     """Make ``x`` strict JSON: numpy scalars/arrays to Python, NaN/Inf to None, keys to str."""
     if hasattr(x, "tolist") and type(x).__module__ == "numpy":  # numpy scalar or array

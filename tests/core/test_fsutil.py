@@ -87,3 +87,32 @@ def test_read_text_drops_bom_and_names_non_utf8_file(tmp_path):
         read_text(p, error=LoaderError, what="CSV")
     with pytest.raises(FileNotFoundError):  # other OS errors are not disguised as encoding errors
         read_text(tmp_path / "missing.csv", error=LoaderError)
+
+
+def test_read_npz_names_the_file_for_what_numpy_would_misreport(tmp_path):
+    """numpy reads a non-zip '.npz' as a pickle and suggests allow_pickle=True; the loaders'
+    shared reader says what the file is not, and refuses object fields without unpickling."""
+    from gfnn.fsutil import read_npz
+
+    class TakeError(ValueError):
+        pass
+
+    np.savez(tmp_path / "ok.npz", x=np.arange(3), s=np.array("name"))
+    d = read_npz(tmp_path / "ok.npz", TakeError, "take")
+    assert set(d) == {"x", "s"} and d["x"].tolist() == [0, 1, 2] and str(d["s"]) == "name"
+    (tmp_path / "text.npz").write_text("positions,1,2\n")
+    with pytest.raises(TakeError, match=r"text\.npz: not a readable take \(not a zip archive of arrays: it starts "
+                                        r"with b'posi'\)") as ei:
+        read_npz(tmp_path / "text.npz", TakeError, "take")
+    assert "allow_pickle" not in str(ei.value)
+    (tmp_path / "empty.npz").write_bytes(b"")
+    with pytest.raises(TakeError, match=r"empty\.npz: not a readable take"):
+        read_npz(tmp_path / "empty.npz", TakeError, "take")
+    (tmp_path / "cut.npz").write_bytes((tmp_path / "ok.npz").read_bytes()[:40])
+    with pytest.raises(TakeError, match=r"cut\.npz: not a readable take \("):
+        read_npz(tmp_path / "cut.npz", TakeError, "take")
+    np.savez(tmp_path / "obj.npz", a=np.zeros(2), o=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(TakeError, match=r"obj\.npz: field 'o' holds Python objects"):
+        read_npz(tmp_path / "obj.npz", TakeError, "take")
+    with pytest.raises(FileNotFoundError):
+        read_npz(tmp_path / "missing.npz", TakeError, "take")

@@ -285,7 +285,7 @@ def test_csv_loader_rejects_malformed_files(tmp_path):
     (tmp_path / "cut.npz").write_bytes(b"PK\x03\x04 truncated")
     (tmp_path / "empty.npz").write_bytes(b"")
     for name in ("cut.npz", "empty.npz"):
-        with pytest.raises(RecordingError, match=rf"{name}: not a readable recording"):
+        with pytest.raises(RecordingError, match=rf"{name}: not a readable gesture recording"):
             load_npz(tmp_path / name)
 
 

@@ -148,3 +148,31 @@ def test_trim_concatenate_and_shapes():
         Motion(m.skeleton, 30, np.zeros((3, 2, 4)), np.zeros((3, 2, 3)))
     with pytest.raises(ValueError, match="fps"):
         Motion(m.skeleton, 0, m.rotations, m.positions)
+
+
+def test_frame_rates_are_bounded_where_clips_are_read_and_resampled(tmp_path):
+    """A corrupt or mis-scaled rate is refused where it is read (BVH frame time, dog npz, gesture
+    and sword takes), and a resample that would make an absurd number of frames says so
+    instead of allocating terabytes."""
+    from gfnn.gesture.procedural import generate_dataset
+    from gfnn.gesture.recording import Recording, RecordingError
+    from gfnn.motion import load_bvh, save_bvh
+    from gfnn.motion.skeleton import FPS_RANGE, MAX_RESAMPLED_FRAMES, check_fps
+
+    assert check_fps(90, "x") == 90.0 and FPS_RANGE == (1.0, 10_000.0)
+    for bad in (0.5, 1e300, 1e-300, float("nan"), True, "fast"):
+        with pytest.raises(ValueError, match=r"where: field"):
+            check_fps(bad, "where", "field")
+    p = save_bvh(random_motion(T=4), tmp_path / "a.bvh")
+    text = p.read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("Frame Time:"))
+    (tmp_path / "slow.bvh").write_text(text.replace(line, "Frame Time: 3600"))
+    with pytest.raises(ValueError, match=r"slow\.bvh.*Frame Time: '3600' is outside \[0\.0001, 1\] seconds"):
+        load_bvh(tmp_path / "slow.bvh")
+    m = random_motion(T=100, fps=1.0)
+    with pytest.raises(ValueError, match=f"more than {MAX_RESAMPLED_FRAMES:,}"):
+        m.resample(200_000.0)
+    assert m.resample(2.0).num_frames == 199
+    rec = generate_dataset(0, 1, 2.0)[0]
+    with pytest.raises(RecordingError, match=r"fps 1e\+300 is outside"):
+        Recording(rec.positions, rec.rotations, rec.labels, rec.progress, fps=1e300, name="r")

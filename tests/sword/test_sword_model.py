@@ -97,7 +97,7 @@ def test_malformed_take_files_name_the_file_and_field(tmp_path, toy_takes):
     raw = p.read_bytes()
     for name, data in (("cut", raw[: len(raw) // 2]), ("empty", b"")):
         (tmp_path / f"{name}.npz").write_bytes(data)
-        with pytest.raises(SwordTakeError, match=rf"{name}\.npz: not a readable \.npz file"):
+        with pytest.raises(SwordTakeError, match=rf"{name}\.npz: not a readable sword take \(\.npz\)"):
             load_npz(tmp_path / f"{name}.npz")
     with np.load(p) as z:
         d = {k: z[k] for k in z.files}

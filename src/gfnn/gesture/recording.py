@@ -26,14 +26,14 @@ import csv
 import io
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS, NO_GESTURE, parse_direction
-from gfnn.fsutil import atomic_write_bytes, read_text
+from gfnn.fsutil import atomic_write_bytes, read_npz, read_text
+from gfnn.motion.skeleton import check_fps
 
 #: Tracked devices, in the order of the ``(T, 3, ...)`` arrays.
 DEVICES: tuple[str, ...] = ("head", "left", "right")
@@ -122,9 +122,10 @@ class Recording:
                                  f"[{self.labels.min()}, {self.labels.max()}]")
         if not np.all(np.isfinite(self.progress)) or self.progress.min() < 0 or self.progress.max() > 1:
             raise RecordingError(f"{where}: progress must be finite and in [0, 1]")
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise RecordingError(f"{where}: fps must be positive, got {self.fps}")
-        self.fps = float(self.fps)
+        try:
+            self.fps = check_fps(self.fps, where)
+        except ValueError as exc:
+            raise RecordingError(str(exc)) from None
         finite = np.isfinite(self.positions).all(-1) & np.isfinite(self.rotations).all(-1)
         if self.valid is None:
             self.valid = finite
@@ -233,19 +234,32 @@ def load_npz(path: str | os.PathLike) -> Recording:
     """Read a recording written by :func:`save_npz` (no pickle)."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            need = ("positions", "rotations", "labels", "progress", "valid", "fps")
-            missing = [k for k in need if k not in z.files]
-            if missing:
-                raise RecordingError(f"{path}: missing field(s) {missing}")
-            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
-            return Recording(z["positions"], z["rotations"], z["labels"], z["progress"],
-                             fps=float(z["fps"]), valid=z["valid"],
-                             name=str(z["name"]) if "name" in z.files else path.stem, meta=meta)
+        z = read_npz(path, RecordingError, "gesture recording (.npz)")
+    except FileNotFoundError:
+        raise RecordingError(f"{path}: no such file") from None
+    need = ("positions", "rotations", "labels", "progress", "valid", "fps")
+    missing = [k for k in need if k not in z]
+    if missing:
+        raise RecordingError(f"{path}: missing field(s) {missing}")
+    if z["fps"].shape != () or z["fps"].dtype.kind not in "fiu":
+        raise RecordingError(f"{path}: field 'fps' must be one number, got {z['fps'].dtype} of shape {z['fps'].shape}")
+    meta = {}
+    if "meta" in z:
+        try:
+            meta = json.loads(str(z["meta"]))
+        except ValueError as exc:
+            raise RecordingError(f"{path}: field 'meta' is not JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise RecordingError(f"{path}: field 'meta' must be a JSON object, got {type(meta).__name__}")
+    try:
+        return Recording(z["positions"], z["rotations"], z["labels"], z["progress"],
+                         fps=float(z["fps"]), valid=z["valid"],
+                         name=str(z["name"]) if "name" in z else path.stem, meta=meta)
     except RecordingError as exc:
+        msg = str(exc)
+        raise RecordingError(msg if msg.startswith(f"{path}:") else f"{path}: {msg}") from None
+    except (ValueError, TypeError) as exc:
         raise RecordingError(f"{path}: {exc}") from None
-    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
-        raise RecordingError(f"{path}: not a readable recording ({exc})") from None
 
 
 #: CSV columns: time, then per device px py pz qx qy qz qw, then the gesture columns.

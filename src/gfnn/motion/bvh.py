@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from gfnn.motion import quat as Q
-from gfnn.motion.skeleton import Motion, Skeleton
+from gfnn.motion.skeleton import FPS_RANGE, Motion, Skeleton
 
 __all__ = ["BVHError", "load_bvh", "loads_bvh", "save_bvh", "dumps_bvh"]
 
@@ -39,7 +39,7 @@ MAX_FRAMES = 2_000_000
 MAX_BYTES = 1 << 30  # 1 GiB of text
 MAX_DEPTH = 512
 MAX_ABS_VALUE = 1e12  # larger offsets, positions or angles are corruption, not data
-MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-6, 3600.0
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1.0 / FPS_RANGE[1], 1.0 / FPS_RANGE[0]   # 10 kHz to 1 Hz
 
 _CHANNELS = {
     "xposition": ("p", 0), "yposition": ("p", 1), "zposition": ("p", 2),

@@ -42,16 +42,16 @@ from __future__ import annotations
 import io
 import json
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from gfnn.fsutil import atomic_write_text
+from gfnn.fsutil import read_npz as read_npz_arrays
 from gfnn.motion import quat as Q
 from gfnn.motion.dataset import JointRoles, facing_directions, split_by_take
-from gfnn.motion.skeleton import Motion, Skeleton
+from gfnn.motion.skeleton import Motion, Skeleton, check_fps
 
 __all__ = [
     "DOG_JOINTS", "DOG_PARENTS", "DOG_FEET", "DOG_FOOT_LABELS", "DOG_ROLES", "NPZ_DUPLICATES",
@@ -81,6 +81,7 @@ NPZ_DUPLICATES: dict[str, str] = {"D1_008_KAN01_001": "dog_walk01",
                                   "D1_031_KAN01_001": "dog_run04",
                                   "D1_047_KAN01_001": "dog_turn00"}
 SOURCE_FPS = 60.0
+MAX_ABS_POSITION_M = 1e4  # a dog clip in metres never leaves 10 km of its origin
 _M_TO_CM = 100.0
 _REFERENCE_TAKE = "dog_walk01"  # its stillest standing frame is the shared rest pose
 
@@ -152,13 +153,7 @@ def read_npz(path: str | Path) -> dict:
     """The fields of an npz clip (``allow_pickle=False``), checked against the dog layout."""
     path = Path(path)
     need = {"positions", "quaternions", "bone_names", "parent_indices", "framerate"}
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise
-    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:  # not an .npz of arrays
-        raise ValueError(f"{path}: not a readable .npz clip ({exc})") from None
+    d = read_npz_arrays(path, ValueError, ".npz clip")      # FileNotFoundError passes through
     missing = sorted(need - set(d))
     if missing:
         raise ValueError(f"{path}: missing fields {missing}")
@@ -185,12 +180,16 @@ def read_npz(path: str | Path) -> dict:
     fr = d["framerate"]
     if fr.shape not in ((), (1,)) or fr.dtype.kind not in "fiu" or not (np.isfinite(fr).all() and fr.item() > 0):
         raise ValueError(f"{path}: field 'framerate' must be one positive number, got {fr!r}")
+    fps = check_fps(fr.item(), str(path), "field 'framerate'")
+    if np.abs(d["positions"]).max() > MAX_ABS_POSITION_M:
+        raise ValueError(f"{path}: field 'positions' reaches {np.abs(d['positions']).max():.3g} m; a clip in "
+                         f"metres stays within {MAX_ABS_POSITION_M:g} m (mis-scaled or corrupt)")
     return {
         "positions": d["positions"].astype(np.float64),
         "quaternions": Q.qnormalize(d["quaternions"].astype(np.float64)),
         "names": names,
         "parents": np.asarray(d["parent_indices"], dtype=np.int64),
-        "fps": float(fr.item()),
+        "fps": fps,
         "name": str(d.get("name", path.stem)),
     }
 

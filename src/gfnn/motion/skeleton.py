@@ -20,7 +20,27 @@ import numpy as np
 
 from gfnn.motion import quat as Q
 
-__all__ = ["Skeleton", "Motion", "mirror_map_from_names", "forward_kinematics"]
+__all__ = ["Skeleton", "Motion", "mirror_map_from_names", "forward_kinematics", "FPS_RANGE", "check_fps",
+           "MAX_RESAMPLED_FRAMES"]
+
+#: The frame rates a loader accepts (Hz): mocap, VR tracking and animation all lie well inside;
+#: a rate outside is a corrupt or mis-scaled field (a 1e-9 Hz clip resampled to 30 fps would
+#: need terabytes).
+FPS_RANGE = (1.0, 10_000.0)
+#: The most frames :meth:`Motion.resample` makes (about 10 h at 240 fps).
+MAX_RESAMPLED_FRAMES = 10_000_000
+
+
+def check_fps(fps, where: str, field: str = "fps") -> float:
+    """``fps`` as a float inside :data:`FPS_RANGE`, else ``ValueError`` naming ``where`` and ``field``."""
+    lo, hi = FPS_RANGE
+    try:
+        v = float(fps)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: {field} must be a number, got {str(fps)[:40]!r}") from None
+    if isinstance(fps, bool) or not (lo <= v <= hi):
+        raise ValueError(f"{where}: {field} {str(fps)[:40]} is outside [{lo:g}, {hi:g}] frames per second")
+    return v
 
 # (left pattern, right pattern) pairs tried in order when pairing joint names
 _LR_RULES: list[tuple[str, str]] = [
@@ -321,7 +341,12 @@ class Motion:
         if t_src <= 1:
             return Motion(self.skeleton, fps, self.rotations.copy(), self.positions.copy(),
                           self.name)
-        n = int(np.floor((t_src - 1) * fps / self.fps + 1e-9)) + 1
+        span = (t_src - 1) * fps / self.fps
+        if not span < MAX_RESAMPLED_FRAMES:
+            raise ValueError(f"resample {self.name or 'clip'!r}: {t_src} frames at {self.fps:g} fps are "
+                             f"{span:.3g} frames at {fps:g} fps, more than {MAX_RESAMPLED_FRAMES:,} (is its "
+                             "frame rate right?)")
+        n = int(np.floor(span + 1e-9)) + 1
         f = np.arange(n) * (self.fps / fps)
         i0 = np.clip(np.floor(f + 1e-9).astype(np.int64), 0, t_src - 1)
         i1 = np.minimum(i0 + 1, t_src - 1)

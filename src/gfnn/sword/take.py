@@ -31,16 +31,15 @@ from __future__ import annotations
 import io
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from gfnn.behaviour.directions import LABELS
-from gfnn.fsutil import atomic_write_bytes
+from gfnn.fsutil import atomic_write_bytes, read_npz
 from gfnn.motion import quat as Q
-from gfnn.motion.skeleton import Motion, Skeleton
+from gfnn.motion.skeleton import Motion, Skeleton, check_fps
 
 __all__ = ["SWORD_HILT", "SWORD_TIP", "FPS", "KINDS", "Strike", "SwordTake", "SwordTakeError",
            "save_npz", "load_npz", "to_motion"]
@@ -129,9 +128,10 @@ class SwordTake:
         if (self.player_valid & ~finite).any():
             f = int(np.flatnonzero(self.player_valid & ~finite)[0])
             raise SwordTakeError(f"{where}: player sword is not finite at frame {f} but marked valid")
-        self.fps = float(self.fps)
-        if not np.isfinite(self.fps) or self.fps <= 0:
-            raise SwordTakeError(f"{where}: fps must be positive, got {self.fps}")
+        try:
+            self.fps = check_fps(self.fps, where)
+        except ValueError as exc:
+            raise SwordTakeError(str(exc)) from None
         if self.kind not in KINDS:
             raise SwordTakeError(f"{where}: kind must be one of {KINDS}, got {self.kind!r}")
         strikes = []
@@ -209,10 +209,9 @@ def load_npz(path: str | os.PathLike) -> SwordTake:
     """Read a take written by :func:`save_npz`; errors name the file and the field."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as e:
-        raise SwordTakeError(f"{path}: not a readable .npz file ({e})") from None
+        d = read_npz(path, SwordTakeError, "sword take (.npz)")
+    except FileNotFoundError:
+        raise SwordTakeError(f"{path}: no such file") from None
     need = ("format", "positions", "rotations", "player_hilt", "player_tip", "player_valid", "strikes",
             "kind", "fps", "joint_names", "parents", "offsets")
     missing = [k for k in need if k not in d]
@@ -227,6 +226,10 @@ def load_npz(path: str | os.PathLike) -> SwordTake:
         raise SwordTakeError(f"{path}: field 'fps' must be one number, got shape {d['fps'].shape}")
     if d["player_valid"].dtype != bool:
         raise SwordTakeError(f"{path}: field 'player_valid' must be booleans, got dtype {d['player_valid'].dtype}")
+    if d["joint_names"].ndim != 1:
+        raise SwordTakeError(f"{path}: field 'joint_names' must be a list of names, got shape {d['joint_names'].shape}")
+    if d["parents"].dtype.kind not in "iu":
+        raise SwordTakeError(f"{path}: field 'parents' must hold integers, got dtype {d['parents'].dtype}")
     try:
         sk = Skeleton([str(n) for n in d["joint_names"]], d["parents"], d["offsets"])
     except ValueError as e:
