@@ -16,7 +16,7 @@ app = typer.Typer(
     help="gfnn: grid-functioned neural networks for real-time character animation.",
     no_args_is_help=True,
     add_completion=False,
-    pretty_exceptions_show_locals=False,
+    pretty_exceptions_enable=False,      # main() turns an unexpected error into one line
 )
 
 # (subcommand, module holding a ``typer.Typer`` named ``app``)
@@ -46,8 +46,25 @@ for _name, _mod, _fn in _COMMANDS:
     app.command(_name)(getattr(importlib.import_module(_mod), _fn))
 
 
-def main() -> None:  # console-script entry point
-    app()
+def main() -> None:
+    """Console-script entry point. Errors gfnn checks for exit 2 with a message (``cliutil.fail``);
+    one it did not expect exits 1 with a single line naming it, not a traceback (set
+    ``GFNN_TRACEBACK=1`` to see where it happened, for a report)."""
+    import os
+    import sys
+
+    try:
+        app()
+    except KeyboardInterrupt:
+        print("gfnn: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as exc:                       # SystemExit (typer's exits) is not an Exception
+        if os.environ.get("GFNN_TRACEBACK"):
+            raise
+        what = " ".join(str(exc).split())[:400] or "(no message)"
+        print(f"gfnn: unexpected {type(exc).__name__}: {what}\n  gfnn did not check for this: please report it "
+              "with the command line (GFNN_TRACEBACK=1 shows where it happened)", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

@@ -123,6 +123,9 @@ def test_simulate_names_a_guard_that_fails_as_it_runs_and_the_scenario(tmp_path)
     assert d["scenario_kind"].startswith("random events") and "--preset" not in d["command"]   # not "--preset None"
     r = runner.invoke(app, ["simulate", "--machine", "greeting", "--seconds", "20", "--event-rate", "-1"])
     assert r.exit_code == 2 and "--event-rate" in r.output, r.output
+    for opt, value in (("--seconds", "1e12"), ("--dt", "1e-12")):     # asked for terabytes before
+        r = runner.invoke(app, ["simulate", "--machine", "greeting", opt, value])
+        assert r.exit_code == 2 and "more than 10,000,000" in r.output and "ticks" in r.output, r.output
 
 
 def test_validate_reports_a_text_probability_and_every_problem_at_once(tmp_path):

@@ -111,6 +111,7 @@ def test_probability_override_out_of_range_at_runtime(write_machine):
         ('timer = { after = -2 }', "after -2 s must be >= 0"),
         ('timer = { exponential = "speed" }', "unknown name 'speed'"),
         ('timer = { exponential = 1, after = 2 }', "a timer is one of"),
+        ('timer = { exponential = "1 / 0" }', "failed: division by zero"),   # was a raw ExprError
         ('timer = 3', "a timer is one of"),
     ],
 )

@@ -249,11 +249,20 @@ def test_model_file_rejects_bad_fields(trained, tmp_path):
         p.write_text(json.dumps(h))
         with pytest.raises(ModelFileError, match=match):
             load_gesture_model(p, verify=False)
-    h = json.loads(json.dumps(good))
-    h["model"]["body"]["fps"] = 0
-    p.write_text(json.dumps(h))
-    with pytest.raises(ModelFileError, match="model.body.fps"):
-        load_gesture_model(p, verify=False)
+    for key, value, match in (("fps", 0, "model.body.fps"), ("fps", True, "model.body.fps"),
+                              ("q_ref", [float("nan")] * 4, "model.body.q_ref"), ("q_ref", [0, 0, 0, 2], "model.body.q_ref")):
+        h = json.loads(json.dumps(good))
+        h["model"]["body"][key] = value
+        p.write_text(json.dumps(h))
+        with pytest.raises(ModelFileError, match=match):       # a NaN q_ref made every score NaN
+            load_gesture_model(p, verify=False)
+    for top, value, match in (("tensors", [1], "field 'tensors': must be an object"), ("format_version", True,
+                                                                                       "format_version")):
+        h = json.loads(json.dumps(good))
+        h[top] = value
+        p.write_text(json.dumps(h))
+        with pytest.raises(ModelFileError, match=match):
+            load_gesture_model(p, verify=False)
 
 
 def test_raw_export_reference_reader(trained, tmp_path):

@@ -510,6 +510,14 @@ def locomotion_model_file(tmp_path):
     (lambda m: m["locomotion"].update(turn_envelope=[1]), "field 'meta.locomotion.turn_envelope'"),
     (lambda m: m["locomotion"].update(turn_envelope={"speed_cm_s": [0, 100], "max_turn_rad_s": [1]}),
      "field 'meta.locomotion.turn_envelope'"),
+    (lambda m: m["locomotion"].update(turn_envelope={"speed_cm_s": [100, 0], "max_turn_rad_s": [1, 1]}),
+     "field 'meta.locomotion.turn_envelope': speed_cm_s must increase"),
+    (lambda m: m["locomotion"].update(turn_envelope={"speed_cm_s": [0, 100], "max_turn_rad_s": [1, -1]}),
+     "field 'meta.locomotion.turn_envelope': speed_cm_s must increase and max_turn_rad_s be >= 0"),
+    (lambda m: m["locomotion"].update(acceleration_limit_cm_s2="fast"),
+     "field 'meta.locomotion.acceleration_limit_cm_s2' must be a number >= 0, got 'fast'"),
+    (lambda m: m["locomotion"].update(acceleration_limit_cm_s2=float("nan")),
+     "field 'meta.locomotion.acceleration_limit_cm_s2'"),
 ])
 def test_load_controller_names_malformed_meta(locomotion_model_file, edit, match):
     """A model file whose meta.locomotion has the wrong types or sizes is a ValueError naming

@@ -108,6 +108,10 @@ seed = 3
     ('[roles]\nhead = ["Head"]', "field 'roles.head' must be a joint name"),
     ("[split]\ntest_fraction = 2.0", r"field 'split.test_fraction' must be in \[0, 1\)"),
     ('[split]\nseed = "a"', "field 'split.seed' must be an integer"),
+    ("fps = 1e300", r"field 'fps' 1e\+300 is outside \[1, 10000\]"),           # resampling asked for TiB
+    ("units = nan", "units: scale must be a positive number"),                  # gave NaN clips
+    ('glob = "/etc/*"', "field 'glob' must be a file pattern inside 'path'"),     # NotImplementedError
+    ('glob = ""', "field 'glob' must be a file pattern inside 'path'"),
 ])
 def test_config_fields_of_the_wrong_type(tmp_path, toml, match):
     """Every ill-typed or out-of-range field is a ValueError naming the file and the field,

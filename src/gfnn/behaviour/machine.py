@@ -688,27 +688,36 @@ def _const(v: Any, params: dict[str, float]) -> float | None:
 
 
 def _check_ranges(m: Machine, params: dict[str, float], label: str) -> list[tuple[str, str]]:
+    from gfnn.behaviour.expr import ExprError
+
     out: list[tuple[str, str]] = []
 
     def name(v: Any) -> str:
         return f" ({v.source} = {_const(v, params):g}, {label})" if isinstance(v, Expr) else f" ({label})"
 
+    def const(v: Any, where: str) -> float | None:   # a constant that fails (1/0) is a problem here
+        try:
+            return _const(v, params)
+        except (ExprError, ArithmeticError) as exc:
+            out.append((where, f"{exc} ({label})"))
+            return None
+
     for t in m.transitions():
-        p = _const(t.probability, params)
+        p = const(t.probability, f"{t.where}.probability")
         if p is not None and not (0.0 <= p <= 1.0):
             out.append((f"{t.where}.probability", f"probability {p:g} outside [0, 1]" + name(t.probability)))
         if t.timer is not None:
             tm = t.timer
             if tm.kind == "exponential":
-                r = _const(tm.rate, params)
+                r = const(tm.rate, f"{t.where}.timer")
                 if r is not None and (r < 0 or not math.isfinite(r)):
                     out.append((f"{t.where}.timer", f"exponential rate {r:g} must be >= 0 events/s" + name(tm.rate)))
             elif tm.kind == "uniform":
-                lo, hi = _const(tm.low, params), _const(tm.high, params)
+                lo, hi = const(tm.low, f"{t.where}.timer"), const(tm.high, f"{t.where}.timer")
                 if lo is not None and hi is not None and not (0 <= lo <= hi):
                     out.append((f"{t.where}.timer", f"uniform range [{lo:g}, {hi:g}] needs 0 <= LOW <= HIGH ({label})"))
             else:
-                a = _const(tm.low, params)
+                a = const(tm.low, f"{t.where}.timer")
                 if a is not None and a < 0:
                     out.append((f"{t.where}.timer", f"after {a:g} s must be >= 0" + name(tm.low)))
     return out

@@ -144,7 +144,7 @@ def simulate_sword_fight(
     player_strikes = 0
     character_attacks = 0
     hits = 0
-    n_ticks = int(round(seconds / sc.dt))
+    n_ticks = _tick_count(seconds, sc.dt, round)
     emitted.update(expression_key(o) for o in b.start() if isinstance(o, Expression))   # the initial state's
     for k in range(n_ticks):
         t_end = (k + 1) * sc.dt
@@ -250,7 +250,7 @@ def simulate_random(
     b = Behaviour(m, rng=np.random.default_rng(beh_ss), preset=preset, keep_trace=keep_trace)
     names = list(m.events)
     emitted: Counter = Counter(expression_key(o) for o in b.start() if isinstance(o, Expression))
-    n_ticks = int(round(seconds / dt))
+    n_ticks = _tick_count(seconds, dt, round)
     counts = env.poisson(event_rate * dt, size=(n_ticks, len(names))) if names else None
     for k in range(n_ticks):
         evs = []
@@ -262,6 +262,22 @@ def simulate_random(
     stats = summarise(b, emitted)
     stats.update({"seed": seed, "dt": dt, "event_rate": event_rate})
     return stats, b
+
+
+#: The most ticks one simulation runs (31 h at 90 Hz; a Python tick loop would take hours).
+MAX_TICKS = 10_000_000
+
+
+def _tick_count(seconds: float, dt: float, to_int) -> int:
+    """``seconds / dt`` ticks, rounded by ``to_int``; ValueError past :data:`MAX_TICKS` or for a
+    length or tick that is not a positive finite number."""
+    if not (math.isfinite(seconds) and seconds > 0 and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"simulated seconds and the tick length must be positive numbers, got {seconds!r} and {dt!r}")
+    n = seconds / dt
+    if not n <= MAX_TICKS:
+        raise ValueError(f"{seconds:g} s in ticks of {dt:g} s is {n:.3g} ticks, more than {MAX_TICKS:,}: "
+                         "simulate less time or use longer ticks")
+    return int(to_int(n))
 
 
 class EventScriptError(ValueError):
@@ -371,7 +387,7 @@ def simulate_script(
     b = Behaviour(m, rng=np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1]), preset=preset,
                   keep_trace=keep_trace)
     emitted: Counter = Counter(expression_key(o) for o in b.start() if isinstance(o, Expression))
-    n_ticks = max(1, int(math.ceil(seconds / dt - 1e-9)))
+    n_ticks = max(1, _tick_count(seconds, dt, lambda v: math.ceil(v - 1e-9)))
     times = np.array([t for t, _ in script])
     due = np.searchsorted(times, (np.arange(n_ticks) + 1) * dt + 1e-9, side="right")  # events up to each tick
     j = 0

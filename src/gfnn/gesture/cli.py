@@ -250,6 +250,9 @@ def plot(
         _fail(str(exc))
     if (problem := scale_problem(rec)) is not None:
         typer.echo(f"warning: {problem}", err=True)
-    pred, _, prog = predict_take(m, rec)
+    try:
+        pred, _, prog = predict_take(m, rec)
+    except ValueError as exc:              # a take at another rate than the model's
+        _fail(f"{take}: {exc}")
     plot_take(rec, pred, prog, out, seconds=seconds)
     typer.echo(f"wrote {out}")

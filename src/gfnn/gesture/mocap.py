@@ -94,6 +94,9 @@ def recording_from_motion(motion, head: str | None = None, left: str | None = No
     scale = {"cm": 1.0, "m": 100.0}.get(units)
     if scale is None:
         raise RecordingError(f"units must be 'cm' or 'm', got {units!r}")
+    if motion.num_frames < 2:
+        raise RecordingError(f"{name or motion.name or 'the clip'}: {motion.num_frames} frame(s); a gesture take "
+                             "needs at least two")
     names = motion.skeleton.names
     idx = {}
     for key, given, pats in (("head", head, _HEAD), ("left", left, _LEFT), ("right", right, _RIGHT)):

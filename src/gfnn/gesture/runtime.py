@@ -158,20 +158,20 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
         raise ModelFileError(jpath, None, f"not a readable JSON header ({exc})") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ModelFileError(jpath, "format", f"expected {FORMAT!r}, got {header.get('format') if isinstance(header, dict) else header!r}")
-    if header.get("format_version") != FORMAT_VERSION:
+    if isinstance(header.get("format_version"), bool) or header.get("format_version") != FORMAT_VERSION:
         raise ModelFileError(jpath, "format_version", f"expected {FORMAT_VERSION}, got {header.get('format_version')!r}")
     cfg = header.get("model")
     need: dict[str, Any] = {"in_features": int, "hidden": list, "kernel": int, "clip": (int, float), "labels": list}
     if not isinstance(cfg, dict):
         raise ModelFileError(jpath, "model", "missing or not an object")
     for k, typ in need.items():
-        if not isinstance(cfg.get(k), typ):
+        if not isinstance(cfg.get(k), typ) or isinstance(cfg.get(k), bool):
             raise ModelFileError(jpath, f"model.{k}", f"missing or of the wrong type ({cfg.get(k)!r})")
     from gfnn.behaviour.directions import LABELS
 
     if cfg["labels"] != list(LABELS):
         raise ModelFileError(jpath, "model.labels", f"must be {list(LABELS)} (this runtime's vocabulary), got {cfg['labels']!r}")
-    if not cfg["hidden"] or not all(isinstance(h, int) and h > 0 for h in cfg["hidden"]):
+    if not cfg["hidden"] or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in cfg["hidden"]):
         raise ModelFileError(jpath, "model.hidden", f"must be positive integers, got {cfg['hidden']!r}")
     if cfg["kernel"] < 2:
         raise ModelFileError(jpath, "model.kernel", f"must be >= 2, got {cfg['kernel']}")
@@ -185,17 +185,21 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
     if not isinstance(body, dict):
         raise ModelFileError(jpath, "model.body", "not an object")
     q_ref = body.get("q_ref", [0.0, 0.0, 0.0, 1.0])
-    if (not isinstance(q_ref, list) or len(q_ref) != 4 or not all(isinstance(v, (int, float)) for v in q_ref)
-            or abs(float(np.linalg.norm(q_ref)) - 1.0) > 1e-3):
+    if (not isinstance(q_ref, list) or len(q_ref) != 4
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in q_ref)
+            or not np.isfinite(q_ref).all() or not abs(float(np.linalg.norm(q_ref)) - 1.0) <= 1e-3):
         raise ModelFileError(jpath, "model.body.q_ref", f"must be a unit quaternion [x, y, z, w], got {q_ref!r}")
     for key, lo in (("fps", 0.0), ("tau", -1e-12)):
         v = body.get(key, 1.0)
-        if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= lo:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= lo:
             raise ModelFileError(jpath, f"model.body.{key}", f"must be a {'positive' if lo == 0 else 'non-negative'} number, got {v!r}")
     if body.get("rotation", "yaw") not in ("yaw", "full"):
         raise ModelFileError(jpath, "model.body.rotation", f"must be 'yaw' or 'full', got {body.get('rotation')!r}")
     if not spath.exists():
         raise ModelFileError(spath, None, "tensor file not found")
+    if not isinstance(header.get("tensors", {}), dict):
+        raise ModelFileError(jpath, "tensors", f"must be an object with the tensor file's sha256, got "
+                             f"{str(header.get('tensors'))[:40]!r}")
     if verify:
         want = (header.get("tensors") or {}).get("sha256")
         if want != sha256_file(spath):

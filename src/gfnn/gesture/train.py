@@ -100,9 +100,15 @@ def train_gesture(train_recs: list[Recording], val_recs: list[Recording] | None 
     """
     if not train_recs:
         raise ValueError("train_gesture: no training takes")
-    rates = [r.fps for r in train_recs + list(val_recs or [])]
+    recs = train_recs + list(val_recs or [])
+    rates = [r.fps for r in recs]
     if max(rates) - min(rates) > 1e-3 * min(rates):
-        raise ValueError(f"train_gesture: all takes need one frame rate, got {sorted(set(rates))}")
+        first = {}
+        for r in recs:
+            first.setdefault(round(r.fps, 3), str(r.meta.get("source", r.name)))
+        raise ValueError("train_gesture: all takes need one frame rate, got " + ", ".join(
+            f"{f:g} Hz ({n}{', ...' if sum(abs(x - f) <= 1e-3 * f for x in rates) > 1 else ''})"
+            for f, n in sorted(first.items())) + "; resample the takes to one rate")
     fps = {rates[0]}
     torch.manual_seed(cfg.seed)
     net = GestureNet(net_cfg)

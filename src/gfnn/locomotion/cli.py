@@ -24,7 +24,7 @@ from typing import Optional
 
 import typer
 
-from gfnn.cliutil import FORCE, fail, int_list, listen_error, refuse_to_replace
+from gfnn.cliutil import FORCE, fail, int_list, listen_error, output_file, refuse_to_replace
 from gfnn.fsutil import atomic_write_text
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
@@ -371,6 +371,7 @@ def path(out: Path = typer.Option(Path("path.png"), help="PNG of the evaluation 
     """Plot the fixed evaluation path with progress marks and requested speed."""
     from gfnn.locomotion.evaluate import plot_path
 
+    output_file(out, "--out", ".png", ".jpg", ".jpeg", ".svg", ".pdf")
     typer.echo(str(plot_path(out)))
 
 
@@ -483,7 +484,13 @@ def table41(
             raise typer.BadParameter(f"expected NAME=MODEL_FILE, got {m!r}")
         k, v = m.split("=", 1)
         pairs[k] = v
-    typer.echo(json.dumps(_clean(measure_table_4_1(pairs, repeats)), indent=1))
+    from gfnn.io.modelfile import ModelFileError
+
+    try:
+        res = measure_table_4_1(pairs, repeats)
+    except (ModelFileError, ValueError) as exc:
+        fail(f"cannot measure: {exc}")
+    typer.echo(json.dumps(_clean(res), indent=1))
 
 
 @app.command()
@@ -502,10 +509,19 @@ def render(
     from gfnn.locomotion.evaluate import render_side_by_side
     from gfnn.motion import load_bvh
 
+    from gfnn.motion.bvh import BVHError
+
     labels = [n for n in names.split(",") if n] or distinct_labels(bvh_files)
     if len(labels) != len(bvh_files):
         raise typer.BadParameter("give one name per BVH file")
-    motions = [load_bvh(p) for p in bvh_files]
+    output_file(out, "--out", ".gif", ".mp4")
+    try:
+        motions = [load_bvh(p) for p in bvh_files]
+    except (BVHError, OSError) as exc:
+        fail(f"cannot render: {exc}")
+    empty = [str(p) for p, m in zip(bvh_files, motions) if m.num_frames == 0]
+    if empty:
+        fail(f"cannot render: {empty[0]} has no frames")
     pos = {lab: m.global_positions() for lab, m in zip(labels, motions)}
     typer.echo(str(render_side_by_side(pos, skeleton_dict(motions[0].skeleton), out, motions[0].fps, seconds,
                                        start, fps)))

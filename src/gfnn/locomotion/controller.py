@@ -670,6 +670,9 @@ def _check_locomotion_meta(rt) -> None:
         if par.shape != (J,) or off.shape != (J, 3) or not np.isfinite(off).all():
             raise ValueError(f"field 'meta.locomotion.skeleton': parents {par.shape} and offsets {off.shape}, "
                              f"expected ({J},) and finite ({J}, 3) for the spec's {J} joints")
+        if par[0] != -1 or ((par[1:] < 0) | (par[1:] >= np.arange(1, J))).any():
+            raise ValueError(f"field 'meta.locomotion.skeleton.parents': each joint's parent must come before it "
+                             f"(the root's is -1), got {par.tolist()}")
     env = meta.get("turn_envelope")
     if env:
         try:
@@ -680,6 +683,14 @@ def _check_locomotion_meta(rt) -> None:
         if sp.ndim != 1 or sp.shape != w.shape or not len(sp) or not (np.isfinite(sp).all() and np.isfinite(w).all()):
             raise ValueError(f"field 'meta.locomotion.turn_envelope': speed_cm_s {sp.shape} and max_turn_rad_s "
                              f"{w.shape} must be finite lists of one length")
+        if (np.diff(sp) <= 0).any() or (w < 0).any():
+            raise ValueError("field 'meta.locomotion.turn_envelope': speed_cm_s must increase and max_turn_rad_s "
+                             "be >= 0")
+    acc = meta.get("acceleration_limit_cm_s2")
+    if acc is not None and (isinstance(acc, bool) or not isinstance(acc, (int, float)) or not math.isfinite(acc)
+                            or acc < 0):
+        raise ValueError(f"field 'meta.locomotion.acceleration_limit_cm_s2' must be a number >= 0, got "
+                         f"{str(acc)[:40]!r}")
 
 
 # ---------------------------------------------------------------------------------------

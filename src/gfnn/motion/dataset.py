@@ -46,7 +46,7 @@ import numpy as np
 
 from gfnn.fsutil import read_text
 from gfnn.motion import quat as Q
-from gfnn.motion.skeleton import Motion
+from gfnn.motion.skeleton import Motion, check_fps
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -71,9 +71,9 @@ def _axis_vec(spec: str) -> np.ndarray:
 
 
 def units_to_cm(units: str | float) -> float:
-    if isinstance(units, (int, float)):
-        if units <= 0:
-            raise ValueError(f"units: scale must be positive, got {units}")
+    if isinstance(units, (int, float)) and not isinstance(units, bool):
+        if not (math.isfinite(units) and units > 0):
+            raise ValueError(f"units: scale must be a positive number of cm per unit, got {units}")
         return float(units)
     try:
         return UNITS_CM[units.strip().lower()]
@@ -307,6 +307,12 @@ class DatasetConfig:
             world_matrix(cfg.up, cfg.forward)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from None
+        if cfg.fps:                                   # 0 keeps the file's rate
+            check_fps(cfg.fps, str(source), "field 'fps'")
+        g = Path(cfg.glob)
+        if not cfg.glob.strip() or g.is_absolute() or ".." in g.parts:
+            raise ValueError(f"{source}: field 'glob' must be a file pattern inside 'path' (e.g. \"*.bvh\" or "
+                             f"\"takes/*.bvh\"), got {cfg.glob!r}")
         return cfg
 
     def files(self) -> list[Path]:

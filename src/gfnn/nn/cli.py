@@ -161,7 +161,7 @@ def curves_cmd(runs: list[Path] = typer.Argument(..., help="run folders (or thei
     try:
         curves = load_curves(runs)
         path = plot_curves(runs, out, title=title, log_y=not linear)
-    except CurveError as exc:
+    except (CurveError, ValueError) as exc:   # ValueError: a log that is not UTF-8 (named)
         _fail(str(exc))
     for label, c in curves.items():
         last = f"step {int(c['step'][-1]):,}, loss {c['loss'][-1]:.4g}" if len(c["step"]) else "no training rows"

@@ -122,7 +122,11 @@ def gamma_from_spec(spec: dict[str, Any] | GammaFunction | None) -> GammaFunctio
     if name not in _REGISTRY:
         mod = spec.get("module")
         if isinstance(mod, str) and (mod == "gfnn" or mod.startswith("gfnn.")):
-            importlib.import_module(mod)
+            try:
+                importlib.import_module(mod)
+            except ImportError:
+                raise ValueError(f"gamma function {name!r}: its module {mod!r} is not part of this gfnn "
+                                 f"(registered: {registered_gammas()})") from None
     if name not in _REGISTRY:
         raise ValueError(f"unknown gamma function {name!r}; registered: {registered_gammas()}")
     try:

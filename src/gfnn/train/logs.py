@@ -23,6 +23,7 @@ import math
 from pathlib import Path
 from typing import Any, Iterable
 
+from gfnn.fsutil import read_text
 from gfnn.train.checkpoint import atomic_write_text
 
 __all__ = ["COLUMNS", "CsvLog", "TensorBoardLog", "ProgressBar", "read_log", "val_curve"]
@@ -47,7 +48,7 @@ def read_log(path: str | Path) -> list[dict[str, float | None]]:
     if not path.exists():
         return []
     rows: list[dict[str, float | None]] = []
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path, error=ValueError, what="training log")   # names a non-UTF-8 file
     lines = text.splitlines(keepends=True)
     if lines and not lines[-1].endswith("\n"):
         lines = lines[:-1]
@@ -56,7 +57,7 @@ def read_log(path: str | Path) -> list[dict[str, float | None]]:
             row: dict[str, float | None] = {
                 k: (None if rec.get(k) in ("", None) else float(rec[k])) for k in COLUMNS}
             row["step"] = int(row["step"])  # type: ignore[arg-type]
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):   # a torn or hand-edited row (step inf)
             continue
         rows.append(row)
     return rows
