@@ -280,3 +280,17 @@ def test_sword_train_cli_names_a_missing_data_folder(tmp_path):
     r = CliRunner().invoke(app, ["sword", "train", "--out", str(tmp_path / "run"), "--data", str(tmp_path / "none"),
                                  "--steps", "1"])
     assert r.exit_code == 2 and "none: no such folder" in r.output
+
+
+def test_a_take_at_another_rate_is_refused_by_training_and_rollout(toy_takes, tmp_path):
+    """The models run at 30 fps: a 60 fps take used to train and roll out without a word."""
+    import dataclasses
+
+    from gfnn.sword.runtime import rollout
+
+    fast = dataclasses.replace(toy_takes[0], fps=60.0)
+    with pytest.raises(ValueError, match=r"take 'toy.*' is at 60 fps; the sword models run at 30 fps"):
+        train_sword(SwordTrainConfig(hidden=(4,), grid=(2, 2, 2), steps=1, progress=False), [toy_takes[1], fast],
+                    tmp_path / "r")
+    with pytest.raises(ValueError, match="is at 60 fps"):
+        rollout(None, [fast])

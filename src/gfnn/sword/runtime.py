@@ -30,7 +30,7 @@ import numpy as np
 
 from gfnn.motion import quat as Q
 from gfnn.sword.features import CHEST, SwordSpec, input_vector, output_layout
-from gfnn.sword.take import SWORD_HILT, SWORD_TIP, SwordTake
+from gfnn.sword.take import SWORD_HILT, SWORD_TIP, SwordTake, check_take_rate
 
 __all__ = ["SwordAnimator", "rollout", "RolloutResult", "REST_HILT", "REST_TIP"]
 
@@ -188,6 +188,8 @@ def rollout(model, takes: list[SwordTake], spec: SwordSpec = SwordSpec(), blend:
     with their recorded player swords; frame ``t + 1`` is predicted from inputs at ``t``."""
     if not takes:
         raise ValueError("rollout: no takes")
+    for t in takes:
+        check_take_rate(t)
     T = takes[0].num_frames
     if any(t.num_frames != T for t in takes):
         raise ValueError(f"rollout: takes must have equal lengths, got {sorted({t.num_frames for t in takes})}")

@@ -205,6 +205,14 @@ def save_npz(take: SwordTake, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
+def check_take_rate(take: SwordTake) -> None:
+    """The sword models run at :data:`FPS` (30, §5.6.5): a take at another rate would feed them
+    per-frame velocities of another size; ValueError naming the take."""
+    if abs(take.fps - FPS) > 1e-6 * FPS:
+        raise ValueError(f"take {take.name!r} is at {take.fps:g} fps; the sword models run at {FPS:g} fps "
+                         "(gfnn sword from-bvh resamples a capture to it)")
+
+
 def load_npz(path: str | os.PathLike) -> SwordTake:
     """Read a take written by :func:`save_npz`; errors name the file and the field."""
     path = Path(path)

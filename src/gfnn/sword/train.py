@@ -33,7 +33,7 @@ import numpy as np
 
 from gfnn.fsutil import write_json
 from gfnn.sword.features import (SwordSpec, build_examples, input_layout, output_layout, sword_gamma)
-from gfnn.sword.take import SwordTake
+from gfnn.sword.take import SwordTake, check_take_rate
 
 __all__ = ["SwordTrainConfig", "MODEL_KINDS", "build_model", "train_sword", "mann_gating_features",
            "parameter_count"]
@@ -139,6 +139,7 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
     t0 = time.perf_counter()
     joints = list(train_takes[0].skeleton.names) if train_takes else []
     for t in [*train_takes, *(val_takes or [])]:
+        check_take_rate(t)
         if list(t.skeleton.names) != joints:
             raise ValueError(f"take {t.name!r}: its joints ({', '.join(t.skeleton.names)}) are not those of take "
                              f"{train_takes[0].name!r} ({', '.join(joints)}): one model animates one skeleton")
