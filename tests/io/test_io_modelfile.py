@@ -114,6 +114,9 @@ def test_truncated_and_garbage_header(saved):
         (lambda h: h["grid"].update(sizes=[4, 4]), "grid"),
         (lambda h: h.update(gamma=None), "gamma"),
         (lambda h: h["layout"]["input"]["blocks"].pop(), "layout.input"),
+        (lambda h: h["model"].update(dropout=2.0), "model.dropout"),            # passed the numpy runtime
+        (lambda h: h["model"].update(dropout="x"), "model.dropout"),
+        (lambda h: h["gamma"].update(name="nope", module="gfnn.nope"), "gamma"),   # was ModuleNotFoundError
     ],
 )
 def test_header_field_errors_name_the_field(saved, edit, field):

@@ -145,6 +145,9 @@ def validate_header(h: Any, path) -> dict:
 
     if _req(cfg, "activation", str, path, "model.") not in ACTIVATIONS:
         raise ModelFileError(path, "model.activation", f"must be one of {list(ACTIVATIONS)}, got {cfg['activation']!r}")
+    drop = cfg.get("dropout", 0.0)   # training only, but a file that says NaN or 2 is not a model gfnn wrote
+    if isinstance(drop, bool) or not isinstance(drop, (int, float)) or not 0.0 <= drop < 1.0:
+        raise ModelFileError(path, "model.dropout", f"must be a drop probability in [0, 1), got {str(drop)[:40]!r}")
     if kind == "gfnn":
         sizes = _int_list(cfg, "grid_sizes", path, "model.")
         if any(v < 1 for v in sizes):
