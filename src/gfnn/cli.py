@@ -14,6 +14,8 @@ import typer
 
 app = typer.Typer(
     help="gfnn: grid-functioned neural networks for real-time character animation.",
+    epilog="Errors: bad input exits 2 with a message naming the file, field or option to fix; an error gfnn "
+           "did not check for prints one line and exits 1 (set GFNN_TRACEBACK=1 to see its traceback).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,      # main() turns an unexpected error into one line
