@@ -47,7 +47,7 @@ def test_aggregate_means_and_intervals_over_seeds(gb, one_eval):
     assert single["classes"]["Up"]["recall_across_seeds"]["ci95"] is None  # no interval from one seed
 
 
-def test_rebuild_from_json_aggregates_the_stored_seeds_again(gb, one_eval, tmp_path):
+def test_rebuild_from_json_aggregates_the_stored_seeds_again(gb, one_eval, tmp_path, monkeypatch):
     import json
 
     a, b = copy.deepcopy(one_eval), copy.deepcopy(one_eval)
@@ -56,12 +56,8 @@ def test_rebuild_from_json_aggregates_the_stored_seeds_again(gb, one_eval, tmp_p
     stale = {"meta": gb.metadata([0, 1]), "per_seed": [a, b], "claims": None}
     out = {"json": tmp_path / "g.json", "page": None, "discussion": None}
     out["json"].write_text(json.dumps(stale))
-    gb.ROOT = tmp_path
-    try:
-        assert gb.rebuild_from_json(out) == 0
-    finally:
-        from conftest import BENCH
-        gb.ROOT = BENCH.parent
+    monkeypatch.setattr(gb, "ROOT", tmp_path)   # relative names in the printout
+    assert gb.rebuild_from_json(out) == 0
     res = json.loads(out["json"].read_text())
     ft = res["false_triggers_per_idle_min_across_seeds"]
     assert ft["mean"] == pytest.approx(0.25) and ft["ci95"][0] == 0.0 and ft["ci95_clipped"][0]

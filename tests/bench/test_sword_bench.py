@@ -77,7 +77,7 @@ def test_smoothness_entry_uses_the_gfnn_with_the_penalty(sb, monkeypatch, tmp_pa
     assert set(seen) == {("gfnn", 10_000.0), ("gfnn", 0.0)}
 
 
-def test_rebuild_from_json_aggregates_the_stored_runs_again(sb, tmp_path):
+def test_rebuild_from_json_aggregates_the_stored_runs_again(sb, tmp_path, monkeypatch):
     """``--from-json``: the stored per-run records give the same models and claims, intervals of a
     quantity that cannot be negative are cut at 0 and marked on the page, and the rebuild is
     named after the original "Made by"."""
@@ -97,12 +97,8 @@ def test_rebuild_from_json_aggregates_the_stored_runs_again(sb, tmp_path):
                                                                      "val_curves": "docs/results/x/val.png"}}
     js, pg = tmp_path / "s.json", tmp_path / "s.md"
     js.write_text(json.dumps(res))
-    sb.ROOT = tmp_path                          # relative names in the printout
-    try:
-        assert sb.rebuild_from_json(js, pg) == 0
-    finally:
-        from conftest import BENCH
-        sb.ROOT = BENCH.parent
+    monkeypatch.setattr(sb, "ROOT", tmp_path)   # relative names in the printout
+    assert sb.rebuild_from_json(js, pg) == 0
     out = json.loads(js.read_text())
     assert out["models"]["gfnn"]["pose_difference_mean"] == pytest.approx(np.mean([0.1, 0.2, 4.0]))
     assert [c["verdict"] for c in out["claims"]] == [c["verdict"] for c in sb.claims(evals, models)]
