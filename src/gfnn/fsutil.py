@@ -101,6 +101,11 @@ def read_csv_rows(path: str | os.PathLike, columns: Sequence[str], error: Callab
         got = ",".join(reader.fieldnames or ())
         raise error(f"{path}: line 1: the header must name the columns {','.join(columns)} (got {got[:60]!r})"
                     + (f"; {hint}" if hint else ""))
+    for line, r in rows:     # cells past the header's columns (a shifted row); empty ones are a trailing comma
+        extra = [c for c in (r.get(None) or []) if c.strip()]
+        if extra:
+            raise error(f"{path}: line {line}: {len(extra)} cell(s) more than the header's {len(reader.fieldnames)} "
+                        f"columns ({extra[0][:40]!r}); is a comma missing or one too many?")
     return rows
 
 

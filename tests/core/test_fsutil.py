@@ -116,3 +116,16 @@ def test_read_npz_names_the_file_for_what_numpy_would_misreport(tmp_path):
         read_npz(tmp_path / "obj.npz", TakeError, "take")
     with pytest.raises(FileNotFoundError):
         read_npz(tmp_path / "missing.npz", TakeError, "take")
+
+
+def test_read_csv_rows_refuses_cells_past_the_header(tmp_path):
+    """A shifted row (a comma too many) was read with its extra cells dropped; a trailing
+    comma (an empty extra cell, as spreadsheets write) is still fine."""
+    from gfnn.fsutil import read_csv_rows
+
+    p = tmp_path / "s.csv"
+    p.write_text("start_s,end_s,label\n0.5,1.0,Up,\n1.5,2.0,Left\n")
+    assert [r["label"] for _, r in read_csv_rows(p, ("start_s", "end_s", "label"))] == ["Up", "Left"]
+    p.write_text("start_s,end_s,label\n0.5,1.0,Up\n1.5,2,0,Left\n")
+    with pytest.raises(ValueError, match=r"s\.csv: line 3: 1 cell\(s\) more than the header's 3 columns \('Left'\)"):
+        read_csv_rows(p, ("start_s", "end_s", "label"))

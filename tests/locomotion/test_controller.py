@@ -518,6 +518,7 @@ def locomotion_model_file(tmp_path):
      "field 'meta.locomotion.acceleration_limit_cm_s2' must be a number >= 0, got 'fast'"),
     (lambda m: m["locomotion"].update(acceleration_limit_cm_s2=float("nan")),
      "field 'meta.locomotion.acceleration_limit_cm_s2'"),
+    (lambda m: m["locomotion"].update(initial_input="abc"), r"initial_input \(meta.locomotion.initial_input\) must be"),
 ])
 def test_load_controller_names_malformed_meta(locomotion_model_file, edit, match):
     """A model file whose meta.locomotion has the wrong types or sizes is a ValueError naming

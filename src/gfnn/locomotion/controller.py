@@ -283,7 +283,11 @@ class Controller:
             if "initial_input" not in meta:
                 raise ValueError("no initial_input given and the model file has none (meta.locomotion)")
             initial_input = meta["initial_input"]
-        x0 = np.asarray(initial_input, dtype=np.float64)
+        try:
+            x0 = np.asarray(initial_input, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"initial_input (meta.locomotion.initial_input) must be {input_layout(spec).size} "
+                             f"numbers, got {str(initial_input)[:40]!r}") from None
         if x0.shape != (input_layout(spec).size,):
             raise ValueError(f"initial_input has shape {x0.shape}, expected ({input_layout(spec).size},)")
         if not np.isfinite(x0).all():

@@ -187,6 +187,8 @@ def take_from_motion(character: Motion, player: Motion | None = None, *, player_
                              "joints kept in between left out)")
 
     char = character.resample(FPS)
+    if char.num_frames < 2:
+        raise SwordTakeError(f"{src}: fewer than two frames at {FPS:g} fps")
     grot, gpos = char.global_transforms()
     grot, gpos = grot[:, keep], gpos[:, keep] * scale
     T = len(gpos)
@@ -198,6 +200,8 @@ def take_from_motion(character: Motion, player: Motion | None = None, *, player_
         ih, it = _joint(player.skeleton, player_hilt, "the player's hilt", psrc), _joint(
             player.skeleton, player_tip, "the player's tip", psrc)
         pl = player.resample(FPS)
+        if pl.num_frames < 2:
+            raise SwordTakeError(f"{psrc}: the player's clip has fewer than two frames at {FPS:g} fps")
         _, ppos = pl.global_transforms()
         T = min(T, len(ppos))
         body = [j for j in range(len(player.skeleton)) if j not in (ih, it)] or [ih, it]
