@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gfnn.behaviour.directions import LABELS
 from gfnn.gesture.features import recording_features
 from gfnn.gesture.mocap import read_segments, recording_from_motion
 from gfnn.gesture.recording import NONE, RecordingError
@@ -90,6 +91,9 @@ def test_a_segment_past_the_clips_end_is_an_error(tmp_path, arms):
     with pytest.raises(RecordingError, match=r"seg\.csv: segment 0\.1-200 s ends after the clip \(0\.97 s long\)"):
         recording_from_motion(arms(), segments=p)
     assert recording_from_motion(arms(), segments=[(0.1, 0.97, "up")]).meta["segments"] == 1   # to the last frame
+    with pytest.warns(UserWarning, match=r"segments: segment 0\.5-0\.5 s is shorter than two frames at 90 Hz"):
+        rec = recording_from_motion(arms(), segments=[(0.5, 0.5, "up"), (0.1, 0.3, "left")])   # was dropped silently
+    assert set(rec.labels.tolist()) == {LABELS.index("left"), LABELS.index("none")}
 
 
 def test_missing_joint_is_named(arms):

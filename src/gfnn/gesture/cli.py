@@ -64,7 +64,8 @@ def from_bvh(
 
     output_file(out, "out", ".npz")
     try:
-        rec = recording_from_motion(load_bvh(bvh), head, left, right, units=units, segments=segments)
+        with warnings_as_lines():            # a segment too short to keep, said as it is left out
+            rec = recording_from_motion(load_bvh(bvh), head, left, right, units=units, segments=segments)
     except KeyError as exc:   # a --head/--left/--right joint the clip lacks (str() of a KeyError is its repr)
         _fail(f"{bvh}: {exc.args[0] if exc.args else exc} (pick the joints with --head, --left, --right)")
     except (RecordingError, BVHError, ValueError, OSError) as exc:

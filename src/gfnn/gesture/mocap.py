@@ -23,6 +23,7 @@ source.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -128,6 +129,9 @@ def recording_from_motion(motion, head: str | None = None, left: str | None = No
         k = k if isinstance(k, (int, np.integer)) else LABELS.index(parse_direction(k))
         i0, i1 = int(round(a * fps)), min(int(round(b * fps)) + 1, T)
         if i1 - i0 < 2:
+            src = segments if isinstance(segments, (str, Path)) else "segments"
+            warnings.warn(f"{src}: segment {a:g}-{b:g} s is shorter than two frames at {fps:g} Hz; left out",
+                          stacklevel=2)
             continue
         labels[i0:i1] = k
         prog[i0:i1] = ramp(i1 - i0)
