@@ -315,6 +315,15 @@ def test_a_take_in_the_wrong_unit_is_warned_about(tmp_path):
     assert scale_problem(lost) is None                              # nothing tracked: nothing to judge
 
 
+def test_a_take_with_no_tracked_frame_is_refused(tmp_path):
+    """Every pose NaN, or every quaternion of norm 5: accepted and plotted before (exit 0)."""
+    for name, pose in (("nan", ["nan"] * 21), ("norm5", [0, 160, 0, 0, 0, 3, 4] + [10, 120, 40, 0, 0, 3, 4] * 2)):
+        p = tmp_path / f"{name}.csv"
+        p.write_text(_csv([[i / 90, *pose, "none", 0] for i in range(10)]))
+        with pytest.raises(RecordingError, match=rf"{name}\.csv: no frame has a valid head and hand sample \(10 frames"):
+            load_csv(p)
+
+
 def test_a_button_csv_missing_its_button_column_is_warned_about(tmp_path):
     """A button-scheme take names the gesture shown on every frame; without its ``button``
     column every frame reads as a strike, and load_takes says what to add. With the column

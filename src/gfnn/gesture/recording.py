@@ -252,14 +252,23 @@ def load_npz(path: str | os.PathLike) -> Recording:
         if not isinstance(meta, dict):
             raise RecordingError(f"{path}: field 'meta' must be a JSON object, got {type(meta).__name__}")
     try:
-        return Recording(z["positions"], z["rotations"], z["labels"], z["progress"],
-                         fps=float(z["fps"]), valid=z["valid"],
-                         name=str(z["name"]) if "name" in z else path.stem, meta=meta)
+        rec = Recording(z["positions"], z["rotations"], z["labels"], z["progress"],
+                        fps=float(z["fps"]), valid=z["valid"],
+                        name=str(z["name"]) if "name" in z else path.stem, meta=meta)
     except RecordingError as exc:
         msg = str(exc)
         raise RecordingError(msg if msg.startswith(f"{path}:") else f"{path}: {msg}") from None
     except (ValueError, TypeError) as exc:
         raise RecordingError(f"{path}: {exc}") from None
+    return _tracked(rec, path)
+
+
+def _tracked(rec: Recording, path) -> Recording:
+    """``rec``, unless no frame tracks the head and a hand: such a file holds no take."""
+    if not (rec.valid[:, 0] & (rec.valid[:, 1] | rec.valid[:, 2])).any():
+        raise RecordingError(f"{path}: no frame has a valid head and hand sample ({len(rec)} frames, all "
+                             "missing, non-finite or not unit quaternions)")
+    return rec
 
 
 #: CSV columns: time, then per device px py pz qx qy qz qw, then the gesture columns.
@@ -356,10 +365,11 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     ok = np.isfinite(p).all(-1) & (np.abs(n[..., 0] - 1.0) < 0.05)  # renormalise small drift, drop junk
     rot = np.where(ok[..., None], rot / np.where(n > 0, n, 1.0), np.nan)
     try:
-        return Recording(p[..., :3] * scale, rot, lab, q, fps=rate, valid=ok, name=path.stem,
-                         meta={"source": str(path), "units": units})
+        rec = Recording(p[..., :3] * scale, rot, lab, q, fps=rate, valid=ok, name=path.stem,
+                        meta={"source": str(path), "units": units})
     except RecordingError as exc:
         raise RecordingError(f"{path}: {exc}") from None
+    return _tracked(rec, path)
 
 
 def _is_float(s) -> bool:
