@@ -363,7 +363,8 @@ def load_csv(path: str | os.PathLike, fps: float | None = None, units: str = "cm
     rot = p[..., 3:]
     n = np.linalg.norm(rot, axis=-1, keepdims=True)
     ok = np.isfinite(p).all(-1) & (np.abs(n[..., 0] - 1.0) < 0.05)  # renormalise small drift, drop junk
-    rot = np.where(ok[..., None], rot / np.where(n > 0, n, 1.0), np.nan)
+    with np.errstate(invalid="ignore"):      # inf / inf in a junk cell: dropped below, not a numpy warning
+        rot = np.where(ok[..., None], rot / np.where(n > 0, n, 1.0), np.nan)
     try:
         rec = Recording(p[..., :3] * scale, rot, lab, q, fps=rate, valid=ok, name=path.stem,
                         meta={"source": str(path), "units": units})
