@@ -197,3 +197,11 @@ def test_bad_text_clips_name_file_and_line(tmp_path):
     f.write_bytes(b"\xff\xfe" + line.encode())
     with pytest.raises(ValueError, match=r"a_joint_pos\.txt: not a text clip"):
         dog.read_joint_pos(f)
+    f.write_text(line + "\n" + line + "\n")                 # all 27 joints at one point: no skeleton
+    with pytest.raises(ValueError, match=r"a_joint_pos\.txt: every joint is at one point in every frame \(2 frames\)"):
+        dog.read_joint_pos(f)
+    f.write_text(line + "\n" + line.replace("0.1", "0.2", 3) + "\n")   # the fast path reads a good clip
+    assert dog.read_joint_pos(f).shape == (2, 27, 3)
+    f.write_text(line + "\n" + ",".join(["0.1"] * 80) + "\n")          # a short row: the slow path names it
+    with pytest.raises(ValueError, match=r"a_joint_pos\.txt, line 2: 80 values, expected 81"):
+        dog.read_joint_pos(f)

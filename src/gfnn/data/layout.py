@@ -85,7 +85,7 @@ class FeatureLayout:
     def from_dict(cls, d: dict) -> FeatureLayout:
         try:
             blocks = d["blocks"]
-            return cls((str(b["name"]), int(b["size"])) for b in blocks)
+            return cls((str(b["name"]), b["size"]) for b in blocks)   # the constructor checks the size
         except (KeyError, TypeError) as exc:
             raise ValueError(f"feature layout: malformed dict ({exc!r}); expected "
                              "{'blocks': [{'name': str, 'size': int}, ...]}") from None

@@ -118,7 +118,7 @@ def read_joint_pos(path: str | Path) -> np.ndarray:
     except ValueError:
         a = None
     if a is not None and a.shape[0] > 0 and a.shape[1] == n and np.isfinite(a).all():
-        return a.reshape(len(a), len(DOG_JOINTS), 3)
+        return _spread(a.reshape(len(a), len(DOG_JOINTS), 3), path)
     rows = []
     for i, line in enumerate(text.splitlines(), 1):
         toks = [t for t in line.replace(",", " ").split()]
@@ -138,7 +138,15 @@ def read_joint_pos(path: str | Path) -> np.ndarray:
         rows.append(row)
     if not rows:
         raise ValueError(f"{path}: no frames")
-    return np.asarray(rows, dtype=np.float64).reshape(len(rows), len(DOG_JOINTS), 3)
+    return _spread(np.asarray(rows, dtype=np.float64).reshape(len(rows), len(DOG_JOINTS), 3), path)
+
+
+def _spread(p: np.ndarray, path) -> np.ndarray:
+    """``p``, unless its joints sit at one point in every frame (an all-zero export: no skeleton)."""
+    if np.ptp(p, axis=1).max() < 1e-6:
+        raise ValueError(f"{path}: every joint is at one point in every frame ({len(p)} frames): not a motion "
+                         "capture export")
+    return p
 
 
 def _is_float(t: str) -> bool:
