@@ -127,3 +127,11 @@ def test_gamma_registry_decorator_and_errors():
         register_gamma("sigmoid")(Half)
     with pytest.raises(ValueError, match="external"):
         gamma_from_spec({"name": "external", "params": {"dims": 2}}).numpy(np.zeros((1, 2)), None)
+
+
+@pytest.mark.parametrize("size", ["9", 9.9, True])
+def test_layout_from_a_file_takes_the_size_as_written(size):
+    """A header's block size "9" or 9.9 was cast to 9 and read as a valid layout."""
+    with pytest.raises(ValueError, match="size must be a positive integer"):
+        FeatureLayout.from_dict({"blocks": [{"name": "a", "size": size}]})
+    assert FeatureLayout.from_dict({"blocks": [{"name": "a", "size": 9}]}).size == 9
