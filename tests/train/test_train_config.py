@@ -78,3 +78,17 @@ def test_validation():
     with pytest.raises(ConfigError, match="l2"):
         TrainConfig(l2=-1.0)
     assert TrainConfig(steps=5).replace(lr=0.5).lr == 0.5
+
+
+def test_a_field_error_names_the_line_in_its_own_table(tmp_path):
+    """The line search crossed blank lines (``\\s*``) and ignored tables: ``lr`` of [other] at
+    line 2, or a blank first line, gave the wrong line for [train]'s ``lr``."""
+    from gfnn.train.config import ConfigError, load_config
+
+    p = tmp_path / "c.toml"
+    p.write_text("[other]\nlr = 5\n\n[train]\nlr = -1\n")
+    with pytest.raises(ConfigError, match=r"c\.toml:5: field 'lr': must be > 0"):
+        load_config(p)
+    p.write_text("\n\nsteps = 3\n[train]\nsteps = 5\n")
+    with pytest.raises(ConfigError, match=r"c\.toml:3: field 'steps': training options go in the \[train\] table"):
+        load_config(p)

@@ -177,7 +177,7 @@ def _type_problems(cfg: "TrainConfig") -> list[tuple[str, str]]:
 
 def _where(source: str, text: str | None, key: str) -> str:
     if text is not None:
-        m = re.search(rf"^\s*{re.escape(key)}\s*=", text, flags=re.MULTILINE)
+        m = re.search(rf"^[ \t]*{re.escape(key)}[ \t]*=", text, flags=re.MULTILINE)   # \s would cross lines
         if m:
             line = text.count("\n", 0, m.start()) + 1
             return f"{source}:{line}: field {key!r}"
@@ -264,11 +264,27 @@ def load_config(path: str | Path, section: str | None = "train") -> TrainConfig:
         known = {f.name for f in fields(TrainConfig)}
         stray = [k for k, v in top.items() if k in known and not isinstance(v, Mapping)]
         if stray:   # options above the table would otherwise be dropped without a word
-            raise ConfigError(f"{_where(str(path), text, stray[0])}: training options go in the [{section}] table "
+            raise ConfigError(f"{_where(str(path), _only_table(text, None), stray[0])}: training options go in the "
+                              f"[{section}] table "
                               f"(found {', '.join(repr(k) for k in stray)} outside it): add a [{section}] line above them")
         if missing:   # e.g. a model-only file passed as the training config
             warnings.warn(f"{path}: no [{section}] table: the training defaults are used", stacklevel=2)
+        text = _only_table(text, section)   # a field's line is looked for in its own table
     return TrainConfig.from_dict(data, source=str(path), text=text)
+
+
+def _only_table(text: str, section: str | None) -> str:
+    """``text`` with every line outside the table ``[section]`` (``None``: the top level, above
+    any table) blanked, so line numbers stay those of the file."""
+    out, inside = [], section is None
+    for line in text.split("\n"):
+        m = re.match(r"^\s*\[+\s*([^\]]+?)\s*\]+", line)
+        if m:
+            inside = section is not None and m.group(1).strip() == section
+            out.append("")
+            continue
+        out.append(line if inside else "")
+    return "\n".join(out)
 
 
 def resolve_config(base: TrainConfig | str | Path | None = None,
