@@ -16,20 +16,18 @@ def test_toml_round_trip(tmp_path):
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
 
 
-def test_unknown_field_names_file_and_line(tmp_path):
+@pytest.mark.parametrize("text, match", [
+    ("[train]\nsteps = 10\nlearning_rate = 0.1\n", r"bad\.toml:3: field 'learning_rate'.*unknown"),
+    ('[train]\nl2_reading = "median"\n', r"bad\.toml:2: field 'l2_reading'"),
+    ('[train]\nsteps = "many"\n', r"bad\.toml:2: field 'steps'.*integer"),
+    # the line is looked for in the field's own table, not across blank lines or in [other]
+    ("[other]\nlr = 5\n\n[train]\nlr = -1\n", r"bad\.toml:5: field 'lr': must be > 0"),
+    ("\n\nsteps = 3\n[train]\nsteps = 5\n", r"bad\.toml:3: field 'steps': training options go in the \[train\] table"),
+])
+def test_a_bad_field_names_file_and_line(tmp_path, text, match):
     p = tmp_path / "bad.toml"
-    p.write_text("[train]\nsteps = 10\nlearning_rate = 0.1\n")
-    with pytest.raises(ConfigError, match=r"bad\.toml:3: field 'learning_rate'.*unknown"):
-        load_config(p)
-
-
-def test_bad_value_names_line(tmp_path):
-    p = tmp_path / "bad.toml"
-    p.write_text('[train]\nl2_reading = "median"\n')
-    with pytest.raises(ConfigError, match=r"bad\.toml:2: field 'l2_reading'"):
-        load_config(p)
-    p.write_text('[train]\nsteps = "many"\n')
-    with pytest.raises(ConfigError, match=r"bad\.toml:2: field 'steps'.*integer"):
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=match):
         load_config(p)
 
 
@@ -78,17 +76,3 @@ def test_validation():
     with pytest.raises(ConfigError, match="l2"):
         TrainConfig(l2=-1.0)
     assert TrainConfig(steps=5).replace(lr=0.5).lr == 0.5
-
-
-def test_a_field_error_names_the_line_in_its_own_table(tmp_path):
-    """The line search crossed blank lines (``\\s*``) and ignored tables: ``lr`` of [other] at
-    line 2, or a blank first line, gave the wrong line for [train]'s ``lr``."""
-    from gfnn.train.config import ConfigError, load_config
-
-    p = tmp_path / "c.toml"
-    p.write_text("[other]\nlr = 5\n\n[train]\nlr = -1\n")
-    with pytest.raises(ConfigError, match=r"c\.toml:5: field 'lr': must be > 0"):
-        load_config(p)
-    p.write_text("\n\nsteps = 3\n[train]\nsteps = 5\n")
-    with pytest.raises(ConfigError, match=r"c\.toml:3: field 'steps': training options go in the \[train\] table"):
-        load_config(p)
