@@ -40,3 +40,15 @@ def test_split_takes_is_by_whole_take():
     tr, va = split_takes(takes, 0.2)
     assert sorted(tr + va) == takes and len(va) == 2
     assert split_takes(takes, 0.0) == (takes, [])
+
+
+def test_training_takes_at_two_rates_are_refused_naming_one_of_each():
+    from gfnn.gesture.procedural import generate_dataset
+    from gfnn.gesture.recording import Recording
+    from gfnn.gesture.train import train_gesture
+
+    takes = generate_dataset(0, 2, 2.0)
+    r = takes[0]
+    slow = Recording(r.positions, r.rotations, r.labels, r.progress, fps=60.0, name="slow")
+    with pytest.raises(ValueError, match=r"one frame rate, got 60 Hz \(slow\), 90 Hz \(take_000, \.\.\.\); resample"):
+        train_gesture(takes + [slow], None)

@@ -255,10 +255,7 @@ def load_npz(path: str | os.PathLike) -> Recording:
         rec = Recording(z["positions"], z["rotations"], z["labels"], z["progress"],
                         fps=float(z["fps"]), valid=z["valid"],
                         name=str(z["name"]) if "name" in z else path.stem, meta=meta)
-    except RecordingError as exc:
-        msg = str(exc)
-        raise RecordingError(msg if msg.startswith(f"{path}:") else f"{path}: {msg}") from None
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError) as exc:     # RecordingError is a ValueError
         raise RecordingError(f"{path}: {exc}") from None
     return _tracked(rec, path)
 

@@ -103,12 +103,12 @@ def train_gesture(train_recs: list[Recording], val_recs: list[Recording] | None 
     recs = train_recs + list(val_recs or [])
     rates = [r.fps for r in recs]
     if max(rates) - min(rates) > 1e-3 * min(rates):
-        first = {}
+        by_rate: dict[float, list[str]] = {}
         for r in recs:
-            first.setdefault(round(r.fps, 3), str(r.meta.get("source", r.name)))
+            by_rate.setdefault(round(r.fps, 3), []).append(str(r.meta.get("source", r.name)))
         raise ValueError("train_gesture: all takes need one frame rate, got " + ", ".join(
-            f"{f:g} Hz ({n}{', ...' if sum(abs(x - f) <= 1e-3 * f for x in rates) > 1 else ''})"
-            for f, n in sorted(first.items())) + "; resample the takes to one rate")
+            f"{f:g} Hz ({names[0]}{', ...' if len(names) > 1 else ''})" for f, names in sorted(by_rate.items()))
+            + "; resample the takes to one rate")
     fps = {rates[0]}
     torch.manual_seed(cfg.seed)
     net = GestureNet(net_cfg)

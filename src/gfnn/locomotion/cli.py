@@ -508,7 +508,6 @@ def render(
     from gfnn.locomotion.dataset import skeleton_dict
     from gfnn.locomotion.evaluate import render_side_by_side
     from gfnn.motion import load_bvh
-
     from gfnn.motion.bvh import BVHError
 
     labels = [n for n in names.split(",") if n] or distinct_labels(bvh_files)

@@ -206,9 +206,7 @@ def take_from_motion(character: Motion, player: Motion | None = None, *, player_
         T = min(T, len(ppos))
         body = [j for j in range(len(player.skeleton)) if j not in (ih, it)] or [ih, it]
         ph, pt, pbody = ppos[:T, ih] * scale, ppos[:T, it] * scale, ppos[:T, body] * scale
-    gpos, grot = gpos[:T], grot[:T]
-    if T < 2:
-        raise SwordTakeError(f"{src}: fewer than two frames at {FPS:g} fps")
+    gpos, grot = gpos[:T], grot[:T]      # both clips have two frames or more (checked above)
     body = [i for i, n in enumerate(sub.names) if n not in (SWORD_HILT, SWORD_TIP)]
     centre = gpos[:, body].reshape(-1, 3).mean(0)
     origin = np.array([centre[0], 0.0, centre[2]])
