@@ -243,14 +243,18 @@ def test_model_file_rejects_bad_fields(trained, tmp_path):
     p = d / "model.json"
     good = json.loads(p.read_text())
     for field, value, match in (("labels", ["a", "b"], "model.labels"), ("hidden", [8, "x"], "model.hidden"),
-                                ("clip", -1, "model.clip"), ("kernel", 1, "model.kernel")):
+                                ("clip", -1, "model.clip"), ("clip", 1e300, "model.clip"), ("kernel", 1, "model.kernel"),
+                                # dropout was never read at load and crashed the export later (or cast True to 1.0)
+                                ("dropout", True, "model.dropout"), ("dropout", "x", "model.dropout"),
+                                ("dropout", 1.0, "model.dropout"), ("dropout", None, "model.dropout")):
         h = json.loads(json.dumps(good))
         h["model"][field] = value
         p.write_text(json.dumps(h))
         with pytest.raises(ModelFileError, match=match):
             load_gesture_model(p, verify=False)
     for key, value, match in (("fps", 0, "model.body.fps"), ("fps", True, "model.body.fps"),
-                              ("q_ref", [float("nan")] * 4, "model.body.q_ref"), ("q_ref", [0, 0, 0, 2], "model.body.q_ref")):
+                              ("q_ref", [float("nan")] * 4, "model.body.q_ref"), ("q_ref", [0, 0, 0, 2], "model.body.q_ref"),
+                              ("tua", 0.1, r"model\.body\.tua': unknown key")):   # a misspelt key fell back to a default
         h = json.loads(json.dumps(good))
         h["model"]["body"][key] = value
         p.write_text(json.dumps(h))
@@ -263,6 +267,16 @@ def test_model_file_rejects_bad_fields(trained, tmp_path):
         p.write_text(json.dumps(h))
         with pytest.raises(ModelFileError, match=match):
             load_gesture_model(p, verify=False)
+    p.write_text(json.dumps(good))
+    load_gesture_model(p, verify=False)   # the untouched header still loads
+    st_path = d / "model.safetensors"
+    from safetensors.numpy import load_file, save_file
+
+    t = load_file(str(st_path))
+    t["input.std"][3] = 1e-38   # positive, yet (x - mean) / std overflows to Inf
+    save_file(t, str(st_path))
+    with pytest.raises(ModelFileError, match=r"input\.std.*must be >= 1e-12"):
+        load_gesture_model(p, verify=False)
 
 
 def test_raw_export_reference_reader(trained, tmp_path):

@@ -68,6 +68,17 @@ def test_stats_reject_nonfinite_and_need_layout_for_pooling():
         compute_stats(np.zeros((3, 2)), pooled=["a"])
 
 
+def test_stats_refuse_a_std_below_the_floor_and_never_make_one():
+    with pytest.raises(ValueError, match=r"std must be >= 1e-12 \(column 1 is 1e-38\)"):
+        NormStats(np.zeros(3), np.array([1.0, 1e-38, 1.0]))
+    NormStats(np.zeros(1), np.array([1e-12]))
+    # a column whose spread is tiny but above eps * max(1, |mean|) with a tiny eps: constant, std 1
+    x = np.array([[0.0, 0.0], [1e-14, 1.0]])
+    s = compute_stats(x, eps=1e-20)
+    assert s.constant.tolist() == [True, False] and s.std[0] == 1.0
+    assert np.isfinite(s.apply(np.full((1, 2), 1e6))).all()
+
+
 @settings(max_examples=10, deadline=None)
 @given(st.integers(1, 8), st.integers(2, 30), st.integers(0, 10_000))
 def test_normalizer_twins_agree(d, n, seed):

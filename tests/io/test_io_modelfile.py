@@ -209,6 +209,18 @@ def test_wrong_dtype_missing_and_extra_tensors(saved):
     rewrite(a)
     with pytest.raises(ModelFileError, match="NaN"):
         load_model(jpath)
+    # a positive but tiny std (the fuzzer's 1e-38) would turn every normalised input into Inf
+    for name, value in (("input_norm.std", 1e-38), ("output_norm.std", 0.0), ("input_norm.std", -1.0)):
+        a = dict(arrays)
+        a[name] = a[name].copy()
+        a[name][1] = value
+        rewrite(a)
+        with pytest.raises(ModelFileError, match=rf"{name.replace('.', '[.]')}.*column 1 is"):
+            load_model(jpath)
+    a = dict(arrays)
+    a["input_norm.std"] = np.full_like(a["input_norm.std"], 1e-12)   # the floor itself is accepted
+    rewrite(a)
+    load_model(jpath)
 
 
 def test_missing_files(tmp_path, saved):

@@ -23,6 +23,11 @@ def test_toml_round_trip(tmp_path):
     # the line is looked for in the field's own table, not across blank lines or in [other]
     ("[other]\nlr = 5\n\n[train]\nlr = -1\n", r"bad\.toml:5: field 'lr': must be > 0"),
     ("\n\nsteps = 3\n[train]\nsteps = 5\n", r"bad\.toml:3: field 'steps': training options go in the \[train\] table"),
+    # a sub-table or dotted key under [train] is the unknown option 'sub', found on its own line
+    ("[train]\nsteps = 5\n\n[train.sub]\nx = 1\n", r"bad\.toml:4: field 'sub'.*unknown training option"),
+    ("[train]\nsteps = 5\n\n[[train.sub]]\nx = 1\n", r"bad\.toml:4: field 'sub'.*unknown training option"),
+    ("[train]\nsteps = 5\nsub.x = 1\n", r"bad\.toml:3: field 'sub'.*unknown training option"),
+    ("[model.sub]\nx = 1\n[train]\n[train.sub]\n", r"bad\.toml:4: field 'sub'"),
 ])
 def test_a_bad_field_names_file_and_line(tmp_path, text, match):
     p = tmp_path / "bad.toml"

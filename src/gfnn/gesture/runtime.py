@@ -41,6 +41,7 @@ from gfnn.gesture.arch import ARCHITECTURES, layer_geometry, receptive_field
 from gfnn.gesture.body import TAU_THESIS, BodyFilter
 from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, features_from_body, hand_in_body
 from gfnn.io.modelfile import ModelFileError, model_file_of, model_paths, sha256_file
+from gfnn.runtime.normalize import MIN_STD
 
 FORMAT = "gfnn-gesture"
 FORMAT_VERSION = 1
@@ -177,13 +178,19 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
         raise ModelFileError(jpath, "model.kernel", f"must be >= 2, got {cfg['kernel']}")
     if cfg.get("arch", "dilated") not in ARCHITECTURES:
         raise ModelFileError(jpath, "model.arch", f"must be one of {list(ARCHITECTURES)}, got {cfg.get('arch')!r}")
-    if not (np.isfinite(cfg["clip"]) and cfg["clip"] > 0):
-        raise ModelFileError(jpath, "model.clip", f"must be a positive number, got {cfg['clip']!r}")
+    if not (np.isfinite(cfg["clip"]) and 0 < cfg["clip"] <= float(np.finfo(np.float32).max)):
+        raise ModelFileError(jpath, "model.clip", f"must be a positive float32 number, got {cfg['clip']!r}")
+    dropout = cfg.get("dropout", 0.0)
+    if isinstance(dropout, bool) or not isinstance(dropout, (int, float)) or not 0 <= dropout < 1:
+        raise ModelFileError(jpath, "model.dropout", f"must be a number in [0, 1), got {dropout!r}")
     if cfg["in_features"] != LAYOUT.size:
         raise ModelFileError(jpath, "model.in_features", f"this runtime computes {LAYOUT.size} features, got {cfg['in_features']}")
     body = cfg.get("body", {})
     if not isinstance(body, dict):
         raise ModelFileError(jpath, "model.body", "not an object")
+    unknown = sorted(set(body) - {"fps", "tau", "rotation", "q_ref"})
+    if unknown:   # a misspelt key would silently fall back to a default feature setting
+        raise ModelFileError(jpath, f"model.body.{unknown[0]}", "unknown key (known: fps, tau, rotation, q_ref)")
     q_ref = body.get("q_ref", [0.0, 0.0, 0.0, 1.0])
     if (not isinstance(q_ref, list) or len(q_ref) != 4
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in q_ref)
@@ -220,8 +227,8 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
     for k, v in t.items():
         if not np.isfinite(v).all():
             raise ModelFileError(spath, k, "contains NaN or Inf")
-    if not (t["input.std"] > 0).all():
-        raise ModelFileError(spath, "input.std", "must be positive (a zero std makes 0/0)")
+    if not (t["input.std"] >= MIN_STD).all():
+        raise ModelFileError(spath, "input.std", f"must be >= {MIN_STD:g} (a zero or tiny std makes 0/0 or Inf)")
     n = len(cfg["hidden"]) + 1
     f64 = {k: v.astype(np.float64) for k, v in t.items()}
     return GestureModel([f64[f"layer{i}.weight"] for i in range(n)], [f64[f"layer{i}.bias"] for i in range(n)],

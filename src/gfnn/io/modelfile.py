@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from gfnn.fsutil import atomic_write_bytes
+from gfnn.runtime.normalize import MIN_STD
 
 FORMAT = "gfnn-model"
 FORMAT_VERSION = 1
@@ -306,8 +307,11 @@ def read_model_file(path: str | os.PathLike, verify: bool = True) -> tuple[dict,
             raise ModelFileError(spath, name, f"dtype {a.dtype}, expected {want}")
         if a.dtype.kind == "f" and not np.isfinite(a).all():
             raise ModelFileError(spath, name, "contains NaN or Inf")
-    if (arrays["input_norm.std"] <= 0).any() or (arrays["output_norm.std"] <= 0).any():
-        raise ModelFileError(spath, "normalization std", "std must be > 0")
+    for name in ("input_norm.std", "output_norm.std"):
+        if (arrays[name] < MIN_STD).any():
+            col = int(np.argmin(arrays[name]))
+            raise ModelFileError(spath, name, f"std must be >= {MIN_STD:g} (column {col} is {float(arrays[name][col]):g}); "
+                                 "a smaller std overflows the normalised input")
     return h, {name: arrays[name] for name in expect}   # the architecture's order (safetensors' is not stable)
 
 

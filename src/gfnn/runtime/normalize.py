@@ -11,6 +11,10 @@ normalised with respect to the mean and standard deviation of the training data"
   columns are constant) get ``std = 1``: their normalised value is then always exactly 0
   and no division by ~0 amplifies noise or produces Inf. This is recorded in the statistics
   (``constant`` mask) so exports can show it.
+* A std below :data:`MIN_STD` (1e-12) is refused wherever statistics are built or read:
+  dividing by it would overflow float32 for ordinary inputs (a model file with std 1e-38
+  turns every input into Inf). :func:`compute_stats` never produces one: such columns are
+  constant by the rule above.
 
 :class:`NormStats` is the numpy twin of the torch module ``gfnn.nn.normalize.Normalizer``;
 both apply ``(x - mean) / std`` and invert ``y * std + mean`` in float32.
@@ -22,6 +26,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+MIN_STD = 1e-12  # smallest std accepted: (x - mean) / std stays finite in float32 for |x - mean| < 3e26
 
 
 @dataclass
@@ -40,8 +46,8 @@ class NormStats:
             raise ValueError(f"mean has shape {self.mean.shape} but std has {self.std.shape}")
         if not (np.isfinite(self.mean).all() and np.isfinite(self.std).all()):
             raise ValueError("normalisation statistics must be finite")
-        if (self.std <= 0).any():
-            raise ValueError(f"std must be > 0 (column {int(np.argmin(self.std))} is {self.std.min()})")
+        if (self.std < MIN_STD).any():
+            raise ValueError(f"std must be >= {MIN_STD:g} (column {int(np.argmin(self.std))} is {self.std.min():g})")
         if self.constant is None:
             self.constant = np.zeros(self.mean.shape, dtype=bool)
         self.constant = np.asarray(self.constant, dtype=bool).reshape(-1)
@@ -103,7 +109,7 @@ def compute_stats(
     mean = x.mean(axis=0)
     var = x.var(axis=0)
     tol = eps * np.maximum(1.0, np.abs(mean))
-    const = np.sqrt(var) <= tol
+    const = np.sqrt(var) <= np.maximum(tol, MIN_STD)
     pooled_names: list[str] = []
     if pooled:
         if layout is None:

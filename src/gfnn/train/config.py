@@ -178,6 +178,9 @@ def _type_problems(cfg: "TrainConfig") -> list[tuple[str, str]]:
 def _where(source: str, text: str | None, key: str) -> str:
     if text is not None:
         m = re.search(rf"^[ \t]*{re.escape(key)}[ \t]*=", text, flags=re.MULTILINE)   # \s would cross lines
+        if m is None:   # a sub-table (``[train.sub]``, ``[[train.sub]]`` or ``sub.x = 1``) reads as the key ``sub``
+            k = re.escape(key)
+            m = re.search(rf"^[ \t]*(\[\[?[^\]\n]*\.[ \t]*{k}[ \t]*\]|{k}[ \t]*\.)", text, flags=re.MULTILINE)
         if m:
             line = text.count("\n", 0, m.start()) + 1
             return f"{source}:{line}: field {key!r}"
@@ -280,8 +283,10 @@ def _only_table(text: str, section: str | None) -> str:
     for line in text.split("\n"):
         m = re.match(r"^\s*\[+\s*([^\]]+?)\s*\]+", line)
         if m:
-            inside = section is not None and m.group(1).strip() == section
-            out.append("")
+            name = m.group(1).strip()
+            inside = section is not None and name == section
+            child = section is not None and re.fullmatch(rf"{re.escape(section)}\s*\.\s*[^.]+", name)
+            out.append(line if child else "")   # kept: ``[train.sub]`` is the field ``sub`` of [train]
             continue
         out.append(line if inside else "")
     return "\n".join(out)
