@@ -106,7 +106,7 @@ class _Loop:
 
 def check_sword_runtime(rt, spec: SwordSpec = SwordSpec(), joints=None) -> None:
     """``ValueError`` saying what is wrong when ``rt`` (a :class:`gfnn.runtime.RuntimeModel`) cannot
-    drive :class:`SwordAnimator`: the feature sizes of ``spec`` (eq. 5.9-5.11: 197 -> 300 for the
+    drive :class:`SwordAnimator`: the feature sizes of ``spec`` (§5.6.3: 197 -> 300 for the
     thesis's character), for a grid model a built-in grid coordinate (eq. 5.10), and, given
     ``joints`` (the character's joint names), the skeleton the model was trained on (recorded
     in its file by ``gfnn sword train``; a file without the record is not checked)."""
