@@ -127,8 +127,10 @@ def test_divergence_is_detected_reported_and_never_leaks(tiny_runtime, junk, rea
     assert [f.diverged for f in frames] == [False] * 10 + [True] * 10
     np.testing.assert_array_equal(frames[-1].joint_positions, frames[9].joint_positions)
     c2 = Controller(Exploding(rt, 3, junk), config=ControllerConfig(on_divergence="raise"))
-    with pytest.raises(DivergenceError):
-        c2.rollout(Stick(0.0, 100.0), 10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # raising, it must not also warn that it holds the pose
+        with pytest.raises(DivergenceError, match="diverged at frame 3"):
+            c2.rollout(Stick(0.0, 100.0), 10)
 
 
 def test_recovery_after_consecutive_rejections(tiny_runtime):

@@ -557,12 +557,14 @@ class Controller:
             self.report.rejected += 1
             key = reason.split(":")[0]
             self.report.reasons[key] = self.report.reasons.get(key, 0) + 1
-            if self.report.first_divergence is None:
+            first = self.report.first_divergence is None
+            if first:
                 self.report.first_divergence = self.index
+            if cfg.on_divergence == "raise":   # the error is the report: no warning that says "holding"
+                raise DivergenceError(f"rollout diverged at frame {self.index}: {reason}")
+            if first:
                 warnings.warn(f"locomotion rollout diverged at frame {self.index} ({reason}); "
                               "holding the last good pose", RuntimeWarning, stacklevel=2)
-            if cfg.on_divergence == "raise":
-                raise DivergenceError(f"rollout diverged at frame {self.index}: {reason}")
             # hold: keep the state, stop the character (no NaN ever leaves the controller)
             self.joint_vel = np.zeros_like(self.joint_vel)
             self._rejected_run += 1
