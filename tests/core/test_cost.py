@@ -50,6 +50,11 @@ def test_our_convention_is_consistent():
     assert 1.1 < g.flops / m8.flops < 1.15
     lin = cost(bake(GFNN(210, 351, (64,), (3, 3)), (11, 11), "linear"))
     assert lin.active_experts == 4 and lin.num_experts == 121
+    # a size-1 grid dimension computes no spline weights: a (1, 3) grid costs what a (3,) grid costs
+    for mode in ("cubic", "linear", "constant"):
+        one, flat = cost(GFNN(8, 4, (16,), (1, 3), mode=mode)), cost(GFNN(8, 4, (16,), (3,), mode=mode))
+        assert (one.flops, one.params) == (flat.flops, flat.params), mode
+    assert cost(GFNN(8, 4, (16,), (1, 1))).flops == cost(MLP(8, 4, (16,))).flops
 
 
 def test_eq_3_8_order_matters_as_in_section_3_2_2():

@@ -1,4 +1,4 @@
-"""Dataset restructuring by inverse density, thesis eq. 4.4-4.5 (lines 2211-2300).
+"""Dataset restructuring by inverse density, thesis eq. 4.4-4.5 (lines 2258-2312).
 
 1. A Gaussian kernel density estimate ``KDE(gamma)`` of the examples' grid coordinates
    (eq. 4.4): one 2-D normal per example with the covariance of all the points scaled by
@@ -7,8 +7,10 @@
 2. Per-example probabilities ``P_t = (1 / KDE(gamma_t)) / sum_i 1 / KDE(gamma_i)`` (eq. 4.5).
 3. ``N`` examples (default 30 000) drawn with replacement according to ``P``.
 
-The thesis reports keeping "close to 10 000 distinct examples" of ~28 000 (about 25 %);
-:func:`restructure` returns that fraction as ``distinct_fraction``.
+The thesis reports keeping "close to 10 000 distinct examples" of ~28 000 (about 36 %; its
+own "75 % discarded" a line later would leave ~7 000, so the thesis is inconsistent here);
+:func:`restructure` returns the fraction kept as ``distinct_fraction``. The draw is seeded
+by the data seed, not the model seed: every model seed trains on the same restructured set.
 
 Cost: the density is evaluated at every example, ``O(T^2)`` kernel evaluations
 (28 000^2 = 7.8e8, ~10-30 s on one core). ``max_fit`` fits the KDE on a seeded random

@@ -1,4 +1,4 @@
-"""Training the locomotion models of thesis §4.3-4.4 (lines 2190-2327) on the core trainer.
+"""Training the locomotion models of thesis §4.3-4.4 (lines 2127-2327) on the core trainer.
 
 Models (``--model``):
 

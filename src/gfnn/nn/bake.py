@@ -21,7 +21,12 @@ from gfnn.nn.models import GFNN
 
 
 def bake(model: GFNN, dense_sizes: Sequence[int] | int, mode: str = "linear") -> GFNN:
-    """Return a GFNN with ``dense_sizes`` experts baked from ``model`` (cubic), in ``mode``."""
+    """Return a GFNN with ``dense_sizes`` experts baked from ``model`` (cubic), in ``mode``.
+
+    ``dense_sizes`` is usually at least the model's grid in every dimension (eq. 3.9's
+    premise, ``N' >= N``); a coarser grid is accepted and is then a plain resampling of the
+    cubic model that no longer holds its experts.
+    """
     if not isinstance(model, GFNN):
         raise TypeError(f"bake needs a GFNN, got {type(model).__name__}")
     if model.mode != "cubic":
@@ -85,6 +90,6 @@ def bake_error(model: GFNN, baked: GFNN, x: torch.Tensor, gamma: torch.Tensor) -
 
 
 def baked_memory_mib(model: GFNN, dense_sizes: Sequence[int], bytes_per_param: int = 4) -> float:
-    """Memory of a baked model's weights (eq. 3.9: T * prod(N'))."""
+    """Memory of a baked model's weights, ``T * prod(N')`` parameters (§3.2.2, thesis lines 1210-1212)."""
     T = sum(p[0].numel() for p in model.parameters())  # parameters of one expert set
     return T * int(np.prod(dense_sizes)) * bytes_per_param / 2**20

@@ -6,12 +6,17 @@ Two things are reported for every model:
    or multiply; activations and the gamma function (e.g. eq. 4.1-4.3) are not counted (they
    are per-unit or per-input costs that do not depend on the grid), the MANN gating softmax
    is (``3 E``, in ``flops_blend``). A base network with weight count ``W`` and bias count ``B`` costs
-   ``F_MLP = 2 W + B``. The expert blend is what the library actually runs: the active
-   experts' outputs blended per layer, ``A`` expert evaluations plus ``(2A - 1)`` flops per
-   output unit, where ``A = prod(min(N_k, 4))`` (cubic), ``prod(min(N_k, 2))`` (linear), 1
-   (constant) or the number of MANN experts. Weight computation: ``17`` flops per cubic
-   dimension (``a^2``, ``a^3`` and the four Catmull-Rom polynomials of eq. 2.4), ``3`` per
-   linear dimension, plus ``K - 1`` multiplies per active expert for the tensor product.
+   ``F_MLP = 2 W + B``. The expert blend is what the per-frame runtime runs (numpy, one
+   character: :mod:`gfnn.runtime.kernel`): the active experts' outputs blended per layer,
+   ``A`` expert evaluations plus ``(2A - 1)`` flops per output unit, where
+   ``A = prod(min(N_k, 4))`` (cubic), ``prod(min(N_k, 2))`` (linear), 1 (constant) or the
+   number of MANN experts. (Batched torch training picks its strategy per batch,
+   :func:`gfnn.nn.blend.choose_strategy`: with ``E > A`` it often evaluates all ``E`` experts,
+   ``outputs_dense``, or blends parameters, ``weights``; those costs depend on the batch and
+   are not this count.) Weight computation: ``17`` flops per cubic dimension (``a^2``,
+   ``a^3`` and the four Catmull-Rom polynomials of eq. 2.4), ``3`` per linear dimension and
+   ``2`` per constant one (a dimension of size 1 computes nothing), plus ``K' - 1``
+   multiplies per active expert for the tensor product of the ``K'`` dimensions larger than 1.
    Blending the active experts directly with tensor-product weights is cheaper than the
    dimension-by-dimension recursion of eq. 3.8, whose count (:func:`flops_eq_3_8`, in any
    order, the ascending order of §3.2.2 being the cheapest) is reported beside ours.
@@ -118,10 +123,11 @@ def cost(model) -> Cost:
     T = W + B
     f_mlp = mlp_flops(dims)
     if isinstance(model, GFNN):
-        E, K = model.num_experts, len(model.grid_sizes)
+        E = model.num_experts
+        K = sum(n > 1 for n in model.grid_sizes)   # a size-1 dimension has weight 1: no spline (gfnn.grid)
         A = active_count(model.grid_sizes, model.mode)
         f_w = {"cubic": F_W_CUBIC, "linear": F_W_LINEAR, "constant": 2}[model.mode] * K
-        weights = f_w + A * (K - 1)
+        weights = f_w + A * max(K - 1, 0)
         blend = _blend_cost(dims, A) + (weights if E > 1 else 0)
         eq38 = f_mlp + flops_eq_3_8(T, model.grid_sizes) if model.mode == "cubic" and E > 1 else None
         params = T * E
