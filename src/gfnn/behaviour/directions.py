@@ -1,6 +1,6 @@
 """Strike directions and the player-frame / character-frame convention (thesis §5.4.1, §5.5.1).
 
-The gesture vocabulary of the sword fighting scenario (§5.4.1, lines 2942-2946) is eight
+The gesture vocabulary of the sword fighting scenario (§5.4.1, lines 2922-2925) is eight
 strike directions, Up, Up-right, Right, Down-right, Down, Down-left, Left, Up-left, plus
 the special *No gesture* label (§5.4, Table 5-1).
 
@@ -16,7 +16,7 @@ Convention (ours; the thesis names the labels but never fixes their geometry):
   vertical axis: up/down are shared, left/right are swapped. :func:`to_character_frame` and
   :func:`to_player_frame` are therefore the same horizontal mirror, :func:`mirror`.
 
-Counter attack (§5.5.1, lines 3497-3505): "if the player performed an attack from right to
+Counter attack (§5.5.1, lines 3491-3497): "if the player performed an attack from right to
 left, the right side will have been left more open ..., and so the character would start a
 strike from left to right (from its own point of view). Likewise, a player strike from the
 top right to the bottom left would be countered with a strike from the top left to the
@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Canonical ids of the eight strikes, counter-clockwise from Up (own-frame angles 90, 45, ...
+#: Canonical ids of the eight strikes, clockwise from Up (own-frame angles 90, 45, 0, ...
 #: degrees are listed in :data:`ANGLES_DEG`).
 STRIKES: tuple[str, ...] = (
     "up",

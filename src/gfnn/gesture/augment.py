@@ -1,4 +1,4 @@
-"""Synthetic data augmentation of tracked takes (thesis §5.4.3, lines 3063-3086).
+"""Synthetic data augmentation of tracked takes (thesis §5.4.3, lines 3040-3056).
 
 The four perturbations of the thesis, each drawn once per augmented copy of a take:
 
@@ -48,7 +48,7 @@ class AugmentConfig:
     rot_amplitude: tuple[float, float] = (0.0, float(np.pi / 12))  # rad
     rot_frequency: tuple[float, float] = (0.0, 1.0)  # Hz
     time_scale: tuple[float, float] = (0.85, 1.15)
-    copies: int = 6  # "up to six new examples per frame of data" (line 3223)
+    copies: int = 6  # "up to six new examples per frame of data" (line 3259)
 
     def __post_init__(self) -> None:
         for name in ("scale", "pos_amplitude", "pos_frequency", "rot_amplitude", "rot_frequency", "time_scale"):

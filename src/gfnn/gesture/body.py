@@ -1,11 +1,12 @@
 """Estimated body frame of a VR player: the head pose, low-pass filtered (thesis eq. 5.1).
 
 VR tracking gives head and hands only; the recogniser needs a frame that moves with the
-player's body, not with quick head turns. Eq. 5.1 (lines 3024-3052) filters the head pose
+player's body, not with quick head turns. Eq. 5.1 (lines 2998-3022) filters the head pose
 with an exponential smoothing rule, ``p_F^t = Lerp(p_F^{t-1}, p_H^t, alpha_P)`` and
 ``r_F^t = Slerp(r_F^{t-1}, r_H^t, alpha_R)``.
 
-**Our reading of alpha** (a SPEC slip): taken literally, ``alpha = 0.9`` moves the estimate
+**Our reading of alpha** (a SPEC slip): taken literally (and as lines 3017-3022 define it:
+alpha = 1 makes the estimate "always match the head"), ``alpha = 0.9`` moves the estimate
 90 % of the way to the head every frame, a ~5 ms time constant at 90 Hz, i.e. no smoothing
 at all, which defeats the filter's stated purpose (ignore glances). We read 0.9 as the weight
 of the *previous estimate* (``alpha_toward_head = 0.1`` per frame at 90 Hz), a ~105 ms time

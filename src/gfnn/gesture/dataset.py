@@ -1,6 +1,6 @@
 """Datasets of the gesture experiment: the procedural protocol, or a folder of the user's takes.
 
-Thesis §5.4.5 (lines 3218-3225): ~12 minutes at 90 Hz (over 64 000 frames), split 80 / 20 at
+Thesis §5.4.5 (lines 3253-3260): ~12 minutes at 90 Hz (over 64 000 frames), split 80 / 20 at
 random "uniformly sampled from all gestures", the training part augmented with six copies per
 frame (~365 000 examples). Our protocol (:class:`GestureDataConfig`) keeps the sizes and
 changes the split: the test takes come from **players never seen in training** (the thesis's

@@ -1,6 +1,6 @@
 """Evaluation of a gesture recogniser as in thesis §5.4.6 (Table 5-1, fig. 5-4), and more.
 
-Per class (lines 3335-3342): **precision**, frames of the class correctly classified over all
+Per class (lines 3389-3393): **precision**, frames of the class correctly classified over all
 frames predicted as that class; **recall**, over all frames of the class; **most correct**,
 the fraction of *examples* (a complete gesture, or a continuous No-gesture stretch) whose
 frames are mostly (more than half) classified correctly (Table 5-1's last column).

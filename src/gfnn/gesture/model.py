@@ -1,17 +1,17 @@
 """The gesture recogniser: a stack of causal dilated convolutions (thesis §5.4.4-5.4.5).
 
-Eq. 5.4-5.5 (lines 3196-3214): layer ``i + 1`` (``i = 0 .. H``) computes its output at frame
+Eq. 5.4-5.5 (lines 3197-3239; the printed ``0 < i <= H + 1`` read as ``i = 0 .. H``): layer ``i + 1`` computes its output at frame
 ``t`` from ``K`` outputs of layer ``i`` spaced ``K^i`` frames apart,
 
     z_{i+1}^t = A_{i+1}( sum_k z_i^{t - (K - k) K^i} W_{i+1}[k] + b_{i+1} ),  k = 1 .. K,
 
 with kernels ``W (K, D_i, D_{i+1})`` stored in the thesis's layout (``k = K`` multiplies the
 current frame), so the output sees the latest ``K^{H+1}`` frames (64 for ``K = 4, H = 2``).
-Hidden layers: 100 channels, tanh; dropout 0.5 on hidden outputs in training (line 3313).
+Hidden layers: 100 channels, tanh; dropout 0.5 on hidden outputs in training (line 3377).
 ``GestureNetConfig.arch`` also builds the two designs the thesis argues against, a flat window
 MLP and a single-frame MLP, as the same stack with other taps (:mod:`gfnn.gesture.arch`).
 
-Output (lines 3239-3256): eight independent sigmoid units ``c`` for the strikes, *No gesture*
+Output (lines 3262-3285): eight independent sigmoid units ``c`` for the strikes, *No gesture*
 as ``1 - max(c)`` (so it wins only when no strike reaches 0.5), and one sigmoid progress unit.
 The network returns logits; :func:`probabilities` makes the nine class scores.
 

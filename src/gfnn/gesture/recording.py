@@ -39,7 +39,7 @@ from gfnn.motion.skeleton import check_fps
 DEVICES: tuple[str, ...] = ("head", "left", "right")
 #: Label index of *No gesture* (the last of :data:`LABELS`).
 NONE: int = LABELS.index(NO_GESTURE)
-#: The thesis's capture rate (§5.4.2, line 2991).
+#: The thesis's capture rate (§5.4.2, line 2965).
 FPS = 90.0
 
 

@@ -1,4 +1,4 @@
-"""Training the gesture recogniser (thesis §5.4.5, lines 3215-3313) on the core trainer.
+"""Training the gesture recogniser (thesis §5.4.5, lines 3250-3378) on the core trainer.
 
 The thesis trains with Adam "for 10 000 epochs ... on batches containing 25 sequences of up
 to 2 000 frames per sequence", dropout 0.5, eq. 5.8's class-weighted loss. Here a take's
