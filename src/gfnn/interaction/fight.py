@@ -45,8 +45,8 @@ Outcomes use :mod:`gfnn.sword.geometry` on the **shown** character: every perfor
 strike is *blocked* / *hit* / *miss* (:func:`~gfnn.sword.geometry.strike_outcomes` at 90 Hz,
 the shown pose held between animation frames) and *threatening* when its blade would have
 entered the body volume of the character standing in guard; every character attack *landed*
-when its blade came within :data:`~gfnn.sword.geometry.BLOCK_CONTACT_CM` of the player's body
-(a capsule of ``player_radius_cm`` from the player's tracked head down to hip height) during
+when its blade entered the player's body (a capsule of ``player_radius_cm`` around the segment
+from the player's tracked head down to hip height: capsule distance below 0) during
 the clip's cut (and ``after_end_s``), before touching the player's blade. No physics: blades
 pass through each other and bodies; the bot's blade is never stopped.
 

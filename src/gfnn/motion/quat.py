@@ -354,7 +354,7 @@ def q_from_6d(r6) -> np.ndarray:
 
 
 def to_spherical(p) -> np.ndarray:
-    """``[..., 3]`` Cartesian (y up, z forward) -> ``[..., 3]`` ``(rho, theta, phi)`` (eq. B.6).
+    """``[..., 3]`` Cartesian (y up, z forward) -> ``[..., 3]`` ``(rho, theta, phi)`` (eq. B.6, adapted to y-up).
 
     ``theta = arccos(y / rho)`` in ``[0, pi]``; ``phi = atan2(x, z)`` in ``(-pi, pi]``.
     The origin maps to ``(0, 0, 0)``.

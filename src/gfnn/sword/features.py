@@ -8,8 +8,8 @@ Input ``x^t`` (197 = 47 + 6 J with J = 25), declared once as named blocks
   (the thesis: "a unit vector in the direction of s_i h_i"),
 * ``player_tip`` ``s_2`` and ``player_dir`` ``q_2`` (9 + 9): the same for the player's sword,
 * ``closest``    ``c_1, c_2`` (6): the closest points of the two blades, ``distance`` ``d`` (1),
-* ``player_angles`` ``a_2`` (4): inclination and azimuth (app. B, eq. B.6: ``theta`` from
-  +y, ``phi = atan2(x, z)``) of the player's hilt and tip seen from the character. The
+* ``player_angles`` ``a_2`` (4): inclination and azimuth (app. B, eq. B.6 as adapted to our y-up frame; it is printed
+  z-up: ``theta`` from +y, ``phi = atan2(x, z)``) of the player's hilt and tip seen from the character. The
   thesis does not say from which point; we use the character's chest joint (``Spine2``) at
   frame ``t``.
 * ``joint_pos`` ``p_1..p_J`` (75) and ``joint_vel`` ``v_i = p_i^t - p_i^{t-1}`` (75).

@@ -3,17 +3,17 @@
 Pure batched numpy functions, no torch:
 
 * :func:`closest_points`: the closest pair of points ``c_1, c_2`` of two 3-D segments and
-  their distance ``d`` (§5.6.3, lines 3728-3733: "the pair of closest points in the 3D
+  their distance ``d`` (§5.6.3, lines 3720-3725: "the pair of closest points in the 3D
   segments defined by the swords ... as well as the distance between them"). Exact for every
   configuration, parallel and degenerate segments included (the clamped-parameter method of
   Ericson, *Real-Time Collision Detection* §5.1.9, vectorised).
-* :func:`triangle_area` and :func:`pose_difference` (eq. 5.12, lines 3885-3900): for every
+* :func:`triangle_area` and :func:`pose_difference` (eq. 5.12, lines 3870-3916): for every
   bone ``(i, j)`` the skew quadrilateral spanned by the bone in the data and in the prediction,
   measured as the four triangles it makes with its centroid ``m_ij``.
 * :func:`blade_contact` and :func:`strike_outcomes`: whether the character's blade met the
   player's before the player's blade reached the character's body - the *block* the thesis
   describes qualitatively ("as long as the sword is within the range of positions where it
-  does effectively block", line 3916) and which SPEC's ``block_rate`` measures.
+  does effectively block", line 3928) and which SPEC's ``block_rate`` measures.
 """
 
 from __future__ import annotations

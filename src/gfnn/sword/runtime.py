@@ -1,4 +1,4 @@
-"""The autoregressive defence animation loop (thesis §5.6.3, lines 3747-3753), numpy only.
+"""The autoregressive defence animation loop (thesis §5.6.3, lines 3768-3770), numpy only.
 
 "The output of the model is then used to compute the input vector for the next frame,
 completing the autoregressive animation synthesis loop." Per frame ``t`` the loop

@@ -1,4 +1,4 @@
-"""Training the sword animation model (thesis §5.6.4-5.6.5, lines 3754-3853) on the core trainer.
+"""Training the sword animation model (thesis §5.6.4-5.6.5, lines 3772-3853) on the core trainer.
 
 Models (``model``):
 
