@@ -141,6 +141,15 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     lin = m["gfnn_linear_5"]["runs"][0]
     assert row.endswith(f" ({lin['lap_rejected']}) | {lin['free_rejected']['per_rollout'][0]} |")
     d = out["datasets"]["synthetic"]
+    # SPEC: the JSON names its command and seeds; the thesis's six-seed figures stand beside ours
+    assert out["command"] == f"gfnn locomotion report --root {tmp_path}" and out["seeds"]["synthetic"]["mann8"] == [0, 1]
+    assert "mann8 path 8.5 +- 1.3 cm, speed 64.9 +- 13.9 cm/s" in page
+    # protocol §7's window check: the evaluated runs recorded it, the fabricated evaluations did not
+    win = d["speed_windows"]
+    assert set(win["runs"]) == {"gfnn_linear_5 seed 0", "gfnn_cubic_3x3_pruned seed 0"} and win["of"] > 2
+    w = win["runs"]["gfnn_linear_5 seed 0"]
+    assert w["1s"] == pytest.approx(m["gfnn_linear_5"]["runs"][0]["speed"]["mean"]) and w["0.5s"] != w["2s"]
+    assert "### Speed-window sensitivity (protocol §7)" in page and f"| gfnn_linear_5 seed 0 | {w['0.5s']:.1f} |" in page
     # two seeds each: a real verdict; ratio CI entirely below 1 here
     assert d["claims"]["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == "reproduced"
     # claim (c) needs >= 3 seeds per model (protocol amendment): 2 is not enough

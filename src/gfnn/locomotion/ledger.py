@@ -73,7 +73,8 @@ def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
             "path_lost_fraction": path_lost_fraction(ev.parent / "evaluation_lap.npz"),
             "free_rejected": {"mean": float(np.mean(rej)), "n": len(rej), "per_rollout": [int(r) for r in rej]}
             if rej else None,
-            "speed": e["speed"], "completed": e["completed"], "lap_time_s": e["lap_time_s"],
+            "speed": e["speed"], "speed_other_windows": e.get("speed_other_windows"),   # protocol §7's 0.5 s / 2 s check
+            "completed": e["completed"], "lap_time_s": e["lap_time_s"],
             "diverged": e["report"]["diverged"], "lap_rejected": e["report"].get("rejected"),
             "free_rollouts_diverged": [f["diverged"] for f in free],
             "quality": quality, "val_loss": run.get("val_loss")}

@@ -10,8 +10,9 @@ never tuned on a model's results.
   progress 0, at the origin, facing the tangent (+z) and follows the points' order.
 * Speed: :data:`SPEED_PROFILE` gives the requested speed (cm/s) at fractions of the
   lap's arc length, linear in between; the requested speed at a frame is the profile at the
-  character's *current progress* (so, as in fig. 4-7, requested speed follows the
-  character, not the clock). It goes from a walk (60) to a gallop (300), holds and
+  character's *current progress* (a deviation: the thesis's request varies with time,
+  lines 2430-2432, which is why its fig. 4-7 curves do not align; ours follow the character,
+  not the clock, fixed in protocol §6 before any run). It goes from a walk (60) to a gallop (300), holds and
   changes speed on straights, and asks for high speed in three sharp turns (at about 27 %,
   54 % and 87 % of the lap: radius 1.8 m at 200 cm/s, 1.1 m at ~230 cm/s, 2.1 m at ~260
   cm/s), where the data has no examples (fig. 4-4), as the thesis's path does. At the

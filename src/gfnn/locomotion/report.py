@@ -394,6 +394,12 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                      f"{_f(m['speed_median'])} | {_f(m['speed_mean'])}{sds} | {_f(m['speed_sd'])} | "
                      + (" / ".join(map(str, th["path"])) + " | " + " / ".join(map(str, th["speed"])) if th else " | ")
                      + f" | {m['completed_laps']}/{len(m['runs'])} | {div}/{nfree} |")
+        six = (res.get("thesis") or {}).get("seeds") or {}
+        if six:
+            L += ["", "Thesis, six seeds (§4.5.1, mean of the per-run mean errors +- sd across seeds): "
+                  + "; ".join(f"{e} path {v['path'][0]} +- {v['path'][1]} cm, speed {v['speed'][0]} +- {v['speed'][1]} cm/s"
+                              for e, v in six.items())
+                  + ". Ours: the `path mean` and `speed mean` columns above with their `+-`."]
         sett = (res.get("settings") or {}).get(ds) or {}
         if sett:
             L += ["", "### Evaluation settings side by side", "",
@@ -538,6 +544,16 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                   "delay\".", "", "| model | lag (s) | correlation at that lag |", "|---|---|---|"]
             for name, r in lag.items():
                 L.append(f"| {name} | {r['lag_s']:.2f} | {_f(r['correlation'], 3)} |")
+        win = d.get("speed_windows") or {}
+        if win.get("runs") is not None:
+            L += ["", "### Speed-window sensitivity (protocol §7)", "",
+                  "Mean speed error on the `rolling` lap with the actual speed measured over a centred 0.5 s, "
+                  "1 s (the protocol's) and 2 s window. Recorded in the ledger since 2026-12-21: "
+                  f"{len(win['runs'])} of {win['of']} `{ds}` runs have it; the others were evaluated on machines "
+                  "whose run folders are gone, and their laps cannot be re-measured."]
+            if win["runs"]:
+                L += ["", "| run | 0.5 s | 1 s | 2 s |", "|---|---|---|---|",
+                      *[f"| {n} | {_f(r['0.5s'])} | {_f(r['1s'])} | {_f(r['2s'])} |" for n, r in win["runs"].items()]]
         duty = d.get("duty") or {}
         if duty.get("models"):
             bands = list(duty["reference"])
@@ -633,6 +649,20 @@ def report_markdown(res: dict, page_dir: Path) -> str:
     return "\n".join(L) + "\n"
 
 
+def speed_windows(runs: dict[str, dict], ds: str) -> dict:
+    """Protocol §7's sensitivity check: per ledger run of ``ds`` that recorded it, the
+    ``rolling`` lap's mean speed error with the actual speed over 0.5 s, 1 s and 2 s windows."""
+    mine = {k: r for k, r in runs.items() if r.get("dataset") == ds}
+    out = {}
+    for r in mine.values():
+        st = (r.get("settings") or {}).get("rolling") or {}
+        other = st.get("speed_other_windows") or {}
+        if "0.5s" in other and "2s" in other:
+            out[f"{r['entry']} seed {r['seed']}"] = {"0.5s": other["0.5s"]["mean"], "1s": st["speed"]["mean"],
+                                                     "2s": other["2s"]["mean"]}
+    return {"runs": dict(sorted(out.items())), "of": len(mine)}
+
+
 def _carry(new: dict, old: dict | None, keep) -> tuple[dict, list[str]]:
     """``new`` plus the items of ``old`` (the previous results) it lacks whose key ``keep``
     accepts; returns the merged dict and the keys carried."""
@@ -703,6 +733,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                              and (u := cached_expert_usage(root / ds / e / "seed0"))},
             "speed_lag": {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
                           for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}}
+        d["speed_windows"] = speed_windows(runs, ds)
         carry(ds, "figures", cf)
         for key, new in sections.items():
             d[key], c = _carry(new, old.get(key), has_seed0)
@@ -720,6 +751,10 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
                       + (f"; training (resumable): {', '.join(training)}" if training else "")
                       + (f"; not yet evaluated: {', '.join(e for e in missing)}." if missing else "."))
     res["status"] = status
+    res["command"] = f"gfnn locomotion report --root {root}" + ("" if table41 else " --no-table41")
+    res["jobs_command"] = (f"gfnn locomotion experiment --root {root} ... (one per job; "
+                           "benchmarks/locomotion_queue.sh lists them, each run's ledger record names its steps)")
+    res["seeds"] = {ds: {e: m["seeds"] for e, m in res["datasets"][ds]["models"].items()} for ds in datasets}
     aggregates = {n: res for n, st in EVAL_SETTINGS.items() if st.folder == "eval"}  # the headline one
     res["settings"] = settings_summary(root, datasets, aggregates, runs)
     clamped = aggregates["clamped"]
