@@ -8,6 +8,7 @@ package's default models (``src/gfnn/interaction/models/README.md`` names them).
 
     python benchmarks/fight.py --seconds 60 --seeds 0,1,2,3,4 [--worker 0/2]
     python benchmarks/fight.py --report-only
+    python benchmarks/fight.py --page-only     # figure and page again from the committed JSON
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from _common import RESULTS, ROOT, metadata, worker_share, write_json  # noqa: E
 RUNS = ROOT / "runs" / "fight_bench"
 JSON = RESULTS / "fight.json"
 PAGE = ROOT / "docs" / "results" / "fight.md"
+FIGURE = ROOT / "docs" / "results" / "fight.png"
 DISCUSSION = ROOT / "benchmarks" / "fight_discussion.md"
 CONDITIONS = ("C", "A", "D")
 
@@ -93,6 +95,38 @@ def _c(d, nd=2):
     return f"{d['mean']:.{nd}f}" + (f" ± {d['sd']:.{nd}f}" if d["sd"] is not None else "")
 
 
+def figure(res: dict, path: Path = FIGURE) -> Path:
+    """Blocked fraction, hits taken and landed, character attacks: condition x bot, mean +- sd
+    across seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gfnn.fsutil import save_figure
+
+    a = res["conditions"]
+    conds = [c for c in CONDITIONS if c in a]
+    bots = list(res["bots"])
+    panels = [("blocked_fraction", "blocked fraction of threatening strikes"), ("hits_taken_per_min", "hits taken / min"),
+              ("character_attacks_per_min", "character attacks / min"), ("hits_landed_per_min", "hits landed / min")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
+    x = np.arange(len(bots))
+    w = 0.8 / len(conds)
+    for ax, (key, title) in zip(axes, panels):
+        for i, c in enumerate(conds):
+            m = [a[c][b][key]["mean"] if b in a[c] and a[c][b][key]["mean"] is not None else np.nan for b in bots]
+            sd = [a[c][b][key]["sd"] or 0.0 if b in a[c] else 0.0 for b in bots]
+            ax.bar(x + (i - (len(conds) - 1) / 2) * w, m, w, yerr=sd, capsize=2, label=f"condition {c}")
+        ax.set_xticks(x, bots, rotation=20)
+        ax.set_title(title, fontsize=10)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="upper right", ncol=len(conds), fontsize=8)
+    fig.suptitle(f"Headless fights, {res['seconds']:g} s each, mean ± sd over seeds {res['meta'].get('seeds')}",
+                 fontsize=10, x=0.3)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    return save_figure(fig, path, dpi=100)
+
+
 def page(res: dict) -> str:
     a = res["conditions"]
     lines = ["# Headless fights: conditions C, A, D of thesis §5.7 against scripted bots", "",
@@ -118,6 +152,8 @@ def page(res: dict) -> str:
     lines += ["", "C has no recogniser (its recognised strikes are 0 by construction) and no behaviour machine: "
               "it plays blocking clips chosen by the player's sword position and attacks at random times, "
               "0.3 per second of the time it plays no clip (exponential waits), so 6-10 a minute here.", ""]
+    if FIGURE.is_file():
+        lines += [f"![blocks, hits and attacks by condition and bot]({FIGURE.name})", ""]
     if DISCUSSION.exists():
         lines += [DISCUSSION.read_text().rstrip(), ""]
     return "\n".join(lines) + "\n"
@@ -132,7 +168,14 @@ def main(argv=None) -> int:
     ap.add_argument("--bots", default=",".join(BOTS))
     ap.add_argument("--worker", default="0/1")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--page-only", action="store_true", help="figure and page from the committed JSON (no fights)")
     a = ap.parse_args(argv)
+    if a.page_only:
+        res = json.loads(JSON.read_text())
+        figure(res)
+        PAGE.write_text(page(res))
+        print(f"wrote {FIGURE.relative_to(ROOT)} and {PAGE.relative_to(ROOT)} from {JSON.relative_to(ROOT)}")
+        return 0
     seeds = [int(s) for s in a.seeds.split(",") if s]
     bots = [b for b in a.bots.split(",") if b]
     wi, wn = worker_share(a.worker)
@@ -155,8 +198,9 @@ def main(argv=None) -> int:
            "models": "; ".join(models) if models else "-", "conditions": aggregate(fights),
            "fights": len(fights)}
     write_json(JSON, res)
+    figure(res)
     PAGE.write_text(page(res))
-    print(f"wrote {JSON.relative_to(ROOT)} and {PAGE.relative_to(ROOT)}")
+    print(f"wrote {JSON.relative_to(ROOT)}, {FIGURE.relative_to(ROOT)} and {PAGE.relative_to(ROOT)}")
     return 0
 
 

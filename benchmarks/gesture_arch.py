@@ -41,6 +41,8 @@ from _common import RESULTS, ROOT, interleaved, mean_ci, metadata, ratio_ci, wri
 from gfnn.behaviour.directions import DISPLAY, LABELS
 
 ARCHS = ("dilated", "window", "frame")
+#: each architecture's figures, relative to docs/results (benchmarks/gesture.py's ``outputs``)
+FIG_DIRS = {"dilated": "gesture", "window": "gesture_arch/window", "frame": "gesture_arch/frame"}
 RUNS = {"dilated": ROOT / "runs" / "gesture_bench", "window": ROOT / "runs" / "gesture_bench_arch_window",
         "frame": ROOT / "runs" / "gesture_bench_arch_frame"}
 PAGE = ROOT / "docs" / "results" / "gesture_arch.md"
@@ -395,6 +397,14 @@ def page(res: dict) -> str:
             mc = None if c["most_correct"] is None else 100 * c["most_correct"]
             return f"{_f(c['precision'])} / {_f(c['recall'])} / {_f(mc, 1)} %"
         lines.append(f"| {n} | " + " | ".join(cell(a) for a in have) + " |")
+    figs = [(a, f) for a in have for f in ("progress", "confusion", "timeline")
+            if (PAGE.parent / FIG_DIRS[a] / f"{f}.png").is_file()]
+    if figs:   # each architecture's seed-0 figures, drawn by benchmarks/gesture.py (--arch)
+        lines += ["", "## Figures (seed 0 of each architecture, first test take)", ""]
+        for a in have:
+            got = [f for b, f in figs if b == a]
+            if got:
+                lines += [f"`{a}`: " + " ".join(f"![{a} {f}]({FIG_DIRS[a]}/{f}.png)" for f in got), ""]
     lines += ["", "## Size and compute (one run, interleaved rounds, one thread)", "",
               "| architecture | layers (taps x dilation) | receptive field | parameters | multiply-adds per frame | "
               "network ms/frame (median) | network ratio to dilated [95 % CI] | whole step ms/frame | "

@@ -89,6 +89,10 @@ def test_compare_and_page(ga, runs):
     text = ga.page(res)
     assert "not yet: `window`" in text and "| frame | 1x1, 1x1, 1x1 | 1 |" in text and "descriptive" in text
     assert "provisional" not in text.split("## Per architecture")[0].split("### `frame`")[1]
+    # the figures each architecture's gesture.py run drew are linked (only those that exist)
+    fig = ga.PAGE.parent / ga.FIG_DIRS["frame"] / "progress.png"
+    assert ("![frame progress](gesture_arch/frame/progress.png)" in text) == fig.is_file()
+    assert "![window" not in text                                         # not in this res
     # one registered seed missing on the baseline's side: verdicts marked provisional
     res3 = ga.compare(resamples=20, rounds=1, frames=20, runs_dirs=dirs, test=test, epochs=2, seeds=(0, 1, 2))
     assert not res3["comparisons"]["frame"]["complete"]
