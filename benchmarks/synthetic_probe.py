@@ -17,6 +17,7 @@ Writes ``benchmarks/results/synthetic_probe.json`` (atomic).
 from __future__ import annotations
 
 import argparse
+import datetime as _dt
 import sys
 import time
 from pathlib import Path
@@ -68,7 +69,8 @@ def main(argv=None) -> None:
     models, info = train_stack(reps, grid, hidden, a.steps, compile=True,
                                progress=lambda s: print(f"step {s} ({time.time() - t0:.0f} s)", flush=True) if s % 10_000 == 0 else None)
     out = {"command": " ".join([".venv/bin/python", "benchmarks/synthetic_probe.py", *sys.argv[1:]]),
-           "git_commit": git_commit(ROOT), "machine": machine(), "steps": a.steps, "seed": a.seed,
+           "git_commit": git_commit(ROOT), "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+           "machine": machine(), "steps": a.steps, "seed": a.seed,
            "grid": list(grid), "hidden": list(hidden), "seconds": info["seconds"], "results": {}}
     for m, r, (p, v, d, base), mse in zip(models, reps, meta, info["final_train_mse"]):
         xt, xd = d["x_test"], dense_grid(PROBLEMS[p].region, 200)[2]

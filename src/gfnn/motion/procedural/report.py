@@ -30,6 +30,13 @@ _STEADY = (("walk", 70.0), ("pace", 100.0), ("trot", 190.0), ("canter_l", 200.0)
            ("gallop_l", 330.0))
 
 
+def _machine() -> str:
+    """The machine a report ran on (SPEC: every results JSON records it)."""
+    import platform
+
+    return f"{platform.processor() or platform.machine()}; {os.cpu_count()} CPUs; {platform.platform()}"
+
+
 def _git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
@@ -404,7 +411,7 @@ def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs")
     extra = _poses(cfg, img, gif)
     meta = {"command": "", "git_commit": _git_commit(),
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "seed": seed, "minutes": minutes, "fps": cfg.fps, "frames": m.num_frames,
+            "machine": _machine(), "seed": seed, "minutes": minutes, "fps": cfg.fps, "frames": m.num_frames,
             "config_hash": config_hash(cfg), "generation_s": gen_s}
     meta["command"] = (f"gfnn.motion.procedural.report.write_report(minutes={minutes:g}, "
                        f"seed={seed})  [CLI: python -m gfnn.motion.procedural.cli report "
