@@ -51,7 +51,7 @@ def page(server):
         browser.close()
 
 
-def _start(pg, player: str, condition: str, seconds: int) -> None:
+def _start(pg, player: str, condition: str, seconds: int, during_build=None) -> None:
     if pg.is_visible("#summary"):
         pg.click("#summary-close")
     pg.select_option("select[name=player]", player)
@@ -61,6 +61,8 @@ def _start(pg, player: str, condition: str, seconds: int) -> None:
     pg.fill("input[name=seed]", "0")
     pg.fill("input[name=seconds]", str(seconds))
     pg.click("#btn-start")
+    if during_build is not None:
+        during_build()
     # the server builds the fight (clips, the bot's take) before `ready`
     pg.wait_for_function(f"window.__gfnn.ready && window.__gfnn.ready.player === '{player}'"
                          " && window.__gfnn.end === null", timeout=30000)
@@ -103,7 +105,12 @@ def test_bot_then_human_fight(page, server):
     assert '"player_strikes"' in pg.text_content("#summary-json")
 
     # ------------------------------------------------------------------ human fight, mouse
-    _start(pg, "human", "D", 12)         # long enough that the echo check below runs mid-fight under load
+    # the form changed while the server builds the fight: the client keeps the hand it sent
+    # (it drove and drew the other one, so the echo check below failed)
+    pg.select_option("select[name=hand]", "right")
+    _start(pg, "human", "D", 12,         # long enough that the echo check below runs mid-fight under load
+           during_build=lambda: pg.select_option("select[name=hand]", "left"))
+    assert pg.evaluate("__gfnn.hand()") == "right" and pg.evaluate("__gfnn.ready.player") == "human"
     assert pg.evaluate("__gfnn.view()") == "first"
     t0 = time.monotonic()
     i = 0

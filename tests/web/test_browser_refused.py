@@ -29,6 +29,19 @@ def test_a_refused_start_says_so_in_the_status():
             pg.wait_for_function("document.getElementById('status').textContent.includes('refused')", timeout=15000)
             assert "needs the gesture and sword models" in pg.inner_text("#error")
             assert pg.is_enabled("#btn-start")
+            # a bot fight is limited to the server's 600 s: the form says so and sends no more
+            assert pg.get_attribute("input[name=seconds]", "max") == "600"
+            # a refused start on the connection that follows a finished fight frees Start too
+            # (it stayed disabled: the new connection kept the old fight's `ready`)
+            pg.select_option("select[name=condition]", "C")   # needs no models
+            pg.fill("input[name=seconds]", "1")
+            pg.click("#btn-start")
+            pg.wait_for_function("window.__gfnn.end !== null", timeout=30000)
+            pg.wait_for_function("window.__gfnn.connection() === 'open'", timeout=15000)
+            pg.select_option("select[name=condition]", "A")
+            pg.click("#btn-start")
+            pg.wait_for_function("document.getElementById('status').textContent.includes('refused')", timeout=15000)
+            assert pg.is_enabled("#btn-start")
             assert pg.problems == [], pg.problems
             browser.close()
     finally:

@@ -124,6 +124,30 @@ def test_human_samples_resampled_to_ticks():
     assert p2.sample(1.5)[0][0, 0] == 2.0
 
 
+
+@pytest.mark.parametrize("drift_ppm", [-100.0, 0.0, 100.0])
+def test_a_drifting_client_clock_is_followed(drift_ppm):
+    """20 minutes of 90 Hz samples from a headset whose clock runs 100 ppm slow (or fast)
+    against the server's, 5-25 ms transit: the ticks keep interpolating between samples
+    (a minimum offset that never rises fell behind after ~5 minutes and then held the newest
+    sample at every tick, a frozen hand to the recogniser)."""
+    rng = np.random.default_rng(0)
+    rot = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    pl = HumanPlayer("right", delay_s=0.03)
+    n = 90 * 60 * 20
+    send = np.arange(n) / 90.0
+    arrive = send + 0.005 + 0.02 * rng.random(n)
+    client = 50.0 + send * (1.0 - drift_ppm * 1e-6)
+    held = []
+    for i in range(n):
+        pl.update(np.full((3, 3), float(i)), rot, np.ones(3, bool), arrive[i], client[i])
+        if i % 90 == 0 and i > 90:
+            before = pl.held_ticks
+            pl.sample(arrive[i])
+            held.append(pl.held_ticks - before)
+    assert sum(held[-300:]) == 0, f"held {sum(held[-300:])} of the last 300 ticks"
+
+
 def test_human_fight_frames_and_summary(models):
     """A person standing in guard, then a cut, then lost tracking: frames never carry NaN,
     the echoed sword is null while untracked, the summary counts the stale ticks, and the

@@ -41,12 +41,19 @@ def scene_offset(distance_cm: float) -> np.ndarray:
     return np.array([0.0, 0.0, float(distance_cm)])
 
 
+#: rise of the clock-offset estimate, s per s (200 ppm: above two crystals' relative drift,
+#: small against the transit jitter the minimum filters out)
+CLOCK_LEAK = 2e-4
+
+
 class HumanPlayer:
     """A person's tracked samples, resampled to the ticks (see the module docstring).
 
     Samples carry a time: the client's clock ``t_client`` when it sends one (mapped to the
-    server's clock by the smallest offset seen, i.e. the fastest transit), else the arrival
-    time. :meth:`sample` returns the devices **interpolated at the tick's time minus
+    server's clock by the smallest offset seen, i.e. the fastest transit, an estimate that
+    rises by :data:`CLOCK_LEAK` seconds per second between samples so that it follows a client
+    clock running slow against the server's: a headset's crystal drifts tens of ppm, which in
+    a long fight would otherwise outgrow the resampling delay), else the arrival time. :meth:`sample` returns the devices **interpolated at the tick's time minus
     ``delay_s``** (positions linearly, rotations by slerp), so a client at 60 or 72 Hz, or
     samples that arrive in bursts, still give the recogniser a smooth 90 Hz stream (it was
     trained on 90 Hz motion: a held sample would read as zero speed). Past the newest sample
@@ -74,7 +81,8 @@ class HumanPlayer:
         self.stale_ticks = 0
         self.held_ticks = 0
         self.out_of_order = 0
-        self._offset: float | None = None               # server clock - client clock (min)
+        self._offset: float | None = None               # server clock - client clock (leaky min)
+        self._offset_t = 0.0                             # arrival time of the offset's last update
         self._buf: deque = deque(maxlen=int(history))   # (client t, positions, rotations, valid, arrival)
 
     def update(self, positions, rotations, valid, t: float, t_client: float | None = None) -> None:
@@ -83,7 +91,11 @@ class HumanPlayer:
         t = float(t)
         if t_client is not None:
             off = t - float(t_client)
-            self._offset = off if self._offset is None else min(self._offset, off)
+            if self._offset is None:
+                self._offset = off
+            else:
+                self._offset = min(self._offset + CLOCK_LEAK * max(t - self._offset_t, 0.0), off)
+            self._offset_t = t
             tc = float(t_client)
         else:
             tc = t - (self._offset or 0.0)

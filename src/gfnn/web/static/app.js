@@ -42,14 +42,21 @@ const app = {
   lastHudMs: 0,
   lastNow: null,
   lastEnd: '',          // status note about the previous fight
+  pending: null,        // the options of a start sent and not yet answered (ready or error)
+  trackPauseUntil: 0,   // entering or leaving VR: devices sent as untracked until then (ms)
 };
+
+/** The server's limit on a fight's length (protocol.py MAX_SECONDS). */
+const MAX_SECONDS = { human: 3600, bot: 600 };
 
 // ------------------------------------------------------------------------------ debug
 
 const debug = {
   frames: 0, tracks: 0, errors: [], ignored: 0, ready: null, end: null, lastFrame: null,
   closes: [], view: () => arena.view, connection: () => (app.conn ? app.conn.state : 'none'),
-  sample: playback.out, localSword: null, arena,
+  hand: () => app.hand,
+  get sample() { return playback.out; },   // replaced by playback.reset() at every ready
+  localSword: null, arena,
 };
 window.__gfnn = debug;
 
@@ -66,8 +73,8 @@ function formOptions() {
     condition: String(f.get('condition') || 'A'),
     bot: String(f.get('bot') || 'steady'),
     seed: Math.min(2147483647, Math.max(0, int('seed', 0))),
-    seconds: Math.min(3600, Math.max(1, int('seconds', 120))),
   };
+  opts.seconds = Math.min(MAX_SECONDS[opts.player], Math.max(1, int('seconds', 120)));
   if (opts.player === 'human') {
     opts.hand = f.get('hand') === 'left' ? 'left' : 'right';
     opts.height_cm = Math.min(220, Math.max(120, int('height_cm', 175)));
@@ -79,7 +86,8 @@ function syncForm() {
   const bot = ui.form.elements.player.value === 'bot';
   for (const el of ui.form.querySelectorAll('.bot-only')) el.classList.toggle('off', !bot);
   for (const el of ui.form.querySelectorAll('.human-only')) el.classList.toggle('off', bot);
-  if (!app.fighting) {
+  ui.form.elements.seconds.max = String(MAX_SECONDS[bot ? 'bot' : 'human']);
+  if (!app.fighting && !app.pending) {   // a start in flight keeps the options it sent
     app.mode = bot ? 'bot' : 'human';
     const o = formOptions();
     app.hand = o.hand || 'right';
@@ -100,7 +108,7 @@ function showError(text) {
 
 function setButtons() {
   const open = app.conn && app.conn.isOpen;
-  ui.start.disabled = app.fighting;
+  ui.start.disabled = app.fighting || !!app.pending || !!app.starting;
   ui.stop.disabled = !app.fighting || !open;
   ui.reconnect.hidden = !!open || (app.conn && app.conn.state === 'connecting');
 }
@@ -114,6 +122,8 @@ function setView(view) {
 
 function connect() {
   if (app.conn) app.conn.close();
+  app.ready = null;       // a new connection has no fight yet (a refused start must free Start)
+  app.pending = null;
   const conn = new Connection(wsUrl(), {
     onOpen: () => {
       setStatus(`connected to ${conn.url}${app.lastEnd ? ` · ${app.lastEnd}` : ''}`, 'ok');
@@ -134,7 +144,18 @@ function connect() {
 
 async function startFight(ev) {
   if (ev) ev.preventDefault();
-  if (app.fighting) return;
+  if (app.fighting || app.starting) return;   // a second submit while connecting starts nothing
+  app.starting = true;
+  ui.start.disabled = true;
+  try {
+    await sendStart();
+  } finally {
+    app.starting = false;
+    if (!app.pending) setButtons();
+  }
+}
+
+async function sendStart() {
   showError('');
   summary.hide();
   // one fight per connection: a used (or closed) connection is replaced
@@ -149,9 +170,9 @@ async function startFight(ev) {
   const opts = formOptions();
   app.mode = opts.player;
   app.hand = opts.hand || 'right';
+  app.pending = opts;
   conn.start(opts);
   setStatus(`start sent (${opts.player}, condition ${opts.condition}) …`);
-  ui.start.disabled = true;
 }
 
 function stopFight() {
@@ -167,7 +188,9 @@ function onReady(conn, msg) {
   app.fighting = true;
   app.mode = msg.player === 'bot' ? 'bot' : (msg.player === 'human' ? 'human' : app.mode);
   app.swordCm = Number.isFinite(msg.sword_cm) ? msg.sword_cm : 92;
-  const opts = formOptions();
+  const opts = app.pending || formOptions();   // what was sent, not what the form says now
+  app.pending = null;
+  app.hand = opts.hand || 'right';
   const height = app.mode === 'human' ? (opts.height_cm || 175) : 175;
   desktop.configure({ hand: app.hand, heightCm: height, swordCm: app.swordCm });
   arena.player.heightCm = height;
@@ -207,8 +230,15 @@ function onEnd(conn, msg) {
   summary.show(msg, last);
   app.lastEnd = `last fight over (${msg.reason || '?'})`;
   hud.log(`end: ${msg.reason || '?'}`, null, 'ev-info');
+  endXR();   // the summary is on the page, which a headset does not show
   // one fight per connection: open the next one now, so that Start is ready
   connect();
+}
+
+/** Leave an immersive session (the fight is over, or its connection is gone). */
+function endXR() {
+  const s = arena.renderer.xr.getSession && arena.renderer.xr.getSession();
+  if (s) s.end().catch(() => null);
 }
 
 function onServerError(msg) {
@@ -218,6 +248,7 @@ function onServerError(msg) {
   showError(`server: ${text}`);
   hud.log(`error: ${text}`, null, 'ev-error');
   if (!app.ready) {               // start refused: let the user fix the form
+    app.pending = null;
     setButtons();
     setStatus('start refused by the server (its message is above)', 'bad');
   }
@@ -226,9 +257,13 @@ function onServerError(msg) {
 function onClose(conn, code, reason) {
   debug.closes.push({ code, reason });
   if (conn !== app.conn) return;
+  app.pending = null;
   if (app.fighting) {
     app.fighting = false;
-    showError(`connection closed during the fight (code ${code}${reason ? `: ${reason}` : ''})`);
+    const closed = `connection closed during the fight (code ${code}${reason ? `: ${reason}` : ''})`;
+    // keep the server's own explanation, if it sent one just before closing
+    showError(ui.error.hidden || !ui.error.textContent ? closed : `${ui.error.textContent} · ${closed}`);
+    endXR();
   }
   if (!conn.ended) app.ready = null;
   setStatus(`disconnected (code ${code}${reason ? `, ${reason}` : ''})`, code === 1000 ? '' : 'bad');
@@ -244,9 +279,12 @@ const _tip = new THREE.Vector3();
 /** Send one `track` if the cap allows (at most TRACK_MAX_HZ per second). */
 function maybeTrack(now, s) {
   if (!app.fighting || app.mode !== 'human' || !app.conn || !app.conn.isOpen) return;
-  if (now - app.lastTrackMs < 1000 / TRACK_MAX_HZ - 1.5) return;
-  app.lastTrackMs = now;
-  const dev = (p) => (p ? device(p.pos, p.quat) : null);
+  const period = 1000 / TRACK_MAX_HZ;
+  if (now - app.lastTrackMs < period - 1.5) return;
+  // on a schedule, not "since the last send": a 120 Hz display still sends ~90 a second
+  app.lastTrackMs = Math.max(app.lastTrackMs + period, now - period);
+  // entering or leaving VR swaps desktop and headset poses: untracked for a moment, not a jump
+  const dev = (p) => (p && now >= app.trackPauseUntil ? device(p.pos, p.quat) : null);
   if (app.conn.track(dev(s.head), dev(s.left), dev(s.right), now / 1000)) debug.tracks++;
 }
 
@@ -368,10 +406,12 @@ async function setupVR() {
   if (!ok) return;
   document.body.appendChild(VRButton.createButton(arena.renderer));
   arena.renderer.xr.addEventListener('sessionstart', () => {
+    app.trackPauseUntil = performance.now() + 300;
     arena.player.firstPerson = true;
     hud.log('VR session started', null, 'ev-info');
   });
   arena.renderer.xr.addEventListener('sessionend', () => {
+    app.trackPauseUntil = performance.now() + 300;
     setView(arena.view);
     arena.resize();
     hud.log('VR session ended', null, 'ev-info');

@@ -186,6 +186,11 @@ export class CharacterRig {
 
   clear() {
     for (const c of [...this.group.children]) this.group.remove(c);
+    // what this rig made for itself (cyl, ball and mats are shared across builds)
+    if (this.grip) this.grip.material.dispose();
+    if (this.sword) this.sword.dispose();
+    this.grip = null;
+    this.sword = null;
     this.group.visible = false;
   }
 
@@ -297,6 +302,14 @@ export class Sword {
       this.group.add(this.edge);
     }
     this.inner = new THREE.Quaternion();
+  }
+
+  /** Free the blade's geometries and materials (a rig rebuilt at every fight makes a new one). */
+  dispose() {
+    this.group.traverse((o) => {
+      if (o.geometry) o.geometry.dispose();
+      if (o.material) o.material.dispose();
+    });
   }
 
   setLength(len) {
