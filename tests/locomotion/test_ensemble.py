@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_loss
+from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_l2, ensemble_loss
 from gfnn.locomotion.train import LocomotionTrainConfig, build_model
 
 
@@ -39,19 +39,20 @@ def test_members_equal_the_models_they_were_built_from(kind):
     assert not torch.equal(out[0], out[1])
 
 
-@pytest.mark.parametrize("kind", ["gfnn", "mann8"])
-def test_an_ensemble_step_is_each_members_own_step(kind):
-    """With dropout off and the same batches, training the ensemble (L2 x S) moves every
-    member exactly as training it alone."""
+@pytest.mark.parametrize("kind,reading", [("gfnn", "mean"), ("mann8", "mean"), ("gfnn", "sum")])
+def test_an_ensemble_step_is_each_members_own_step(kind, reading):
+    """With dropout off and the same batches, training the ensemble (L2 scaled by
+    ensemble_l2: x S for the mean reading, as it is for the sum) moves every member exactly as
+    training it alone (train_seeds scaled by S under both readings: 2x too strong for "sum")."""
     from gfnn.train import TrainConfig, train
 
     x, g, y = _batch(64)
     data = {"x": x, "y": y, **({"gamma": g} if kind == "gfnn" else {})}
-    cfg = TrainConfig(steps=3, batch_size=8, lr=1e-2, l2=1.0, loss="sse", seed=5, progress=False, log_every=0,
-                      val_every=0, checkpoint_every=0)
+    cfg = TrainConfig(steps=3, batch_size=8, lr=1e-2, l2=1.0 if reading == "mean" else 1e-3, l2_reading=reading,
+                      loss="sse", seed=5, progress=False, log_every=0, val_every=0, checkpoint_every=0)
     ms = _models(kind, (0, 1))
     ens = SeedEnsemble(ms)
-    train(ens, data, cfg.replace(l2=2.0), loss=ensemble_loss("sse"))
+    train(ens, data, cfg.replace(l2=ensemble_l2(cfg.l2, reading, 2)), loss=ensemble_loss("sse"))
     for i, m in enumerate(_models(kind, (0, 1))):
         train(m, data, cfg)
         for (n, p), (_, q) in zip(ens.member(i).named_parameters(), m.named_parameters()):

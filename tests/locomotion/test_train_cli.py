@@ -541,3 +541,16 @@ def test_test_fraction_says_when_something_else_decides_the_split(tmp_path):
     r = runner.invoke(app, ["train", "--model", "mann8", "--steps", "1", "--out", str(tmp_path / "p"), "--minutes",
                             "0.4", "--test-minutes", "0.2", "--hidden", "8,8", "--no-progress"])
     assert r.exit_code == 0 and "--test-fraction" not in r.output
+
+
+def test_only_rank_0_writes_the_model_and_run_json(tmp_path, monkeypatch):
+    """Under torchrun every rank runs the command; ranks other than 0 (whose loss history
+    after a resume is empty) write neither model.* nor run.json: each rank wrote them before,
+    and whichever wrote run.json last decided what it recorded."""
+    monkeypatch.setenv("RANK", "1")   # no process group here: is_main reads torchrun's RANK
+    out, summary = _train(tmp_path, "mlp", 4)
+    assert summary["steps"] == 4
+    assert not (out / "model.json").exists() and not (out / "run.json").exists()
+    monkeypatch.setenv("RANK", "0")
+    out, _ = _train(tmp_path, "mlp", 4)
+    assert (out / "model.json").is_file() and (out / "run.json").is_file()

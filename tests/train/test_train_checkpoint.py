@@ -22,6 +22,21 @@ def test_atomic_write_replaces_and_leaves_no_temp(tmp_path):
     assert [q.name for q in p.parent.iterdir()] == ["f.bin"]
 
 
+def test_pruning_keeps_the_checkpoint_latest_names(tmp_path):
+    """A leftover checkpoint *after* the current one (a crash between writing step 3000 and
+    moving latest.json) used to outrank it: with keep=1 the one just written was deleted and
+    latest.json dangled. Leftovers go first; stray tensor files are pruned too."""
+    t = {"model/w": torch.zeros(2)}
+    save_checkpoint(tmp_path, 2000, t, {"config": {}}, keep=1)
+    ck = tmp_path / "checkpoints"
+    (ck / "step-00003000.json").write_text("{}")               # the crash's leftovers
+    (ck / "step-00003000.safetensors").write_bytes(b"x")
+    (ck / "step-00004000.safetensors").write_bytes(b"x")       # a tensor file without its metadata
+    save_checkpoint(tmp_path, 2500, t, {"config": {}}, keep=1)
+    assert sorted(q.name for q in ck.iterdir()) == ["latest.json", "step-00002500.json", "step-00002500.safetensors"]
+    assert latest_checkpoint(tmp_path).name == "step-00002500.json"
+
+
 def test_checkpoint_contents_and_pruning(tmp_path):
     m = make_model(0)
     train(m, make_data(64), TrainConfig(steps=35, keep_checkpoints=2, **FAST), out_dir=tmp_path)
@@ -106,6 +121,23 @@ def test_optimizer_round_trip_exact(tmp_path):
     for i, st in opt.state_dict()["state"].items():
         for k, v in st.items():
             assert torch.equal(v, opt2.state_dict()["state"][i][k]), (i, k)
+    # restored into an optimizer built otherwise (fused Adam fell back to foreach this session):
+    # the checkpoint's hyper-parameters, this optimizer's implementation flags; it steps as fused
+    m3 = make_model(0)
+    opt3 = torch.optim.Adam(m3.parameters(), lr=1.0, foreach=True)
+    unpack_optimizer(opt3, ck.tensors, json.loads(json.dumps(ck.meta["optimizer"])))
+    assert opt3.param_groups[0]["lr"] == 1e-2 and not opt3.param_groups[0]["fused"]
+    assert opt3.param_groups[0]["foreach"] is True
+    m2.load_state_dict(m.state_dict())
+    m3.load_state_dict(m.state_dict())
+    x = torch.randn(8, 2)
+    for mm, oo in ((m2, opt2), (m3, opt3)):
+        mm.eval()   # no dropout: the same gradients
+        oo.zero_grad()
+        mm(x).pow(2).mean().backward()
+        oo.step()
+    for p2, p3 in zip(m2.parameters(), m3.parameters()):
+        torch.testing.assert_close(p2, p3, rtol=1e-5, atol=1e-6)
 
 
 def test_fresh_start_clears_an_earlier_runs_checkpoints(tmp_path, caplog):

@@ -157,5 +157,8 @@ def test_is_main_after_train_left_the_group(monkeypatch):
 def test_a_diverging_run_says_the_data_were_finite_and_names_the_last_checkpoint(tmp_path):
     cfg = TrainConfig(steps=400, lr=1e6, checkpoint_every=1, fused=False, **QUIET)
     with pytest.raises(FloatingPointError, match=r"at step \d+: the data are finite \(checked\), so the optimisation "
-                                                 r"diverged \(try a lower lr, or grad_clip\); step-\d+\.safetensors"):
-        train(gfnn.MLP(3, 1, hidden=(64, 64)), _data(), cfg, out_dir=tmp_path)
+                                                 r"diverged \(try a lower lr, or grad_clip\); the model holds the weights before that step; "
+                                                 r"step-\d+\.safetensors"):
+        train(model := gfnn.MLP(3, 1, hidden=(64, 64)), _data(), cfg, out_dir=tmp_path)
+    # checked before the optimiser's step: the model keeps the last finite weights it had
+    assert all(torch.isfinite(p).all() for p in model.parameters())

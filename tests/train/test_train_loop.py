@@ -349,3 +349,30 @@ def test_sampler_state_round_trip_and_epochs(n, batch, draws, cut, mode, seed):
         full = len(stream) // n
         for e in range(full):
             assert sorted(stream[e * n:(e + 1) * n].tolist()) == list(range(n))
+
+
+def test_tensorboard_resume_purges_and_a_fresh_start_clears(tmp_path, monkeypatch):
+    """A resume purges the events after its start step (they are written again, as the CSV's
+    rows are); a fresh start removes an earlier run's event files (a stand-in SummaryWriter:
+    the tensorboard package is optional)."""
+    import sys
+    import types
+
+    from gfnn.train.logs import TensorBoardLog
+
+    made = []
+
+    class Writer:
+        def __init__(self, log_dir, purge_step=None):
+            made.append(purge_step)
+
+    fake = types.ModuleType("torch.utils.tensorboard")
+    fake.SummaryWriter = Writer
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", fake)
+    d = tmp_path / "tb"
+    d.mkdir()
+    (d / "events.out.tfevents.1.host").write_bytes(b"old")
+    TensorBoardLog(d, True, start_step=400)
+    assert made == [401] and (d / "events.out.tfevents.1.host").exists()
+    TensorBoardLog(d, True, start_step=0)
+    assert made == [401, None] and not list(d.glob("events.out.tfevents.*"))

@@ -36,7 +36,7 @@ from torch import nn
 
 from gfnn.nn.models import GFNN, MANN, MLP
 
-__all__ = ["SeedEnsemble", "ensemble_loss"]
+__all__ = ["SeedEnsemble", "ensemble_l2", "ensemble_loss"]
 
 
 def _dense(mix, E: int) -> torch.Tensor:
@@ -136,6 +136,16 @@ class SeedEnsemble(nn.Module):
 
     def config(self) -> dict:
         return {**self.template.config(), "ensemble": self.size}
+
+
+def ensemble_l2(l2: float, reading: str, members: int) -> float:
+    """The trainer's L2 lambda that gives each of ``members`` stacked models the penalty of its
+    own run with ``l2``: with ``reading="mean"`` the trainer divides by the parameter count of
+    all members together, so the lambda is scaled by ``members``; with ``"sum"`` each member's
+    sum of squares is added as it is."""
+    if reading not in ("mean", "sum"):
+        raise ValueError(f"l2_reading must be 'mean' or 'sum', got {reading!r}")
+    return float(l2) * (members if reading == "mean" else 1)
 
 
 def ensemble_loss(kind: str = "sse"):

@@ -380,7 +380,10 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
     meta = _model_meta(cfg, cfg.to_dict(), prep)
     pred = Predictor(model, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
                      input_layout(spec), output_layout(spec), meta=meta)
-    model_path = save_model(out / "model", pred)
+    from gfnn.train.ddp import is_main
+
+    main = is_main()   # under torchrun every rank gets here; only rank 0 writes (it holds the history)
+    model_path = save_model(out / "model", pred) if main else out / "model.json"
     params = int(sum(p.numel() for p in model.parameters()))
     run = {
         "config": cfg.to_dict(), "model_file": str(model_path), "parameters": params,
@@ -390,7 +393,8 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
         "data": data_.summary(), "restructure": prep["restructure"], "axes": prep["axes"],
         "train_examples_used": int(len(prep["x"])), "torch_threads": torch.get_num_threads(),
     }
-    _atomic_json(out / "run.json", run)
+    if main:
+        _atomic_json(out / "run.json", run)
     return {**run, "result": result, "predictor": pred}
 
 
@@ -428,7 +432,8 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
     import torch
 
     from gfnn.io import save_model
-    from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_loss
+    from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_l2, ensemble_loss
+    from gfnn.train.ddp import is_main
     from gfnn.nn.predictor import Predictor
     from gfnn.train import train
 
@@ -449,7 +454,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
             d["gamma"] = torch.from_numpy(np.asarray(g, np.float32))
         return d
 
-    tcfg = replace(cfg, seed=seeds[0], l2=cfg.l2 * len(seeds)).train_config()
+    tcfg = replace(cfg, seed=seeds[0], l2=ensemble_l2(cfg.l2, cfg.l2_reading, len(seeds))).train_config()
     val = tensors(prep["x_val"], prep["y_val"], prep["gamma_val"]) if len(prep["x_val"]) else None
     result = train(ens, tensors(prep["x"], prep["y"], prep["gamma"]), tcfg, loss=ensemble_loss(cfg.loss),
                    val_data=val, out_dir=out / "ensemble", resume=resume)
@@ -463,7 +468,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
         pred = Predictor(member, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
                          input_layout(spec), output_layout(spec), meta=meta)
         sd = out / f"seed{s}"
-        path = save_model(sd / "model", pred)
+        path = save_model(sd / "model", pred) if is_main() else sd / "model.json"   # rank 0 writes
         val_i = None
         if val is not None:
             with torch.no_grad():
@@ -475,6 +480,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
                "start_step": result.start_step, "val_loss": val_i, "ensemble_loss": result.loss,
                "wall_time_s": result.wall_time, "data": data_.summary(), "restructure": prep["restructure"], "axes": prep["axes"],
                "train_examples_used": int(len(prep["x"])), "torch_threads": torch.get_num_threads()}
-        _atomic_json(sd / "run.json", run)
+        if is_main():
+            _atomic_json(sd / "run.json", run)
         runs.append(run)
     return {"seeds": seeds, "runs": runs, "result": result}

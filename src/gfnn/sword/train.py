@@ -166,12 +166,16 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
                       "train_takes": [t.name for t in train_takes], "joints": joints, **(meta or {})}}
     pred = Predictor(model, ins, outs, gamma_fn if cfg.model == "gfnn" else None,
                      input_layout(spec), output_layout(spec), meta=info)
-    model_path = save_model(out / "model", pred)
+    from gfnn.train.ddp import is_main
+
+    main = is_main()   # under torchrun only rank 0 writes (it holds the loss history)
+    model_path = save_model(out / "model", pred) if main else out / "model.json"
     run = {"config": cfg.to_dict(), "spec": spec.to_dict(), "model_file": str(model_path),
            "parameters": int(sum(p.numel() for p in model.parameters())), "steps": result.step,
            "start_step": result.start_step, "loss": result.loss, "val_loss": result.val_loss,
            "wall_time_s": result.wall_time, "prepare_s": prep_s, "train_examples": int(len(x)),
            "val_examples": int(len(val["x"])) if val else 0, "torch_threads": torch.get_num_threads(),
            **({"meta": meta} if meta else {})}
-    write_json(out / "run.json", run)
+    if main:
+        write_json(out / "run.json", run)
     return {**run, "result": result, "predictor": pred}

@@ -92,13 +92,21 @@ def save_checkpoint(out_dir: str | Path, step: int, tensors: Mapping[str, torch.
     atomic_write_text(mpath, json.dumps(full_meta, indent=1, sort_keys=True))
     atomic_write_text(ckdir / LATEST, json.dumps(
         {"format": FORMAT, "step": int(step), "tensors": tpath.name, "meta": mpath.name}))
-    _prune(ckdir, keep)
+    _prune(ckdir, keep, int(step))
     return tpath
 
 
-def _prune(ckdir: Path, keep: int) -> None:
-    steps = sorted(int(p.stem.split("-")[1]) for p in ckdir.glob("step-*.json"))
-    for s in steps[:-keep] if keep > 0 else []:
+def _prune(ckdir: Path, keep: int, current: int) -> None:
+    """Keep the ``keep`` newest checkpoints up to ``current`` (the one ``latest.json`` names);
+    a checkpoint *after* it is a leftover of a run that crashed before its pointer moved, and
+    goes first (it would otherwise outrank the current one)."""
+    found = {int(p.name.split("-")[1].split(".")[0]) for p in ckdir.glob("step-*.*")
+             if p.name.split("-")[1].split(".")[0].isdigit()}
+    older = sorted(s for s in found if s <= current)
+    drop = [s for s in found if s > current] + (older[:-keep] if keep > 0 else [])
+    for s in drop:
+        if s == current:
+            continue
         for suffix in (".safetensors", ".json"):
             try:
                 (ckdir / f"{_name(s)}{suffix}").unlink()
@@ -226,6 +234,10 @@ def regroup_optimizer(tensors: Mapping[str, torch.Tensor], meta: Mapping[str, An
     return out, {**meta, "param_groups": pg, "scalar_state": scalars}
 
 
+#: an optimizer's implementation switches, kept from the optimizer being restored into
+_IMPL_FLAGS = ("fused", "foreach", "capturable", "differentiable")
+
+
 def unpack_optimizer(optimizer: torch.optim.Optimizer, tensors: Mapping[str, torch.Tensor],
                      meta: Mapping[str, Any], prefix: str = "optim/") -> None:
     """Inverse of :func:`pack_optimizer`: load the state into ``optimizer`` exactly."""
@@ -248,5 +260,12 @@ def unpack_optimizer(optimizer: torch.optim.Optimizer, tensors: Mapping[str, tor
         g = dict(g_saved)
         if "betas" in g:
             g["betas"] = tuple(g["betas"])
+        # how the step is computed is this session's choice (a fused Adam may have fallen back
+        # to foreach here): the hyper-parameters come from the checkpoint, not these flags
+        for flag in _IMPL_FLAGS:
+            if flag in g_now:
+                g[flag] = g_now[flag]
+            else:
+                g.pop(flag, None)
         groups.append(g)
     optimizer.load_state_dict({"state": state, "param_groups": groups})

@@ -2,7 +2,7 @@
 
 ``<out>/train_log.csv`` has one row per log event with the columns of :data:`COLUMNS`:
 ``step`` (optimizer steps done), ``loss`` (mean data loss over the steps since the last row,
-all ranks), ``l2`` (the L2 term added to it at the last step), ``val_loss`` (empty when no
+all ranks), ``l2`` (the L2 term's value after the last step's update), ``val_loss`` (empty when no
 validation ran at that step), ``lr``, ``samples_per_s`` (global samples per second over the
 window), ``wall_time`` (seconds of training, summed over resumed sessions) and ``smooth``
 (the grid-smoothness term ``lambda_s * S`` at that step; empty when it is off). A log written
@@ -105,7 +105,10 @@ class TensorBoardLog:
     """Scalars to TensorBoard when ``torch.utils.tensorboard`` imports; otherwise a no-op
     that logs once why (the ``tensorboard`` package is not a dependency of gfnn)."""
 
-    def __init__(self, log_dir: str | Path, enabled: bool):
+    def __init__(self, log_dir: str | Path, enabled: bool, start_step: int = 0):
+        """``start_step``: the step a run resumes from (0: a fresh start). A fresh start removes
+        an earlier run's event files; a resume purges the events after ``start_step``, which the
+        resumed run writes again (the CSV's rows are cut the same way)."""
         self.writer = None
         self.reason = "disabled in config"
         if not enabled:
@@ -116,7 +119,11 @@ class TensorBoardLog:
             self.reason = f"TensorBoard unavailable ({type(exc).__name__}: {exc}); CSV log only"
             log.warning(self.reason)
             return
-        self.writer = SummaryWriter(log_dir=str(log_dir))
+        log_dir = Path(log_dir)
+        if start_step == 0 and log_dir.is_dir():
+            for old in log_dir.glob("events.out.tfevents.*"):
+                old.unlink()
+        self.writer = SummaryWriter(log_dir=str(log_dir), purge_step=int(start_step) + 1 if start_step else None)
         self.reason = ""
 
     def write(self, row: dict[str, Any]) -> None:

@@ -429,6 +429,11 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks,
             win_steps = float(ck.meta.get("window", {}).get("steps", 0.0))
         if csv_log is not None:
             history = csv_log.truncate_to(step)
+            want = (ck.meta.get("log") or {}).get("rows")
+            if isinstance(want, int) and len(history) < want:   # the CSV is flushed, not fsynced
+                log.warning("%s has %d rows up to step %d where the checkpoint counted %d (a crash lost "
+                            "the end of the log?); the missing rows stay missing", csv_log.path, len(history),
+                            step, want)
         log.info("resumed from %s at step %d", ck.path, step)
     else:
         if resume:
@@ -449,7 +454,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks,
 
         net = DDP(model, find_unused_parameters=False)
 
-    tb = TensorBoardLog(out / "tensorboard", cfg.tensorboard and main and out is not None) \
+    tb = TensorBoardLog(out / "tensorboard", cfg.tensorboard and main and out is not None, start_step) \
         if out is not None else TensorBoardLog(".", False)
     bar = ProgressBar(cfg.steps, min(step, cfg.steps), cfg.progress and main)
     last_loss = history[-1]["loss"] if history else None
@@ -516,16 +521,24 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks,
                             p.grad.add_(p, alpha=2.0 * coef)
             if smooth is not None:   # its gradient, added like the L2's (identical on every rank)
                 model.add_grid_smoothness_grad_(cfg.grid_smoothness)
-            if cfg.grad_clip:
-                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-            optimizer.step()
-            step += 1
+            gnorm = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip) if cfg.grad_clip else None
             lval = float(data_loss.detach())
-            if not math.isfinite(lval):
+            # checked before the step (the model keeps its last finite weights) and on every rank alike:
+            # one rank's Inf loss poisons the averaged gradients of all, but only that rank sees it
+            bad = not math.isfinite(lval) or (gnorm is not None and not math.isfinite(float(gnorm)))
+            if world > 1:
+                bad = ddp.all_reduce_sum([float(bad)])[0] > 0
+            if bad:
                 where = (f"; {last_ckpt.name} holds the weights of the last checkpoint before it "
                          f"(gfnn.train.restore_model)" if last_ckpt is not None else "")
-                raise FloatingPointError(f"training loss is {lval} at step {step}: the data are finite (checked), so the "
-                                         f"optimisation diverged (try a lower lr, or grad_clip){where}")
+                what = f"training loss is {lval}" if not math.isfinite(lval) else (
+                    f"the gradient is not finite (norm {float(gnorm) if gnorm is not None else 'nan'}, loss {lval})"
+                    if gnorm is not None else f"training loss is {lval} on another rank")
+                raise FloatingPointError(f"{what} at step {step + 1}: the data are finite (checked), so the "
+                                         f"optimisation diverged (try a lower lr, or grad_clip); the model holds the "
+                                         f"weights before that step{where}")
+            optimizer.step()
+            step += 1
             win_loss += lval
             win_steps += 1
             win_samples += cfg.batch_size
