@@ -537,3 +537,31 @@ def test_load_controller_names_malformed_meta(locomotion_model_file, edit, match
     jpath.write_text(json.dumps(h))
     with pytest.raises(ValueError, match=rf"m\.json: {match}"):
         load_controller(jpath)
+
+
+def test_a_gamma_that_reads_the_normalised_input_drives_the_controller(tiny_runtime):
+    """A GFNN whose gamma is the sigmoid of normalised input columns (thesis §3.3): the
+    controller computed gamma with no normalised input and crashed on every step."""
+    import copy
+
+    from gfnn.runtime.gamma import SigmoidGamma
+
+    rt, _ = tiny_runtime
+    rt2 = copy.copy(rt)
+    rt2.gamma_fn = SigmoidGamma([0, 1])
+    c = Controller(rt2)
+    frames = c.rollout(Stick(0.0, 80.0), 5)
+    assert len(frames) == 5 and not any("model_error" in k for k in c.report.reasons)
+    g = np.asarray(frames[-1].gamma)
+    x = np.asarray(c.last_input, np.float32)[None]
+    np.testing.assert_allclose(g, 1.0 / (1.0 + np.exp(-rt.input_stats.apply(x)[0, :2])), rtol=1e-5)
+
+
+@pytest.mark.parametrize("field,value", [("blend_pos", -1.0), ("control_tau_s", float("nan")), ("max_speed", 0.0),
+                                         ("diverge_bone_ratio", (2.0, 3.0)), ("recover_after", -1),
+                                         ("recover_after", 1.5), ("diverge_root_speed", True)])
+def test_controller_config_refuses_values_that_break_every_frame(field, value):
+    """A negative blend exponent made the blend's last weight -inf and every input NaN for good;
+    these fields were not checked."""
+    with pytest.raises(ValueError, match=field):
+        ControllerConfig(**{field: value})

@@ -97,3 +97,5 @@ def test_bfloat16_blocks_and_one_character_with_external_gamma():
     assert np.allclose(whole, blocks, atol=1e-6)         # blocks change nothing but speed
     one = CrowdRuntime(pred).predict(x[3], g[3])
     assert one.shape == (pred.out_features,) and np.allclose(one, whole[3], atol=1e-6)
+    # one character with gamma (1, K), as the numpy runtime accepts it
+    assert np.allclose(CrowdRuntime(pred).predict(x[3], g[3:4]), one, atol=1e-6)

@@ -127,6 +127,43 @@ def test_nonfinite_input_raise_and_hold():
         ext.predict(x, np.array([[0.5, np.nan]] * 4, np.float32))
     with pytest.raises(ValueError, match="pass gamma"):
         ext.predict(x)
+    # last_replaced is the last call's: an empty batch after a replacing call reports none
+    assert hold.predict(np.zeros((0, x.shape[1]), np.float32)).shape[0] == 0 and hold.last_replaced.tolist() == []
+    # finite but beyond float32 once normalised (std 0.5 here): an invalid row like a NaN (the
+    # output was NaN, also with on_invalid="raise")
+    small = example_predictor("cubic")
+    with torch.no_grad():
+        small.input_norm.std[0] = 0.5
+    rt_s, hold_s = RuntimeModel.from_predictor(small), RuntimeModel.from_predictor(small, on_invalid="hold")
+    huge = x.copy()
+    huge[3, 0] = 3e38
+    with pytest.raises(ValueError, match=r"row 3 .*columns \[0\]"):
+        rt_s.predict(huge)
+    hold_s.predict(x)
+    y2 = hold_s.predict(huge)
+    assert np.isfinite(y2).all() and hold_s.last_replaced.tolist() == [3]
+
+
+def test_float16_storage_refuses_weights_it_would_make_infinite():
+    pred = example_predictor("cubic")
+    with torch.no_grad():
+        pred.model.layers[0].weight[0, 0, 0] = 1e5   # beyond float16's 65504: the cast gives inf
+    with pytest.raises(ValueError, match="does not fit float16"):
+        RuntimeModel.from_predictor(pred, weights_dtype="float16")
+    RuntimeModel.from_predictor(pred)                 # float32 storage keeps it
+
+
+def test_blas_threads_are_set_only_after_a_successful_load(tmp_path, monkeypatch):
+    import gfnn.runtime.threads as threads
+
+    calls = []
+    monkeypatch.setattr(threads, "set_blas_threads", lambda n: calls.append(n))
+    with pytest.raises(Exception):
+        load_runtime(tmp_path / "missing.json", blas_threads=3)
+    assert calls == []
+    path = save_model(tmp_path / "m", example_predictor("mlp"))
+    load_runtime(path, blas_threads=3)
+    assert calls == [3]
 
 
 @pytest.mark.parametrize("kind", ["cubic", "linear", "constant", "mann", "mlp"])

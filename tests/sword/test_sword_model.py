@@ -186,6 +186,18 @@ def test_rollout_streaming_equals_batch_and_survives_bad_input(trained, toy_take
         p, r = an2.step(h, s)
         assert np.isfinite(p).all() and np.isfinite(r).all()
     assert an2.held_inputs > 0
+    # a dropped sample (None) or one of another size is held like NaN (both crashed in a reshape)
+    held = an2.held_inputs
+    for h, s in ((None, tk.player_tip[40]), (tk.player_hilt[41], np.zeros(2)), ("x", None)):
+        p, r = an2.step(h, s)
+        assert np.isfinite(p).all() and np.isfinite(r).all()
+    assert an2.held_inputs == held + 3
+    # a non-finite shown pose counts as the last one again: the character's window moves with
+    # the player's (it stood still while the player's moved on, so the two drifted apart)
+    before = an2._loop.pos.copy()
+    an2.observe(tk.player_hilt[42], tk.player_tip[42], (np.full_like(tk.positions[0], np.nan), tk.rotations[0]))
+    after = an2._loop.pos
+    assert np.array_equal(after[:, :-1], before[:, 1:]) and np.array_equal(after[:, -1], before[:, -1])
 
 
 def test_the_loop_rejects_a_diverging_prediction(toy_takes):

@@ -124,6 +124,21 @@ class ControllerConfig:
             raise ValueError(f"on_divergence must be 'hold' or 'raise', got {self.on_divergence!r}")
         if not 0.0 <= self.joint_blend <= 1.0:
             raise ValueError(f"joint_blend must be in [0, 1], got {self.joint_blend}")
+        # a negative blend exponent makes the last weight -inf and every input NaN, for good
+        for f in ("control_tau_s", "blend_pos", "blend_dir", "max_speed", "max_abs_direction", "diverge_root_speed",
+                  "diverge_joint_radius", "turn_margin", "accel_margin"):
+            v = getattr(self, f)
+            zero_ok = f in ("control_tau_s", "blend_pos", "blend_dir")   # 0: no smoothing / no blend
+            low_ok = v >= 0.0 if zero_ok else v > 0.0
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and low_ok):
+                raise ValueError(f"{f} must be a finite number {'>= 0' if zero_ok else '> 0'}, got {v!r}")
+        lo, hi = (tuple(self.diverge_bone_ratio) + (None, None))[:2]
+        if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and 0.0 <= lo < 1.0 < hi
+                and math.isfinite(hi)) or len(tuple(self.diverge_bone_ratio)) != 2:
+            raise ValueError(f"diverge_bone_ratio must be (low, high) with 0 <= low < 1 < high, got "
+                             f"{self.diverge_bone_ratio!r}")
+        if isinstance(self.recover_after, bool) or not isinstance(self.recover_after, int) or self.recover_after < 0:
+            raise ValueError(f"recover_after must be a whole number >= 0 (0: never), got {self.recover_after!r}")
         for f in ("start_assist", "start_assist_s", "still_speed"):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0.0):
@@ -525,7 +540,11 @@ class Controller:
         try:
             gfn = getattr(self.model, "gamma_fn", None)
             if gfn is not None and not getattr(gfn, "external", False):
-                g = gfn.numpy(x[None].astype(np.float32), None)
+                x32 = x[None].astype(np.float32)
+                stats = getattr(self.model, "input_stats", None)   # a gamma may read the normalised input
+                with np.errstate(all="ignore"):
+                    xn = stats.apply(x32) if stats is not None else None
+                g = gfn.numpy(x32, xn)
                 if cfg.clamp_gamma:
                     g = clamp_to_support(g, self._support)
                 gamma = np.asarray(g[0], dtype=np.float64)

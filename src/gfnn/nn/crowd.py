@@ -105,7 +105,8 @@ class CrowdRuntime:
     @property
     def header(self) -> dict:
         """The model file's metadata, as :class:`gfnn.runtime.RuntimeModel` exposes it (so a
-        :class:`gfnn.locomotion.controller.Controller` can drive this runtime)."""
+        :class:`gfnn.locomotion.controller.Controller` can drive this runtime; it has no numpy
+        ``gamma_fn``, so such a controller cannot clamp gamma and its frames carry no gamma)."""
         return {"model": self.predictor.model.config(), "meta": dict(self.predictor.meta)}
 
     @property
@@ -131,8 +132,9 @@ class CrowdRuntime:
     def predict(self, x, gamma=None) -> np.ndarray:
         p = self.predictor
         x = np.asarray(x, dtype=np.float32)
-        if x.ndim == 1:  # one character (what a per-frame controller passes)
-            return self.predict(x[None], None if gamma is None else np.asarray(gamma, np.float32)[None])[0]
+        if x.ndim == 1:  # one character (what a per-frame controller passes); gamma (K,) or (1, K)
+            g = None if gamma is None else np.asarray(gamma, np.float32)
+            return self.predict(x[None], None if g is None else (g[None] if g.ndim == 1 else g))[0]
         if x.ndim != 2 or x.shape[1] != p.in_features:
             raise ValueError(f"expected x of shape (characters, {p.in_features}), got {x.shape}")
         if gamma is not None:

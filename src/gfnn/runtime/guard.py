@@ -44,7 +44,8 @@ class RowGuard:
         if self.on_invalid == "raise" or self._x is None or self._x.shape[0] <= bad.max() or no_gamma:
             cols = np.flatnonzero(~np.isfinite(x[r])).tolist()
             what = f"x columns {cols}" if cols else "gamma"
-            raise ValueError(f"input row {r} is not finite ({what}); pass finite input or use on_invalid='hold'"
+            raise ValueError(f"input row {r} is not finite ({what}; or too large once normalised); pass finite "
+                             "input or use on_invalid='hold'"
                              + (" (no good input seen yet at that row)" if self.on_invalid == "hold" else ""))
         x = x.copy()
         x[bad] = self._x[bad]

@@ -61,6 +61,11 @@ class ExpertLayer:
             raise ValueError("the 'cells' layout needs the cell corner table and float32 weights")
         if dtype not in ("float32", "float16"):
             raise ValueError(f"dtype must be 'float32' or 'float16', got {dtype!r}")
+        if dtype == "float16" and np.asarray(W).dtype != np.float16:
+            big = float(np.abs(W).max()) if W.size else 0.0
+            if not big <= float(np.finfo(np.float16).max):   # the cast would make it inf: NaN outputs
+                raise ValueError(f"a weight of magnitude {big:g} does not fit float16 storage (max 65504): "
+                                 "load with weights_dtype='float32'")
         self.E, self.I, self.O = (int(s) for s in W.shape)
         self.layout = layout if self.E > 1 else "single"
         self.dtype = np.dtype(dtype)

@@ -46,7 +46,7 @@ CELLS_AUTO_MAX_BYTES = 64 * 2 ** 20
 
 
 class RuntimeModel:
-    """A loaded model, numpy only. Build with :func:`load_runtime` or :meth:`from_arrays`."""
+    """A loaded model, numpy only. Build with :func:`load_runtime` or :meth:`from_predictor`."""
 
     def __init__(self, header: dict, arrays: dict[str, np.ndarray], weights_dtype: str | None = None,
                  on_invalid: str = "raise", layout: str = "auto"):
@@ -214,8 +214,13 @@ class RuntimeModel:
                 gamma = gamma[None]
             if gamma.ndim != 2 or gamma.shape[0] != x.shape[0]:
                 raise ValueError(f"gamma must have shape ({x.shape[0]}, K), got {gamma.shape}")
+        self._guard.last_replaced = np.zeros(0, np.int64)   # this call's, even if it returns early or raises
         if x.shape[0] == 0:   # no character this frame: nothing to run (the kernels assume rows)
             return np.zeros((0, self.out_features), np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):
+            over = ~np.isfinite(self.input_stats.apply(x)) & np.isfinite(x)
+        if over.any():   # finite but beyond float32 once normalised: as invalid as a NaN
+            x = np.where(over, np.float32(np.nan), x)
         x, gamma = self._guard.check(x, gamma)
         x_norm = self.input_stats.apply(x)
         idx, w = self.expert_weights(x, x_norm, gamma)
@@ -244,14 +249,15 @@ def load_runtime(path: str | os.PathLike, weights_dtype: str | None = None, on_i
     ``blas_threads``: if given, set numpy's OpenBLAS thread count (process-wide; 1 is
     best for per-frame work, see :mod:`gfnn.runtime.threads`).
     """
-    if blas_threads is not None:
-        from gfnn.runtime.threads import set_blas_threads
-
-        set_blas_threads(blas_threads)
     from gfnn.io.modelfile import read_model_file
 
     header, arrays = read_model_file(path, verify=verify)
-    return RuntimeModel(header, arrays, weights_dtype, on_invalid, layout)
+    rt = RuntimeModel(header, arrays, weights_dtype, on_invalid, layout)
+    if blas_threads is not None:   # after the file loaded: a failed load changes nothing process-wide
+        from gfnn.runtime.threads import set_blas_threads
+
+        set_blas_threads(blas_threads)
+    return rt
 
 
 __all__ = ["RuntimeModel", "load_runtime", "activate", "CELLS_AUTO_MAX_BYTES"]

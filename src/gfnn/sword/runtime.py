@@ -69,8 +69,18 @@ class _Loop:
         self.held_inputs = np.zeros(self.B, np.int64)
         self.last_rot = Q.identity((self.B, spec.joints))
 
+    def _as_points(self, a) -> np.ndarray:
+        """(B, 3) from a tracked point; a dropped sample (None) or one of another size is missing (NaN)."""
+        if a is None:
+            return np.full((self.B, 3), np.nan)
+        try:
+            v = np.asarray(a, dtype=np.float64)
+        except (TypeError, ValueError):
+            return np.full((self.B, 3), np.nan)
+        return v.reshape(self.B, 3) if v.size == self.B * 3 else np.full((self.B, 3), np.nan)
+
     def _player_sample(self, hilt, tip):
-        s = np.stack([np.asarray(hilt, float).reshape(self.B, 3), np.asarray(tip, float).reshape(self.B, 3)], 1)
+        s = np.stack([self._as_points(hilt), self._as_points(tip)], 1)
         good = np.isfinite(s).all((1, 2)) & (np.abs(np.nan_to_num(s, nan=0.0)) <= self.max_abs).all((1, 2))
         self.held_inputs += ~good
         self.last_good[good] = s[good]
@@ -130,6 +140,16 @@ def check_sword_runtime(rt, spec: SwordSpec = SwordSpec(), joints=None) -> None:
                          "model file; this one expects gamma from outside (train one with `gfnn sword train`)")
 
 
+
+def _one(a):
+    """One character's tracked point as a batch of one; None (a dropped sample) stays None."""
+    if a is None:
+        return None
+    try:
+        return np.asarray(a, dtype=np.float64)[None]
+    except (TypeError, ValueError):
+        return None
+
 class SwordAnimator:
     """Streaming defence animation of one character.
 
@@ -147,22 +167,25 @@ class SwordAnimator:
 
     def step(self, player_hilt, player_tip) -> tuple[np.ndarray, np.ndarray]:
         """Take the player's sword at ``t`` and return the character's pose at ``t + 1``."""
-        p, r = self._loop.step(np.asarray(player_hilt, float)[None], np.asarray(player_tip, float)[None])
+        p, r = self._loop.step(_one(player_hilt), _one(player_tip))
         return p[0], r[0]
 
     def observe(self, player_hilt, player_tip, pose=None) -> None:
         """Record a frame without predicting: the player's sword sample and, optionally, the
         character's pose ``(positions (J, 3), rotations (J, 4))`` shown instead of the model's
-        (an attack clip being played, a blend back to the defence: §5.6.1)."""
+        (an attack clip being played, a blend back to the defence: §5.6.1). Without ``pose``
+        only the player's history moves (priming before the first shown pose); a non-finite
+        pose counts as the last one shown again."""
         lp = self._loop
-        lp._player_sample(np.asarray(player_hilt, float)[None], np.asarray(player_tip, float)[None])
+        lp._player_sample(_one(player_hilt), _one(player_tip))
         if pose is not None:
             p, r = (np.asarray(a, dtype=np.float64) for a in pose)
             if p.shape != lp.pos.shape[2:] or r.shape != (lp.spec.joints, 4):
                 raise ValueError(f"pose must be positions {lp.pos.shape[2:]} and rotations ({lp.spec.joints}, 4)")
-            if np.isfinite(p).all() and np.isfinite(r).all():
-                lp.pos = np.concatenate([lp.pos[:, 1:], p[None, None]], 1)
-                lp.last_rot = r[None].copy()
+            if not (np.isfinite(p).all() and np.isfinite(r).all()):
+                p, r = lp.pos[0, -1], lp.last_rot[0]   # a bad pose: the last one again, so both windows move
+            lp.pos = np.concatenate([lp.pos[:, 1:], p[None, None]], 1)
+            lp.last_rot = r[None].copy()
 
     @property
     def rejected(self) -> int:
