@@ -92,7 +92,8 @@ function syncForm() {
     const o = formOptions();
     app.hand = o.hand || 'right';
     desktop.configure({ hand: app.hand, heightCm: o.height_cm || 175, swordCm: app.swordCm });
-    setView(bot ? 'orbit' : 'first');
+    if (app.viewFor !== app.mode) setView(bot ? 'orbit' : 'first');   // only when the player kind changes
+    app.viewFor = app.mode;
   }
 }
 
@@ -133,7 +134,7 @@ function connect() {
     onReady: (msg) => onReady(conn, msg),
     onFrame: (msg, now) => onFrame(conn, msg, now),
     onEnd: (msg) => onEnd(conn, msg),
-    onError: (msg) => onServerError(msg),
+    onError: (msg) => { if (conn === app.conn) onServerError(msg); },   // a replaced connection's is stale
     onIgnored: () => { debug.ignored++; },
   });
   app.conn = conn;
@@ -407,7 +408,9 @@ async function setupVR() {
   document.body.appendChild(VRButton.createButton(arena.renderer));
   arena.renderer.xr.addEventListener('sessionstart', () => {
     app.trackPauseUntil = performance.now() + 300;
-    arena.player.firstPerson = true;
+    // in VR a person sees through their own eyes; a watched bot keeps its drawn body
+    arena.player.firstPerson = app.mode === 'human';
+    ui.view.textContent = 'VR';
     hud.log('VR session started', null, 'ev-info');
   });
   arena.renderer.xr.addEventListener('sessionend', () => {
