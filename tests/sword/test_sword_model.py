@@ -306,3 +306,21 @@ def test_a_take_at_another_rate_is_refused_by_training_and_rollout(toy_takes, tm
                     tmp_path / "r")
     with pytest.raises(ValueError, match="is at 60 fps"):
         rollout(None, [fast])
+
+
+def test_the_animator_says_at_construction_what_cannot_drive_it(toy_takes):
+    """A model file's runtime that is not a defence model is refused when the animator is
+    built (it failed on every step instead); a scripted model without a header is not checked."""
+    from gfnn.io.examples import example_predictor
+    from gfnn.runtime import RuntimeModel
+    from gfnn.sword.runtime import SwordAnimator
+
+    tk = toy_takes[0]
+    with pytest.raises(ValueError, match="not a defence model"):
+        SwordAnimator(RuntimeModel.from_predictor(example_predictor("mlp")), tk.skeleton.names, tk.positions[:7])
+
+    class Scripted:
+        def predict(self, x):
+            return np.zeros((x.shape[0], 300), np.float32)
+
+    SwordAnimator(Scripted(), tk.skeleton.names, tk.positions[:7])

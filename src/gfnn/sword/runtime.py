@@ -162,6 +162,8 @@ class SwordAnimator:
 
     def __init__(self, model, skeleton_names, init_positions, spec: SwordSpec = SwordSpec(), blend: float = 0.5,
                  max_abs_cm: float = 1000.0, rest_hilt=REST_HILT, rest_tip=REST_TIP):
+        if hasattr(model, "header"):   # a model file's runtime: say now what cannot drive this character
+            check_sword_runtime(model, spec, list(skeleton_names))
         self._loop = _Loop(model, skeleton_names, np.asarray(init_positions)[None], spec, blend, max_abs_cm,
                            rest_hilt, rest_tip)
 
