@@ -146,10 +146,11 @@ def train_gesture(train_recs: list[Recording], val_recs: list[Recording] | None 
                 "seam_fraction": seam_fraction(frames),
                 "train_frames": int(len(frames)), "class_counts": counts.tolist(),
                 "class_weights": weights.tolist(), **(meta or {})}
+        from gfnn.io.modelfile import model_paths
         from gfnn.train.ddp import is_main
 
         if is_main():   # under torchrun only rank 0 writes
             path = save_gesture_model(Path(out_dir) / "model", config, net_tensors(net), info)
         else:
-            path = Path(out_dir) / "model.json"
+            path = model_paths(Path(out_dir) / "model")[0]
     return net, result, path

@@ -349,7 +349,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
     """
     import torch
 
-    from gfnn.io import save_model
+    from gfnn.io import model_paths, save_model
     from gfnn.nn.predictor import Predictor
     from gfnn.train import train
 
@@ -383,7 +383,7 @@ def train_locomotion(cfg: LocomotionTrainConfig, out_dir: str | os.PathLike, res
     from gfnn.train.ddp import is_main
 
     main = is_main()   # under torchrun every rank gets here; only rank 0 writes (it holds the history)
-    model_path = save_model(out / "model", pred) if main else out / "model.json"
+    model_path = save_model(out / "model", pred) if main else model_paths(out / "model")[0]
     params = int(sum(p.numel() for p in model.parameters()))
     run = {
         "config": cfg.to_dict(), "model_file": str(model_path), "parameters": params,
@@ -431,7 +431,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
     """
     import torch
 
-    from gfnn.io import save_model
+    from gfnn.io import model_paths, save_model
     from gfnn.locomotion.ensemble import SeedEnsemble, ensemble_l2, ensemble_loss
     from gfnn.train.ddp import is_main
     from gfnn.nn.predictor import Predictor
@@ -468,7 +468,7 @@ def train_seeds(cfg: LocomotionTrainConfig, seeds, out_dir: str | os.PathLike, r
         pred = Predictor(member, ins, outs, prep["gamma_fn"] if cfg.model == "gfnn" else None,
                          input_layout(spec), output_layout(spec), meta=meta)
         sd = out / f"seed{s}"
-        path = save_model(sd / "model", pred) if is_main() else sd / "model.json"   # rank 0 writes
+        path = save_model(sd / "model", pred) if is_main() else model_paths(sd / "model")[0]   # rank 0 writes
         val_i = None
         if val is not None:
             with torch.no_grad():

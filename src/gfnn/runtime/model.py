@@ -218,11 +218,14 @@ class RuntimeModel:
         if x.shape[0] == 0:   # no character this frame: nothing to run (the kernels assume rows)
             return np.zeros((0, self.out_features), np.float32)
         with np.errstate(over="ignore", invalid="ignore"):
-            over = ~np.isfinite(self.input_stats.apply(x)) & np.isfinite(x)
+            x_norm = self.input_stats.apply(x)
+        over = ~np.isfinite(x_norm) & np.isfinite(x)
         if over.any():   # finite but beyond float32 once normalised: as invalid as a NaN
             x = np.where(over, np.float32(np.nan), x)
-        x, gamma = self._guard.check(x, gamma)
-        x_norm = self.input_stats.apply(x)
+        checked, gamma = self._guard.check(x, gamma)
+        if checked is not x or over.any():   # rows were replaced: normalise what is run
+            x_norm = self.input_stats.apply(checked)
+        x = checked
         idx, w = self.expert_weights(x, x_norm, gamma)
         y = self.output_stats.invert(self.predict_normalized(x_norm, idx, w))
         return y[0] if single else y

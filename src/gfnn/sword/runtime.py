@@ -140,16 +140,6 @@ def check_sword_runtime(rt, spec: SwordSpec = SwordSpec(), joints=None) -> None:
                          "model file; this one expects gamma from outside (train one with `gfnn sword train`)")
 
 
-
-def _one(a):
-    """One character's tracked point as a batch of one; None (a dropped sample) stays None."""
-    if a is None:
-        return None
-    try:
-        return np.asarray(a, dtype=np.float64)[None]
-    except (TypeError, ValueError):
-        return None
-
 class SwordAnimator:
     """Streaming defence animation of one character.
 
@@ -169,7 +159,7 @@ class SwordAnimator:
 
     def step(self, player_hilt, player_tip) -> tuple[np.ndarray, np.ndarray]:
         """Take the player's sword at ``t`` and return the character's pose at ``t + 1``."""
-        p, r = self._loop.step(_one(player_hilt), _one(player_tip))
+        p, r = self._loop.step(player_hilt, player_tip)   # _as_points makes them (1, 3) or missing
         return p[0], r[0]
 
     def observe(self, player_hilt, player_tip, pose=None) -> None:
@@ -179,7 +169,7 @@ class SwordAnimator:
         only the player's history moves (priming before the first shown pose); a non-finite
         pose counts as the last one shown again."""
         lp = self._loop
-        lp._player_sample(_one(player_hilt), _one(player_tip))
+        lp._player_sample(player_hilt, player_tip)
         if pose is not None:
             p, r = (np.asarray(a, dtype=np.float64) for a in pose)
             if p.shape != lp.pos.shape[2:] or r.shape != (lp.spec.joints, 4):

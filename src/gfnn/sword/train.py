@@ -127,7 +127,7 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
     (``resume=True`` continues bit-identically)."""
     import torch
 
-    from gfnn.io import save_model
+    from gfnn.io import model_paths, save_model
     from gfnn.nn.predictor import Predictor
     from gfnn.runtime.normalize import compute_stats
     from gfnn.train import train
@@ -169,7 +169,7 @@ def train_sword(cfg: SwordTrainConfig, train_takes: list[SwordTake], out_dir: st
     from gfnn.train.ddp import is_main
 
     main = is_main()   # under torchrun only rank 0 writes (it holds the loss history)
-    model_path = save_model(out / "model", pred) if main else out / "model.json"
+    model_path = save_model(out / "model", pred) if main else model_paths(out / "model")[0]
     run = {"config": cfg.to_dict(), "spec": spec.to_dict(), "model_file": str(model_path),
            "parameters": int(sum(p.numel() for p in model.parameters())), "steps": result.step,
            "start_step": result.start_step, "loss": result.loss, "val_loss": result.val_loss,

@@ -105,8 +105,6 @@ def _prune(ckdir: Path, keep: int, current: int) -> None:
     older = sorted(s for s in found if s <= current)
     drop = [s for s in found if s > current] + (older[:-keep] if keep > 0 else [])
     for s in drop:
-        if s == current:
-            continue
         for suffix in (".safetensors", ".json"):
             try:
                 (ckdir / f"{_name(s)}{suffix}").unlink()

@@ -532,7 +532,7 @@ def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks,
                 where = (f"; {last_ckpt.name} holds the weights of the last checkpoint before it "
                          f"(gfnn.train.restore_model)" if last_ckpt is not None else "")
                 what = f"training loss is {lval}" if not math.isfinite(lval) else (
-                    f"the gradient is not finite (norm {float(gnorm) if gnorm is not None else 'nan'}, loss {lval})"
+                    f"the gradient is not finite (norm {float(gnorm)}, loss {lval})"
                     if gnorm is not None else f"training loss is {lval} on another rank")
                 raise FloatingPointError(f"{what} at step {step + 1}: the data are finite (checked), so the "
                                          f"optimisation diverged (try a lower lr, or grad_clip); the model holds the "

@@ -43,6 +43,8 @@ const app = {
   lastNow: null,
   lastEnd: '',          // status note about the previous fight
   pending: null,        // the options of a start sent and not yet answered (ready or error)
+  starting: false,      // between a submit and its start message (connecting)
+  viewFor: null,        // the player kind the view was last chosen for
   trackPauseUntil: 0,   // entering or leaving VR: devices sent as untracked until then (ms)
 };
 
