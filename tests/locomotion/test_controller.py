@@ -133,6 +133,39 @@ def test_divergence_is_detected_reported_and_never_leaks(tiny_runtime, junk, rea
             c2.rollout(Stick(0.0, 100.0), 10)
 
 
+def _set_block(name, value):
+    """Junk that sets one output block (the rest stays the model's sane output)."""
+    from gfnn.locomotion.features import output_layout
+
+    sl = output_layout().slice(name)
+
+    def junk(y):
+        y = np.array(y, copy=True)
+        y[..., sl] = value
+        return y
+    return junk
+
+
+@pytest.mark.parametrize("field,block,value,reason", [("diverge_turn_rate", "root_turn", 1.0, "turn_rate"),
+                                                      ("diverge_future_cm", "traj_pos", 5e3, "future")])
+def test_opt_in_turn_and_future_bounds(tiny_runtime, field, block, value, reason):
+    """Finite garbage in the turn or the predicted future passes the default check (the
+    protocol's setting: the bounds are off) and is rejected when its bound is set."""
+    rt, _ = tiny_runtime
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        off = Controller(Exploding(rt, 4, _set_block(block, value), until=6))
+        off.rollout(Stick(0.0, 100.0), 6)
+        on = Controller(Exploding(rt, 4, _set_block(block, value), until=6),
+                        config=ControllerConfig(**{field: {"diverge_turn_rate": 4 * math.pi,
+                                                           "diverge_future_cm": 1000.0}[field]}))
+        frames = on.rollout(Stick(0.0, 100.0), 6)
+    assert reason not in off.report.reasons
+    assert on.report.reasons.get(reason) == 2 and on.report.first_divergence == 4, on.report.reasons
+    _assert_finite(frames)
+    assert [f.diverged for f in frames] == [False] * 4 + [True] * 2
+
+
 def test_recovery_after_consecutive_rejections(tiny_runtime):
     rt, _ = tiny_runtime
     m = Exploding(rt, 5, lambda y: np.full_like(y, np.nan), until=25)
@@ -559,7 +592,8 @@ def test_a_gamma_that_reads_the_normalised_input_drives_the_controller(tiny_runt
 
 @pytest.mark.parametrize("field,value", [("blend_pos", -1.0), ("control_tau_s", float("nan")), ("max_speed", 0.0),
                                          ("diverge_bone_ratio", (2.0, 3.0)), ("recover_after", -1),
-                                         ("recover_after", 1.5), ("diverge_root_speed", True)])
+                                         ("recover_after", 1.5), ("diverge_root_speed", True),
+                                         ("diverge_turn_rate", 0.0), ("diverge_future_cm", float("nan"))])
 def test_controller_config_refuses_values_that_break_every_frame(field, value):
     """A negative blend exponent made the blend's last weight -inf and every input NaN for good;
     these fields were not checked."""

@@ -28,7 +28,10 @@ Divergence: a frame whose output is non-finite, moves the root faster than
 ``diverge_root_speed``, puts a joint farther than ``diverge_joint_radius`` from the root or
 whose *median* bone-length ratio (predicted / rest) leaves ``diverge_bone_ratio`` (the
 skeleton collapsing or inflating; single-bone drift is a quality measure, not divergence)
-is *rejected*: the previous pose is emitted again (never a NaN pose), the event is counted
+is *rejected* (so is one that turns the root faster than ``diverge_turn_rate`` or predicts a
+future sample farther than ``diverge_future_cm`` from the root, two bounds that are off by
+default and in the evaluation protocol: finite garbage there otherwise shows up a frame
+later, as a normalisation overflow of the next input): the previous pose is emitted again (never a NaN pose), the event is counted
 in :attr:`Controller.report` and, with ``on_divergence="raise"``, :class:`DivergenceError`
 is raised instead. After ``recover_after`` consecutive rejected frames the pose and the
 predicted trajectory are re-initialised from the start pose at the current root and yaw
@@ -108,6 +111,8 @@ class ControllerConfig:
     diverge_root_speed: float = 1000.0    # cm/s
     diverge_joint_radius: float = 300.0   # cm from the root
     diverge_bone_ratio: tuple[float, float] = (0.5, 2.0)   # bounds of the median ratio
+    diverge_turn_rate: float = math.inf   # rad/s of the predicted root turn (inf: off, the protocol's setting)
+    diverge_future_cm: float = math.inf   # cm from the root to the farthest predicted future sample (inf: off)
     on_divergence: str = "hold"           # "hold" (emit the last good pose) or "raise"
     recover_after: int = 12               # consecutive rejections before a pose reset (0: never)
     limit_turn: bool = False              # turn the requested direction at most at the data's rate
@@ -132,6 +137,10 @@ class ControllerConfig:
             low_ok = v >= 0.0 if zero_ok else v > 0.0
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and low_ok):
                 raise ValueError(f"{f} must be a finite number {'>= 0' if zero_ok else '> 0'}, got {v!r}")
+        for f in ("diverge_turn_rate", "diverge_future_cm"):   # opt-in bounds: inf (off) or a positive number
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or v <= 0.0:
+                raise ValueError(f"{f} must be a number > 0 (inf: off), got {v!r}")
         lo, hi = (tuple(self.diverge_bone_ratio) + (None, None))[:2]
         if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and 0.0 <= lo < 1.0 < hi
                 and math.isfinite(hi)) or len(tuple(self.diverge_bone_ratio)) != 2:
@@ -509,10 +518,14 @@ class Controller:
         jv = world_to_char(self.joint_vel, self.yaw)
         return pack_input(tp, td, jp, jv)
 
-    def _check(self, root_new, pos, rot) -> str | None:
+    def _check(self, root_new, pos, rot, turn: float = 0.0, future=None) -> str | None:
         cfg = self.config
         if not (np.isfinite(root_new).all() and np.isfinite(pos).all() and np.isfinite(rot).all()):
             return "non_finite"
+        if abs(turn) * self.spec.fps > cfg.diverge_turn_rate:
+            return "turn_rate"
+        if future is not None and len(future) and np.linalg.norm(future, axis=-1).max() > cfg.diverge_future_cm:
+            return "future"
         if np.linalg.norm(root_new - self.root) * self.spec.fps > cfg.diverge_root_speed:
             return "root_speed"
         if np.linalg.norm(pos - root_new, axis=1).max() > cfg.diverge_joint_radius:
@@ -570,7 +583,7 @@ class Controller:
             with np.errstate(all="ignore"):
                 qc = Q.q_from_6d(out["joint_rot"])
             rot = Q.qmul(yaw_quat(yaw_new)[None], qc)
-            reason = self._check(root_new, pos, rot)
+            reason = self._check(root_new, pos, rot, float(out["root_turn"]), out["traj_pos"])
         diverged = reason is not None
         if diverged:
             self.report.rejected += 1
