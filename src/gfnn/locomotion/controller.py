@@ -30,8 +30,8 @@ whose *median* bone-length ratio (predicted / rest) leaves ``diverge_bone_ratio`
 skeleton collapsing or inflating; single-bone drift is a quality measure, not divergence)
 is *rejected* (so is one that turns the root faster than ``diverge_turn_rate`` or predicts a
 future sample farther than ``diverge_future_cm`` from the root, two bounds that are off by
-default and in the evaluation protocol: finite garbage there otherwise shows up a frame
-later, as a normalisation overflow of the next input): the previous pose is emitted again (never a NaN pose), the event is counted
+default and in the evaluation protocol: without them finite garbage there is caught only
+when it leads to a rejected frame later): the previous pose is emitted again (never a NaN pose), the event is counted
 in :attr:`Controller.report` and, with ``on_divergence="raise"``, :class:`DivergenceError`
 is raised instead. After ``recover_after`` consecutive rejected frames the pose and the
 predicted trajectory are re-initialised from the start pose at the current root and yaw
