@@ -98,6 +98,16 @@ class DivergenceError(RuntimeError):
     """The rollout diverged (``on_divergence="raise"``)."""
 
 
+#: the number fields :class:`ControllerConfig` checks: name -> (0 allowed, inf allowed)
+_NUMBER_FIELDS: dict[str, tuple[bool, bool]] = {
+    "control_tau_s": (True, False), "blend_pos": (True, False), "blend_dir": (True, False),   # 0: no smoothing/blend
+    "max_speed": (False, False), "max_abs_direction": (False, False), "diverge_root_speed": (False, False),
+    "diverge_joint_radius": (False, False), "turn_margin": (False, False), "accel_margin": (False, False),
+    "diverge_turn_rate": (False, True), "diverge_future_cm": (False, True),   # opt-in bounds: inf is off
+    "start_assist": (True, False), "start_assist_s": (True, False), "still_speed": (True, False),
+}
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Runtime settings (fixed in ``docs/results/locomotion_protocol.md`` §5)."""
@@ -130,17 +140,13 @@ class ControllerConfig:
         if not 0.0 <= self.joint_blend <= 1.0:
             raise ValueError(f"joint_blend must be in [0, 1], got {self.joint_blend}")
         # a negative blend exponent makes the last weight -inf and every input NaN, for good
-        for f in ("control_tau_s", "blend_pos", "blend_dir", "max_speed", "max_abs_direction", "diverge_root_speed",
-                  "diverge_joint_radius", "turn_margin", "accel_margin"):
+        for f, (zero_ok, inf_ok) in _NUMBER_FIELDS.items():
             v = getattr(self, f)
-            zero_ok = f in ("control_tau_s", "blend_pos", "blend_dir")   # 0: no smoothing / no blend
-            low_ok = v >= 0.0 if zero_ok else v > 0.0
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and low_ok):
-                raise ValueError(f"{f} must be a finite number {'>= 0' if zero_ok else '> 0'}, got {v!r}")
-        for f in ("diverge_turn_rate", "diverge_future_cm"):   # opt-in bounds: inf (off) or a positive number
-            v = getattr(self, f)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or v <= 0.0:
-                raise ValueError(f"{f} must be a number > 0 (inf: off), got {v!r}")
+            ok = (not isinstance(v, bool) and isinstance(v, (int, float)) and not math.isnan(v)
+                  and (v >= 0.0 if zero_ok else v > 0.0) and (inf_ok or math.isfinite(v)))
+            if not ok:
+                raise ValueError(f"{f} must be a {'' if inf_ok else 'finite '}number {'>= 0' if zero_ok else '> 0'}"
+                                 f"{' (inf: off)' if inf_ok else ''}, got {v!r}")
         lo, hi = (tuple(self.diverge_bone_ratio) + (None, None))[:2]
         if not (isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and 0.0 <= lo < 1.0 < hi
                 and math.isfinite(hi)) or len(tuple(self.diverge_bone_ratio)) != 2:
@@ -148,10 +154,6 @@ class ControllerConfig:
                              f"{self.diverge_bone_ratio!r}")
         if isinstance(self.recover_after, bool) or not isinstance(self.recover_after, int) or self.recover_after < 0:
             raise ValueError(f"recover_after must be a whole number >= 0 (0: never), got {self.recover_after!r}")
-        for f in ("start_assist", "start_assist_s", "still_speed"):
-            v = getattr(self, f)
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{f} must be a finite number >= 0, got {v!r}")
         if self.start_assist:
             if not self.still_speed < self.start_assist <= self.max_speed:
                 raise ValueError(f"start_assist ({self.start_assist:g} cm/s) must be 0 (off) or exceed the still "
