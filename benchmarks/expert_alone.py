@@ -1,6 +1,7 @@
 """Each expert of a trained GFNN run alone on the training inputs: its weights' and biases' shares.
 
     .venv/bin/python benchmarks/expert_alone.py RUN_DIR [RUN_DIR ...] [--every 20]
+    .venv/bin/python benchmarks/expert_alone.py --page-only   # figure and page again from the committed JSON
 
 A GFNN's grid coordinate at a knot gives that knot's expert the whole blend (Catmull-Rom and
 linear weights interpolate: eq. 3.6-3.7 are one-hot at the knots), so "gamma at the knot" is
@@ -14,14 +15,15 @@ thesis's L2 term as we read it; docs/training.md "Biases"), so whether the outsi
 the rarely weighted corner experts come from their weights or their biases decides whether a
 weights-only penalty aims at the right part (benchmarks/locomotion_discussion.md, "What drives
 the corner experts' outputs"). Writes benchmarks/results/expert_alone.json (one entry per run,
-merged with the entries already there) and docs/results/expert_alone.md. No thesis number:
-the analysis is ours.
+merged with the entries already there), docs/results/expert_alone.png (the output layer's two
+grids per run) and docs/results/expert_alone.md. No thesis number: the analysis is ours.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +34,12 @@ from gfnn.io.modelfile import read_model_file
 from gfnn.runtime.kernel import activate
 from gfnn.runtime.normalize import NormStats
 
+JSON = RESULTS / "expert_alone.json"
 PAGE = ROOT / "docs" / "results" / "expert_alone.md"
+FIGURE = ROOT / "docs" / "results" / "expert_alone.png"
+#: the locomotion 3x3 grid's knots, as the page names them
+DIRECTION = ("0: A = -pi", "1: straight", "2: A = +pi")
+SPEED = ("0: standing", "1: VMax / 2", "2: VMax")
 
 
 def expert_alone(header: dict, arrays: dict, x: np.ndarray) -> dict:
@@ -84,6 +91,59 @@ def _grid_table(vals: np.ndarray, sizes, fmt: str) -> list[str]:
     return lines
 
 
+def _drawn_runs(res: dict) -> list[tuple[str, dict]]:
+    """The runs the figure draws: those on a 2-D grid, in the page's order."""
+    return [(k, r) for k, r in sorted(res["runs"].items()) if len(r["grid_sizes"]) == 2]
+
+
+def figure(res: dict, path: Path = FIGURE) -> Path | None:
+    """One row per run (2-D grids only), the output layer's rms of ``h W_e`` and of ``b_e`` as
+    heatmaps over the grid, cell values written in, one log colour scale for every panel (the
+    weights' part spans 0.1-100, the bias 0.1-1.5: one scale shows which of the two is large).
+    None (nothing written) when no run has a 2-D grid."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    from gfnn.fsutil import save_figure
+
+    runs = _drawn_runs(res)
+    if not runs:
+        return None
+    grids = [(np.asarray(r["rms_wh"])[-1], np.asarray(r["rms_b"])[-1]) for _, r in runs]
+    vals = np.concatenate([np.concatenate(g) for g in grids])
+    pos = vals[vals > 0]
+    norm = LogNorm(vmin=float(pos.min()) if len(pos) else 1e-3, vmax=float(max(vals.max(), 1e-3)))
+    fig = plt.figure(figsize=(7.4, 2.9 * len(runs) + 0.4), layout="constrained")
+    rows = fig.subfigures(len(runs), 1, squeeze=False)[:, 0]
+    cmap = plt.get_cmap("viridis")
+    for sub, (label, r), grid in zip(rows, runs, grids):
+        sizes = tuple(r["grid_sizes"])
+        locomotion = sizes == (3, 3)
+        axes = sub.subplots(1, 2)
+        for ax, v, what in zip(axes, grid, ("rms(h W_e): the weights' part", "rms(b_e): the bias")):
+            g = v.reshape(sizes)
+            im = ax.imshow(np.maximum(g, norm.vmin), cmap=cmap, norm=norm)
+            for i in range(sizes[0]):
+                for j in range(sizes[1]):
+                    shade = cmap(norm(max(g[i, j], norm.vmin)))
+                    light = 0.299 * shade[0] + 0.587 * shade[1] + 0.114 * shade[2] > 0.5
+                    ax.text(j, i, f"{g[i, j]:.2f}", ha="center", va="center", fontsize=8,
+                            color="black" if light else "white")
+            ax.set_xticks(range(sizes[1]), SPEED if locomotion else range(sizes[1]), fontsize=7)
+            ax.set_yticks(range(sizes[0]), DIRECTION if locomotion else range(sizes[0]), fontsize=7)
+            ax.set_xlabel("axis 1 (speed)", fontsize=8)
+            ax.set_title(what, fontsize=9)
+        axes[0].set_ylabel("axis 0 (direction)", fontsize=8)
+        sub.colorbar(im, ax=axes, shrink=0.85, label="rms (log scale)")
+        sub.suptitle(f"{label} ({r['frames']} frames)", fontsize=10, fontweight="bold")
+    fig.suptitle("Output layer, each expert alone on its run's training inputs\n"
+                 "(normalised output units; one log colour scale for every panel)", fontsize=9)
+    return save_figure(fig, path, dpi=100)
+
+
 def page(res: dict) -> str:
     out = ["# Each expert alone: weights' and biases' shares of its output", "",
            "Made by `.venv/bin/python benchmarks/expert_alone.py RUN_DIR ...` (method: the",
@@ -95,6 +155,8 @@ def page(res: dict) -> str:
            "No thesis number: the analysis is ours. Reading: the results page for locomotion,",
            "[\"What drives the corner experts' outputs\"](locomotion.md) (from",
            "`benchmarks/locomotion_discussion.md`).", ""]
+    if _drawn_runs(res):
+        out += [f"![Output layer per expert, rms(h W_e) and rms(b_e) on the grid, one row per run]({FIGURE.name})", ""]
     for label, r in sorted(res["runs"].items()):
         sizes = tuple(r["grid_sizes"])
         if len(sizes) != 2:
@@ -112,14 +174,34 @@ def page(res: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-def main() -> None:
+def write_page(res: dict) -> None:
+    """The figure, then the page that links it."""
+    from gfnn.fsutil import atomic_write_text
+
+    figure(res, FIGURE)
+    atomic_write_text(PAGE, page(res))
+
+
+def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("runs", nargs="+", type=Path, help="run folders holding model.json and data.npz")
+    ap.add_argument("runs", nargs="*", type=Path, help="run folders holding model.json and data.npz")
     ap.add_argument("--every", type=int, default=20, help="use every N-th training input")
-    args = ap.parse_args()
+    ap.add_argument("--page-only", action="store_true",
+                    help="figure and page again from the committed JSON (no runs read, the JSON untouched)")
+    args = ap.parse_args(argv)
+    if args.page_only:
+        if args.runs:
+            ap.error("--page-only reads no run folders: give either RUN_DIRs or --page-only")
+        if not JSON.is_file():
+            raise SystemExit(f"{JSON}: no results to rebuild from (run the analysis on a run folder first)")
+        write_page(json.loads(JSON.read_text()))
+        print(f"wrote {os.path.relpath(FIGURE, ROOT)} and {os.path.relpath(PAGE, ROOT)} from {os.path.relpath(JSON, ROOT)}")
+        return
+    if not args.runs:
+        ap.error("give at least one RUN_DIR (or --page-only to rebuild the figure and page from the JSON)")
     if args.every < 1:
         raise SystemExit("--every must be >= 1")
-    path = RESULTS / "expert_alone.json"
+    path = JSON
     res = json.loads(path.read_text()) if path.exists() else {"runs": {}}
     meta = metadata()
     res["meta"], res["every"] = meta, args.every
@@ -136,8 +218,8 @@ def main() -> None:
         res["runs"][run_label(run)] = r
         print(run_label(run), "output rms(hW):", np.round(np.asarray(r["rms_wh"][-1]), 2).tolist())
     write_json(path, res)
-    PAGE.write_text(page(res))
-    print(f"wrote {path.relative_to(ROOT)} and {PAGE.relative_to(ROOT)}")
+    write_page(res)
+    print(f"wrote {os.path.relpath(path, ROOT)}, {os.path.relpath(FIGURE, ROOT)} and {os.path.relpath(PAGE, ROOT)}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Several seeds in one process: S models stepped one after another vs one ``torch.func.vmap`` step.
 
     .venv/bin/python benchmarks/multiseed.py [--rounds 9] [--inner 3] [--seeds 3 6] [--threads 1]
+    .venv/bin/python benchmarks/multiseed.py --page-only   # figure and page again from the committed JSON
 
 Issue 5's compute plan suggests training several seeds of a locomotion entry in one process
 (e.g. with ``torch.func``). This measures what that buys on the CPU before anything is built on
@@ -21,15 +22,18 @@ backward + fused Adam step of one model on its own batch.
 Both variants run on the trainer's memory setting (:func:`gfnn.train.memory.retain_freed_memory`).
 Rounds alternate the variants; the reported number is the median of per-round ratios
 (sequential / vmap time per seed-step, > 1 means vmap is faster) with a bootstrap 95 % CI.
-Writes benchmarks/results/multiseed.json and docs/results/multiseed.md.
+Writes benchmarks/results/multiseed.json, docs/results/multiseed.png (the speed-ups with their
+CIs) and docs/results/multiseed.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -49,6 +53,10 @@ MODELS = {
 }
 #: grid coordinates per row a model reads besides x (0: none, MANN gates on x itself)
 GRID_DIMS = {"gfnn_cubic_3x3": 2, "mann8": 0}
+JSON = RESULTS / "multiseed.json"
+PAGE = ROOT / "docs" / "results" / "multiseed.md"
+FIGURE = ROOT / "docs" / "results" / "multiseed.png"
+DISCUSSION = ROOT / "benchmarks" / "multiseed_discussion.md"
 
 
 class _DenseMixtureRun(torch.nn.Module):
@@ -138,7 +146,15 @@ def main(argv=None) -> None:
     ap.add_argument("--inner", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=[3, 6])
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--page-only", action="store_true",
+                    help="figure and page again from the committed JSON (nothing timed, the JSON untouched)")
     a = ap.parse_args(argv)
+    if a.page_only:
+        if not JSON.is_file():
+            raise SystemExit(f"{JSON}: no results to rebuild from (run the benchmark first)")
+        write_page(json.loads(JSON.read_text()))
+        print(f"wrote {os.path.relpath(FIGURE, ROOT)} and {os.path.relpath(PAGE, ROOT)} from {os.path.relpath(JSON, ROOT)}")
+        return
     torch.set_num_threads(a.threads)
     retain_freed_memory()
     meta = metadata(seeds=[0])   # before the readings: its date and load average are the start's
@@ -162,19 +178,68 @@ def main(argv=None) -> None:
                   f"speed-up {r['ratio']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]", flush=True)
     meta["machine"]["load_avg_at_end"] = os.getloadavg()
     out = {"meta": meta, "rows": rows}
-    write_json(RESULTS / "multiseed.json", out)
+    write_json(JSON, out)
     write_page(out)
 
 
-def write_page(out: dict) -> None:
+def figure(out: dict, path: Path = FIGURE) -> Path:
+    """The speed-up (sequential / vmap per seed-step) of each (model, seeds) row: median of the
+    per-round ratios with its bootstrap 95 % CI (the JSON keeps no per-round times), and 1.0
+    (no gain) as a line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gfnn.fsutil import save_figure
+
+    rows = out["rows"]
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    seeds = sorted({r["seeds"] for r in rows})
+    colors = dict(zip(seeds, ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")))
+    w = 0.6 / max(len(seeds), 1)
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    for r in rows:
+        s = r["speedup_vmap"]
+        x = models.index(r["model"]) + (seeds.index(r["seeds"]) - (len(seeds) - 1) / 2) * w
+        lo, hi = s["ci95"]
+        ax.errorbar([x], [s["ratio"]], yerr=[[s["ratio"] - lo], [hi - s["ratio"]]], fmt="o", capsize=4,
+                    color=colors.get(r["seeds"], "k"),
+                    label=f"{r['seeds']} seeds in one step" if models.index(r["model"]) == 0 else None)
+        ax.annotate(f"{s['ratio']:.2f}", (x, s["ratio"]), xytext=(6, 0), textcoords="offset points",
+                    va="center", fontsize=8)
+    ax.axhline(1.0, color="k", ls=":", lw=1, label="1.0: no gain")
+    ax.set_xticks(range(len(models)), models)
+    ax.set_xlim(-0.5, len(models) - 0.5)
+    ax.set_ylabel("speed-up, sequential / vmap")
+    rounds = sorted({r["speedup_vmap"]["rounds"] for r in rows})
+    ax.set_title("vmap-stacked seeds vs one after another, per seed-step: median of per-round ratios,\n"
+                 f"95 % bootstrap CI ({', '.join(map(str, rounds))} rounds; "
+                 f"{out['meta']['machine']['torch_threads']} torch thread(s))", fontsize=9)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=100)
+
+
+def _load_text(mc: dict) -> str:
+    """The load averages of the "Made by" line. A run before the metadata was read ahead of the
+    rounds recorded one reading, taken after them, as both (all three averages identical)."""
+    start, end = mc["load_avg_at_start"], mc["load_avg_at_end"]
+    if list(start) == list(end):
+        return (f"load average {end[0]:.1f} at the end: this run read its metadata, date included, only after "
+                "the rounds, so the start's load is not recorded; fixed in the script since")
+    return f"load average {start[0]:.1f} at the start, {end[0]:.1f} at the end"
+
+
+def page(out: dict) -> str:
     m = out["meta"]
     mc = m["machine"]
     lines = [
         "# Several seeds in one process (`torch.func.vmap`) vs one after another",
         "",
         f"Made by `{m['command']}` at commit `{m['git_commit'][:7]}`{' (dirty tree)' if m['git_dirty'] else ''}, "
-        f"{m['date']}, on {mc['cpu']} ({mc['cores']} cores; load average {mc['load_avg_at_start'][0]:.1f} at the "
-        f"start, {mc['load_avg_at_end'][0]:.1f} at the end), torch {mc['torch']}, {mc['torch_threads']} torch thread(s).",
+        f"{m['date']}, on {mc['cpu']} ({mc['cores']} cores; {_load_text(mc)}), torch {mc['torch']}, "
+        f"{mc['torch_threads']} torch thread(s).",
         "",
         "Issue 5's compute plan suggests training several seeds in one process. Quadruped-size models "
         "(210 -> 512 -> 512 -> 351, batch 32 per seed, dropout 0.3, fused Adam, the trainer's memory setting); "
@@ -193,13 +258,17 @@ def write_page(out: dict) -> None:
             f"| {r['model']} | {r['seeds']} | {r['ms_per_seed_step']['sequential']:.1f} | "
             f"{r['ms_per_seed_step']['vmap']:.1f} | {s['ratio']:.2f} [{s['ci95'][0]:.2f}, {s['ci95'][1]:.2f}] "
             f"({s['rounds']} rounds) | {r['gradient_max_rel_diff']:.1e} |")
-    disc = ROOT / "benchmarks" / "multiseed_discussion.md"
-    lines += ["", "## Reading", "", disc.read_text().strip() if disc.exists() else "(no discussion yet)", ""]
-    page = ROOT / "docs" / "results" / "multiseed.md"
-    tmp = page.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(lines))
-    tmp.replace(page)
+    lines += ["", f"![speed-up of the vmap step per model and number of seeds, with 95 % CIs]({FIGURE.name})"]
+    lines += ["", "## Reading", "", DISCUSSION.read_text().strip() if DISCUSSION.exists() else "(no discussion yet)", ""]
+    return "\n".join(lines)
 
+
+def write_page(out: dict) -> None:
+    """The figure, then the page that links it (its "Reading" section is the discussion file)."""
+    from gfnn.fsutil import atomic_write_text
+
+    figure(out, FIGURE)
+    atomic_write_text(PAGE, page(out))
 
 if __name__ == "__main__":
     main()

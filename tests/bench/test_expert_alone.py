@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -53,3 +55,46 @@ def test_rejects_a_model_without_a_grid(ea, tmp_path):
     header, arrays = read_model_file(tmp_path / "mlp.json")
     with pytest.raises(ValueError, match="needs a GFNN"):
         ea.expert_alone(header, arrays, np.zeros((2, 3), np.float32))
+
+
+def _page_only_paths(mod, monkeypatch, tmp_path):
+    """The module's JSON, page and figure moved to ``tmp_path`` (a copy of the committed JSON),
+    so a test never rewrites the committed files."""
+    src = mod.JSON.read_bytes()
+    monkeypatch.setattr(mod, "JSON", tmp_path / mod.JSON.name)
+    monkeypatch.setattr(mod, "PAGE", tmp_path / mod.PAGE.name)
+    monkeypatch.setattr(mod, "FIGURE", tmp_path / mod.FIGURE.name)
+    mod.JSON.write_bytes(src)
+    return src
+
+
+def test_page_only_builds_figure_and_page_from_the_json(ea, monkeypatch, tmp_path):
+    committed = ea.PAGE.read_text()
+    src = _page_only_paths(ea, monkeypatch, tmp_path)
+    ea.main(["--page-only"])
+    png = tmp_path / "expert_alone.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000
+    text = (tmp_path / "expert_alone.md").read_text()
+    assert "](expert_alone.png)" in text.split("## ", 1)[0]   # linked above the first run's section
+    for label in json.loads(src)["runs"]:
+        assert f"## {label}" in text
+    assert ea.JSON.read_bytes() == src          # the JSON is read, never rewritten
+    assert text == committed                    # the committed page is what the JSON makes
+
+
+def test_runs_or_page_only_required(ea, monkeypatch, tmp_path, capsys):
+    _page_only_paths(ea, monkeypatch, tmp_path)
+    with pytest.raises(SystemExit) as e:
+        ea.main([])
+    assert e.value.code == 2 and "at least one RUN_DIR" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        ea.main(["--page-only", str(tmp_path)])
+    assert e.value.code == 2 and "reads no run folders" in capsys.readouterr().err
+    assert not (tmp_path / "expert_alone.md").exists()
+
+
+def test_no_figure_without_a_2d_grid(ea, tmp_path):
+    res = {"every": 20, "runs": {"x/one_axis/seed0": {"grid_sizes": [4], "rms_wh": [[1.0] * 4], "rms_b": [[1.0] * 4]}}}
+    assert ea.figure(res, tmp_path / "f.png") is None and not (tmp_path / "f.png").exists()
+    text = ea.page(res)
+    assert "(not a 2-D grid: see the JSON)" in text and "expert_alone.png" not in text

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 
@@ -35,3 +37,29 @@ def test_vmap_dropout_differs_per_seed(multiseed):
     step()
     g = next(iter(step.params.values())).grad
     assert not torch.allclose(g[0], g[1])
+
+
+def test_page_only_builds_figure_and_page_from_the_json(multiseed, monkeypatch, tmp_path):
+    committed = multiseed.PAGE.read_text()
+    src = multiseed.JSON.read_bytes()
+    for name in ("JSON", "PAGE", "FIGURE"):   # a copy in tmp_path: the committed files stay as they are
+        monkeypatch.setattr(multiseed, name, tmp_path / getattr(multiseed, name).name)
+    multiseed.JSON.write_bytes(src)
+    multiseed.main(["--page-only"])
+    png = tmp_path / "multiseed.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000
+    text = (tmp_path / "multiseed.md").read_text()
+    assert "](multiseed.png)" in text
+    for r in json.loads(src)["rows"]:
+        assert f"| {r['model']} | {r['seeds']} | " in text
+    # the "Reading" section is the discussion file, whole
+    assert "## Reading\n\n" + multiseed.DISCUSSION.read_text().strip() in text
+    assert multiseed.JSON.read_bytes() == src   # the JSON is read, never rewritten
+    assert text == committed                    # the committed page is what the JSON makes
+
+
+def test_load_text_marks_a_single_reading(multiseed):
+    one = {"load_avg_at_start": [1.7, 1.6, 1.1], "load_avg_at_end": [1.7, 1.6, 1.1]}
+    assert "start's load is not recorded" in multiseed._load_text(one)
+    two = {"load_avg_at_start": [0.5, 1.6, 1.1], "load_avg_at_end": [1.7, 1.6, 1.1]}
+    assert multiseed._load_text(two) == "load average 0.5 at the start, 1.7 at the end"
