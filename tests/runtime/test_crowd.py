@@ -57,10 +57,11 @@ def test_crowd_matches_per_character_calls_and_blocks():
 def test_row_guard_hold_and_raise():
     pred = example_predictor("cubic", grid=(3, 3))
     x = _inputs(pred, 4)
-    with pytest.raises(ValueError, match="row 2"):
+    with pytest.raises(ValueError, match="row 2") as err:
         bad = x.copy()
         bad[2, 1] = np.nan
         CrowdRuntime(pred).predict(bad)
+    assert "normalised" not in str(err.value)   # the crowd runtime does not check normalisation overflow
     rt = CrowdRuntime(pred, dtype="float32", on_invalid="hold")
     first = rt.predict(x)
     bad = x.copy()

@@ -137,7 +137,7 @@ def test_nonfinite_input_raise_and_hold():
     rt_s, hold_s = RuntimeModel.from_predictor(small), RuntimeModel.from_predictor(small, on_invalid="hold")
     huge = x.copy()
     huge[3, 0] = 3e38
-    with pytest.raises(ValueError, match=r"row 3 .*columns \[0\]"):
+    with pytest.raises(ValueError, match=r"row 3 .*columns \[0\]; or too large once normalised"):
         rt_s.predict(huge)
     hold_s.predict(x)
     y2 = hold_s.predict(huge)

@@ -18,10 +18,13 @@ ON_INVALID = ("raise", "hold")
 class RowGuard:
     """Per-row last-good-input memory for one runtime instance."""
 
-    def __init__(self, on_invalid: str = "raise"):
+    def __init__(self, on_invalid: str = "raise", overflow: bool = False):
+        """``overflow``: the caller also marks rows that overflow once normalised as not finite
+        (:class:`~gfnn.runtime.model.RuntimeModel` does), so the error says so."""
         if on_invalid not in ON_INVALID:
             raise ValueError(f"on_invalid must be one of {ON_INVALID}, got {on_invalid!r}")
         self.on_invalid = on_invalid
+        self.overflow = bool(overflow)
         self._x: np.ndarray | None = None
         self._g: np.ndarray | None = None
         self._has_g: np.ndarray | None = None  # rows whose remembered input came with a gamma
@@ -44,7 +47,8 @@ class RowGuard:
         if self.on_invalid == "raise" or self._x is None or self._x.shape[0] <= bad.max() or no_gamma:
             cols = np.flatnonzero(~np.isfinite(x[r])).tolist()
             what = f"x columns {cols}" if cols else "gamma"
-            raise ValueError(f"input row {r} is not finite ({what}; or too large once normalised); pass finite "
+            why = f"{what}; or too large once normalised" if self.overflow else what
+            raise ValueError(f"input row {r} is not finite ({why}); pass finite "
                              "input or use on_invalid='hold'"
                              + (" (no good input seen yet at that row)" if self.on_invalid == "hold" else ""))
         x = x.copy()

@@ -97,7 +97,7 @@ class RuntimeModel:
         n = len(cfg["hidden"]) + 1
         self.layers = [ExpertLayer(arrays[f"model.layers.{i}.weight"], arrays[f"model.layers.{i}.bias"],
                                    layout, self.weights_dtype, corners) for i in range(n)]
-        self._guard = RowGuard(on_invalid)
+        self._guard = RowGuard(on_invalid, overflow=True)
 
     def _cells_fit(self, arrays: dict, cfg: dict) -> np.ndarray | None:
         """``layout="auto"``: a baked linear float32 grid takes the cells layout when its
