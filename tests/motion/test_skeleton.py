@@ -163,6 +163,12 @@ def test_frame_rates_are_bounded_where_clips_are_read_and_resampled(tmp_path):
     for bad in (0.5, 1e300, 1e-300, float("nan"), True, "fast"):
         with pytest.raises(ValueError, match=r"where: field"):
             check_fps(bad, "where", "field")
+
+    class LoaderError(ValueError):
+        pass
+
+    with pytest.raises(LoaderError, match=r"where: fps 0 is outside"):   # a loader's own error class
+        check_fps(0, "where", error=LoaderError)
     p = save_bvh(random_motion(T=4), tmp_path / "a.bvh")
     text = p.read_text()
     line = next(ln for ln in text.splitlines() if ln.startswith("Frame Time:"))

@@ -122,10 +122,7 @@ class Recording:
                                  f"[{self.labels.min()}, {self.labels.max()}]")
         if not np.all(np.isfinite(self.progress)) or self.progress.min() < 0 or self.progress.max() > 1:
             raise RecordingError(f"{where}: progress must be finite and in [0, 1]")
-        try:
-            self.fps = check_fps(self.fps, where)
-        except ValueError as exc:
-            raise RecordingError(str(exc)) from None
+        self.fps = check_fps(self.fps, where, error=RecordingError)
         finite = np.isfinite(self.positions).all(-1) & np.isfinite(self.rotations).all(-1)
         if self.valid is None:
             self.valid = finite

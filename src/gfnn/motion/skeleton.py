@@ -31,15 +31,16 @@ FPS_RANGE = (1.0, 10_000.0)
 MAX_RESAMPLED_FRAMES = 10_000_000
 
 
-def check_fps(fps, where: str, field: str = "fps") -> float:
-    """``fps`` as a float inside :data:`FPS_RANGE`, else ``ValueError`` naming ``where`` and ``field``."""
+def check_fps(fps, where: str, field: str = "fps", error: type[ValueError] = ValueError) -> float:
+    """``fps`` as a float inside :data:`FPS_RANGE`, else ``error`` (a loader's own ``ValueError``
+    subclass) naming ``where`` and ``field``."""
     lo, hi = FPS_RANGE
     try:
         v = float(fps)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: {field} must be a number, got {str(fps)[:40]!r}") from None
+        raise error(f"{where}: {field} must be a number, got {str(fps)[:40]!r}") from None
     if isinstance(fps, bool) or not (lo <= v <= hi):
-        raise ValueError(f"{where}: {field} {str(fps)[:40]} is outside [{lo:g}, {hi:g}] frames per second")
+        raise error(f"{where}: {field} {str(fps)[:40]} is outside [{lo:g}, {hi:g}] frames per second")
     return v
 
 # (left pattern, right pattern) pairs tried in order when pairing joint names

@@ -128,10 +128,7 @@ class SwordTake:
         if (self.player_valid & ~finite).any():
             f = int(np.flatnonzero(self.player_valid & ~finite)[0])
             raise SwordTakeError(f"{where}: player sword is not finite at frame {f} but marked valid")
-        try:
-            self.fps = check_fps(self.fps, where)
-        except ValueError as exc:
-            raise SwordTakeError(str(exc)) from None
+        self.fps = check_fps(self.fps, where, error=SwordTakeError)
         if self.kind not in KINDS:
             raise SwordTakeError(f"{where}: kind must be one of {KINDS}, got {self.kind!r}")
         strikes = []
