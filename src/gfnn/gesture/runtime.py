@@ -40,7 +40,7 @@ from gfnn.fsutil import atomic_write_bytes
 from gfnn.gesture.arch import ARCHITECTURES, layer_geometry, receptive_field
 from gfnn.gesture.body import TAU_THESIS, BodyFilter
 from gfnn.gesture.features import HAND, HEAD, IDENTITY, LAYOUT, features_from_body, hand_in_body
-from gfnn.io.modelfile import ModelFileError, model_file_of, model_paths, sha256_file
+from gfnn.io.modelfile import ModelFileError, check_dropout, model_file_of, model_paths, sha256_file
 from gfnn.runtime.normalize import MIN_STD
 
 FORMAT = "gfnn-gesture"
@@ -180,9 +180,7 @@ def load_gesture_model(path: str | os.PathLike, verify: bool = True) -> GestureM
         raise ModelFileError(jpath, "model.arch", f"must be one of {list(ARCHITECTURES)}, got {cfg.get('arch')!r}")
     if not (np.isfinite(cfg["clip"]) and 0 < cfg["clip"] <= float(np.finfo(np.float32).max)):
         raise ModelFileError(jpath, "model.clip", f"must be a positive float32 number, got {cfg['clip']!r}")
-    dropout = cfg.get("dropout", 0.0)
-    if isinstance(dropout, bool) or not isinstance(dropout, (int, float)) or not 0 <= dropout < 1:
-        raise ModelFileError(jpath, "model.dropout", f"must be a number in [0, 1), got {dropout!r}")
+    check_dropout(cfg, jpath)
     if cfg["in_features"] != LAYOUT.size:
         raise ModelFileError(jpath, "model.in_features", f"this runtime computes {LAYOUT.size} features, got {cfg['in_features']}")
     body = cfg.get("body", {})

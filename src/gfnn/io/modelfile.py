@@ -120,6 +120,15 @@ def _int_list(d, key, path, prefix, allow_empty=False):
     return v
 
 
+def check_dropout(cfg: dict, path) -> float:
+    """A model header's ``model.dropout`` (training only, default 0), else :class:`ModelFileError`:
+    a file that says NaN, 2 or ``true`` is not a model gfnn wrote."""
+    drop = cfg.get("dropout", 0.0)
+    if isinstance(drop, bool) or not isinstance(drop, (int, float)) or not 0.0 <= drop < 1.0:
+        raise ModelFileError(path, "model.dropout", f"must be a drop probability in [0, 1), got {str(drop)[:40]!r}")
+    return float(drop)
+
+
 def validate_header(h: Any, path) -> dict:
     """Check a parsed header's fields; return it. Raises :class:`ModelFileError`."""
     if not isinstance(h, dict):
@@ -146,9 +155,7 @@ def validate_header(h: Any, path) -> dict:
 
     if _req(cfg, "activation", str, path, "model.") not in ACTIVATIONS:
         raise ModelFileError(path, "model.activation", f"must be one of {list(ACTIVATIONS)}, got {cfg['activation']!r}")
-    drop = cfg.get("dropout", 0.0)   # training only, but a file that says NaN or 2 is not a model gfnn wrote
-    if isinstance(drop, bool) or not isinstance(drop, (int, float)) or not 0.0 <= drop < 1.0:
-        raise ModelFileError(path, "model.dropout", f"must be a drop probability in [0, 1), got {str(drop)[:40]!r}")
+    check_dropout(cfg, path)
     if kind == "gfnn":
         sizes = _int_list(cfg, "grid_sizes", path, "model.")
         if any(v < 1 for v in sizes):
