@@ -42,10 +42,11 @@ from gfnn.behaviour.directions import DISPLAY, LABELS
 
 ARCHS = ("dilated", "window", "frame")
 #: each architecture's figures, relative to docs/results (benchmarks/gesture.py's ``outputs``)
-FIG_DIRS = {"dilated": "gesture", "window": "gesture_arch/window", "frame": "gesture_arch/frame"}
-RUNS = {"dilated": ROOT / "runs" / "gesture_bench", "window": ROOT / "runs" / "gesture_bench_arch_window",
-        "frame": ROOT / "runs" / "gesture_bench_arch_frame"}
 PAGE = ROOT / "docs" / "results" / "gesture_arch.md"
+#: each architecture's figures (relative to the page) and runs, where benchmarks/gesture.py puts them
+FIG_DIRS = {a: gesture_bench.outputs("windup", a)["figs"].relative_to(PAGE.parent).as_posix()
+            for a in ("dilated", "window", "frame")}
+RUNS = {a: gesture_bench.outputs("windup", a)["runs"] for a in FIG_DIRS}
 DISCUSSION = ROOT / "benchmarks" / "gesture_arch_discussion.md"
 EPOCHS = 300
 SEEDS = (0, 1, 2)          # the amendment's training seeds, the same for every architecture
