@@ -145,10 +145,13 @@ def figure(res: dict, path: Path = FIGURE) -> Path | None:
 
 
 def page(res: dict) -> str:
+    everies = sorted({r.get("every", res["every"]) for r in res["runs"].values()} or {res["every"]})
+    mixed = len(everies) > 1   # runs made with different --every: each run's section says its own
+    every = "k-th, given per run" if mixed else f"{everies[0]}-th"
     out = ["# Each expert alone: weights' and biases' shares of its output", "",
            "Made by `.venv/bin/python benchmarks/expert_alone.py RUN_DIR ...` (method: the",
            "script's docstring). Per run, every expert is fed the run's training inputs (every",
-           f"{res['every']}-th) with the grid coordinate at its knot, where the blend is that expert",
+           f"{every}) with the grid coordinate at its knot, where the blend is that expert",
            "alone. The output layer is in normalised output units (the data's std is 1 per",
            "feature). The grids are 3x3 locomotion grids: axis 0 is the direction (0: A = -pi,",
            "1: straight ahead, 2: A = +pi), axis 1 the speed (0: standing, 1: VMax / 2, 2: VMax).",
@@ -165,7 +168,8 @@ def page(res: dict) -> str:
         wh, b = np.asarray(r["rms_wh"]), np.asarray(r["rms_b"])
         last = len(wh) - 1
         out += [f"## {label}", "",
-                f"{r['frames']} frames; made at commit `{r['git_commit'][:7]}`, {r['date']}.", "",
+                f"{r['frames']} frames" + (f" (every {r.get('every', res['every'])}-th)" if mixed else "")
+                + f"; made at commit `{r['git_commit'][:7]}`, {r['date']}.", "",
                 "Output layer, rms of `h W_e` (the weights' part):", "", *_grid_table(wh[last], sizes, ".2f"), "",
                 "Output layer, rms of `b_e` (the bias):", "", *_grid_table(b[last], sizes, ".2f"), "",
                 "Ratio rms(b) / rms(h W) per layer (input, hidden, output):", ""]
@@ -214,7 +218,7 @@ def main(argv=None) -> None:
                 raise SystemExit(f"{run / 'data.npz'}: no x_train array")
             x = d["x_train"][:: args.every]
         r = expert_alone(header, arrays, x)
-        r.update(git_commit=meta["git_commit"], date=meta["date"], command=meta["command"])
+        r.update(git_commit=meta["git_commit"], date=meta["date"], command=meta["command"], every=args.every)
         res["runs"][run_label(run)] = r
         print(run_label(run), "output rms(hW):", np.round(np.asarray(r["rms_wh"][-1]), 2).tolist())
     write_json(path, res)

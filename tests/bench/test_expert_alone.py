@@ -98,3 +98,15 @@ def test_no_figure_without_a_2d_grid(ea, tmp_path):
     assert ea.figure(res, tmp_path / "f.png") is None and not (tmp_path / "f.png").exists()
     text = ea.page(res)
     assert "(not a 2-D grid: see the JSON)" in text and "expert_alone.png" not in text
+
+
+def test_page_names_each_runs_every_when_they_differ(ea):
+    """The intro names one --every only when every run used it; otherwise each run's section
+    says its own (the JSON's top-level value is the last invocation's)."""
+    res = json.loads(ea.JSON.read_text())
+    assert all(r["every"] == 20 for r in res["runs"].values())
+    assert "\n20-th) with the grid coordinate" in ea.page(res) and "(every 20-th)" not in ea.page(res)
+    first = sorted(res["runs"])[0]
+    res["runs"][first]["every"] = 5
+    text = ea.page(res)
+    assert "\nk-th, given per run)" in text and "(every 5-th)" in text and text.count("(every 20-th)") == 2
