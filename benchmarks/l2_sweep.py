@@ -24,12 +24,13 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import torch
+
+from gfnn.provenance import git_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 LAMBDAS = (0.01, 1.0, 100.0)
@@ -56,14 +57,6 @@ def make_data(n_train: int, n_val: int, seed: int):
         return {"x": xn, "gamma": torch.sigmoid(xn), "y": ((b - ym) / ys).float()}
 
     return pack(xt, yt), pack(x[n_train:], y[n_train:])
-
-
-def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def run_one(reading: str, lam: float, biases: bool, data, val, args, seed: int) -> dict:
@@ -138,7 +131,7 @@ def main(argv=None) -> int:
     out = {
         "benchmark": "l2_sweep",
         "command": " ".join([".venv/bin/python", "benchmarks/l2_sweep.py", *(argv or sys.argv[1:])]),
-        "git_commit": git_commit(),
+        "git_commit": git_commit(ROOT),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
                     "cpus": os.cpu_count(), "torch": torch.__version__, "threads": 1},

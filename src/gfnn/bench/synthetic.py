@@ -21,7 +21,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from gfnn.fsutil import atomic_path, atomic_write_text
+from gfnn.provenance import cpu_name, git_commit  # git_commit: re-exported for the bench CLI and scripts
 from gfnn.bench.synth_problems import (
     PROBLEMS,
     Problem,
@@ -346,24 +346,9 @@ def _now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def git_commit(root: Path | str | None = None) -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                              check=True, timeout=10).stdout.strip()
-    except Exception:  # noqa: BLE001 - not a checkout
-        return "unknown"
-
-
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}; {os.cpu_count()} logical CPUs; {platform.system()} {platform.release()}; python {platform.python_version()}"
+    return (f"{cpu_name()}; {os.cpu_count()} logical CPUs; {platform.system()} {platform.release()}; "
+            f"python {platform.python_version()}")
 
 
 def _model_entry(pairs: list[tuple[dict, dict]]) -> dict:

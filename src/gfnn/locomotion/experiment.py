@@ -24,7 +24,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import time
 import warnings
 from dataclasses import dataclass, replace
@@ -37,6 +36,7 @@ from gfnn.fsutil import atomic_path
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
+from gfnn.provenance import git_commit
 
 __all__ = ["ENTRIES", "ENTRY_DERIVED", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups", "Busy", "job_status", "settings_needed",
@@ -186,11 +186,8 @@ def plan(datasets=("synthetic", "dog"), entries=None, seeds: dict | tuple | None
 
 
 def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
-                              text=True, timeout=10).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    """The commit of the checkout this module runs from (``"unknown"`` outside one)."""
+    return git_commit(Path(__file__).parent)
 
 
 class EvalSetting(NamedTuple):

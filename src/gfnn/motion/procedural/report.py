@@ -11,7 +11,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
-import subprocess
 import time
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from gfnn.motion.procedural import reference as REF
 from gfnn.motion.procedural.generator import GeneratorConfig, config_hash, generate, synthesize
 from gfnn.motion.procedural.program import steady_track
 from gfnn.motion.procedural.stats import GAIT_ORDER, clip_stats, params_dict, pooled_stats
+from gfnn.provenance import cpu_name, git_commit
 
 __all__ = ["write_report"]
 
@@ -34,15 +34,7 @@ def _machine() -> str:
     """The machine a report ran on (SPEC: every results JSON records it)."""
     import platform
 
-    return f"{platform.processor() or platform.machine()}; {os.cpu_count()} CPUs; {platform.platform()}"
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except Exception:  # noqa: BLE001 - no git is fine
-        return "unknown"
+    return f"{cpu_name()}; {os.cpu_count()} CPUs; {platform.platform()}"
 
 
 def _savefig(fig, path: Path) -> None:
@@ -409,7 +401,7 @@ def write_report(minutes: float = 25.0, seed: int = 0, docs: Path = Path("docs")
     ff, _ = _footfalls(cfg, img)
     imgs.insert(0, ff)
     extra = _poses(cfg, img, gif)
-    meta = {"command": "", "git_commit": _git_commit(),
+    meta = {"command": "", "git_commit": git_commit(Path(__file__).parent),
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "machine": _machine(), "seed": seed, "minutes": minutes, "fps": cfg.fps, "frames": m.num_frames,
             "config_hash": config_hash(cfg), "generation_s": gen_s}
