@@ -30,7 +30,7 @@ from pathlib import Path
 
 import torch
 
-from gfnn.provenance import git_commit
+from gfnn.provenance import cpu_name, git_commit
 
 ROOT = Path(__file__).resolve().parents[1]
 LAMBDAS = (0.01, 1.0, 100.0)
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
         "command": " ".join([".venv/bin/python", "benchmarks/l2_sweep.py", *(argv or sys.argv[1:])]),
         "git_commit": git_commit(ROOT),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+        "machine": {"platform": platform.platform(), "processor": cpu_name(),
                     "cpus": os.cpu_count(), "torch": torch.__version__, "threads": 1},
         "seeds": args.seeds,
         "problem": {"function": "ackley (eq. 3.15)", "region": [[-5, 5], [-5, 5]],

@@ -36,7 +36,7 @@ from gfnn.fsutil import atomic_path
 from gfnn.fsutil import json_clean as _clean
 from gfnn.fsutil import write_json as _write_json
 from gfnn.locomotion.train import LocomotionTrainConfig
-from gfnn.provenance import git_commit
+from gfnn.provenance import cpu_name, git_commit
 
 __all__ = ["ENTRIES", "ENTRY_DERIVED", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups", "Busy", "job_status", "settings_needed",
@@ -726,7 +726,7 @@ def aggregate(root: str | os.PathLike | None, datasets=("synthetic", "dog"), boo
     out: dict[str, Any] = {
         "protocol": "docs/results/locomotion_protocol.md", "git_commit": _git_commit(),
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
+        "machine": {"platform": platform.platform(), "processor": cpu_name(),
                     "cpus": os.cpu_count()},
         "thesis": {"table_4_2": THESIS_TABLE_4_2, "seeds": THESIS_SEEDS},
         "datasets": {},
