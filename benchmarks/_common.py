@@ -129,6 +129,16 @@ def stored_records(path: Path, field: str) -> tuple[dict, list]:
     return res, records
 
 
+def rebuild_page(json_path: Path, write, outputs, hint: str = "run the benchmark first") -> None:
+    """``--page-only``: ``write(results)`` from the committed JSON ``json_path`` (nothing is
+    recomputed and the JSON is not rewritten), then one line naming ``outputs`` (what ``write``
+    made); exits naming the file when there is no JSON yet (``hint``: how to make one)."""
+    if not json_path.is_file():
+        raise SystemExit(f"{json_path}: no results to rebuild from ({hint})")
+    write(json.loads(json_path.read_text()))
+    print("wrote " + " and ".join(os.path.relpath(p, ROOT) for p in outputs) + f" from {os.path.relpath(json_path, ROOT)}")
+
+
 def rebuilt_text(meta: dict) -> str:
     """The sentence a page adds after its "Made by" when ``meta.rebuilt`` says its tables were
     aggregated again from the JSON's stored records (``--from-json``), empty otherwise."""

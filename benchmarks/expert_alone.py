@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import RESULTS, ROOT, metadata, write_json
+from _common import RESULTS, ROOT, metadata, rebuild_page, write_json
 from gfnn.grid import grid_weights, knots as grid_knots
 from gfnn.io.modelfile import read_model_file
 from gfnn.runtime.kernel import activate
@@ -196,10 +196,7 @@ def main(argv=None) -> None:
     if args.page_only:
         if args.runs:
             ap.error("--page-only reads no run folders: give either RUN_DIRs or --page-only")
-        if not JSON.is_file():
-            raise SystemExit(f"{JSON}: no results to rebuild from (run the analysis on a run folder first)")
-        write_page(json.loads(JSON.read_text()))
-        print(f"wrote {os.path.relpath(FIGURE, ROOT)} and {os.path.relpath(PAGE, ROOT)} from {os.path.relpath(JSON, ROOT)}")
+        rebuild_page(JSON, write_page, (FIGURE, PAGE), "run the analysis on a run folder first")
         return
     if not args.runs:
         ap.error("give at least one RUN_DIR (or --page-only to rebuild the figure and page from the JSON)")

@@ -20,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gfnn.fsutil import atomic_write_text
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, ROOT, metadata, worker_share, write_json  # noqa: E402
+from _common import RESULTS, ROOT, metadata, rebuild_page, worker_share, write_json  # noqa: E402
 
 RUNS = ROOT / "runs" / "fight_bench"
 JSON = RESULTS / "fight.json"
@@ -171,10 +173,10 @@ def main(argv=None) -> int:
     ap.add_argument("--page-only", action="store_true", help="figure and page from the committed JSON (no fights)")
     a = ap.parse_args(argv)
     if a.page_only:
-        res = json.loads(JSON.read_text())
-        figure(res)
-        PAGE.write_text(page(res))
-        print(f"wrote {FIGURE.relative_to(ROOT)} and {PAGE.relative_to(ROOT)} from {JSON.relative_to(ROOT)}")
+        def write(res):
+            figure(res, FIGURE)
+            atomic_write_text(PAGE, page(res))
+        rebuild_page(JSON, write, (FIGURE, PAGE), "run the fights first")
         return 0
     seeds = [int(s) for s in a.seeds.split(",") if s]
     bots = [b for b in a.bots.split(",") if b]
@@ -198,8 +200,8 @@ def main(argv=None) -> int:
            "models": "; ".join(models) if models else "-", "conditions": aggregate(fights),
            "fights": len(fights)}
     write_json(JSON, res)
-    figure(res)
-    PAGE.write_text(page(res))
+    figure(res, FIGURE)
+    atomic_write_text(PAGE, page(res))
     print(f"wrote {JSON.relative_to(ROOT)}, {FIGURE.relative_to(ROOT)} and {PAGE.relative_to(ROOT)}")
     return 0
 

@@ -15,13 +15,12 @@ docs/results/grid_smoothness_cost.md. No thesis number: the penalty is ours.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 
 import numpy as np
 
-from _common import RESULTS, ROOT, metadata, ratio_ci, write_json
+from _common import RESULTS, ROOT, metadata, ratio_ci, rebuild_page, write_json
 
 SETTINGS = {"plain": 0.0, "smooth": 100.0}
 JSON = RESULTS / "grid_smoothness_cost.json"
@@ -121,10 +120,7 @@ def main(argv=None) -> None:
                     help="figure and page again from the committed JSON (nothing trained, the JSON untouched)")
     args = ap.parse_args(argv)
     if args.page_only:
-        if not JSON.is_file():
-            raise SystemExit(f"{JSON}: no results to rebuild from (run the benchmark first)")
-        write_page(json.loads(JSON.read_text()))
-        print(f"wrote {os.path.relpath(FIGURE, ROOT)} and {os.path.relpath(PAGE, ROOT)} from {os.path.relpath(JSON, ROOT)}")
+        rebuild_page(JSON, write_page, (FIGURE, PAGE))
         return
     from gfnn.locomotion.train_steps import measure
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import math
 import os
 from pathlib import Path
@@ -39,7 +38,7 @@ import numpy as np
 import torch
 from torch.func import functional_call, stack_module_state, vmap
 
-from _common import ROOT, RESULTS, interleaved, metadata, ratio_ci, write_json
+from _common import ROOT, RESULTS, interleaved, metadata, ratio_ci, rebuild_page, write_json
 from gfnn.nn import GFNN, MANN
 from gfnn.nn.blend import Mixture
 from gfnn.train.memory import retain_freed_memory
@@ -150,10 +149,7 @@ def main(argv=None) -> None:
                     help="figure and page again from the committed JSON (nothing timed, the JSON untouched)")
     a = ap.parse_args(argv)
     if a.page_only:
-        if not JSON.is_file():
-            raise SystemExit(f"{JSON}: no results to rebuild from (run the benchmark first)")
-        write_page(json.loads(JSON.read_text()))
-        print(f"wrote {os.path.relpath(FIGURE, ROOT)} and {os.path.relpath(PAGE, ROOT)} from {os.path.relpath(JSON, ROOT)}")
+        rebuild_page(JSON, write_page, (FIGURE, PAGE))
         return
     torch.set_num_threads(a.threads)
     retain_freed_memory()

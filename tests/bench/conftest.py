@@ -28,3 +28,17 @@ def load_bench_script(name: str):
 def bench_script():
     """``bench_script("multiseed")`` -> the module of ``benchmarks/multiseed.py``."""
     return load_bench_script
+
+
+@pytest.fixture
+def page_only_copy(monkeypatch, tmp_path):
+    """``page_only_copy(mod)``: the script module's ``JSON``, ``PAGE`` and ``FIGURE`` moved into
+    ``tmp_path``, the JSON a copy of the committed one (whose bytes it returns), so a
+    ``--page-only`` test never rewrites the committed files."""
+    def move(mod) -> bytes:
+        src = mod.JSON.read_bytes()
+        for name in ("JSON", "PAGE", "FIGURE"):
+            monkeypatch.setattr(mod, name, tmp_path / getattr(mod, name).name)
+        mod.JSON.write_bytes(src)
+        return src
+    return move

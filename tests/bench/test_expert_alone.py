@@ -57,20 +57,9 @@ def test_rejects_a_model_without_a_grid(ea, tmp_path):
         ea.expert_alone(header, arrays, np.zeros((2, 3), np.float32))
 
 
-def _page_only_paths(mod, monkeypatch, tmp_path):
-    """The module's JSON, page and figure moved to ``tmp_path`` (a copy of the committed JSON),
-    so a test never rewrites the committed files."""
-    src = mod.JSON.read_bytes()
-    monkeypatch.setattr(mod, "JSON", tmp_path / mod.JSON.name)
-    monkeypatch.setattr(mod, "PAGE", tmp_path / mod.PAGE.name)
-    monkeypatch.setattr(mod, "FIGURE", tmp_path / mod.FIGURE.name)
-    mod.JSON.write_bytes(src)
-    return src
-
-
-def test_page_only_builds_figure_and_page_from_the_json(ea, monkeypatch, tmp_path):
+def test_page_only_builds_figure_and_page_from_the_json(ea, page_only_copy, tmp_path):
     committed = ea.PAGE.read_text()
-    src = _page_only_paths(ea, monkeypatch, tmp_path)
+    src = page_only_copy(ea)
     ea.main(["--page-only"])
     png = tmp_path / "expert_alone.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000
@@ -82,8 +71,8 @@ def test_page_only_builds_figure_and_page_from_the_json(ea, monkeypatch, tmp_pat
     assert text == committed                    # the committed page is what the JSON makes
 
 
-def test_runs_or_page_only_required(ea, monkeypatch, tmp_path, capsys):
-    _page_only_paths(ea, monkeypatch, tmp_path)
+def test_runs_or_page_only_required(ea, page_only_copy, tmp_path, capsys):
+    page_only_copy(ea)
     with pytest.raises(SystemExit) as e:
         ea.main([])
     assert e.value.code == 2 and "at least one RUN_DIR" in capsys.readouterr().err

@@ -12,12 +12,9 @@ def gs(bench_script):
     return bench_script("grid_smoothness_cost")
 
 
-def test_page_only_builds_figure_and_page_from_the_json(gs, monkeypatch, tmp_path):
+def test_page_only_builds_figure_and_page_from_the_json(gs, page_only_copy, tmp_path):
     committed = gs.PAGE.read_text()
-    src = gs.JSON.read_bytes()
-    for name in ("JSON", "PAGE", "FIGURE"):   # a copy in tmp_path: the committed files stay as they are
-        monkeypatch.setattr(gs, name, tmp_path / getattr(gs, name).name)
-    gs.JSON.write_bytes(src)
+    src = page_only_copy(gs)
     gs.main(["--page-only"])
     png = tmp_path / "grid_smoothness_cost.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000

@@ -39,12 +39,9 @@ def test_vmap_dropout_differs_per_seed(multiseed):
     assert not torch.allclose(g[0], g[1])
 
 
-def test_page_only_builds_figure_and_page_from_the_json(multiseed, monkeypatch, tmp_path):
+def test_page_only_builds_figure_and_page_from_the_json(multiseed, page_only_copy, tmp_path):
     committed = multiseed.PAGE.read_text()
-    src = multiseed.JSON.read_bytes()
-    for name in ("JSON", "PAGE", "FIGURE"):   # a copy in tmp_path: the committed files stay as they are
-        monkeypatch.setattr(multiseed, name, tmp_path / getattr(multiseed, name).name)
-    multiseed.JSON.write_bytes(src)
+    src = page_only_copy(multiseed)
     multiseed.main(["--page-only"])
     png = tmp_path / "multiseed.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000
