@@ -593,9 +593,24 @@ def test_a_gamma_that_reads_the_normalised_input_drives_the_controller(tiny_runt
 @pytest.mark.parametrize("field,value", [("blend_pos", -1.0), ("control_tau_s", float("nan")), ("max_speed", 0.0),
                                          ("diverge_bone_ratio", (2.0, 3.0)), ("recover_after", -1),
                                          ("recover_after", 1.5), ("diverge_root_speed", True),
-                                         ("diverge_turn_rate", 0.0), ("diverge_future_cm", float("nan"))])
+                                         ("diverge_turn_rate", 0.0), ("diverge_future_cm", float("nan")),
+                                         ("start_assist_s", True), ("still_speed", "10")])
 def test_controller_config_refuses_values_that_break_every_frame(field, value):
     """A negative blend exponent made the blend's last weight -inf and every input NaN for good;
     these fields were not checked."""
     with pytest.raises(ValueError, match=field):
         ControllerConfig(**{field: value})
+
+
+def test_controller_config_number_fields():
+    """Every float field but joint_blend (checked on its own) is in the one table of checked
+    numbers; numpy scalars pass as the numbers they are."""
+    import dataclasses
+
+    from gfnn.locomotion.controller import _NUMBER_FIELDS
+
+    floats = {f.name for f in dataclasses.fields(ControllerConfig) if f.type in ("float", float)}
+    assert floats - {"joint_blend"} == set(_NUMBER_FIELDS)
+    c = ControllerConfig(start_assist=np.float32(150.0), still_speed=np.int64(10), max_speed=np.float64(400.0))
+    assert c.start_assist == 150.0
+    assert ControllerConfig(diverge_turn_rate=float("inf")).diverge_turn_rate == math.inf

@@ -80,6 +80,8 @@ def test_take_validation_and_npz_round_trip(tmp_path, toy_takes):
     with pytest.raises(SwordTakeError, match="strike 0"):
         SwordTake(tk.skeleton, tk.positions, tk.rotations, tk.player_hilt, tk.player_tip,
                   strikes=[{"label": 0, "windup": 5, "cut": 3, "end": 9}])
+    with pytest.raises(SwordTakeError, match="fps 0 is outside"):   # the loader's own error class
+        SwordTake(tk.skeleton, tk.positions, tk.rotations, tk.player_hilt, tk.player_tip, fps=0)
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip")
     with pytest.raises(SwordTakeError, match="bad.npz"):

@@ -71,6 +71,7 @@ turn them into a :class:`gfnn.motion.Motion` / BVH file on the model's skeleton.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import warnings
 from collections.abc import Callable, Iterator
@@ -142,7 +143,7 @@ class ControllerConfig:
         # a negative blend exponent makes the last weight -inf and every input NaN, for good
         for f, (zero_ok, inf_ok) in _NUMBER_FIELDS.items():
             v = getattr(self, f)
-            ok = (not isinstance(v, bool) and isinstance(v, (int, float)) and not math.isnan(v)
+            ok = (isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) and not math.isnan(v)
                   and (v >= 0.0 if zero_ok else v > 0.0) and (inf_ok or math.isfinite(v)))
             if not ok:
                 raise ValueError(f"{f} must be a {'' if inf_ok else 'finite '}number {'>= 0' if zero_ok else '> 0'}"
@@ -524,9 +525,10 @@ class Controller:
         cfg = self.config
         if not (np.isfinite(root_new).all() and np.isfinite(pos).all() and np.isfinite(rot).all()):
             return "non_finite"
-        if abs(turn) * self.spec.fps > cfg.diverge_turn_rate:
+        if math.isfinite(cfg.diverge_turn_rate) and abs(turn) * self.spec.fps > cfg.diverge_turn_rate:
             return "turn_rate"
-        if future is not None and len(future) and np.linalg.norm(future, axis=-1).max() > cfg.diverge_future_cm:
+        if (math.isfinite(cfg.diverge_future_cm) and future is not None and len(future)
+                and np.linalg.norm(future, axis=-1).max() > cfg.diverge_future_cm):
             return "future"
         if np.linalg.norm(root_new - self.root) * self.spec.fps > cfg.diverge_root_speed:
             return "root_speed"
