@@ -41,11 +41,10 @@ from _common import RESULTS, ROOT, interleaved, mean_ci, metadata, ratio_ci, wri
 from gfnn.behaviour.directions import DISPLAY, LABELS
 
 ARCHS = ("dilated", "window", "frame")
-#: each architecture's figures, relative to docs/results (benchmarks/gesture.py's ``outputs``)
 PAGE = ROOT / "docs" / "results" / "gesture_arch.md"
 #: each architecture's figures (relative to the page) and runs, where benchmarks/gesture.py puts them
 FIG_DIRS = {a: gesture_bench.outputs("windup", a)["figs"].relative_to(PAGE.parent).as_posix()
-            for a in ("dilated", "window", "frame")}
+            for a in ARCHS}
 RUNS = {a: gesture_bench.outputs("windup", a)["runs"] for a in FIG_DIRS}
 DISCUSSION = ROOT / "benchmarks" / "gesture_arch_discussion.md"
 EPOCHS = 300

@@ -218,10 +218,11 @@ def figure(out: dict, path: Path = FIGURE) -> Path:
 
 
 def _load_text(mc: dict) -> str:
-    """The load averages of the "Made by" line. A run before the metadata was read ahead of the
-    rounds recorded one reading, taken after them, as both (all three averages identical)."""
+    """The load averages of the "Made by" line. The committed run predates reading the metadata
+    ahead of the rounds: its one reading, taken after them, is kept as the end's and its start's
+    is null (not recorded)."""
     start, end = mc["load_avg_at_start"], mc["load_avg_at_end"]
-    if list(start) == list(end):
+    if start is None:
         return (f"load average {end[0]:.1f} at the end: this run read its metadata, date included, only after "
                 "the rounds, so the start's load is not recorded; fixed in the script since")
     return f"load average {start[0]:.1f} at the start, {end[0]:.1f} at the end"

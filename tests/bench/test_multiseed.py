@@ -56,7 +56,9 @@ def test_page_only_builds_figure_and_page_from_the_json(multiseed, page_only_cop
 
 
 def test_load_text_marks_a_single_reading(multiseed):
-    one = {"load_avg_at_start": [1.7, 1.6, 1.1], "load_avg_at_end": [1.7, 1.6, 1.1]}
+    one = {"load_avg_at_start": None, "load_avg_at_end": [1.7, 1.6, 1.1]}
     assert "start's load is not recorded" in multiseed._load_text(one)
+    same = {"load_avg_at_start": [0.0, 0.0, 0.0], "load_avg_at_end": [0.0, 0.0, 0.0]}   # an idle box: two readings
+    assert multiseed._load_text(same) == "load average 0.0 at the start, 0.0 at the end"
     two = {"load_avg_at_start": [0.5, 1.6, 1.1], "load_avg_at_end": [1.7, 1.6, 1.1]}
     assert multiseed._load_text(two) == "load average 0.5 at the start, 1.7 at the end"
