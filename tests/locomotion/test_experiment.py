@@ -126,7 +126,7 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
            "max_over_min_probability": 9.0}
     (tmp_path / "res" / "locomotion_data.json").write_text(json.dumps(
         {"synthetic": {"kde": kde, "contact_reference": {"0-50": {"frames": 5, "duty": [0.5, 0.5, 0.5, 0.5]}}},
-         "command": "test"}))
+         "command": "test", "seeds": {"synthetic": 0}, "machine": {"cpu": "x"}}))   # provenance is no dataset
     out = write_report(tmp_path, tmp_path / "res" / "locomotion.json", tmp_path / "docs" / "results" / "loc.md",
                        datasets=("synthetic",), lap_seconds=1.0)
     page = (tmp_path / "docs" / "results" / "loc.md").read_text()

@@ -42,10 +42,14 @@ THESIS_TABLE_4_1 = {
     "mann9": {"parameters": 4_958_688, "ms": 6.13, "mib": 18.9},
 }
 
+#: the provenance fields of ``locomotion_data.json`` (SPEC), beside its per-dataset entries
+DATA_PROVENANCE_KEYS = ("command", "git_commit", "date", "machine", "seeds", "provenance")
+
 
 # ---------------------------------------------------------------------------------------
 # Table 4-1 and figures
 # ---------------------------------------------------------------------------------------
+
 def table_4_1(root: Path, dataset: str, repeats: int = 200) -> dict:
     """Measured Table 4-1 on the dataset's trained models (seed 0, else the lowest seed with a
     model file: cost and timing depend on the architecture, not the seed; linear bakes made on
@@ -779,7 +783,9 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
             carry("all", key, [key])
     data_json = Path(json_out).parent / "locomotion_data.json"
     if data_json.is_file():
-        res["data"] = {k: v for k, v in json.loads(data_json.read_text()).items() if isinstance(v, dict)}
+        # one entry per dataset, beside the file's provenance (command, commit, date, machine, seeds, ...)
+        res["data"] = {k: v for k, v in json.loads(data_json.read_text()).items()
+                       if isinstance(v, dict) and k not in DATA_PROVENANCE_KEYS}
         for ds in datasets:
             ref = (res["data"].get(ds) or {}).get("contact_reference")
             if ref:
