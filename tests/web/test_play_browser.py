@@ -175,8 +175,10 @@ def test_play_page(server):
             for r in pg.evaluate(f"{P}.frame.characters.map((c) => c.requested)"):
                 assert _angle(r[0], c["direction"]) < 1e-3, (r, c)
             # ... and the roots move (an untrained network goes its own way: no direction check)
-            r0, n0, t0 = _roots(pg), pg.evaluate(f"{P}.controls"), time.monotonic()
+            # over 36 frames (1.5 s of motion), not 1.5 s of wall time: a slow machine serves fewer frames
+            r0, n0, t0, f0 = _roots(pg), pg.evaluate(f"{P}.controls"), time.monotonic(), _i(pg)
             pg.wait_for_timeout(1500)
+            _wait(pg, f"{P}.frame.i >= {f0 + 36}", 10000)
             r1, n1, t1 = _roots(pg), pg.evaluate(f"{P}.controls"), time.monotonic()
             for a, b in zip(r0, r1):
                 assert math.hypot(b[0] - a[0], b[1] - a[1]) > 40, (r0, r1)
