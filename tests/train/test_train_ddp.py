@@ -34,10 +34,14 @@ def test_torchrun_two_processes_agree(tmp_path, capsys):
 
     assert ddp_check.main(common[2:] + ["--dump", str(tmp_path / "one")]) == 0
     out, err = two.communicate(timeout=300)
-    assert two.returncode == 0, err[-3000:]
+    assert two.returncode == 0, out[-2000:] + "\n" + err[-3000:]
     res = _json_line(out)
     assert res["world_size"] == 2 and res["steps"] == 12 and res["agree"] is True
     assert res["max_abs_diff"] == 0.0
+    # leaving the group freed it: no gloo thread outlives it into interpreter shutdown, where
+    # one aborted the process after the work was done (gfnn.train.ddp._import_world_default_users)
+    if res["gloo_threads_after_leave"] is not None:
+        assert res["gloo_threads_after_leave"] == 0
     r0 = load_file(tmp_path / "two" / "rank0.safetensors")
     r1 = load_file(tmp_path / "two" / "rank1.safetensors")
     for k in r0:

@@ -13,7 +13,11 @@ gloo backend. Semantics (see ``docs/training.md``):
   ``TrainConfig.batch_size`` whatever the number of processes;
 * :class:`torch.nn.parallel.DistributedDataParallel` averages the gradients, so a step
   equals a single-process step on the global batch (up to float summation order);
-* only rank 0 writes checkpoints, CSV/TensorBoard logs and the progress bar.
+* only rank 0 writes checkpoints, CSV/TensorBoard logs and the progress bar;
+* leaving the group (``destroy_process_group``, which ``train`` does for a group it joined)
+  really frees it: :func:`init_distributed` imports the torch modules that would otherwise
+  keep it alive first (:func:`_import_world_default_users`), and :func:`gloo_threads` counts
+  what is left.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import torch
 import torch.distributed as dist
 
 __all__ = ["init_distributed", "rank", "world_size", "is_main", "barrier", "all_reduce_sum",
-           "all_gather_tensor", "free_port"]
+           "all_gather_tensor", "free_port", "gloo_threads"]
 
 log = logging.getLogger("gfnn.train")
 
@@ -43,10 +47,50 @@ def init_distributed(backend: str = "gloo") -> bool:
         return False
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
         return False
+    _import_world_default_users()
     dist.init_process_group(backend=backend, init_method="env://")
     log.info("joined process group: rank %d of %d (%s)", dist.get_rank(), dist.get_world_size(),
              backend)
     return True
+
+
+def _import_world_default_users() -> None:
+    """Import, before the world group exists, the torch module that captures it at import time.
+
+    ``torch.distributed.nn.functional`` declares ``group=group.WORLD`` as the default argument of
+    its twelve collectives, and Python evaluates a default once, at import. torch imports that
+    module lazily (``torch._dynamo`` does, and an optimiser's first step imports
+    ``torch._dynamo``), so in a training run it is imported *after* ``init_process_group`` and
+    its defaults hold the world group. ``destroy_process_group`` then cannot free the group: its
+    gloo worker threads live on into interpreter shutdown, and one that drops a finished
+    collective's tensors there needs the GIL that is being torn down, which aborts the process
+    (``terminate called without an active exception``, exit status -6) after all the work was
+    done. Seen in 5 runs of 30 of ``ddp_check`` on an idle 2-core machine with torch 2.13.0,
+    and in CI. Imported first, the defaults hold ``None`` (the default group at call time),
+    and the group is freed, with its threads, when it is destroyed (``gloo_threads() == 0``;
+    ``tests/train/test_train_ddp.py``).
+    """
+    import torch.distributed.nn.functional  # noqa: F401
+
+
+def gloo_threads() -> int | None:
+    """How many of this process's threads are gloo's (``pt_gloo_runloop``, ``gloo_tcp_loop``):
+    0 once every gloo process group has been destroyed and freed. ``None`` where the thread
+    names cannot be read (no ``/proc/self/task``, i.e. not Linux)."""
+    task = "/proc/self/task"
+    try:
+        tids = os.listdir(task)
+    except OSError:
+        return None
+    n = 0
+    for tid in tids:
+        try:
+            with open(f"{task}/{tid}/comm", encoding="utf-8") as f:
+                name = f.read().strip()
+        except OSError:   # the thread ended meanwhile
+            continue
+        n += name.startswith(("pt_gloo", "gloo_"))
+    return n
 
 
 def active() -> bool:

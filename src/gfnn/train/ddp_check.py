@@ -5,12 +5,15 @@ Trains a small MLP with dropout on a synthetic 2-D regression through
 library's own), then all-gathers every parameter and checks that the replicas are
 bit-identical. Rank 0 prints one JSON line::
 
-    {"world_size": 2, "steps": 20, "agree": true, "max_abs_diff": 0.0, "first_losses": [...], ...}
+    {"world_size": 2, "steps": 20, "agree": true, "max_abs_diff": 0.0, "first_losses": [...], ...,
+     "gloo_threads_after_leave": 0}
 
 ``first_losses`` is every rank's data loss of step 1, on its own shard of the global batch:
 with identical initial parameters the ranks' losses differ (each saw other rows) and their
 mean is the single-process loss of step 1 (the whole global batch), which shows the batch was
 sharded; replicas that then stay identical show that the gradients were all-reduced.
+``gloo_threads_after_leave`` counts the gloo threads left once the process left the group
+(:func:`gfnn.train.ddp.gloo_threads`; 0 when the group was freed, ``null`` off Linux).
 
 Usage (CPU, gloo)::
 
@@ -82,17 +85,21 @@ def main(argv: list[str] | None = None) -> int:
             args.dump.mkdir(parents=True, exist_ok=True)
             save_file({k: v.contiguous() for k, v in model.state_dict().items()},
                       str(args.dump / f"rank{ddp.rank()}.safetensors"))
-        if ddp.is_main():
-            print(json.dumps({"world_size": res.world_size, "steps": res.step,
-                              "start_step": res.start_step, "agree": agree,
-                              "max_abs_diff": diff, "first_losses": first_losses, "loss": res.loss,
-                              "val_loss": res.val_loss, "optimizer": res.optimizer}), flush=True)
-        return 0 if agree else 1
+        report = {"world_size": res.world_size, "steps": res.step, "start_step": res.start_step,
+                  "agree": agree, "max_abs_diff": diff, "first_losses": first_losses,
+                  "loss": res.loss, "val_loss": res.val_loss, "optimizer": res.optimizer}
+        main_rank = ddp.is_main()
     finally:
         if owns:
             import torch.distributed as dist
 
             dist.destroy_process_group()
+    # after leaving the group: its gloo threads must be gone, or the process may abort at exit
+    # (see gfnn.train.ddp._import_world_default_users)
+    report["gloo_threads_after_leave"] = ddp.gloo_threads()
+    if main_rank:
+        print(json.dumps(report), flush=True)
+    return 0 if agree else 1
 
 
 if __name__ == "__main__":
