@@ -206,6 +206,29 @@ def test_lap_quality_reads_the_bvh_and_sees_it_rewritten(tmp_path):
     assert lap_glide_fraction(tmp_path / "missing.bvh", None) is None
 
 
+def test_speed_by_band_splits_the_lap_by_requested_speed(tmp_path):
+    """Hand-made lap: each band's mean actual speed and error, its shares of frames and error,
+    NaN frames left out, empty bands absent, the last band open above."""
+    from gfnn.locomotion.experiment import speed_by_band
+
+    f = tmp_path / "evaluation_lap.npz"
+    req = np.array([60.0, 80.0, 120.0, 260.0, 400.0, 90.0])
+    act = np.array([70.0, 80.0, 100.0, 160.0, 300.0, np.nan])
+    np.savez(f, requested_speed=req, actual_speed=act)
+    bands = speed_by_band(f)
+    assert [b["band"] for b in bands] == [[0.0, 100.0], [100.0, 150.0], [250.0, None]]
+    lo, mid, hi = bands
+    assert lo["frames"] == pytest.approx(2 / 5) and lo["actual"] == pytest.approx(75.0)
+    assert lo["requested"] == pytest.approx(70.0) and lo["error"] == pytest.approx(5.0)
+    assert mid["error"] == pytest.approx(20.0) and hi["error"] == pytest.approx(100.0)
+    assert [b["error_share"] for b in bands] == pytest.approx([10 / 230, 20 / 230, 200 / 230])
+    assert speed_by_band(tmp_path / "missing.npz") is None
+    np.savez(f, requested_speed=req[:1], actual_speed=np.array([np.nan]))
+    assert speed_by_band(f) is None
+    np.savez(f, requested_speed=req, actual_speed=req)             # a perfect lap: no error to share
+    assert all(b["error"] == 0.0 and b["error_share"] == 0.0 for b in speed_by_band(f))
+
+
 def test_path_lost_fraction_counts_far_and_nan_frames_and_sees_the_file_rewritten(tmp_path):
     """The lost-path share (amendment 2026-12-14 02:06) counts frames over LOST_CM and NaN
     roots; a rewritten lap file is read again, not answered from the cache."""

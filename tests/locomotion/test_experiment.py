@@ -150,6 +150,15 @@ def test_tiny_job_trains_bakes_evaluates_and_aggregates(tmp_path, monkeypatch):
     w = win["runs"]["gfnn_linear_5 seed 0"]
     assert w["1s"] == pytest.approx(m["gfnn_linear_5"]["runs"][0]["speed"]["mean"]) and w["0.5s"] != w["2s"]
     assert "### Speed-window sensitivity (protocol §7)" in page and f"| gfnn_linear_5 seed 0 | {w['0.5s']:.1f} |" in page
+    # the speed error by requested-speed band, from each run's lap npz: also mann8 seed 0 (its eval.json
+    # fabricated, its lap real), not the runs without a lap; shares summing to one
+    sb = d["speed_bands"]
+    assert set(sb["runs"]) == set(win["runs"]) | {"mann8 seed 0"} and sb["of"] == win["of"]
+    bands = sb["runs"]["gfnn_linear_5 seed 0"]
+    assert sum(b["error_share"] for b in bands) == pytest.approx(1.0)
+    assert sum(b["frames"] for b in bands) == pytest.approx(1.0)
+    assert "### Speed error by requested-speed band" in page
+    assert next(r for r in page.splitlines() if r.startswith("| gfnn_linear_5 seed 0 | ") and "%)" in r)
     # two seeds each: a real verdict; ratio CI entirely below 1 here
     assert d["claims"]["speed_mean_ratio_gfnn_over_mann8"]["verdict"] == "reproduced"
     # claim (c) needs >= 3 seeds per model (protocol amendment): 2 is not enough

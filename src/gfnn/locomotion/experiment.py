@@ -40,7 +40,8 @@ from gfnn.provenance import cpu_name, git_commit
 
 __all__ = ["ENTRIES", "ENTRY_DERIVED", "FROZEN_GENERATOR_HASH", "data_fingerprint", "THESIS_TABLE_4_2", "THESIS_SEEDS", "Job", "plan", "run_job", "evaluate_job",
            "aggregate", "measure_table_4_1", "timing_input", "train_groups", "Busy", "job_status", "settings_needed",
-           "EVAL_SETTINGS", "EvalSetting", "setting_name", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support"]
+           "EVAL_SETTINGS", "EvalSetting", "setting_name", "rolling_start_input", "ROLLING_START_SPEED", "data_gamma_support",
+           "SPEED_BANDS_CM_S", "speed_by_band"]
 
 #: entry -> (model kind, restructure, bake grid or None); protocol §1
 ENTRIES: dict[str, tuple[str, bool, int | None]] = {
@@ -298,6 +299,46 @@ def path_lost_fraction(lap_npz: str | os.PathLike) -> float | None:
     with np.load(f, allow_pickle=False) as z:
         pe = np.asarray(z["path_error"], dtype=np.float64)
     return float(np.mean(~(pe <= LOST_CM))) if pe.size else None
+
+
+#: requested-speed bands (cm/s) of :func:`speed_by_band`: [lo, hi), the last one open above
+SPEED_BANDS_CM_S = (0.0, 100.0, 150.0, 200.0, 250.0)
+
+
+def speed_by_band(lap_npz: str | os.PathLike, edges: tuple[float, ...] = SPEED_BANDS_CM_S) -> list[dict] | None:
+    """An evaluation lap's speed error by requested-speed band, from its ``evaluation_lap.npz``
+    (descriptive, not a registered metric): where the lap's speed error comes from, e.g. fast
+    requests the data barely covers. One entry per band that has frames, in order::
+
+        {"band": [lo, hi | None], "frames": share of the lap's frames, "requested": mean cm/s,
+         "actual": mean cm/s, "error": mean |actual - requested|, "error_share": band's share of
+         the lap's summed error}
+
+    Frames whose actual or requested speed is not finite are left out (a NaN root); None
+    without the file or without a finite frame. Read each time: two small arrays."""
+    f = Path(lap_npz)
+    if not f.is_file():
+        return None
+    with np.load(f, allow_pickle=False) as z:
+        req = np.asarray(z["requested_speed"], dtype=np.float64)
+        act = np.asarray(z["actual_speed"], dtype=np.float64)
+    ok = np.isfinite(req) & np.isfinite(act)
+    if not ok.any():
+        return None
+    req, act = req[ok], act[ok]
+    err = np.abs(act - req)
+    total = float(err.sum())
+    band = np.searchsorted(np.asarray(edges, dtype=np.float64), req, side="right") - 1
+    out = []
+    for b in range(len(edges)):
+        m = band == b
+        if not m.any():
+            continue
+        out.append({"band": [float(edges[b]), float(edges[b + 1]) if b + 1 < len(edges) else None],
+                    "frames": float(m.mean()), "requested": float(req[m].mean()),
+                    "actual": float(act[m].mean()), "error": float(err[m].mean()),
+                    "error_share": float(err[m].sum() / total) if total > 0 else 0.0})
+    return out
 
 
 def _lap_quality(bvh: Path, model_file: Path | None) -> dict | None:

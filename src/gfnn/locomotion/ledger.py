@@ -51,11 +51,12 @@ def run_key(dataset: str, entry: str, seed: int) -> str:
 
 def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
     """One evaluation setting's run record from ``<run_dir>/<eval_dir>/eval.json`` (None if
-    not evaluated): lap errors, the lost-path share, the lap's and each free rollout's rejected
+    not evaluated): lap errors, the lost-path share, the speed error by requested-speed band
+    (:func:`gfnn.locomotion.experiment.speed_by_band`), the lap's and each free rollout's rejected
     frames (the controller's row guard) and divergence,
     motion quality (gliding and contacts re-measured from the lap BVH,
     :func:`gfnn.locomotion.experiment.lap_quality`)."""
-    from gfnn.locomotion.experiment import lap_quality, path_lost_fraction
+    from gfnn.locomotion.experiment import lap_quality, path_lost_fraction, speed_by_band
 
     ev = run_dir / eval_dir / "eval.json"
     if not ev.is_file():
@@ -74,6 +75,7 @@ def setting_record(run_dir: Path, eval_dir: str, run: dict) -> dict | None:
             "free_rejected": {"mean": float(np.mean(rej)), "n": len(rej), "per_rollout": [int(r) for r in rej]}
             if rej else None,
             "speed": e["speed"], "speed_other_windows": e.get("speed_other_windows"),   # protocol §7's 0.5 s / 2 s check
+            "speed_by_band": speed_by_band(ev.parent / "evaluation_lap.npz"),   # descriptive, since 2026-12-22
             "completed": e["completed"], "lap_time_s": e["lap_time_s"],
             "diverged": e["report"]["diverged"], "lap_rejected": e["report"].get("rejected"),
             "free_rollouts_diverged": [f["diverged"] for f in free],

@@ -558,6 +558,24 @@ def report_markdown(res: dict, page_dir: Path) -> str:
             if win["runs"]:
                 L += ["", "| run | 0.5 s | 1 s | 2 s |", "|---|---|---|---|",
                       *[f"| {n} | {_f(r['0.5s'])} | {_f(r['1s'])} | {_f(r['2s'])} |" for n, r in win["runs"].items()]]
+        sb = d.get("speed_bands") or {}
+        if sb.get("runs"):
+            los = {b["band"][0]: b["band"] for bands in sb["runs"].values() for b in bands}
+            names = [_band_name(los[lo]) for lo in sorted(los)]
+            L += ["", "### Speed error by requested-speed band (descriptive, not a pre-registered claim)", "",
+                  "The `rolling` lap's frames grouped by the speed the path asks for (cm/s): per band, the mean "
+                  "actual speed, the mean speed error, and the band's share of the lap's summed speed error "
+                  "(`gfnn.locomotion.experiment.speed_by_band`, from the lap's `evaluation_lap.npz`). Shows "
+                  "whether a model's error comes from the fast requests the data covers least. Recorded in the "
+                  f"ledger since 2026-12-22: {len(sb['runs'])} of {sb['of']} `{ds}` runs have it (the others' "
+                  "laps are gone with their machines).", "",
+                  "| run | " + " | ".join(f"{n}: actual / error (share)" for n in names) + " |",
+                  "|---|" + "---|" * len(names)]
+            for run, bands in sb["runs"].items():
+                by = {_band_name(b["band"]): b for b in bands}
+                L.append(f"| {run} | " + " | ".join(
+                    f"{by[n]['actual']:.0f} / {by[n]['error']:.0f} ({100 * by[n]['error_share']:.0f} %)"
+                    if n in by else "" for n in names) + " |")
         duty = d.get("duty") or {}
         if duty.get("models"):
             bands = list(duty["reference"])
@@ -667,6 +685,23 @@ def speed_windows(runs: dict[str, dict], ds: str) -> dict:
     return {"runs": dict(sorted(out.items())), "of": len(mine)}
 
 
+def speed_bands(runs: dict[str, dict], ds: str) -> dict:
+    """Per ledger run of ``ds`` that recorded it, the ``rolling`` lap's speed error by
+    requested-speed band (:func:`gfnn.locomotion.experiment.speed_by_band`; descriptive)."""
+    mine = {k: r for k, r in runs.items() if r.get("dataset") == ds}
+    out = {}
+    for r in mine.values():
+        bands = ((r.get("settings") or {}).get("rolling") or {}).get("speed_by_band")
+        if bands:
+            out[f"{r['entry']} seed {r['seed']}"] = bands
+    return {"runs": dict(sorted(out.items())), "of": len(mine)}
+
+
+def _band_name(band: list) -> str:
+    lo, hi = band
+    return f"{lo:g}-{hi:g}" if hi is not None else f"{lo:g}+"
+
+
 def _carry(new: dict, old: dict | None, keep) -> tuple[dict, list[str]]:
     """``new`` plus the items of ``old`` (the previous results) it lacks whose key ``keep``
     accepts; returns the merged dict and the keys carried."""
@@ -738,6 +773,7 @@ def write_report(root: str | os.PathLike, json_out: str | os.PathLike, page: str
             "speed_lag": {f"{e} seed 0": speed_lag(lap["requested_speed"], lap["actual_speed"])
                           for e in ENTRIES if (lap := _lap(root, ds, e)) is not None}}
         d["speed_windows"] = speed_windows(runs, ds)
+        d["speed_bands"] = speed_bands(runs, ds)
         carry(ds, "figures", cf)
         for key, new in sections.items():
             d[key], c = _carry(new, old.get(key), has_seed0)
