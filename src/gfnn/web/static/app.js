@@ -12,7 +12,7 @@ import { VRButton } from './vendor/VRButton.js';
 import { Arena, THREE } from './scene.js';
 import { Connection, CM, TRACK_MAX_HZ, device, wsUrl } from './protocol.js';
 import { Playback } from './playback.js';
-import { DesktopInput, R_Y180, XRInput } from './input.js';
+import { DesktopInput, R_Y180, XRInput, installFloorSpace } from './input.js';
 import { Hud, SummaryPanel } from './hud.js';
 
 const $ = (id) => document.getElementById(id);
@@ -45,7 +45,7 @@ const app = {
   pending: null,        // the options of a start sent and not yet answered (ready or error)
   starting: false,      // between a submit and its start message (connecting)
   viewFor: null,        // the player kind the view was last chosen for
-  trackPauseUntil: 0,   // entering or leaving VR: devices sent as untracked until then (ms)
+  trackPauseUntil: 0,   // entering or leaving VR, or a recentring: devices sent as untracked until then (ms)
 };
 
 /** The server's limit on a fight's length (protocol.py MAX_SECONDS). */
@@ -407,6 +407,15 @@ async function setupVR() {
     ok = false;
   }
   if (!ok) return;
+  installFloorSpace(arena.renderer.xr, {
+    onSpace: (fs) => {
+      if (fs.fallback) hud.log('no local-floor space on this device: floor assumed 163 cm below the head', null, 'ev-info');
+    },
+    onReset: () => {   // recentred: the poses jump, so the devices go untracked for a moment
+      app.trackPauseUntil = performance.now() + 300;
+      hud.log('tracking recentred', null, 'ev-info');
+    },
+  });
   document.body.appendChild(VRButton.createButton(arena.renderer));
   arena.renderer.xr.addEventListener('sessionstart', () => {
     app.trackPauseUntil = performance.now() + 300;

@@ -16,7 +16,12 @@
 // simulated players (gfnn.gesture.procedural: hand ~0.69 x height above the floor, ~40 cm in
 // front, blade 20-55 deg forward of vertical, edge toward the opponent).
 //
-// XRInput: a WebXR session's viewer pose (head) and grips (hands), by handedness.
+// XRInput: a WebXR session's viewer pose (head) and grips (hands), by handedness. Four grip
+// slots, so that hands tracked beside the controllers (or any third source) cannot take the
+// sword hand's slot; per hand a controller is preferred to a tracked hand.
+// floorSpace / installFloorSpace: the session's reference space, 'local-floor' where the device
+// has it, else 'local' lowered by an assumed standing eye height; a recentring ('reset') is
+// reported so that the caller can send the devices as untracked for a moment.
 
 import * as THREE from './vendor/three.module.js';
 
@@ -126,15 +131,24 @@ export class DesktopInput {
   }
 }
 
+/** three.js controller slots XRInput asks for: three gives each new input source the first
+ * free slot and ignores sources beyond the last, so two slots could both go to tracked hands. */
+export const XR_GRIP_SLOTS = 4;
+
 export class XRInput {
-  /** Grips 0 and 1 of `renderer.xr`, added to `scene` so three updates them every XR frame. */
+  /** Grips 0..XR_GRIP_SLOTS-1 of `renderer.xr`, added to `scene` so three updates them every
+   * XR frame; each remembers its source's handedness and whether the source is a tracked hand. */
   constructor(renderer, scene) {
     this.renderer = renderer;
-    this.grips = [0, 1].map((i) => {
+    this.grips = Array.from({ length: XR_GRIP_SLOTS }, (_, i) => {
       const g = renderer.xr.getControllerGrip(i);
       g.userData.handedness = null;
-      g.addEventListener('connected', (ev) => { g.userData.handedness = ev.data && ev.data.handedness; });
-      g.addEventListener('disconnected', () => { g.userData.handedness = null; });
+      g.userData.isHand = false;
+      g.addEventListener('connected', (ev) => {
+        g.userData.handedness = (ev.data && ev.data.handedness) || null;
+        g.userData.isHand = !!(ev.data && ev.data.hand);
+      });
+      g.addEventListener('disconnected', () => { g.userData.handedness = null; g.userData.isHand = false; });
       scene.add(g);
       return g;
     });
@@ -142,9 +156,11 @@ export class XRInput {
     this.hands = { left: pose(), right: pose() };
   }
 
-  /** The grip of a hand ('left' | 'right') when tracked this frame, else null. */
+  /** The grip of a hand ('left' | 'right') when tracked this frame, else null: a controller's
+   * grip before a tracked hand's, then the lowest slot. */
   grip(handedness) {
-    return this.grips.find((g) => g.userData.handedness === handedness && g.visible) || null;
+    const mine = this.grips.filter((g) => g.userData.handedness === handedness && g.visible);
+    return mine.find((g) => !g.userData.isHand) || mine[0] || null;
   }
 
   /**
@@ -171,4 +187,52 @@ export class XRInput {
     }
     return out;
   }
+}
+
+/** Eye height (m) assumed above the floor when a device has no 'local-floor' space (the
+ * desktop view's default eye height, DESKTOP.eyeRatio x ~173 cm). */
+export const STANDING_EYE_M = 1.63;
+
+/**
+ * The reference space for an immersive `session`: {type, space, base, fallback}. 'local-floor'
+ * when the device has it (space = base); else 'local' (which every immersive session has, its
+ * origin at the head's start) offset STANDING_EYE_M down, so that y is still the height above
+ * an assumed floor; `fallback` says which. `Transform`: XRRigidTransform (a parameter for tests).
+ */
+export async function floorSpace(session, Transform = globalThis.XRRigidTransform) {
+  try {
+    const s = await session.requestReferenceSpace('local-floor');
+    return { type: 'local-floor', space: s, base: s, fallback: false };
+  } catch (e) {
+    const base = await session.requestReferenceSpace('local');
+    const space = base.getOffsetReferenceSpace(new Transform({ x: 0, y: -STANDING_EYE_M, z: 0 }));
+    return { type: 'local', space, base, fallback: true };
+  }
+}
+
+/**
+ * Let `xr` (a three.js WebXRManager) start a session on `floorSpace`'s space: its setSession
+ * first picks the space, sets the reference space type three requests, and on 'sessionstart'
+ * (after three reset its custom space) hands three the lowered 'local' space when it fell back.
+ * `onSpace(fs)` is called once per session with floorSpace's answer, `onReset(fs)` whenever the
+ * space's origin jumps (the user recentred: the poses jump with it). Returns `xr`.
+ */
+export function installFloorSpace(xr, { onSpace = () => {}, onReset = () => {}, Transform } = {}) {
+  const setSession = xr.setSession.bind(xr);
+  let current = null;
+  xr.setSession = async (session) => {
+    current = null;
+    if (session) {
+      const fs = await floorSpace(session, Transform);
+      xr.setReferenceSpaceType(fs.type);
+      fs.base.addEventListener('reset', () => onReset(fs));
+      current = fs;
+      onSpace(fs);
+    }
+    return setSession(session);
+  };
+  xr.addEventListener('sessionstart', () => {
+    if (current && current.fallback) xr.setReferenceSpace(current.space);
+  });
+  return xr;
 }
