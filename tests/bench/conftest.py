@@ -1,9 +1,11 @@
 """Fixture ``bench_script``: a script of ``benchmarks/`` loaded as a module (the scripts import
-their sibling ``_common``, so ``benchmarks/`` is on sys.path while one loads)."""
+their sibling ``_common``, so ``benchmarks/`` is on sys.path while one loads); ``page_only_copy``
+and ``page_only_roundtrip`` for the scripts' ``--page-only`` mode."""
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -42,3 +44,26 @@ def page_only_copy(monkeypatch, tmp_path):
         mod.JSON.write_bytes(src)
         return src
     return move
+
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def page_only_roundtrip(page_only_copy):
+    """``page_only_roundtrip(mod)`` -> ``(page text, results)``: ``mod.main(["--page-only"])`` on
+    a copy of the committed JSON (:func:`page_only_copy`), checking what every ``--page-only``
+    script promises: a PNG figure under 150 kB, linked from the page; the JSON read, never
+    rewritten; and the page equal to the committed one (the committed page is what the
+    committed JSON makes, so a page edited by hand, or a JSON changed without its page, fails)."""
+    def run(mod):
+        committed = mod.PAGE.read_text()
+        src = page_only_copy(mod)
+        assert mod.main(["--page-only"]) in (None, 0)
+        assert mod.FIGURE.read_bytes()[:8] == PNG and mod.FIGURE.stat().st_size < 150_000
+        text = mod.PAGE.read_text()
+        assert f"]({mod.FIGURE.name})" in text
+        assert mod.JSON.read_bytes() == src
+        assert text == committed
+        return text, json.loads(src)
+    return run

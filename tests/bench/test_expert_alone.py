@@ -57,18 +57,11 @@ def test_rejects_a_model_without_a_grid(ea, tmp_path):
         ea.expert_alone(header, arrays, np.zeros((2, 3), np.float32))
 
 
-def test_page_only_builds_figure_and_page_from_the_json(ea, page_only_copy, tmp_path):
-    committed = ea.PAGE.read_text()
-    src = page_only_copy(ea)
-    ea.main(["--page-only"])
-    png = tmp_path / "expert_alone.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000
-    text = (tmp_path / "expert_alone.md").read_text()
+def test_page_only_builds_figure_and_page_from_the_json(ea, page_only_roundtrip):
+    text, res = page_only_roundtrip(ea)
     assert "](expert_alone.png)" in text.split("## ", 1)[0]   # linked above the first run's section
-    for label in json.loads(src)["runs"]:
+    for label in res["runs"]:
         assert f"## {label}" in text
-    assert ea.JSON.read_bytes() == src          # the JSON is read, never rewritten
-    assert text == committed                    # the committed page is what the JSON makes
 
 
 def test_runs_or_page_only_required(ea, page_only_copy, tmp_path, capsys):

@@ -22,12 +22,9 @@ def test_figure_and_page_from_the_committed_json(fb, tmp_path):
     assert ("![blocks, hits and attacks by condition and bot](fight.png)" in text) == fb.FIGURE.is_file()
 
 
-def test_page_only_mode_writes_figure_and_page_and_leaves_the_json(fb, page_only_copy, tmp_path, capsys):
-    src = page_only_copy(fb)
-    assert fb.main(["--page-only"]) == 0
-    assert (tmp_path / "fight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "](fight.png)" in (tmp_path / "fight.md").read_text()
-    assert fb.JSON.read_bytes() == src and "from " in capsys.readouterr().out
+def test_page_only_mode_writes_figure_and_page_and_leaves_the_json(fb, page_only_roundtrip, capsys):
+    page_only_roundtrip(fb)
+    assert "from " in capsys.readouterr().out
     fb.JSON.unlink()
     with pytest.raises(SystemExit, match="no results to rebuild from"):
         fb.main(["--page-only"])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 
 import pytest
 import torch
@@ -39,20 +38,12 @@ def test_vmap_dropout_differs_per_seed(multiseed):
     assert not torch.allclose(g[0], g[1])
 
 
-def test_page_only_builds_figure_and_page_from_the_json(multiseed, page_only_copy, tmp_path):
-    committed = multiseed.PAGE.read_text()
-    src = page_only_copy(multiseed)
-    multiseed.main(["--page-only"])
-    png = tmp_path / "multiseed.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size < 150_000
-    text = (tmp_path / "multiseed.md").read_text()
-    assert "](multiseed.png)" in text
-    for r in json.loads(src)["rows"]:
+def test_page_only_builds_figure_and_page_from_the_json(multiseed, page_only_roundtrip):
+    text, res = page_only_roundtrip(multiseed)
+    for r in res["rows"]:
         assert f"| {r['model']} | {r['seeds']} | " in text
     # the "Reading" section is the discussion file, whole
     assert "## Reading\n\n" + multiseed.DISCUSSION.read_text().strip() in text
-    assert multiseed.JSON.read_bytes() == src   # the JSON is read, never rewritten
-    assert text == committed                    # the committed page is what the JSON makes
 
 
 def test_load_text_marks_a_single_reading(multiseed):
