@@ -227,6 +227,16 @@ def test_speed_by_band_splits_the_lap_by_requested_speed(tmp_path):
     assert speed_by_band(f) is None
     np.savez(f, requested_speed=req, actual_speed=req)             # a perfect lap: no error to share
     assert all(b["error"] == 0.0 and b["error_share"] == 0.0 for b in speed_by_band(f))
+    # custom edges: requests below the first are left out of the shares too, which still sum to one
+    np.savez(f, requested_speed=req, actual_speed=act)
+    b = speed_by_band(f, edges=(100.0, 200.0))
+    assert [x["band"] for x in b] == [[100.0, 200.0], [200.0, None]]
+    assert sum(x["error_share"] for x in b) == pytest.approx(1.0) and sum(x["frames"] for x in b) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="increasing"):
+        speed_by_band(f, edges=(100.0, 50.0))
+    np.savez(f, requested_speed=req, actual_speed=act[:3])
+    with pytest.raises(ValueError, match=r"evaluation_lap\.npz: requested_speed \(6,\) and actual_speed \(3,\)"):
+        speed_by_band(f)
 
 
 def test_path_lost_fraction_counts_far_and_nan_frames_and_sees_the_file_rewritten(tmp_path):

@@ -64,3 +64,19 @@ def test_torchrun_two_processes_agree(tmp_path, capsys):
     for k in r0:
         torch.testing.assert_close(r0[k], single[k], rtol=0, atol=1e-5)
         assert not torch.equal(r0[k], torch.zeros_like(r0[k]))
+
+
+def test_torchrun_train_joins_and_leaves_the_group_and_frees_it():
+    """The apps' path: ``train`` joins the group itself and leaves it at the end; no gloo
+    thread outlives it on any rank (each rank's exit status says so)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    two = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+         "-m", "gfnn.train.ddp_check", "--steps", "4", "--train-joins"],
+        capture_output=True, text=True, env=env, timeout=300)
+    assert two.returncode == 0, two.stdout[-2000:] + "\n" + two.stderr[-3000:]
+    res = _json_line(two.stdout)
+    assert res["world_size"] == 2 and res["steps"] == 4 and "agree" not in res
+    if res["gloo_threads_after_leave"] is not None:
+        assert res["gloo_threads_after_leave"] == 0
+    assert "outlived the process group" not in two.stderr

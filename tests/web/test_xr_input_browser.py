@@ -1,6 +1,9 @@
-"""The WebXR input's device handling (gfnn/web/static/input.js; docs/live.md, "WebXR"), run in
-headless Chromium on the page's own modules with fake three.js grips and a fake XR session (no
-headset here): more than two input sources, a device without 'local-floor', recentring.
+"""The WebXR input's device handling (gfnn/web/static/input.js; docs/live.md, "The client"),
+run in headless Chromium on the page's own modules (no headset here): grips by handedness with
+more than two input sources, on fake three.js grips; and the session start on three.js r187's
+own WebXRManager with a fake XR session (WebGL layer stubbed): a device without
+'local-floor', a browser that does not list its enabled features, recentring, a session that
+cannot start.
 
 Needs the python ``playwright`` package and a system Chromium (browser_util.py); skipped without.
 """
@@ -79,64 +82,109 @@ def test_a_third_input_source_cannot_take_the_sword_hand(page):
     assert page.problems == []
 
 
-FLOOR = """async () => {
-  const { floorSpace, installFloorSpace, STANDING_EYE_M } = await import('/static/input.js');
+# three.js r187's own WebXRManager on a fake session: the WebGL layer and XR compatibility are
+# stubbed, the rest (its setSession, reference space request, input-source slots) is three's
+SESSION = r"""async ({ features, types, early, eye }) => {
+  const THREE = await import('/static/vendor/three.module.js');
+  const { XRInput, installFloorSpace } = await import('/static/input.js');
+  globalThis.XRWebGLBinding = class {};
+  globalThis.XRWebGLLayer = class {
+    constructor() { this.framebufferWidth = 64; this.framebufferHeight = 64; this.ignoreDepthValues = true; this.framebuffer = null; }
+  };
   class T { constructor(position) { this.position = position; } }
-  const session = (types) => ({
-    asked: [], spaces: [],
-    async requestReferenceSpace(type) {
-      this.asked.push(type);
-      if (!types.includes(type)) throw new DOMException(`no ${type}`, 'NotSupportedError');
-      const s = new EventTarget();
-      s.name = type;
-      s.getOffsetReferenceSpace = (t) => ({ name: `${type} offset`, offset: t.position });
-      this.spaces.push(s);
-      return s;
+  const canvas = document.createElement('canvas');
+  const renderer = new THREE.WebGLRenderer({ canvas });
+  renderer.xr.enabled = true;
+  renderer.xr.setReferenceSpaceType('local-floor');          // as scene.js does
+  renderer.getContext().makeXRCompatible = async () => {};
+  const inp = new XRInput(renderer, new THREE.Scene());
+  const log = [];
+  const session = new EventTarget();
+  Object.assign(session, {
+    renderState: {}, visibilityState: 'visible', inputSources: [], ended: false, spaces: [],
+    updateRenderState() {}, requestAnimationFrame: () => 1, cancelAnimationFrame() {},
+    async end() { this.ended = true; this.dispatchEvent(new Event('end')); },
+    async requestReferenceSpace(t) {
+      await new Promise((r) => setTimeout(r, 5));
+      log.push(`request ${t}`);
+      if (!types.includes(t)) throw new DOMException(`no ${t}`, 'NotSupportedError');
+      const sp = new EventTarget();
+      sp.name = t;
+      sp.getOffsetReferenceSpace = (tr) => Object.assign(new EventTarget(), { name: `${t} offset`, offset: tr.position });
+      this.spaces.push(sp);
+      return sp;
     },
   });
-  const out = { eye: STANDING_EYE_M };
-  const a = await floorSpace(session(['local', 'local-floor']), T);
-  out.floor = { type: a.type, fallback: a.fallback, same: a.space === a.base, name: a.space.name };
-  const b = await floorSpace(session(['local']), T);
-  out.local = { type: b.type, fallback: b.fallback, name: b.space.name, offset: b.space.offset, base: b.base.name };
-
-  // a fake three.js WebXRManager: an event dispatcher with the three methods the hook uses
-  const xr = new EventTarget();
-  const log = [];
-  xr.setSession = async (s) => { log.push(['setSession', s ? xr.type : null]); };
-  xr.setReferenceSpaceType = (t) => { xr.type = t; };
-  xr.setReferenceSpace = (sp) => { log.push(['custom', sp.name, sp.offset]); };
-  const seen = { spaces: [], resets: 0 };
-  installFloorSpace(xr, { onSpace: (fs) => seen.spaces.push(fs.type), onReset: () => { seen.resets++; },
-                          Transform: T });
-  const s1 = session(['local']);
-  await xr.setSession(s1);                              // three then requests xr.type itself
-  xr.dispatchEvent(new Event('sessionstart'));          // three has reset its custom space by now
-  s1.spaces[0].dispatchEvent(new Event('reset'));
-  s1.spaces[0].dispatchEvent(new Event('reset'));
-  const s2 = session(['local', 'local-floor']);
-  await xr.setSession(s2);
-  xr.dispatchEvent(new Event('sessionstart'));
-  s2.spaces[0].dispatchEvent(new Event('reset'));
-  await xr.setSession(null);                            // VRButton ends a session this way
-  xr.dispatchEvent(new Event('sessionstart'));
-  out.hook = { log, seen, asked: [s1.asked, s2.asked] };
-  return out;
+  if (features) session.enabledFeatures = Object.freeze(features);
+  // tracked hands first, then two controllers, then a fifth source three has no slot for
+  const sources = ['right', 'left', 'right', 'left', 'none'].map((handedness, i) => (
+    { handedness, hand: i < 2 ? { values() { return []; } } : null, gripSpace: {}, targetRaySpace: {}, profiles: [] }));
+  const announce = () => {
+    session.inputSources = sources;
+    const e = new Event('inputsourceschange');
+    e.added = sources; e.removed = [];
+    session.dispatchEvent(e);
+  };
+  if (early) setTimeout(announce, 0);    // a device announcing its sources as soon as it can
+  const seen = { spaces: [], resets: 0, errors: [] };
+  installFloorSpace(renderer.xr, {
+    eyeM: () => eye, Transform: T, onSpace: (fs) => seen.spaces.push(fs),
+    onReset: () => { seen.resets++; }, onError: (e) => seen.errors.push(String(e && e.name)),
+  });
+  let rejected = null;
+  try { await renderer.xr.setSession(session); } catch (e) { rejected = e.name; }
+  if (!early && !rejected) announce();
+  const ref = renderer.xr.getReferenceSpace();
+  if (!rejected) session.spaces[session.spaces.length - 1].dispatchEvent(new Event('reset'));   // three's own
+  return { log, seen, rejected, ended: session.ended, presenting: renderer.xr.isPresenting,
+           ref: ref ? { name: ref.name, offset: ref.offset || null } : null,
+           grips: inp.grips.map((g) => g.userData.handedness + (g.userData.isHand ? ' hand' : '')) };
 }"""
 
+GRIPS_ALL = ["right hand", "left hand", "right", "left"]
 
-def test_without_local_floor_the_session_falls_back_to_a_lowered_local_space(page):
-    r = page.evaluate(FLOOR)
-    assert r["floor"] == {"type": "local-floor", "fallback": False, "same": True, "name": "local-floor"}
-    # 'local' has its origin at the head's start: lowered by the eye height, y is height above a floor
-    assert r["local"] == {"type": "local", "fallback": True, "name": "local offset",
-                          "offset": {"x": 0, "y": -r["eye"], "z": 0}, "base": "local"}
-    assert r["eye"] == pytest.approx(1.63)
-    h = r["hook"]
-    # first session: no local-floor -> three is told to request 'local', and gets the lowered space
-    # at sessionstart; second: local-floor, no custom space; ending (null) touches nothing
-    assert h["log"] == [["setSession", "local"], ["custom", "local offset", {"x": 0, "y": -r["eye"], "z": 0}],
-                        ["setSession", "local-floor"], ["setSession", None]]
-    assert h["asked"] == [["local-floor", "local"], ["local-floor"]]
-    assert h["seen"] == {"spaces": ["local", "local-floor"], "resets": 3}
+
+def _session(page, **kw):
+    return page.evaluate(SESSION, {"features": None, "types": ["local", "local-floor"], "early": False,
+                                   "eye": 1.7, **kw})
+
+
+def test_a_device_with_local_floor_starts_on_it(page):
+    r = _session(page, features=["local", "local-floor"], early=True)
+    assert r["log"] == ["request local-floor"]           # three's own request, nothing probed
+    assert r["ref"] == {"name": "local-floor", "offset": None} and r["presenting"]
+    assert r["seen"]["spaces"] == [{"type": "local-floor", "fallback": False, "probed": False}]
+    assert r["grips"] == GRIPS_ALL                        # sources announced at once still reach three
+    assert page.problems == []
+
+
+def test_without_local_floor_three_gets_local_lowered_by_the_eye_height(page):
+    r = _session(page, features=["local"], types=["local"], early=True)
+    # three.js alone requests 'local-floor' here, is refused, and never starts the session
+    assert r["log"] == ["request local"] and r["presenting"] and r["rejected"] is None
+    assert r["ref"] == {"name": "local offset", "offset": {"x": 0, "y": -1.7, "z": 0}}
+    assert r["seen"]["spaces"] == [{"type": "local", "fallback": True, "probed": False, "eyeM": 1.7}]
+    assert r["grips"] == GRIPS_ALL
+    assert page.problems == []
+
+
+def test_a_browser_without_enabled_features_is_probed_and_its_sources_announced_again(page):
+    r = _session(page, types=["local"], early=True)       # announced while the probe waits
+    assert r["log"] == ["request local-floor", "request local"]
+    assert r["ref"]["name"] == "local offset" and r["seen"]["spaces"][0]["probed"] is True
+    assert r["grips"] == GRIPS_ALL                        # re-announced once three listened
+    r = _session(page, types=["local", "local-floor"])
+    assert r["log"] == ["request local-floor", "request local-floor"] and r["ref"]["name"] == "local-floor"
+    assert page.problems == []
+
+
+def test_a_recentring_of_threes_space_is_reported(page):
+    assert _session(page, features=["local", "local-floor"])["seen"]["resets"] == 1
+    assert _session(page, features=["local"], types=["local"])["seen"]["resets"] == 1   # the lowered space's base
+
+
+def test_a_session_that_cannot_start_is_ended_and_reported(page):
+    r = _session(page, features=["local"], types=[])      # not even 'local': three's request fails
+    assert r["rejected"] == "NotSupportedError" and r["ended"] and not r["presenting"]
+    assert r["seen"]["errors"] == ["NotSupportedError"]
     assert page.problems == []

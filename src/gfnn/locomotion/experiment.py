@@ -310,25 +310,34 @@ def speed_by_band(lap_npz: str | os.PathLike, edges: tuple[float, ...] = SPEED_B
     (descriptive, not a registered metric): where the lap's speed error comes from, e.g. fast
     requests the data barely covers. One entry per band that has frames, in order::
 
-        {"band": [lo, hi | None], "frames": share of the lap's frames, "requested": mean cm/s,
+        {"band": [lo, hi | None], "frames": share of the frames, "requested": mean cm/s,
          "actual": mean cm/s, "error": mean |actual - requested|, "error_share": band's share of
          the lap's summed error}
 
-    Frames whose actual or requested speed is not finite are left out (a NaN root); None
-    without the file or without a finite frame. Read each time: two small arrays."""
+    Shares are of the frames in some band (with ``edges`` starting at 0, every frame): frames
+    whose actual or requested speed is not finite (a NaN root), or whose request lies below
+    ``edges[0]``, are left out. None without the file or without such a frame; ValueError, naming
+    the file, for arrays that are not two equally long series, or edges not increasing. Read
+    each time: two small arrays."""
+    e = np.asarray(edges, dtype=np.float64)
+    if e.ndim != 1 or not len(e) or not np.all(np.isfinite(e)) or np.any(np.diff(e) <= 0):
+        raise ValueError(f"speed_by_band: edges must be finite and increasing, got {edges!r}")
     f = Path(lap_npz)
     if not f.is_file():
         return None
     with np.load(f, allow_pickle=False) as z:
         req = np.asarray(z["requested_speed"], dtype=np.float64)
         act = np.asarray(z["actual_speed"], dtype=np.float64)
-    ok = np.isfinite(req) & np.isfinite(act)
+    if req.ndim != 1 or req.shape != act.shape:
+        raise ValueError(f"{f}: requested_speed {req.shape} and actual_speed {act.shape} must be two "
+                         "series of one length")
+    band = np.searchsorted(e, req, side="right") - 1
+    ok = np.isfinite(req) & np.isfinite(act) & (band >= 0)
     if not ok.any():
         return None
-    req, act = req[ok], act[ok]
+    req, act, band = req[ok], act[ok], band[ok]
     err = np.abs(act - req)
     total = float(err.sum())
-    band = np.searchsorted(np.asarray(edges, dtype=np.float64), req, side="right") - 1
     out = []
     for b in range(len(edges)):
         m = band == b

@@ -560,8 +560,8 @@ def report_markdown(res: dict, page_dir: Path) -> str:
                       *[f"| {n} | {_f(r['0.5s'])} | {_f(r['1s'])} | {_f(r['2s'])} |" for n, r in win["runs"].items()]]
         sb = d.get("speed_bands") or {}
         if sb.get("runs"):
-            los = {b["band"][0]: b["band"] for bands in sb["runs"].values() for b in bands}
-            names = [_band_name(los[lo]) for lo in sorted(los)]
+            keys = {tuple(b["band"]) for bands in sb["runs"].values() for b in bands}
+            names = [_band_name(list(k)) for k in sorted(keys, key=lambda k: (k[0], k[1] is None, k[1] or 0))]
             L += ["", "### Speed error by requested-speed band (descriptive, not a pre-registered claim)", "",
                   "The `rolling` lap's frames grouped by the speed the path asks for (cm/s): per band, the mean "
                   "actual speed, the mean speed error, and the band's share of the lap's summed speed error "

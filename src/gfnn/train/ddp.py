@@ -29,7 +29,7 @@ import torch
 import torch.distributed as dist
 
 __all__ = ["init_distributed", "rank", "world_size", "is_main", "barrier", "all_reduce_sum",
-           "all_gather_tensor", "free_port", "gloo_threads"]
+           "all_gather_tensor", "free_port", "gloo_threads", "leave"]
 
 log = logging.getLogger("gfnn.train")
 
@@ -58,7 +58,7 @@ def _import_world_default_users() -> None:
     """Import, before the world group exists, the torch module that captures it at import time.
 
     ``torch.distributed.nn.functional`` declares ``group=group.WORLD`` as the default argument of
-    its twelve collectives, and Python evaluates a default once, at import. torch imports that
+    its collectives, and Python evaluates a default once, at import. torch imports that
     module lazily (``torch._dynamo`` does, and an optimiser's first step imports
     ``torch._dynamo``), so in a training run it is imported *after* ``init_process_group`` and
     its defaults hold the world group. ``destroy_process_group`` then cannot free the group: its
@@ -68,7 +68,9 @@ def _import_world_default_users() -> None:
     done. Seen in 5 runs of 30 of ``ddp_check`` on an idle 2-core machine with torch 2.13.0,
     and in CI. Imported first, the defaults hold ``None`` (the default group at call time),
     and the group is freed, with its threads, when it is destroyed (``gloo_threads() == 0``;
-    ``tests/train/test_train_ddp.py``).
+    ``tests/train/test_train_ddp.py``). The module imported late in a training run, found by
+    bisecting torch's lazy imports; other torch modules with such defaults (e.g.
+    ``ZeroRedundancyOptimizer``) are not imported by gfnn.
     """
     import torch.distributed.nn.functional  # noqa: F401
 
@@ -91,6 +93,18 @@ def gloo_threads() -> int | None:
             continue
         n += name.startswith(("pt_gloo", "gloo_"))
     return n
+
+
+def leave() -> int | None:
+    """Destroy the process group this process joined (:func:`init_distributed` returned True)
+    and return :func:`gloo_threads`: 0 when the group was freed. Warns when gloo threads are
+    left: something still holds the group, and the process may abort at interpreter exit."""
+    dist.destroy_process_group()
+    left = gloo_threads()
+    if left:
+        log.warning("%d gloo threads outlived the process group (something still holds it; the process "
+                    "may abort at exit): see gfnn.train.ddp._import_world_default_users", left)
+    return left
 
 
 def active() -> bool:

@@ -22,7 +22,9 @@ Usage (CPU, gloo)::
 Without torchrun it runs as a single process (world size 1), which gives the reference for
 "a 2-process step equals a 1-process step on the same global batch" up to float rounding.
 ``--dump DIR`` writes each rank's parameters to ``DIR/rank<r>.safetensors``.
-Exit status 1 when the replicas disagree.
+``--train-joins`` lets :func:`gfnn.train.train` join and leave the group itself (as the apps'
+training does) and checks only that leaving freed it. Exit status 1 when the replicas
+disagree or gloo threads outlived the group, on any rank.
 """
 
 from __future__ import annotations
@@ -45,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--log-every", type=int, default=5)
     ap.add_argument("--val-every", type=int, default=10)
+    ap.add_argument("--train-joins", action="store_true",
+                    help="let gfnn.train.train join and leave the group itself (as the apps' training "
+                         "does) and check only that leaving freed it: no parameter comparison")
     args = ap.parse_args(argv)
 
     import torch
@@ -60,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
                 self.value = loss
 
     torch.set_num_threads(1)
-    owns = ddp.init_distributed()
+    owns = False if args.train_joins else ddp.init_distributed()
     try:
         torch.manual_seed(args.seed)  # rank 0's init wins anyway: DDP broadcasts it
         model = torch.nn.Sequential(
@@ -76,30 +81,31 @@ def main(argv: list[str] | None = None) -> int:
         first = FirstLoss()
         res = train(model, {"x": x, "y": y}, cfg, val_data={"x": x[:256], "y": y[:256]},
                     out_dir=args.out, resume=args.resume, callbacks=[first])
-        first_losses = [float(t) for t in ddp.all_gather_tensor(torch.tensor([first.value], dtype=torch.float64))]
-        flat = torch.cat([p.detach().reshape(-1) for p in model.parameters()])
-        gathered = ddp.all_gather_tensor(flat)
-        diff = max(float((t - gathered[0]).abs().max()) for t in gathered)
-        agree = all(torch.equal(t, gathered[0]) for t in gathered)
+        report = {"world_size": res.world_size, "steps": res.step, "start_step": res.start_step,
+                  "loss": res.loss, "val_loss": res.val_loss, "optimizer": res.optimizer}
+        agree = True
+        if not args.train_joins:   # the group is still here: compare the replicas
+            first_losses = [float(t) for t in ddp.all_gather_tensor(torch.tensor([first.value], dtype=torch.float64))]
+            flat = torch.cat([p.detach().reshape(-1) for p in model.parameters()])
+            gathered = ddp.all_gather_tensor(flat)
+            diff = max(float((t - gathered[0]).abs().max()) for t in gathered)
+            agree = all(torch.equal(t, gathered[0]) for t in gathered)
+            report.update(agree=agree, max_abs_diff=diff, first_losses=first_losses)
         if args.dump is not None:
             args.dump.mkdir(parents=True, exist_ok=True)
             save_file({k: v.contiguous() for k, v in model.state_dict().items()},
                       str(args.dump / f"rank{ddp.rank()}.safetensors"))
-        report = {"world_size": res.world_size, "steps": res.step, "start_step": res.start_step,
-                  "agree": agree, "max_abs_diff": diff, "first_losses": first_losses,
-                  "loss": res.loss, "val_loss": res.val_loss, "optimizer": res.optimizer}
         main_rank = ddp.is_main()
     finally:
-        if owns:
-            import torch.distributed as dist
-
-            dist.destroy_process_group()
+        left = ddp.leave() if owns else ddp.gloo_threads()
     # after leaving the group: its gloo threads must be gone, or the process may abort at exit
-    # (see gfnn.train.ddp._import_world_default_users)
-    report["gloo_threads_after_leave"] = ddp.gloo_threads()
+    # (gfnn.train.ddp._import_world_default_users); every rank's exit status says so
+    report["gloo_threads_after_leave"] = left
     if main_rank:
         print(json.dumps(report), flush=True)
-    return 0 if agree else 1
+    if left:
+        print(f"rank {ddp.rank()}: {left} gloo threads outlived the process group", file=sys.stderr)
+    return 0 if agree and not left else 1
 
 
 if __name__ == "__main__":

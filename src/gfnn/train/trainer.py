@@ -353,9 +353,7 @@ def train(model: nn.Module, data: Mapping[str, Any], config: TrainConfig | None 
         return _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks, default_loss)
     finally:
         if owns_group:
-            import torch.distributed as dist
-
-            dist.destroy_process_group()
+            ddp.leave()
 
 
 def _train(model, data, cfg, forward, loss_fn, val_data, out, resume, callbacks, default_loss=True) -> TrainResult:

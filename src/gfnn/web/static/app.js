@@ -408,13 +408,18 @@ async function setupVR() {
   }
   if (!ok) return;
   installFloorSpace(arena.renderer.xr, {
+    eyeM: () => desktop.eye.y * CM,   // the form's height x the eye ratio
     onSpace: (fs) => {
-      if (fs.fallback) hud.log('no local-floor space on this device: floor assumed 163 cm below the head', null, 'ev-info');
+      if (fs.fallback) {
+        hud.log(`no local-floor space on this device: the floor is assumed ${Math.round(desktop.eye.y)} cm `
+          + 'below the head (the height in the form x 0.94)', null, 'ev-info');
+      }
     },
     onReset: () => {   // recentred: the poses jump, so the devices go untracked for a moment
       app.trackPauseUntil = performance.now() + 300;
       hud.log('tracking recentred', null, 'ev-info');
     },
+    onError: (e) => showError(`could not start VR: ${e && e.message ? e.message : e}`),
   });
   document.body.appendChild(VRButton.createButton(arena.renderer));
   arena.renderer.xr.addEventListener('sessionstart', () => {

@@ -19,9 +19,9 @@
 // XRInput: a WebXR session's viewer pose (head) and grips (hands), by handedness. Four grip
 // slots, so that hands tracked beside the controllers (or any third source) cannot take the
 // sword hand's slot; per hand a controller is preferred to a tracked hand.
-// floorSpace / installFloorSpace: the session's reference space, 'local-floor' where the device
-// has it, else 'local' lowered by an assumed standing eye height; a recentring ('reset') is
-// reported so that the caller can send the devices as untracked for a moment.
+// installFloorSpace: the session's reference space, 'local-floor' where the device has it, else
+// 'local' lowered by the player's eye height; a recentring ('reset') is reported so that the
+// caller can send the devices as untracked for a moment.
 
 import * as THREE from './vendor/three.module.js';
 
@@ -132,7 +132,9 @@ export class DesktopInput {
 }
 
 /** three.js controller slots XRInput asks for: three gives each new input source the first
- * free slot and ignores sources beyond the last, so two slots could both go to tracked hands. */
+ * free slot and ignores sources beyond the last, so two slots could both go to tracked hands.
+ * (Never call renderer.xr.getHand(i): three then stops updating a tracked hand's grip, and
+ * the hand-only fallback of XRInput.grip would see it frozen.) */
 export const XR_GRIP_SLOTS = 4;
 
 export class XRInput {
@@ -189,50 +191,89 @@ export class XRInput {
   }
 }
 
-/** Eye height (m) assumed above the floor when a device has no 'local-floor' space (the
- * desktop view's default eye height, DESKTOP.eyeRatio x ~173 cm). */
-export const STANDING_EYE_M = 1.63;
+/** Eye height (m) assumed above the floor when a device has no 'local-floor' space and the
+ * caller gives none (DESKTOP.eyeRatio x 175 cm, the form's default height). */
+export const STANDING_EYE_M = 1.645;
 
 /**
- * The reference space for an immersive `session`: {type, space, base, fallback}. 'local-floor'
- * when the device has it (space = base); else 'local' (which every immersive session has, its
- * origin at the head's start) offset STANDING_EYE_M down, so that y is still the height above
- * an assumed floor; `fallback` says which. `Transform`: XRRigidTransform (a parameter for tests).
+ * The reference space type to start an immersive `session` with, read from its
+ * `enabledFeatures` without waiting: 'local-floor' when the device granted it, else 'local'
+ * (every immersive session has it); null when the browser does not list the features.
  */
-export async function floorSpace(session, Transform = globalThis.XRRigidTransform) {
+export function floorType(session) {
+  const f = session && session.enabledFeatures;
+  if (!f || typeof f.includes !== 'function') return null;
+  return f.includes('local-floor') ? 'local-floor' : 'local';
+}
+
+/** floorType by asking: 'local-floor' if the session hands one out, else 'local'. */
+export async function probeFloorType(session) {
   try {
-    const s = await session.requestReferenceSpace('local-floor');
-    return { type: 'local-floor', space: s, base: s, fallback: false };
+    await session.requestReferenceSpace('local-floor');
+    return 'local-floor';
   } catch (e) {
-    const base = await session.requestReferenceSpace('local');
-    const space = base.getOffsetReferenceSpace(new Transform({ x: 0, y: -STANDING_EYE_M, z: 0 }));
-    return { type: 'local', space, base, fallback: true };
+    return 'local';
   }
 }
 
 /**
- * Let `xr` (a three.js WebXRManager) start a session on `floorSpace`'s space: its setSession
- * first picks the space, sets the reference space type three requests, and on 'sessionstart'
- * (after three reset its custom space) hands three the lowered 'local' space when it fell back.
- * `onSpace(fs)` is called once per session with floorSpace's answer, `onReset(fs)` whenever the
- * space's origin jumps (the user recentred: the poses jump with it). Returns `xr`.
+ * Start `xr`'s (a three.js WebXRManager's) sessions on a floor-level space. Its setSession is
+ * wrapped: the reference space type three requests is 'local-floor' where the device has it,
+ * else 'local' (three.js alone asks for 'local-floor' and, refused, never starts the session),
+ * chosen from the session's enabledFeatures so that three registers its own session listeners
+ * (input sources, select, end) at once. Only where a browser does not list the features is
+ * the type probed first, and the session's input sources are then announced to three again,
+ * in case the device did so while three was not listening yet.
+ * On 'sessionstart' (three has its space by then, and no frame has been drawn): for 'local',
+ * whose origin is the head's start, three is given that space lowered by `eyeM()` metres, so
+ * that y is still the height above an (assumed) floor; and the space's 'reset' (the user
+ * recentred, the poses jump with the new origin; for 'local', the floor is assumed again below
+ * the head's new place) calls `onReset(info)`.
+ * `onSpace(info)`: once per session, info = {type, fallback, probed}; `onError(e)`: the start
+ * failed (the session is ended, not left open without a render loop, and the error rethrown).
+ * `Transform`: XRRigidTransform (a parameter for tests). Returns `xr`.
  */
-export function installFloorSpace(xr, { onSpace = () => {}, onReset = () => {}, Transform } = {}) {
+export function installFloorSpace(xr, {
+  eyeM = () => STANDING_EYE_M, onSpace = () => {}, onReset = () => {}, onError = () => {},
+  Transform = globalThis.XRRigidTransform,
+} = {}) {
   const setSession = xr.setSession.bind(xr);
   let current = null;
   xr.setSession = async (session) => {
     current = null;
-    if (session) {
-      const fs = await floorSpace(session, Transform);
-      xr.setReferenceSpaceType(fs.type);
-      fs.base.addEventListener('reset', () => onReset(fs));
-      current = fs;
-      onSpace(fs);
+    if (!session) return setSession(session);
+    try {
+      let type = floorType(session);
+      const probed = type === null;
+      if (probed) type = await probeFloorType(session);
+      current = { type, fallback: type !== 'local-floor', probed };
+      xr.setReferenceSpaceType(type);
+      onSpace(current);
+      await setSession(session);
+      if (probed && session.inputSources && session.inputSources.length) {
+        const ev = new Event('inputsourceschange');   // three skips the sources it already has
+        ev.added = Array.from(session.inputSources);
+        ev.removed = [];
+        session.dispatchEvent(ev);
+      }
+    } catch (e) {
+      current = null;
+      try { await session.end(); } catch (_) { /* already ended */ }
+      onError(e);
+      throw e;
     }
-    return setSession(session);
   };
   xr.addEventListener('sessionstart', () => {
-    if (current && current.fallback) xr.setReferenceSpace(current.space);
+    if (!current) return;
+    const info = current;
+    const base = xr.getReferenceSpace();
+    base.addEventListener('reset', () => onReset(info));
+    if (info.fallback) {
+      const eye = Number(eyeM());
+      const y = Number.isFinite(eye) && eye > 0 ? eye : STANDING_EYE_M;
+      info.eyeM = y;
+      xr.setReferenceSpace(base.getOffsetReferenceSpace(new Transform({ x: 0, y: -y, z: 0 })));
+    }
   });
   return xr;
 }
